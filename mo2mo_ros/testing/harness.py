@@ -1,0 +1,111 @@
+"""In-process node harness for launch-free tests and scripts.
+
+    with NodeHarness() as ros:
+        robot = ros.add(SimRobotNode, parameter_overrides=[Parameter('role', value='follower')])
+        probe = ros.node('probe')
+        ros.wait_for_publishers(probe, '/follower/state')
+        ...
+
+Each harness owns its own rclpy Context and executor thread, so tests never share global rclpy
+state; isolated_ros_environment() gives the process a private DDS domain on localhost so tests
+never hear other ROS traffic on the machine.
+"""
+from __future__ import annotations
+
+import os
+import random
+import threading
+import time
+from typing import Callable, TypeVar
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, MultiThreadedExecutor
+from rclpy.node import Node
+
+NodeT = TypeVar('NodeT', bound=Node)
+
+
+def isolated_ros_environment(domain_id: int | None = None) -> int:
+    """Put this process (and the subprocesses it starts) on a private, localhost-only DDS domain.
+
+    Must run before the first rclpy.init() of the process. Returns the domain id.
+    """
+    if domain_id is None:
+        # 1..101 stays clear of the default domain 0 and inside Fast DDS's safe port range.
+        domain_id = random.Random(os.getpid() ^ time.time_ns()).randint(1, 101)
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; conflicts with the above
+    return domain_id
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float = 10.0, period: float = 0.01,
+               what: str = 'condition') -> None:
+    """Poll predicate until it is true; raise TimeoutError naming `what` otherwise."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+        time.sleep(period)
+
+
+class NodeHarness:
+    """Nodes on one executor spinning in a background thread, with its own rclpy context."""
+
+    def __init__(self, executor: Executor | None = None, args: list[str] | None = None):
+        self.context = Context()
+        rclpy.init(args=args, context=self.context)
+        self.executor = executor or MultiThreadedExecutor(num_threads=4, context=self.context)
+        self._nodes: list[Node] = []
+        self._thread = threading.Thread(target=self._spin, name='node-harness', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except rclpy.executors.ExternalShutdownException:
+            pass
+
+    def add(self, node_class: type[NodeT], **kwargs) -> NodeT:
+        """Construct node_class(context=..., **kwargs) and spin it."""
+        node = node_class(context=self.context, **kwargs)
+        self._nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def node(self, name: str, **kwargs) -> Node:
+        """A plain node for probes: publishers, subscriptions and clients of the test itself."""
+        return self.add(Node, node_name=name, **kwargs)
+
+    def wait_for_publishers(self, node: Node, topic: str, count: int = 1, timeout: float = 10.0):
+        wait_until(lambda: node.count_publishers(topic) >= count, timeout,
+                   what=f'{count} publisher(s) on {topic}')
+
+    def wait_for_subscribers(self, node: Node, topic: str, count: int = 1, timeout: float = 10.0):
+        wait_until(lambda: node.count_subscribers(topic) >= count, timeout,
+                   what=f'{count} subscriber(s) on {topic}')
+
+    def call(self, client, request, timeout: float = 30.0):
+        """Call a service from the test thread and return the response."""
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f'service {client.srv_name} not available after {timeout} s')
+        future = client.call_async(request)
+        wait_until(future.done, timeout, what=f'response of {client.srv_name}')
+        return future.result()
+
+    def close(self) -> None:
+        for node in reversed(self._nodes):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self._nodes.clear()
+        self.executor.shutdown(timeout_sec=5.0)
+        if self.context.ok():
+            self.context.try_shutdown()
+        self._thread.join(timeout=5.0)
+
+    def __enter__(self) -> 'NodeHarness':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

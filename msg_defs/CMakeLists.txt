@@ -1,0 +1,25 @@
+cmake_minimum_required(VERSION 3.16)
+project(mo2mo_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(diagnostic_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/RobotState.msg"
+  "msg/RobotCommand.msg"
+  "msg/AxisSummary.msg"
+  "srv/Translate.srv"
+  "srv/StartRecording.srv"
+  "srv/StopRecording.srv"
+  "srv/SetMode.srv"
+  "srv/StepSimulation.srv"
+  "action/Replay.action"
+  "action/WriteCharacter.action"
+  DEPENDENCIES std_msgs builtin_interfaces diagnostic_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# Builds (or refreshes) the embedded ROS 2 Jazzy environment in .venv from the project's own
+# files: pip wheels pinned in requirements.txt, the mo2mo_msgs interfaces built with CMake from
+# msg_defs/, and mo2mo_ros installed editable with its executables where `ros2 run` looks
+# (<prefix>/lib/mo2mo_ros/<name>). Idempotent: each step reruns only when its inputs changed.
+#
+# Source it to also get the environment (ROS_LOG_DIR, PATH):  source scripts/setup.sh
+set -eo pipefail
+
+MO2MO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$MO2MO_ROOT/.venv"
+PYTHON_BIN="${MO2MO_PYTHON:-python3}"
+
+_mo2mo_log() { printf '[setup] %s\n' "$*" >&2; }
+_mo2mo_hash() { (cd "$MO2MO_ROOT" && cat "$@" | sha256sum | cut -d' ' -f1); }
+_mo2mo_stale() { [ "$(cat "$VENV/.stamp-$1" 2>/dev/null)" != "$2" ]; }
+_mo2mo_mark() { echo "$2" > "$VENV/.stamp-$1"; }
+
+_mo2mo_setup() {
+  local t0=$SECONDS
+  if [ ! -x "$VENV/bin/python" ]; then
+    _mo2mo_log "creating $VENV"
+    "$PYTHON_BIN" -m venv "$VENV"
+    "$VENV/bin/python" -m pip install --quiet --upgrade pip
+  fi
+
+  local req_hash
+  req_hash=$(_mo2mo_hash requirements.txt)
+  if _mo2mo_stale requirements "$req_hash"; then
+    _mo2mo_log "installing pinned wheels (requirements.txt)"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$MO2MO_ROOT/requirements.txt"
+    _mo2mo_mark requirements "$req_hash"
+    rm -f "$VENV/.stamp-msgs"  # new wheels: rebuild the interfaces against them
+  fi
+
+  local msg_hash
+  msg_hash=$(_mo2mo_hash $(cd "$MO2MO_ROOT" && find msg_defs -type f | sort))
+  if _mo2mo_stale msgs "$msg_hash"; then
+    _mo2mo_log "building mo2mo_msgs (msg_defs/) with CMake"
+    local build="$MO2MO_ROOT/build/mo2mo_msgs"
+    rm -rf "$build" && mkdir -p "$build"
+    (
+      cd "$build"
+      export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
+      cmake "$MO2MO_ROOT/msg_defs" \
+        -DCMAKE_INSTALL_PREFIX="$VENV" \
+        -DPython3_EXECUTABLE="$VENV/bin/python" \
+        -DBUILD_TESTING=OFF \
+        -DCMAKE_PROJECT_INCLUDE="$MO2MO_ROOT/msg_defs/cmake/drop_missing_imported_includes.cmake" \
+        > configure.log 2>&1 || { cat configure.log >&2; exit 1; }
+      cmake --build . -j "$(nproc)" > build.log 2>&1 || { tail -50 build.log >&2; exit 1; }
+      cmake --install . > install.log 2>&1 || { cat install.log >&2; exit 1; }
+    )
+    _mo2mo_mark msgs "$msg_hash"
+  fi
+
+  local pkg_hash
+  pkg_hash=$(_mo2mo_hash setup.py setup.cfg package.xml)  # editable install: code and config/ changes need no reinstall
+  if _mo2mo_stale package "$pkg_hash"; then
+    _mo2mo_log "installing mo2mo_ros (editable) and its executables"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e "$MO2MO_ROOT"
+    # ament index marker and share/ files, as colcon would install them
+    mkdir -p "$VENV/share/ament_index/resource_index/packages" "$VENV/share/mo2mo_ros" "$VENV/lib/mo2mo_ros"
+    cp "$MO2MO_ROOT/resource/mo2mo_ros" "$VENV/share/ament_index/resource_index/packages/mo2mo_ros"
+    cp "$MO2MO_ROOT/package.xml" "$VENV/share/mo2mo_ros/package.xml"
+    rm -rf "$VENV/share/mo2mo_ros/config" && ln -s "$MO2MO_ROOT/config" "$VENV/share/mo2mo_ros/config"
+    # ros2 run resolves <prefix>/lib/<package>/<executable>; pip put the console scripts in bin/
+    rm -f "$VENV/lib/mo2mo_ros/"*
+    "$VENV/bin/python" - "$VENV" <<'PY'
+import importlib.metadata as md, os, sys
+venv = sys.argv[1]
+for ep in md.distribution('mo2mo_ros').entry_points.select(group='console_scripts'):
+    os.symlink(os.path.join(venv, 'bin', ep.name), os.path.join(venv, 'lib', 'mo2mo_ros', ep.name))
+PY
+    _mo2mo_mark package "$pkg_hash"
+  fi
+  _mo2mo_log "environment ready in $((SECONDS - t0)) s ($VENV)"
+}
+
+_mo2mo_setup
+
+export MO2MO_ROOT
+export PATH="$VENV/bin:$PATH"
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$MO2MO_ROOT/log/ros}"
+export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+mkdir -p "$ROS_LOG_DIR"

@@ -1,0 +1,32 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'mo2mo_ros'
+
+# One line per executable: `ros2 run mo2mo_ros <name>` on a ROS 2 install,
+# `.venv/lib/mo2mo_ros/<name>` (and `.venv/bin/<name>`) in the embedded environment.
+executables = {
+    'sim_robot': 'mo2mo_ros.nodes.sim_robot:main',
+}
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'bench']),
+    package_data={package_name: ['models/*.xml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='mo2mo_ros maintainers',
+    maintainer_email='maintainers@mo2mo-ros.org',
+    description='Non-expert to expert motion translation on a ROS 2 motion-copying system.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in executables.items()],
+    },
+)

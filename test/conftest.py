@@ -1,0 +1,17 @@
+import os
+import tempfile
+
+from mo2mo_ros.testing import NodeHarness, isolated_ros_environment
+import pytest
+
+# One private localhost DDS domain for the whole test run (subprocesses inherit it).
+DOMAIN_ID = isolated_ros_environment(int(os.environ['MO2MO_TEST_DOMAIN_ID'])
+                                     if 'MO2MO_TEST_DOMAIN_ID' in os.environ else None)
+os.environ.setdefault('ROS_LOG_DIR', os.path.join(tempfile.gettempdir(), 'mo2mo_test_ros_logs'))
+
+
+@pytest.fixture
+def ros():
+    """A NodeHarness: real nodes spinning in-process on a background executor."""
+    with NodeHarness() as harness:
+        yield harness
