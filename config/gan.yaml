@@ -1,0 +1,57 @@
+# Hyper-parameters of the non-expert -> expert motion translation GAN (1-D Pix2Pix).
+# Loaded by mo2mo_ros.core.gan.config.load_config; every key is required and unknown keys are an
+# error, so this file is the single place these values live. A checkpoint stores a copy of the
+# values it was trained with, and translation uses the checkpoint's copy, not this file.
+
+# --- data -------------------------------------------------------------------------------------
+sample_rate_hz: 100          # paper: 100 Hz; every motion is resampled to this before use
+window: 800                  # n, samples per generator window (paper: 800 = 8 s at 100 Hz)
+train_window_step: 20        # d while cutting training windows (small d = more, overlapping windows)
+translate_window_step: 100   # d while translating; the overlap n - d is cross-faded by Eq. (6)
+dtw_window_s: null           # Sakoe-Chiba band for pairing/alignment [s]; null = unconstrained
+                             # (same definition as evaluation: see mo2mo_ros/core/dtw.py)
+
+# --- normalisation ----------------------------------------------------------------------------
+# 'input': each motion is scaled by its own per-channel min/max and the output is rescaled with
+#          the input's min/max (paper 3.1: the task's extent comes from the input).
+# 'dataset': one min/max over all training motions (both skills), stored in the checkpoint, so the
+#          generator can produce amplitudes the input never reached (e.g. an expert's pressure).
+position_scaling: input
+dataset_range_margin: 0.1    # 'dataset' bounds widened by this fraction of the span on each side
+
+# --- networks (junyanz/pytorch-CycleGAN-and-pix2pix defaults, converted to 1-D) ------------------
+ngf: 64                      # generator filters in the first level
+ndf: 64                      # discriminator filters in the first layer
+unet_levels: 5               # down-sampling levels; 800 = 2^5 * 25 needs no padding
+n_layers_d: 3                # PatchGAN conv layers with stride 2 (pix2pix "basic" D)
+kernel_size: 4               # conv kernel (stride 2, padding 1 halves the length exactly)
+norm: batch                  # batch | instance | none
+leaky_slope: 0.2             # LeakyReLU slope in the encoder and D (0 = ReLU as the paper says)
+dropout: 0.5                 # dropout probability: the generator's only noise source (Pix2Pix)
+dropout_levels: 3            # innermost decoder levels that carry dropout
+dropout_at_inference: false  # false: deterministic translation (eval mode), true: sample like pix2pix test
+init_gain: 0.02              # weights ~ N(0, init_gain)
+
+# --- optimisation -----------------------------------------------------------------------------
+epochs: 60                   # epochs at the initial learning rate
+epochs_decay: 40             # further epochs with the rate decayed linearly to zero (pix2pix 'linear')
+batch_size: 16
+lr: 0.0002                   # Adam, both networks
+beta1: 0.5
+beta2: 0.999
+lambda_l1: 100.0             # L = L_BCE + lambda * L1 (paper Eq. 4: lambda = 100)
+seed: 0                      # torch / numpy / python RNGs and the batch order
+device: auto                 # auto (CUDA when present, else CPU) | cpu | cuda | cuda:N
+keep_epoch_checkpoints: false  # true: also keep checkpoint_epoch_NNNN.safetensors every epoch
+
+# --- force (beyond the paper) -------------------------------------------------------------------
+# The paper's generated force was worse than the non-expert's (Table II: Fx 1.41, Fy 1.10,
+# Fz 1.10 of the non-expert's DTW distance) because its discriminator ignored force.
+# force_aware is the ablation switch: false reproduces the paper's setup (force scaled with the
+# input's min/max, one L1 weight, one discriminator on all channels); true applies the three
+# settings below.
+force_aware: true
+force_scaling: dataset       # pressure is part of the skill: let the model set its amplitude
+lambda_l1_force: 200.0       # L1 weight of the force channels (position keeps lambda_l1)
+split_discriminator: true    # separate PatchGAN heads judge position and force, so D cannot
+                             # reach its optimum from position alone and G must get force right

@@ -1,0 +1,147 @@
+"""Hyper-parameters of the translation GAN, read from config/gan.yaml (their only home).
+
+Every field is required in the YAML and unknown keys are rejected, so a typo cannot silently fall
+back to a value written somewhere in the code. ``GanConfig.effective_*`` resolve the
+``force_aware`` ablation switch: with it off the model is the paper's setup.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import yaml
+
+SCALINGS = ('input', 'dataset')
+NORMS = ('batch', 'instance', 'none')
+
+
+@dataclass(frozen=True)
+class GanConfig:
+    # data
+    sample_rate_hz: float
+    window: int
+    train_window_step: int
+    translate_window_step: int
+    dtw_window_s: float | None
+    # normalisation
+    position_scaling: str
+    dataset_range_margin: float
+    # networks
+    ngf: int
+    ndf: int
+    unet_levels: int
+    n_layers_d: int
+    kernel_size: int
+    norm: str
+    leaky_slope: float
+    dropout: float
+    dropout_levels: int
+    dropout_at_inference: bool
+    init_gain: float
+    # optimisation
+    epochs: int
+    epochs_decay: int
+    batch_size: int
+    lr: float
+    beta1: float
+    beta2: float
+    lambda_l1: float
+    seed: int
+    device: str
+    keep_epoch_checkpoints: bool
+    # force (ablation)
+    force_aware: bool
+    force_scaling: str
+    lambda_l1_force: float
+    split_discriminator: bool
+
+    def __post_init__(self):
+        problems = []
+        for name in ('window', 'train_window_step', 'translate_window_step', 'ngf', 'ndf',
+                     'unet_levels', 'n_layers_d', 'batch_size', 'kernel_size'):
+            if int(getattr(self, name)) < 1:
+                problems.append(f'{name} must be >= 1')
+        for name in ('train_window_step', 'translate_window_step'):
+            if getattr(self, name) > self.window:
+                problems.append(f'{name} must not exceed window (samples would be skipped)')
+        for name in ('position_scaling', 'force_scaling'):
+            if getattr(self, name) not in SCALINGS:
+                problems.append(f'{name} must be one of {SCALINGS}')
+        if self.norm not in NORMS:
+            problems.append(f'norm must be one of {NORMS}')
+        if not 0.0 <= self.dropout < 1.0:
+            problems.append('dropout must be in [0, 1)')
+        if self.sample_rate_hz <= 0 or self.lr <= 0:
+            problems.append('sample_rate_hz and lr must be positive')
+        if self.epochs < 0 or self.epochs_decay < 0 or self.epochs + self.epochs_decay < 1:
+            problems.append('epochs + epochs_decay must be >= 1')
+        if self.window < 2 ** self.unet_levels:
+            problems.append(f'window {self.window} is shorter than the U-Net bottleneck '
+                            f'2^{self.unet_levels}')
+        if problems:
+            raise ValueError('invalid GAN config: ' + '; '.join(problems))
+
+    # --- the force_aware ablation switch, resolved ------------------------------------------
+    @property
+    def effective_force_scaling(self) -> str:
+        return self.force_scaling if self.force_aware else 'input'
+
+    @property
+    def effective_lambda_l1_force(self) -> float:
+        return self.lambda_l1_force if self.force_aware else self.lambda_l1
+
+    @property
+    def effective_split_discriminator(self) -> bool:
+        return self.split_discriminator if self.force_aware else False
+
+    @property
+    def total_epochs(self) -> int:
+        return self.epochs + self.epochs_decay
+
+    @property
+    def dtw_window_samples(self) -> int | None:
+        if self.dtw_window_s is None:
+            return None
+        return max(1, int(round(self.dtw_window_s * self.sample_rate_hz)))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> 'GanConfig':
+        return config_from_dict({**self.to_dict(), **changes})
+
+
+def config_from_dict(data: dict) -> GanConfig:
+    """Build a GanConfig from a mapping holding exactly the dataclass fields."""
+    if not isinstance(data, dict):
+        raise ValueError(f'GAN config must be a mapping, got {type(data).__name__}')
+    names = [f.name for f in fields(GanConfig)]
+    unknown = sorted(set(data) - set(names))
+    missing = [n for n in names if n not in data]
+    if unknown or missing:
+        raise ValueError(f'GAN config keys: unknown {unknown}, missing {missing}')
+    return GanConfig(**{n: data[n] for n in names})
+
+
+def default_config_path() -> Path:
+    """config/gan.yaml of the source tree, else of an installed share/mo2mo_ros."""
+    source_tree = Path(__file__).resolve().parents[3] / 'config' / 'gan.yaml'
+    if source_tree.is_file():
+        return source_tree
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = Path(prefix) / 'share' / 'mo2mo_ros' / 'config' / 'gan.yaml'
+        if prefix and candidate.is_file():
+            return candidate
+    raise FileNotFoundError('config/gan.yaml not found in the source tree or AMENT_PREFIX_PATH')
+
+
+def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> GanConfig:
+    """Read a GAN config YAML (default: config/gan.yaml) and apply overrides (e.g. from a CLI)."""
+    path = Path(path) if path is not None else default_config_path()
+    with open(path, encoding='utf-8') as stream:
+        data = yaml.safe_load(stream)
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: expected a mapping of hyper-parameters')
+    return config_from_dict({**data, **(overrides or {})})

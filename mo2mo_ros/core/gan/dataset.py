@@ -1,0 +1,166 @@
+"""Paired training windows from expert and non-expert demonstrations (paper section 3.1).
+
+1. Every motion is resampled to config.sample_rate_hz (paper: 100 Hz).
+2. Each non-expert demonstration is paired with the expert demonstration at the smallest
+   pairing distance (per-axis DTW on x plus y, the definition of mo2mo_ros.core.dtw).
+3. The expert is aligned onto the non-expert's time axis along the joint (x, y) DTW path, so
+   sample i of both corresponds in the motion (same place in the character), not in clock time.
+4. Both are normalised per channel (see Normaliser) and cut into windows of n samples, step d.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from .. import dtw
+from ..motion import AXES, Motion
+from ..windowing import MinMax, cut_windows
+from .config import GanConfig
+
+
+class Normaliser:
+    """Per-channel min/max scaling with a mode per channel.
+
+    'input': a motion is scaled by its own min/max (paper); translation output is rescaled
+    with the input's. 'dataset': fixed bounds fitted on the training motions, stored with the
+    model, so an amplitude can be learned instead of copied from the input.
+    """
+
+    def __init__(self, modes, dataset_bounds: MinMax | None = None):
+        self.modes = tuple(modes)
+        if len(self.modes) != len(AXES):
+            raise ValueError(f'need one scaling mode per axis {AXES}')
+        if 'dataset' in self.modes and dataset_bounds is None:
+            raise ValueError("'dataset' scaling needs bounds fitted on training data")
+        self.dataset_bounds = dataset_bounds
+
+    @classmethod
+    def fit(cls, motions, config: GanConfig) -> 'Normaliser':
+        modes = (config.position_scaling,) * 3 + (config.effective_force_scaling,) * 3
+        everything = np.concatenate([m.channels() for m in motions])
+        low, high = everything.min(axis=0), everything.max(axis=0)
+        margin = config.dataset_range_margin * (high - low)
+        return cls(modes, MinMax(low - margin, high + margin))
+
+    def stats_for(self, channels: np.ndarray) -> MinMax:
+        """Bounds used to normalise this (N, 6) motion and to rescale what is generated from it."""
+        own = MinMax.of(channels)
+        use_dataset = np.array([mode == 'dataset' for mode in self.modes])
+        bounds = self.dataset_bounds if self.dataset_bounds is not None else own
+        return MinMax(np.where(use_dataset, bounds.low, own.low),
+                      np.where(use_dataset, bounds.high, own.high))
+
+    def to_dict(self) -> dict:
+        return {'modes': list(self.modes),
+                'dataset_bounds': None if self.dataset_bounds is None
+                else self.dataset_bounds.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> 'Normaliser':
+        bounds = data.get('dataset_bounds')
+        return cls(data['modes'], MinMax.from_dict(bounds) if bounds is not None else None)
+
+
+@dataclass
+class Pair:
+    non_expert_index: int
+    expert_index: int
+    distance: float   # pairing_distance (DTW x + y) between the two
+
+
+def to_model_rate(motion: Motion, config: GanConfig) -> Motion:
+    if not motion.is_finite():
+        raise ValueError(f'motion {_describe(motion)} contains NaN or inf samples')
+    return motion.resampled(config.sample_rate_hz)
+
+
+def pair_with_experts(non_expert: list[Motion], expert: list[Motion],
+                      window: int | None = None) -> list[Pair]:
+    """For each non-expert motion, the expert motion at the minimum x+y DTW distance."""
+    if not expert:
+        raise ValueError('no expert demonstration to pair with')
+    pairs = []
+    for i, novice in enumerate(non_expert):
+        distances = [dtw.pairing_distance(novice, master, window) for master in expert]
+        best = int(np.argmin(distances))
+        pairs.append(Pair(i, best, float(distances[best])))
+    return pairs
+
+
+def align_onto(reference: Motion, other: Motion, window: int | None = None) -> Motion:
+    """`other` re-timed onto `reference`'s time stamps along their joint (x, y) DTW path.
+
+    Where the path maps one reference sample to several samples of `other` (other lingers),
+    their mean is taken; every reference sample is matched at least once.
+    """
+    idx_ref, idx_other = dtw.xy_path(reference, other, window)
+    channels = other.channels()[idx_other]
+    counts = np.bincount(idx_ref, minlength=len(reference))
+    aligned = np.stack([np.bincount(idx_ref, weights=channels[:, k], minlength=len(reference))
+                        for k in range(channels.shape[1])], axis=1) / counts[:, None]
+    return Motion.from_channels(reference.t, aligned, {**other.labels, 'aligned_to':
+                                                       reference.labels.get('trial')})
+
+
+class PairedWindowDataset(Dataset):
+    """Windows A (non-expert) and B (aligned expert), float32 tensors (W, 6, n) in [0, 1]."""
+
+    def __init__(self, inputs: np.ndarray, targets: np.ndarray, pairs: list[Pair],
+                 normaliser: Normaliser, window_sources: list[int]):
+        self.inputs = torch.as_tensor(inputs, dtype=torch.float32)
+        self.targets = torch.as_tensor(targets, dtype=torch.float32)
+        self.pairs = pairs
+        self.normaliser = normaliser
+        self.window_sources = window_sources  # non-expert index of each window
+
+    def __len__(self):
+        return len(self.inputs)
+
+    def __getitem__(self, index):
+        return {'A': self.inputs[index], 'B': self.targets[index]}
+
+
+def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config: GanConfig,
+                         normaliser: Normaliser | None = None) -> PairedWindowDataset:
+    """The training set of paper section 3.1 (see module docstring).
+
+    ``normaliser``: reuse fitted bounds (resuming a run); by default fitted on these motions.
+    """
+    if not non_expert:
+        raise ValueError('no non-expert demonstration to learn from')
+    expert = [to_model_rate(m, config) for m in expert]
+    non_expert = [to_model_rate(m, config) for m in non_expert]
+    for motion in non_expert:
+        if len(motion) < config.window:
+            raise ValueError(f'non-expert motion {_describe(motion)} has {len(motion)} samples '
+                             f'at {config.sample_rate_hz:g} Hz, shorter than one window of '
+                             f'{config.window}')
+    if normaliser is None:
+        normaliser = Normaliser.fit(expert + non_expert, config)
+
+    window = config.dtw_window_samples
+    pairs = pair_with_experts(non_expert, expert, window)
+    inputs, targets, sources = [], [], []
+    for pair in pairs:
+        novice = non_expert[pair.non_expert_index]
+        master = align_onto(novice, expert[pair.expert_index], window)
+        a = normaliser.stats_for(novice.channels()).normalise(novice.channels())
+        b = normaliser.stats_for(master.channels()).normalise(master.channels())
+        windows_a, _ = cut_windows(a, config.window, config.train_window_step)
+        windows_b, _ = cut_windows(b, config.window, config.train_window_step)
+        inputs.append(windows_a)
+        targets.append(windows_b)
+        sources += [pair.non_expert_index] * len(windows_a)
+    # (W, n, C) -> (W, C, n): channels first for Conv1d
+    inputs = np.concatenate(inputs).transpose(0, 2, 1)
+    targets = np.concatenate(targets).transpose(0, 2, 1)
+    return PairedWindowDataset(inputs, targets, pairs, normaliser, sources)
+
+
+def _describe(motion: Motion) -> str:
+    labels = {k: motion.labels[k] for k in ('skill', 'task', 'trial', 'source')
+              if k in motion.labels}
+    return str(labels) if labels else f'of {len(motion)} samples'

@@ -1,0 +1,222 @@
+"""Generator, discriminator and GAN loss of the 1-D Pix2Pix, after
+junyanz/pytorch-CycleGAN-and-pix2pix models/networks.py with Conv2d -> Conv1d over time.
+
+Tensors are (batch, channels, time); channels follow mo2mo_ros.core.motion.AXES
+(x, y, z, fx, fy, fz), each normalised to [0, 1].
+"""
+from __future__ import annotations
+
+import functools
+
+import torch
+from torch import nn
+
+POSITION_CHANNELS = (0, 1, 2)
+FORCE_CHANNELS = (3, 4, 5)
+
+
+def get_norm_layer(norm_type: str = 'batch'):
+    """Normalisation layer factory, as pix2pix's get_norm_layer."""
+    if norm_type == 'batch':
+        return functools.partial(nn.BatchNorm1d, affine=True, track_running_stats=True)
+    if norm_type == 'instance':
+        return functools.partial(nn.InstanceNorm1d, affine=False, track_running_stats=False)
+    if norm_type == 'none':
+        return lambda channels: nn.Identity()
+    raise ValueError(f'normalization layer [{norm_type}] is not found')
+
+
+def _uses_bias(norm_layer) -> bool:
+    # BatchNorm has its own affine shift, so a conv bias before it is redundant (pix2pix rule).
+    func = norm_layer.func if isinstance(norm_layer, functools.partial) else norm_layer
+    return func is not nn.BatchNorm1d
+
+
+def init_weights(net: nn.Module, init_gain: float = 0.02) -> nn.Module:
+    """pix2pix 'normal' init: conv weights ~ N(0, gain), BatchNorm weight ~ N(1, gain), bias 0."""
+    def init_func(m):
+        classname = m.__class__.__name__
+        if hasattr(m, 'weight') and ('Conv' in classname or 'Linear' in classname):
+            nn.init.normal_(m.weight.data, 0.0, init_gain)
+            if getattr(m, 'bias', None) is not None:
+                nn.init.constant_(m.bias.data, 0.0)
+        elif 'BatchNorm1d' in classname:
+            nn.init.normal_(m.weight.data, 1.0, init_gain)
+            nn.init.constant_(m.bias.data, 0.0)
+    net.apply(init_func)
+    return net
+
+
+class UnetSkipConnectionBlock1d(nn.Module):
+    """One U-Net level: down-sample, submodule, up-sample, concatenated with its input.
+
+        X -------------------identity--------------------
+        |-- downsampling -- |submodule| -- upsampling --|
+    """
+
+    def __init__(self, outer_nc, inner_nc, input_nc=None, submodule=None, outermost=False,
+                 innermost=False, norm_layer=nn.BatchNorm1d, use_dropout=False, dropout=0.5,
+                 kernel_size=4, leaky_slope=0.2):
+        super().__init__()
+        self.outermost = outermost
+        use_bias = _uses_bias(norm_layer)
+        if input_nc is None:
+            input_nc = outer_nc
+        # kernel 4, stride 2, padding 1 halves the length exactly; the transpose doubles it.
+        downconv = nn.Conv1d(input_nc, inner_nc, kernel_size=kernel_size, stride=2, padding=1,
+                             bias=use_bias)
+        downrelu = nn.LeakyReLU(leaky_slope, True)
+        downnorm = norm_layer(inner_nc)
+        uprelu = nn.ReLU(True)
+        upnorm = norm_layer(outer_nc)
+
+        if outermost:
+            upconv = nn.ConvTranspose1d(inner_nc * 2, outer_nc, kernel_size=kernel_size,
+                                        stride=2, padding=1)
+            down = [downconv]
+            # Sigmoid, not pix2pix's Tanh: the motion channels are min/max normalised to [0, 1].
+            up = [uprelu, upconv, nn.Sigmoid()]
+            model = down + [submodule] + up
+        elif innermost:
+            upconv = nn.ConvTranspose1d(inner_nc, outer_nc, kernel_size=kernel_size, stride=2,
+                                        padding=1, bias=use_bias)
+            down = [downrelu, downconv]
+            up = [uprelu, upconv, upnorm]
+            model = down + up
+        else:
+            upconv = nn.ConvTranspose1d(inner_nc * 2, outer_nc, kernel_size=kernel_size,
+                                        stride=2, padding=1, bias=use_bias)
+            down = [downrelu, downconv, downnorm]
+            up = [uprelu, upconv, upnorm]
+            model = down + [submodule] + up
+        if use_dropout and not outermost:
+            # Dropout is the generator's noise source (Pix2Pix has no z vector).
+            model = model + [nn.Dropout(dropout)]
+        self.model = nn.Sequential(*model)
+
+    def forward(self, x):
+        if self.outermost:
+            return self.model(x)
+        return torch.cat([x, self.model(x)], 1)
+
+
+class UnetGenerator1d(nn.Module):
+    """U-Net over time: num_downs halvings, channel multiplier capped at 8, sigmoid output.
+
+    Inputs whose length is not a multiple of 2**num_downs are padded (edge values repeated) and
+    the output is cropped back, so any window length works.
+    """
+
+    def __init__(self, input_nc=6, output_nc=6, num_downs=5, ngf=64, norm_layer=nn.BatchNorm1d,
+                 dropout=0.5, dropout_levels=3, kernel_size=4, leaky_slope=0.2):
+        super().__init__()
+        if num_downs < 2:
+            raise ValueError('the U-Net needs at least 2 levels')
+        self.num_downs = num_downs
+
+        def width(level):  # filters at the inner side of a level (0 = outermost)
+            return ngf * min(2 ** level, 8)
+
+        common = dict(norm_layer=norm_layer, dropout=dropout, kernel_size=kernel_size,
+                      leaky_slope=leaky_slope)
+        innermost = num_downs - 1
+        block = UnetSkipConnectionBlock1d(width(innermost - 1), width(innermost), innermost=True,
+                                          use_dropout=dropout_levels >= 1, **common)
+        for level in range(innermost - 1, 0, -1):
+            block = UnetSkipConnectionBlock1d(
+                width(level - 1), width(level), submodule=block,
+                use_dropout=innermost - level < dropout_levels, **common)
+        self.model = UnetSkipConnectionBlock1d(output_nc, ngf, input_nc=input_nc, submodule=block,
+                                               outermost=True, **common)
+
+    def forward(self, x):
+        length = x.shape[-1]
+        multiple = 2 ** self.num_downs
+        pad = (-length) % multiple
+        if pad:
+            x = nn.functional.pad(x, (0, pad), mode='replicate')
+        return self.model(x)[..., :length]
+
+
+class NLayerDiscriminator1d(nn.Module):
+    """PatchGAN over time: a logit per receptive field (70 samples for 3 layers of kernel 4)."""
+
+    def __init__(self, input_nc, ndf=64, n_layers=3, norm_layer=nn.BatchNorm1d, kernel_size=4,
+                 leaky_slope=0.2):
+        super().__init__()
+        use_bias = _uses_bias(norm_layer)
+        kw, padw = kernel_size, 1
+        sequence = [nn.Conv1d(input_nc, ndf, kernel_size=kw, stride=2, padding=padw),
+                    nn.LeakyReLU(leaky_slope, True)]
+        nf_mult = 1
+        for n in range(1, n_layers):
+            nf_mult_prev, nf_mult = nf_mult, min(2 ** n, 8)
+            sequence += [nn.Conv1d(ndf * nf_mult_prev, ndf * nf_mult, kernel_size=kw, stride=2,
+                                   padding=padw, bias=use_bias),
+                         norm_layer(ndf * nf_mult), nn.LeakyReLU(leaky_slope, True)]
+        nf_mult_prev, nf_mult = nf_mult, min(2 ** n_layers, 8)
+        sequence += [nn.Conv1d(ndf * nf_mult_prev, ndf * nf_mult, kernel_size=kw, stride=1,
+                               padding=padw, bias=use_bias),
+                     norm_layer(ndf * nf_mult), nn.LeakyReLU(leaky_slope, True)]
+        # Logits, no sigmoid: GANLoss uses BCEWithLogits for numerical stability.
+        sequence += [nn.Conv1d(ndf * nf_mult, 1, kernel_size=kw, stride=1, padding=padw)]
+        self.model = nn.Sequential(*sequence)
+
+    def forward(self, x):
+        return self.model(x)
+
+
+class ConditionalDiscriminator1d(nn.Module):
+    """Pix2Pix's conditional D: judges cat(non-expert, candidate) along channels.
+
+    ``heads`` lists the candidate channels each PatchGAN head sees (every head also sees the
+    whole non-expert condition). One head on all channels is the paper's D; separate position
+    and force heads make force a verdict of its own, so it cannot be outvoted by position.
+    """
+
+    def __init__(self, condition_nc=6, heads=((0, 1, 2, 3, 4, 5),), **nlayer_kwargs):
+        super().__init__()
+        self.heads = tuple(tuple(int(c) for c in head) for head in heads)
+        self.nets = nn.ModuleList(
+            NLayerDiscriminator1d(condition_nc + len(head), **nlayer_kwargs) for head in self.heads)
+
+    def forward(self, condition, candidate) -> list[torch.Tensor]:
+        return [net(torch.cat([condition, candidate[:, list(head)]], 1))
+                for net, head in zip(self.nets, self.heads)]
+
+
+class GANLoss(nn.Module):
+    """Vanilla GAN objective (BCE with logits) against a real/fake label tensor of the
+    prediction's shape; a list of head predictions gives the mean of their losses."""
+
+    def __init__(self, target_real_label=1.0, target_fake_label=0.0):
+        super().__init__()
+        self.register_buffer('real_label', torch.tensor(target_real_label))
+        self.register_buffer('fake_label', torch.tensor(target_fake_label))
+        self.loss = nn.BCEWithLogitsLoss()
+
+    def get_target_tensor(self, prediction, target_is_real):
+        target = self.real_label if target_is_real else self.fake_label
+        return target.expand_as(prediction)
+
+    def __call__(self, prediction, target_is_real):
+        if isinstance(prediction, (list, tuple)):
+            return sum(self(p, target_is_real) for p in prediction) / len(prediction)
+        return self.loss(prediction, self.get_target_tensor(prediction, target_is_real))
+
+
+def define_G(config) -> UnetGenerator1d:
+    net = UnetGenerator1d(6, 6, config.unet_levels, config.ngf, get_norm_layer(config.norm),
+                          config.dropout, config.dropout_levels, config.kernel_size,
+                          config.leaky_slope)
+    return init_weights(net, config.init_gain)
+
+
+def define_D(config) -> ConditionalDiscriminator1d:
+    heads = (POSITION_CHANNELS, FORCE_CHANNELS) if config.effective_split_discriminator \
+        else (POSITION_CHANNELS + FORCE_CHANNELS,)
+    net = ConditionalDiscriminator1d(6, heads, ndf=config.ndf, n_layers=config.n_layers_d,
+                                     norm_layer=get_norm_layer(config.norm),
+                                     kernel_size=config.kernel_size,
+                                     leaky_slope=config.leaky_slope)
+    return init_weights(net, config.init_gain)

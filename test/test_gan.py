@@ -1,0 +1,261 @@
+"""The translation GAN, ROS-free: networks, dataset, training, checkpoints, translation.
+
+Small windows (64 samples), thin networks and a few epochs keep the file at seconds on one core.
+"""
+import json
+import pickle
+import struct
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from mo2mo_ros.core.gan import networks
+from mo2mo_ros.core.gan.checkpoint import load_checkpoint, load_generator, save_checkpoint
+from mo2mo_ros.core.gan.config import load_config
+from mo2mo_ros.core.gan.dataset import align_onto, build_paired_dataset, pair_with_experts
+from mo2mo_ros.core.gan.model import Pix2Pix1d
+from mo2mo_ros.core.gan.trainer import LAST_CHECKPOINT, train
+from mo2mo_ros.core.gan.translate import Translator
+from mo2mo_ros.core.motion import Motion
+
+from synthetic_strokes import demonstrations
+
+torch.set_num_threads(1)
+
+SMALL = dict(window=64, train_window_step=16, translate_window_step=16, ngf=8, ndf=8,
+             unet_levels=4, n_layers_d=2, batch_size=8, lr=1e-3, epochs=3, epochs_decay=1,
+             device='cpu')
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config(overrides=SMALL)
+
+
+@pytest.fixture(scope='module')
+def demos():
+    return demonstrations(n_expert=2, n_non_expert=3, expert_s=1.6, seed=0)
+
+
+@pytest.fixture(scope='module')
+def trained(tmp_path_factory, config, demos):
+    experts, novices = demos
+    return train(experts, novices, config.replace(epochs=12, epochs_decay=2),
+                 tmp_path_factory.mktemp('run'), progress=False)
+
+
+# --- networks -------------------------------------------------------------------------------
+
+def test_generator_and_discriminator_shapes(config):
+    netG = networks.define_G(config)
+    x = torch.rand(2, 6, 64)
+    y = netG(x)
+    assert y.shape == (2, 6, 64) and 0 <= y.min() and y.max() <= 1  # sigmoid output
+    assert netG(torch.rand(2, 6, 70)).shape == (2, 6, 70)  # padded to 2^levels and cropped
+
+    joint = networks.define_D(config.replace(force_aware=False))
+    split = networks.define_D(config.replace(force_aware=True, split_discriminator=True))
+    assert [h for h in joint.heads] == [(0, 1, 2, 3, 4, 5)]
+    assert split.heads == ((0, 1, 2), (3, 4, 5))
+    for net in (joint, split):
+        outputs = net(x, y)
+        assert len(outputs) == len(net.heads)
+        assert all(o.shape[:2] == (2, 1) and o.shape[2] > 1 for o in outputs)  # patch logits
+
+
+def test_weights_start_normal_002(config):
+    netG = networks.define_G(config.replace(ngf=32))
+    weights = torch.cat([m.weight.flatten() for m in netG.modules()
+                         if isinstance(m, (torch.nn.Conv1d, torch.nn.ConvTranspose1d))])
+    assert abs(weights.std().item() - 0.02) < 0.002 and abs(weights.mean().item()) < 0.002
+
+
+def test_generator_uses_dropout_as_noise(config):
+    netG = networks.define_G(config.replace(dropout_levels=3)).train()
+    x = torch.rand(1, 6, 64)
+    assert not torch.equal(netG(x), netG(x))
+    netG.eval()
+    assert torch.equal(netG(x), netG(x))
+
+
+def test_ablation_switch_resolves_to_the_paper_setup(config):
+    paper = config.replace(force_aware=False)
+    assert paper.effective_force_scaling == 'input'
+    assert paper.effective_lambda_l1_force == paper.lambda_l1
+    assert paper.effective_split_discriminator is False
+    improved = config.replace(force_aware=True)
+    assert improved.effective_force_scaling == improved.force_scaling
+    assert improved.effective_lambda_l1_force == improved.lambda_l1_force
+
+
+def test_config_rejects_unknown_and_bad_values(tmp_path):
+    with pytest.raises(ValueError, match='unknown'):
+        load_config(overrides={'lamda_l1': 10})
+    with pytest.raises(ValueError, match='norm'):
+        load_config(overrides={'norm': 'group'})
+    bad = tmp_path / 'gan.yaml'
+    bad.write_text('window: 800\n')
+    with pytest.raises(ValueError, match='missing'):
+        load_config(bad)
+
+
+def test_discriminator_is_frozen_during_the_generator_step(config, demos):
+    dataset = build_paired_dataset(*demos, config)
+    model = Pix2Pix1d(config)
+    model.set_input({'A': dataset.inputs[:4], 'B': dataset.targets[:4]})
+    d_before = [p.detach().clone() for p in model.netD.parameters()]
+    model.optimize_parameters()
+    d_after_step = [p.detach().clone() for p in model.netD.parameters()]
+    assert any(not torch.equal(a, b) for a, b in zip(d_before, d_after_step))  # D did learn
+    # A further G update must leave D exactly as it is.
+    model.forward()
+    model.set_requires_grad(model.netD, False)
+    model.optimizer_G.zero_grad()
+    model.backward_G()
+    model.optimizer_G.step()
+    assert all(torch.equal(a, p) for a, p in zip(d_after_step, model.netD.parameters()))
+
+
+# --- dataset --------------------------------------------------------------------------------
+
+def test_pairing_picks_the_matching_expert_and_aligns_onto_the_novice(config, demos):
+    experts, novices = demos
+    far = Motion(experts[0].t, experts[0].position + [0.05, 0.05, 0], experts[0].force)
+    pairs = pair_with_experts(novices, [far, experts[0]])
+    assert [p.expert_index for p in pairs] == [1, 1, 1]
+    aligned = align_onto(novices[0], experts[0])
+    assert len(aligned) == len(novices[0]) and np.array_equal(aligned.t, novices[0].t)
+    # Aligned onto the novice's pace, the expert's xy follows the novice's closely.
+    misfit_aligned = np.abs(aligned.position[:, :2] - novices[0].position[:, :2]).mean()
+    n = len(experts[0])
+    misfit_clock = np.abs(experts[0].position[:, :2] - novices[0].position[:n, :2]).mean()
+    assert misfit_aligned < 0.2 * misfit_clock
+
+
+def test_dataset_windows(config, demos):
+    experts, novices = demos
+    dataset = build_paired_dataset(experts, novices, config)
+    per_motion = [len(range(0, len(m) - 64 + 1, 16)) + ((len(m) - 64) % 16 != 0)
+                  for m in novices]
+    assert len(dataset) == sum(per_motion)
+    item = dataset[0]
+    assert item['A'].shape == item['B'].shape == (6, 64) and item['A'].dtype == torch.float32
+    assert 0 <= dataset.inputs.min() and dataset.inputs.max() <= 1
+    with pytest.raises(ValueError, match='shorter than one window'):
+        build_paired_dataset(experts, [novices[0].resampled(100.0)], config.replace(window=512,
+                             train_window_step=16, translate_window_step=16))
+
+
+# --- training -------------------------------------------------------------------------------
+
+def test_short_training_lowers_the_l1_loss(trained):
+    l1 = trained.history['G_L1']
+    assert len(l1) == 14
+    assert l1[-1] < 0.75 * l1[0]
+    assert (trained.output_dir / 'loss_curves.png').stat().st_size > 1000
+    assert json.loads((trained.output_dir / 'history.json').read_text())['G_L1'] == l1
+    assert trained.history['lr'][-1] < trained.history['lr'][0]  # linear decay reached
+
+
+def test_same_seed_same_model_and_resume_equals_uninterrupted(tmp_path, config, demos):
+    experts, novices = demos
+    straight = train(experts, novices, config, tmp_path / 'a', seed=3, progress=False)
+    again = train(experts, novices, config, tmp_path / 'b', seed=3, progress=False)
+    other = train(experts, novices, config, tmp_path / 'c', seed=4, epochs=1, epochs_decay=0,
+                  progress=False)
+    first_half = train(experts, novices, config, tmp_path / 'd', seed=3, epochs=2,
+                       epochs_decay=0, progress=False)
+    assert first_half.epochs_done == 2
+    resumed = train(experts, novices, config, tmp_path / 'd', resume=True, epochs=3,
+                    epochs_decay=1, progress=False)
+
+    def weights(result):
+        return [p.detach() for p in result.model.netG.parameters()]
+    assert all(torch.equal(a, b) for a, b in zip(weights(straight), weights(again)))
+    assert all(torch.equal(a, b) for a, b in zip(weights(straight), weights(resumed)))
+    assert not all(torch.equal(a, b) for a, b in zip(weights(straight), weights(other)))
+    assert resumed.history['G_L1'] == straight.history['G_L1']
+
+
+# --- checkpoints ----------------------------------------------------------------------------
+
+def test_checkpoint_round_trip(trained, demos):
+    checkpoint = load_checkpoint(trained.checkpoint_path)
+    assert checkpoint.epoch == 14 and checkpoint.has_training_state
+    assert checkpoint.config == trained.model.config
+    assert checkpoint.normaliser.to_dict() == trained.dataset.normaliser.to_dict()
+    assert checkpoint.history['G_L1'] == trained.history['G_L1']
+    netG, _ = load_generator(trained.checkpoint_path)
+    for name, value in trained.model.netG.state_dict().items():
+        assert torch.equal(netG.state_dict()[name], value), name
+    # A generator-only export loads as well and translates identically.
+    export = save_checkpoint(trained.output_dir / 'g_only.safetensors', checkpoint.config,
+                             checkpoint.normaliser, netG)
+    novice = demos[1][0]
+    a = Translator.load(trained.checkpoint_path).translate(novice)
+    b = Translator.load(export).translate(novice)
+    assert np.array_equal(a.channels(), b.channels())
+    assert not load_checkpoint(export).has_training_state
+
+
+class _Exploit:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), 'w'))  # would create the marker file if unpickled
+
+
+def test_malicious_and_corrupt_checkpoints_are_refused(tmp_path, trained):
+    marker = tmp_path / 'pwned'
+    pickled = tmp_path / 'evil.safetensors'
+    pickled.write_bytes(pickle.dumps({'G.weight': _Exploit(marker)}))
+    torch_zip = tmp_path / 'torch_save.pt'
+    torch.save({'G.w': torch.zeros(2), 'exploit': _Exploit(marker)}, torch_zip)
+    truncated = tmp_path / 'truncated.safetensors'
+    truncated.write_bytes(trained.checkpoint_path.read_bytes()[:2000])
+    huge_header = tmp_path / 'huge_header.safetensors'
+    huge_header.write_bytes(struct.pack('<Q', 2 ** 40) + b'{}')
+    foreign = tmp_path / 'foreign.safetensors'
+    save_file({'weight': torch.zeros(3)}, str(foreign), metadata={'format': 'pt'})
+
+    for bad in (pickled, torch_zip, truncated, huge_header, foreign):
+        with pytest.raises(ValueError, match=bad.name):
+            load_checkpoint(bad)
+        with pytest.raises(ValueError):
+            Translator.load(bad)
+    assert not marker.exists()
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / 'missing.safetensors')
+
+
+# --- translation ----------------------------------------------------------------------------
+
+def test_translate_keeps_length_and_time_stamps(trained, demos):
+    translator = Translator.load(trained.checkpoint_path)
+    novice = demos[1][2]
+    out = translator.translate(novice)
+    assert len(out) == len(novice) and np.array_equal(out.t, novice.t)
+    assert out.is_finite() and out.labels['skill'] == 'generated'
+    # A 250 Hz recording of an odd length comes back at 250 Hz, same stamps.
+    fast = novice.resampled(250.0)
+    fast = Motion(fast.t[:-3], fast.position[:-3], fast.force[:-3], fast.labels)
+    out_fast = translator.translate(fast)
+    assert len(out_fast) == len(fast) and np.array_equal(out_fast.t, fast.t)
+    # Position stays within the input's extent ('input' scaling, paper 3.1).
+    assert out.position.min() >= novice.position.min() - 1e-9
+    assert out.position.max() <= novice.position.max() + 1e-9
+
+
+def test_translate_refuses_short_and_non_finite_motions(trained, demos):
+    translator = Translator.load(trained.checkpoint_path)
+    novice = demos[1][0]
+    short = Motion(novice.t[:40], novice.position[:40], novice.force[:40])
+    with pytest.raises(ValueError, match='shorter than one model window'):
+        translator.translate(short)
+    broken = Motion(novice.t, novice.position.copy(), novice.force)
+    broken.position[10, 2] = np.nan
+    with pytest.raises(ValueError, match='NaN'):
+        translator.translate(broken)
