@@ -1,2 +1,197 @@
+"""sim_robot: one MuJoCo-simulated brush robot, driven only through ROS like a hardware driver.
+
+Topics (relative names: run it in the /leader or /follower namespace, or remap):
+  state       mo2mo_msgs/RobotState      published every control period
+  command     mo2mo_msgs/RobotCommand    actuator force, subscribed
+  hand_wrench geometry_msgs/WrenchStamped operator's hand force (leader), subscribed
+  /clock      rosgraph_msgs/Clock        published in lockstep when publish_clock is true
+Services: ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool), ~/step (mo2mo_msgs/StepSimulation)
+
+Lockstep: the state for period k (stamped t_k) is published, then physics advances one control
+period only when the inputs named in lockstep_inputs, stamped t_k, have arrived. The simulation
+is the clock. Real-time: a wall timer steps physics each period with the latest inputs; inputs
+older than command_timeout are replaced by zero force, as a drive's watchdog would.
+"""
+from __future__ import annotations
+
+import time
+
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import SetBool, Trigger
+
+from mo2mo_msgs.msg import RobotCommand, RobotState
+from mo2mo_msgs.srv import StepSimulation
+from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
+from mo2mo_ros.nodes.common import CONTROL_QOS, ns_to_time, robot_state, run_node, time_to_ns
+
+
+class SimRobotNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__('sim_robot', **kwargs)
+        self.role = self.declare_parameter('role', 'follower').value
+        self.sync_mode = self.declare_parameter('sync_mode', 'lockstep').value
+        self.control_period = self.declare_parameter('control_period', 1e-3).value
+        self.command_timeout = self.declare_parameter('command_timeout', 0.05).value
+        publish_clock = self.declare_parameter('publish_clock', self.role == 'follower').value
+        lockstep_inputs = self.declare_parameter(
+            'lockstep_inputs', ['command', 'hand'] if self.role == 'leader' else ['command']).value
+        home = self.declare_parameter('home', [0.05, 0.05, 0.02]).value
+        paper = PaperContact(
+            stiffness=self.declare_parameter('paper_stiffness', 1000.0).value,
+            damping=self.declare_parameter('paper_damping', 10.0).value,
+            friction=self.declare_parameter('paper_friction', 0.3).value)
+        self.republish_period = self.declare_parameter('republish_period', 0.2).value
+
+        if self.role not in ('leader', 'follower'):
+            raise ValueError(f"role must be 'leader' or 'follower', not {self.role!r}")
+        if self.sync_mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"sync_mode must be 'lockstep' or 'realtime', not {self.sync_mode!r}")
+        unknown_inputs = set(lockstep_inputs) - {'command', 'hand'}
+        if unknown_inputs:
+            raise ValueError(f'lockstep_inputs may name command and hand only, not {unknown_inputs}')
+
+        self.robot = BrushRobot(with_paper=self.role == 'follower', paper=paper, home=home)
+        self.substeps = int(round(self.control_period / self.robot.timestep))
+        if self.substeps < 1 or abs(self.substeps * self.robot.timestep - self.control_period) > 1e-9:
+            raise ValueError(f'control_period {self.control_period} s must be a whole multiple '
+                             f'of the physics timestep {self.robot.timestep} s')
+        self.period_ns = int(round(self.control_period * 1e9))
+        self.frame_id = self.role
+        self.needs_command = 'command' in lockstep_inputs
+        self.needs_hand = 'hand' in lockstep_inputs and self.role == 'leader'
+
+        self.stamp_ns = 0
+        self.paused = False
+        self.command = np.zeros(3)
+        self.hand = np.zeros(3)
+        self.command_stamp_ns = -1
+        self.hand_stamp_ns = -1
+        self.command_wall_time = -np.inf
+        self.hand_wall_time = -np.inf
+        self.last_publish_wall = 0.0
+        self.timed_out = False
+
+        self.state_pub = self.create_publisher(RobotState, 'state', CONTROL_QOS)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if publish_clock else None
+        self.create_subscription(RobotCommand, 'command', self.on_command, CONTROL_QOS)
+        if self.role == 'leader':
+            self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand, CONTROL_QOS)
+        self.create_service(Trigger, '~/reset', self.on_reset)
+        self.create_service(SetBool, '~/pause', self.on_pause)
+        self.create_service(StepSimulation, '~/step', self.on_step)
+
+        if self.sync_mode == 'realtime':
+            self.create_timer(self.control_period, self.realtime_tick)
+        else:
+            # Lockstep is driven by arriving inputs; this timer only re-announces the current
+            # state so that nodes joining late (DDS discovery) can answer it.
+            self.create_timer(self.republish_period, self.republish_if_waiting)
+        self.publish_state()
+        self.get_logger().info(
+            f'{self.role} robot up: {self.sync_mode}, control period {self.control_period * 1e3:g} ms '
+            f'({self.substeps} physics steps of {self.robot.timestep * 1e6:g} us), '
+            f'paper {"%g N/m" % paper.stiffness if self.robot.with_paper else "none"}')
+
+    # --- inputs ------------------------------------------------------------------------------
+    def on_command(self, msg: RobotCommand) -> None:
+        self.command = np.asarray(msg.force, dtype=float)
+        self.command_stamp_ns = time_to_ns(msg.header.stamp)
+        self.command_wall_time = time.monotonic()
+        if self.sync_mode == 'lockstep':
+            self.try_lockstep()
+
+    def on_hand(self, msg: WrenchStamped) -> None:
+        f = msg.wrench.force
+        self.hand = np.array([f.x, f.y, f.z])
+        self.hand_stamp_ns = time_to_ns(msg.header.stamp)
+        self.hand_wall_time = time.monotonic()
+        if self.sync_mode == 'lockstep':
+            self.try_lockstep()
+
+    # --- stepping ----------------------------------------------------------------------------
+    def try_lockstep(self) -> None:
+        if self.paused:
+            return
+        if self.needs_command and self.command_stamp_ns != self.stamp_ns:
+            return
+        if self.needs_hand and self.hand_stamp_ns != self.stamp_ns:
+            return
+        self.advance(self.command, self.held_hand())
+
+    def held_hand(self) -> np.ndarray:
+        """The hand force, zero once it is stale (the operator let go)."""
+        if self.role != 'leader':
+            return np.zeros(3)
+        if self.sync_mode == 'lockstep':
+            fresh = self.needs_hand or self.stamp_ns - self.hand_stamp_ns <= self.command_timeout * 1e9
+        else:
+            fresh = time.monotonic() - self.hand_wall_time <= self.command_timeout
+        return self.hand if fresh else np.zeros(3)
+
+    def realtime_tick(self) -> None:
+        if self.paused:
+            return
+        stale = time.monotonic() - self.command_wall_time > self.command_timeout
+        if stale and not self.timed_out and np.isfinite(self.command_wall_time):
+            self.get_logger().warning(
+                f'no command for {self.command_timeout * 1e3:g} ms: actuators to zero force')
+        self.timed_out = stale
+        self.advance(np.zeros(3) if stale else self.command, self.held_hand())
+
+    def advance(self, actuator_force, hand_force, periods: int = 1) -> None:
+        for _ in range(periods):
+            self.robot.step(actuator_force, hand_force, self.substeps)
+            self.stamp_ns += self.period_ns
+        self.publish_state()
+
+    def publish_state(self) -> None:
+        r = self.robot
+        self.state_pub.publish(robot_state(self.stamp_ns, self.frame_id, r.position, r.velocity,
+                                           r.external_force))
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=ns_to_time(self.stamp_ns)))
+        self.last_publish_wall = time.monotonic()
+
+    def republish_if_waiting(self) -> None:
+        if time.monotonic() - self.last_publish_wall >= self.republish_period:
+            self.publish_state()
+
+    # --- services ----------------------------------------------------------------------------
+    def on_reset(self, request, response):
+        self.robot.reset()
+        self.command[:] = 0.0
+        self.publish_state()
+        response.success = True
+        response.message = f'{self.role} reset to home {self.robot.position.round(4).tolist()}'
+        self.get_logger().info(response.message)
+        return response
+
+    def on_pause(self, request, response):
+        self.paused = bool(request.data)
+        response.success = True
+        response.message = 'paused' if self.paused else 'running'
+        if not self.paused and self.sync_mode == 'lockstep':
+            self.try_lockstep()
+        return response
+
+    def on_step(self, request, response):
+        if not self.paused:
+            response.success = False
+            response.message = 'step needs a paused simulation (call ~/pause first)'
+            return response
+        self.advance(self.command, self.held_hand(), periods=int(request.periods))
+        response.success = True
+        response.message = f'stepped {request.periods} periods to t = {self.stamp_ns * 1e-9:.4f} s'
+        return response
+
+
 def main(args=None):
-    pass
+    run_node(SimRobotNode, args)
+
+
+if __name__ == '__main__':
+    main()

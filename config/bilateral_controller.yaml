@@ -1,0 +1,29 @@
+# ros2 run mo2mo_ros bilateral_controller --ros-args --params-file config/bilateral_controller.yaml
+bilateral_controller:
+  ros__parameters:
+    use_sim_time: true
+    mode: bilateral              # idle | bilateral at start; motion copy is the ~/replay action
+    period: 0.001                # [s] must equal the robots' control_period (paper: 100 us)
+    # Paper Table I
+    kp: 1200.0                   # [1/s^2] position P gain
+    kd: 70.0                     # [1/s]   position D gain
+    pseudo_derivative_pole: 40.0 # [rad/s] g_pd, velocity for the PD law
+    force_filter_pole: 20.0      # [rad/s] g_f, RFOB low-pass
+    # Not in the paper
+    kf: 1.0                      # [-] force gain: common-mode acceleration = kf (f_l + f_f) / Mn
+    common_mode_damping: [10.0, 10.0, 60.0]  # [1/s] keeps the force loop stable on stiff paper
+    dob_pole: 200.0              # [rad/s] DOB cut-off
+    observer_velocity_pole: 1000.0  # [rad/s] velocity used inside DOB / RFOB
+    nominal_mass: [1.2, 0.7, 0.3]   # [kg] Mn per axis (moving mass of the gantry stack)
+    viscous_friction: [3.0, 2.5, 2.0]  # [N s/m] known friction the RFOB removes
+    gravity_axis_mass: 0.3       # [kg] carried against gravity on z
+    # Safety
+    max_force: 40.0              # [N] per-axis command saturation
+    workspace_min: [-0.01, -0.01, -0.015]  # [m]
+    workspace_max: [0.21, 0.21, 0.07]      # [m]
+    watchdog_periods: 200        # no state for this many periods (wall time) -> zero force, idle
+    sync_duration: 1.0           # [s] robots that start apart are pulled together over this
+    # Replay
+    ease_in_duration: 1.0        # [s] from the follower's pose to the trajectory start
+    ease_out_lift: 0.01          # [m] lift at the end, then rest with zero force
+    trajectory_topic: /motion/leader

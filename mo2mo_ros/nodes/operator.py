@@ -1,0 +1,149 @@
+"""operator: a synthetic human hand that writes calligraphy with the leader robot.
+
+Subscribes /leader/state and answers each state with /leader/hand_wrench
+(geometry_msgs/WrenchStamped, same stamp, which lockstep simulation waits for). The hand is an
+impedance to a planned path (mo2mo_ros.core.operator_model); the plan comes from a character's
+strokes (config/characters.yaml) and a skill profile (config/operator_profiles.yaml).
+
+Action ~/write (mo2mo_msgs/WriteCharacter): write one character with a skill and a trial seed.
+Between writings the hand holds the leader where the last writing left it (hold_between_trials)
+or lets go (zero force).
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+
+from mo2mo_msgs.action import WriteCharacter
+from mo2mo_msgs.msg import RobotState
+from mo2mo_ros.core.operator_model import HandImpedance, load_characters, load_profiles, plan_writing
+from mo2mo_ros.nodes.common import CONTROL_QOS, ns_to_time, run_node, time_to_ns
+
+
+class OperatorNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__('operator', **kwargs)
+        characters_file = self.declare_parameter('characters_file', '').value
+        profiles_file = self.declare_parameter('profiles_file', '').value
+        self.origin = self.declare_parameter('origin', [0.10, 0.10]).value
+        self.size = self.declare_parameter('size', 0.08).value
+        self.hold_between_trials = self.declare_parameter('hold_between_trials', True).value
+        self.characters = load_characters(characters_file or None)
+        self.profiles = load_profiles(profiles_file or None)
+
+        self.lock = threading.Lock()
+        self.plan = None
+        self.hand = None
+        self.plan_start_ns = None
+        self.plan_time = 0.0
+        self.hold = None   # (position, HandImpedance) between trials
+        self.leader_position = None
+        self.stroke_name = ''
+
+        self.wrench_pub = self.create_publisher(WrenchStamped, '/leader/hand_wrench', CONTROL_QOS)
+        self.create_subscription(RobotState, '/leader/state', self.on_leader_state, CONTROL_QOS,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self.write_server = ActionServer(
+            self, WriteCharacter, '~/write', execute_callback=self.execute_write,
+            goal_callback=self.on_write_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+            callback_group=ReentrantCallbackGroup())
+        self.get_logger().info(
+            f'operator ready: characters {sorted(self.characters)}, skills {sorted(self.profiles)}')
+
+    def on_leader_state(self, msg: RobotState) -> None:
+        stamp_ns = time_to_ns(msg.header.stamp)
+        x, v = np.asarray(msg.position), np.asarray(msg.velocity)
+        with self.lock:
+            self.leader_position = x
+            force = np.zeros(3)
+            if self.plan is not None:
+                if self.plan_start_ns is None:
+                    self.plan_start_ns = stamp_ns
+                self.plan_time = (stamp_ns - self.plan_start_ns) * 1e-9
+                p, pv, press = self.plan.sample(self.plan_time)
+                force = self.hand.force(p, pv, press, x, v)
+            elif self.hold is not None:
+                position, impedance = self.hold
+                force = impedance.force(position, np.zeros(3), 0.0, x, v)
+        wrench = WrenchStamped()
+        wrench.header.stamp = ns_to_time(stamp_ns)
+        wrench.header.frame_id = 'leader'
+        wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (float(f) for f in force)
+        self.wrench_pub.publish(wrench)
+
+    def profile_name(self, skill: str) -> str:
+        """Bag labels say non-expert, profile keys non_expert: accept both."""
+        return skill.replace('-', '_')
+
+    def on_write_goal(self, goal) -> GoalResponse:
+        problem = None
+        if goal.character not in self.characters:
+            problem = f'unknown character {goal.character!r} (have {sorted(self.characters)})'
+        elif self.profile_name(goal.skill) not in self.profiles:
+            problem = f'unknown skill {goal.skill!r} (have {sorted(self.profiles)})'
+        elif self.plan is not None:
+            problem = 'already writing'
+        elif self.leader_position is None:
+            problem = 'no leader state received yet'
+        if problem:
+            self.get_logger().error(f'write refused: {problem}')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def execute_write(self, goal_handle):
+        goal = goal_handle.request
+        with self.lock:
+            rest = self.leader_position.copy()
+        profile = self.profiles[self.profile_name(goal.skill)]
+        plan = plan_writing(self.characters[goal.character], profile,
+                            seed=goal.seed, origin=self.origin, size=self.size, rest=rest)
+        hand = HandImpedance.from_profile(profile)
+        with self.lock:
+            self.plan, self.hand, self.plan_start_ns, self.plan_time = plan, hand, None, 0.0
+        self.get_logger().info(f'writing {goal.character!r} as {goal.skill}, seed {goal.seed}: '
+                               f'{plan.duration:.2f} s planned')
+        feedback = WriteCharacter.Feedback()
+        cancelled = False
+        while True:
+            with self.lock:
+                elapsed = self.plan_time
+            if goal_handle.is_cancel_requested:
+                cancelled = True
+                break
+            if elapsed >= plan.duration:
+                break
+            feedback.progress = float(elapsed / plan.duration)
+            index = int(np.searchsorted(plan.t, elapsed))
+            feedback.stroke = next((s.name for s in plan.strokes
+                                    if s.start_index <= index < s.end_index), '')
+            goal_handle.publish_feedback(feedback)
+            time.sleep(0.05)
+        with self.lock:
+            self.plan = None
+            self.hold = (self.leader_position.copy(), hand) if self.hold_between_trials else None
+        result = WriteCharacter.Result()
+        result.duration = float(elapsed)
+        if cancelled:
+            goal_handle.canceled()
+            result.message = 'writing cancelled'
+        else:
+            goal_handle.succeed()
+            result.success = True
+            result.message = f'wrote {goal.character!r} as {goal.skill} in {elapsed:.2f} s'
+        self.get_logger().info(result.message)
+        return result
+
+
+def main(args=None):
+    run_node(OperatorNode, args, multithreaded=True)
+
+
+if __name__ == '__main__':
+    main()
