@@ -1,0 +1,124 @@
+"""Report figures (matplotlib, Agg): waveforms (paper Fig. 9) and x-y paths with contact (Figs. 10-12).
+
+Every function writes one image file and returns its path; nothing is shown on screen, so they run
+headless in tests and in the pipeline. Motions are Motion objects (a HandPlan is drawn as its ideal
+follower motion). Titles and names: keep them Latin (e.g. 'ei'); matplotlib's default font has no
+CJK glyphs here.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+#: Channel labels of the waveform figure, in Motion.channels() order, with the display scale.
+_CHANNELS = (('x [mm]', 1e3), ('y [mm]', 1e3), ('z [mm]', 1e3),
+             ('Fx [N]', 1.0), ('Fy [N]', 1.0), ('Fz [N]', 1.0))
+
+
+def _as_motion(m):
+    return m.as_ideal_motion() if hasattr(m, 'as_ideal_motion') else m
+
+
+def _named(motions):
+    """Accept {name: motion} or [(name, motion)] (or a bare list, named by index)."""
+    if isinstance(motions, dict):
+        items = list(motions.items())
+    else:
+        items = [(m if isinstance(m, tuple) else (f'motion {i}', m)) for i, m in enumerate(motions)]
+    return [(str(name), _as_motion(m)) for name, m in items]
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches='tight')
+    plt.close(fig)
+    return path
+
+
+def plot_waveforms(motions, path, title: str | None = None, normalise_time: bool = True) -> Path:
+    """x, y, z, Fx, Fy, Fz of several named motions on one figure, one axis per channel (paper
+    Fig. 9). With normalise_time the time axis is t / duration in [0, 1], so a slow non-expert and
+    a quick expert writing the same character line up stroke by stroke."""
+    items = _named(motions)
+    fig, axes = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
+    for name, m in items:
+        t = m.t - m.t[0]
+        if normalise_time and m.duration > 0:
+            t = t / m.duration
+        ch = m.channels()
+        for k, (label, scale) in enumerate(_CHANNELS):
+            ax = axes[k % 3, k // 3]
+            ax.plot(t, ch[:, k] * scale, lw=1.0, label=name)
+            ax.set_ylabel(label)
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel('normalised time t / T' if normalise_time else 'time [s]')
+    axes[0, 0].legend(loc='best', fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _draw_xy(ax, m, contact_threshold_n: float, title: str | None):
+    xy = m.position[:, :2] * 1e3
+    contact = m.force[:, 2] > contact_threshold_n
+    segments = np.stack([xy[:-1], xy[1:]], axis=1)
+    # a segment is red when either end is in contact, so short contacts stay visible
+    on = contact[:-1] | contact[1:]
+    colours = np.where(on[:, None], np.array([[0.85, 0.1, 0.1, 1.0]]),
+                       np.array([[0.15, 0.3, 0.85, 0.8]]))
+    ax.add_collection(LineCollection(segments, colors=colours, linewidths=1.4))
+    ax.set_aspect('equal', adjustable='box')
+    ax.set_xlabel('x [mm]')
+    ax.set_ylabel('y [mm]')
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title)
+    ax.plot([], [], color=(0.85, 0.1, 0.1), label=f'Fz > {contact_threshold_n:g} N')
+    ax.plot([], [], color=(0.15, 0.3, 0.85), label='Fz below')
+    ax.legend(loc='upper right', fontsize=7)
+
+
+def _square_limits(axes, motions, margin_mm: float = 3.0):
+    """One square view [mm] holding every motion's path, so shapes compare at the same scale."""
+    xy = np.vstack([m.position[:, :2] for m in motions]) * 1e3
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + margin_mm
+    for ax in axes:
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+
+
+def plot_xy_trajectory(motion, path, title: str | None = None,
+                       contact_threshold_n: float = 0.1) -> Path:
+    """The brush path in the x-y plane, red where Fz > contact_threshold_n (writing) and blue
+    elsewhere (pen-up travel and the round trip from rest), as the paper's Figs. 10-12."""
+    m = _as_motion(motion)
+    fig, ax = plt.subplots(figsize=(5, 5))
+    _draw_xy(ax, m, contact_threshold_n, title)
+    _square_limits([ax], [m])
+    return _save(fig, path)
+
+
+def plot_xy_trajectories(motions, path, title: str | None = None,
+                         contact_threshold_n: float = 0.1) -> Path:
+    """plot_xy_trajectory for several named motions side by side, on shared axes limits."""
+    items = _named(motions)
+    fig, axes = plt.subplots(1, len(items), figsize=(4.5 * len(items), 4.8),
+                             sharex=True, sharey=True, squeeze=False)
+    for ax, (name, m) in zip(axes[0], items):
+        _draw_xy(ax, m, contact_threshold_n, name)
+    _square_limits(axes[0], [m for _, m in items])
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -1,0 +1,159 @@
+"""Synthetic operator: plans are reproducible, stay in the workspace, and the two skill profiles
+differ in the measured features the way operator_profiles.yaml documents (ROS-free, fast)."""
+import numpy as np
+import pytest
+
+from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.operator_model import (
+    HandImpedance, HandPlan, load_characters, load_profiles, measure_features, plan_writing)
+
+SEEDS = (0, 1, 2)
+
+
+@pytest.fixture(scope='module')
+def ei_features():
+    """Features of three trials of 永 per profile (the paper's protocol has 3 expert trials)."""
+    return {prof: [measure_features(plan_writing('ei', prof, seed)) for seed in SEEDS]
+            for prof in ('expert', 'non_expert')}
+
+
+def mean(features, key):
+    return float(np.mean([f[key] for f in features]))
+
+
+def test_configs_load_with_ei_and_a_held_out_character():
+    characters = load_characters()
+    assert 'ei' in characters and len(characters) >= 2
+    ei = characters['ei']
+    assert [s.ending for s in ei.strokes] == ['tome', 'hane', 'harai', 'harai', 'harai']
+    # the eight principles of 永 are all represented
+    assert len({t for s in ei.strokes for t in s.techniques}) == 8
+    assert set(load_profiles()) >= {'expert', 'non_expert'}
+
+
+@pytest.mark.parametrize('character', sorted(load_characters()))
+@pytest.mark.parametrize('profile', ['expert', 'non_expert'])
+def test_every_character_plans_inside_the_workspace(character, profile):
+    origin = (0.01, -0.02)
+    plan = plan_writing(character, profile, seed=3, origin=origin)
+    assert isinstance(plan, HandPlan)
+    n = len(plan.t)
+    assert plan.position.shape == (n, 3) and plan.velocity.shape == (n, 3)
+    assert plan.press_force.shape == (n,) and plan.pen_down.shape == (n,)
+    assert np.isfinite(plan.position).all() and np.isfinite(plan.press_force).all()
+    np.testing.assert_allclose(np.diff(plan.t), 1e-3, atol=1e-9)
+    # writing area 0.10 m x 0.10 m around the origin, tip from the paper to the rest height
+    assert np.all(np.abs(plan.position[:, :2] - origin) <= 0.05 + 1e-9)
+    assert plan.position[:, 2].min() >= 0.0 and plan.position[:, 2].max() <= 0.02 + 1e-9
+    assert plan.press_force.min() >= 0.0 and plan.press_force.max() <= 3.5
+    # down-force only pushes while the brush is down (or fading out during a lift)
+    lifted_high = plan.position[:, 2] > 0.003
+    assert np.all(plan.press_force[lifted_high] < 1e-6)
+    # starts and ends still, at rest above the paper, bottom right
+    rest = plan.position[0]
+    np.testing.assert_allclose(plan.position[-1], rest, atol=1e-6)
+    assert rest[2] == pytest.approx(0.02) and rest[0] > origin[0] and rest[1] < origin[1]
+    np.testing.assert_allclose(plan.velocity[[0, -1]], 0.0, atol=1e-3)
+    # one span per stroke, in order, each pen-down throughout
+    specs = load_characters()[character].strokes
+    assert [s.ending for s in plan.strokes] == [s.ending for s in specs]
+    for a, b in zip(plan.strokes, plan.strokes[1:]):
+        assert a.start_index < a.ending_index < a.end_index < b.start_index
+    for s in plan.strokes:
+        assert plan.pen_down[s.start_index:s.end_index].all()
+    assert measure_features(plan)['stroke_count'] == len(specs)
+
+
+def test_plans_are_deterministic_by_seed():
+    a, b = plan_writing('ei', 'non_expert', 7), plan_writing('ei', 'non_expert', 7)
+    np.testing.assert_array_equal(a.position, b.position)
+    np.testing.assert_array_equal(a.press_force, b.press_force)
+    assert a.hesitations == b.hesitations
+    c = plan_writing('ei', 'non_expert', 8)
+    assert len(c.t) != len(a.t) or not np.allclose(c.position, a.position)
+    # trials vary a little, not wildly: same character, similar duration
+    assert abs(c.duration - a.duration) < 0.25 * a.duration
+
+
+def test_durations_match_the_paper_scale(ei_features):
+    expert = [f['total_duration_s'] for f in ei_features['expert']]
+    novice = [f['total_duration_s'] for f in ei_features['non_expert']]
+    assert all(6.0 <= d <= 8.5 for d in expert), expert      # paper: 800 samples at 100 Hz = 8 s
+    assert all(9.0 <= d <= 14.0 for d in novice), novice
+    assert min(novice) > 1.3 * max(expert)
+
+
+def test_expert_is_faster_and_smoother(ei_features):
+    e, n = ei_features['expert'], ei_features['non_expert']
+    assert mean(e, 'mean_stroke_speed_mps') > 1.3 * mean(n, 'mean_stroke_speed_mps')
+    assert mean(e, 'pace_unevenness_cv') < 0.5 * mean(n, 'pace_unevenness_cv')
+
+
+def test_expert_presses_and_varies_pressure_non_expert_flat_about_1n(ei_features):
+    e, n = ei_features['expert'], ei_features['non_expert']
+    assert 0.7 <= mean(n, 'pressure_mean_n') <= 1.3
+    assert mean(e, 'pressure_mean_n') > mean(n, 'pressure_mean_n')
+    assert mean(e, 'pressure_within_stroke_std_n') > 1.8 * mean(n, 'pressure_within_stroke_std_n')
+    assert 1.8 <= mean(e, 'pressure_max_n') <= 3.0
+
+
+def test_tremor_and_hesitations_belong_to_the_non_expert(ei_features):
+    e, n = ei_features['expert'], ei_features['non_expert']
+    assert mean(e, 'tremor_rms_mm') < 0.5 * mean(n, 'tremor_rms_mm')
+    assert all(f['hesitation_count'] == 0 for f in e)
+    assert all(f['hesitation_count'] >= 1 for f in n)
+    # the measured count finds the planned hesitations
+    for seed, f in zip(SEEDS, n):
+        assert f['hesitation_count'] == len(plan_writing('ei', 'non_expert', seed).hesitations)
+
+
+def test_stroke_endings_differ(ei_features):
+    e, n = ei_features['expert'], ei_features['non_expert']
+    # harai: the expert's force tapers while the brush sweeps on; the non-expert's stays
+    assert mean(e, 'harai_taper_slope_n_per_s') < -5.0
+    assert mean(e, 'harai_taper_slope_n_per_s') < 3 * mean(n, 'harai_taper_slope_n_per_s')
+    assert mean(e, 'harai_end_force_ratio') < 0.5 < mean(n, 'harai_end_force_ratio')
+    # hane: a quick lift out of the flick
+    assert mean(e, 'hane_lift_speed_mps') > 1.4 * mean(n, 'hane_lift_speed_mps')
+    # tome: stop and press
+    assert mean(e, 'tome_end_press_ratio') > 1.35 > mean(n, 'tome_end_press_ratio')
+
+
+def test_features_measure_a_recorded_motion_at_the_papers_100hz():
+    plan = plan_writing('ei', 'expert', 0)
+    motion = plan.as_ideal_motion().resampled(100.0)
+    assert isinstance(motion, Motion) and motion.labels['task'] == 'ei'
+    at_100 = measure_features(motion)
+    at_1k = measure_features(plan)
+    assert at_100['stroke_count'] == 5
+    assert at_100['total_duration_s'] == pytest.approx(at_1k['total_duration_s'], abs=0.02)
+    assert at_100['pressure_mean_n'] == pytest.approx(at_1k['pressure_mean_n'], rel=0.05)
+    assert at_100['harai_end_force_ratio'] < 0.5
+
+
+def test_features_of_a_motion_without_contact():
+    t = np.arange(100) * 0.01
+    f = measure_features(Motion(t, np.zeros((100, 3)), np.zeros((100, 3))))
+    assert f['stroke_count'] == 0 and f['hesitation_count'] == 0
+    assert np.isnan(f['pressure_mean_n'])
+
+
+def test_hand_impedance_force_law_and_saturation():
+    hand = HandImpedance(stiffness=[500, 500, 400], damping=[25, 25, 20], max_force_n=15)
+    f = hand.force([0.01, 0, 0], [0, 0.02, 0], 1.5, [0, 0, 0], [0, 0, 0.01])
+    np.testing.assert_allclose(f, [5.0, 0.5, -0.2 - 1.5])
+    big = hand.force([1, 1, 0], [0, 0, 0], 0, [0, 0, 0], [0, 0, 0])
+    assert np.linalg.norm(big) == pytest.approx(15.0)
+    expert = HandImpedance.from_profile('expert')
+    assert expert.stiffness.shape == (3,) and np.all(expert.stiffness > 0)
+
+
+def test_plan_sample_interpolates_and_holds_at_the_ends():
+    plan = plan_writing('ju', 'expert', 0)
+    k = len(plan.t) // 2
+    p, v, f = plan.sample(0.5 * (plan.t[k] + plan.t[k + 1]))
+    np.testing.assert_allclose(p, 0.5 * (plan.position[k] + plan.position[k + 1]))
+    p0, v0, _ = plan.sample(-1.0)
+    np.testing.assert_array_equal(p0, plan.position[0])
+    assert not v0.any()
+    assert plan.sample(plan.duration + 5)[2] == plan.press_force[-1]
