@@ -5,6 +5,7 @@ Small windows (64 samples), thin networks and a few epochs keep the file at seco
 import json
 import pickle
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -259,3 +260,64 @@ def test_translate_refuses_short_and_non_finite_motions(trained, demos):
     broken.position[10, 2] = np.nan
     with pytest.raises(ValueError, match='NaN'):
         translator.translate(broken)
+
+
+# --- command line: train on bags, evaluate on the held-out ones ---------------------------------
+
+def test_strip_ros_args():
+    from mo2mo_ros.tools.train import strip_ros_args
+    assert strip_ros_args(['--bags', 'b', '--ros-args', '-r', '__node:=t', '--', '--seed', '1']) \
+        == ['--bags', 'b', '--seed', '1']
+    assert strip_ros_args(['--epochs', '2', '--ros-args', '--log-level', 'warn']) == ['--epochs',
+                                                                                      '2']
+
+
+def test_dtw_table_ratios(demos):
+    from mo2mo_ros.tools.evaluate import PAPER_RATIOS, dtw_table, format_table
+    experts, novices = demos
+    closer = Motion(novices[0].t, 0.5 * (novices[0].position + np.interp(
+        novices[0].t, experts[0].t, experts[0].position[:, 0])[:, None]), novices[0].force)
+    table = dtw_table(experts[0], {'non-expert': novices[0], 'generated': closer,
+                                   'expert itself': experts[0]})
+    assert set(table['ratios']) == {'generated', 'expert itself'}
+    for axis, d in table['distances']['generated'].items():
+        assert table['ratios']['generated'][axis] == pytest.approx(
+            d / table['distances']['non-expert'][axis])
+    assert all(v == 0.0 for v in table['distances']['expert itself'].values())
+    assert table['ratios']['generated']['fz'] == pytest.approx(1.0)  # force left unchanged
+    assert PAPER_RATIOS['fx'] == pytest.approx(9.95 / 7.07)
+    text = format_table(table)
+    assert 'Fz' in text and 'paper ratio' in text and 'not met' in text
+    json.dumps(table)  # JSON-ready
+
+
+def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, config):
+    import sys
+    import yaml
+    # bag_io finds the RobotState definition through the ament index of this environment
+    monkeypatch.setenv('AMENT_PREFIX_PATH', __import__('os').environ.get('AMENT_PREFIX_PATH')
+                       or sys.prefix)
+    from mo2mo_ros.core.bag_io import write_motion
+    from mo2mo_ros.tools import evaluate, train as train_cli
+    experts, novices = demonstrations(n_expert=3, n_non_expert=3, expert_s=1.6, seed=1)
+    for motion in experts + novices:
+        write_motion(tmp_path / 'bags' / f"{motion.labels['skill']}_{motion.labels['trial']}",
+                     motion)
+    small = tmp_path / 'small.yaml'
+    small.write_text(yaml.safe_dump(config.replace(epochs=1, epochs_decay=1).to_dict()))
+    out = tmp_path / 'out'
+    assert train_cli.main(['--bags', str(tmp_path / 'bags'), '--config', str(small),
+                           '--output-dir', str(out), '--no-progress',
+                           '--ros-args', '-r', '__node:=trainer']) == 0
+    split = json.loads((out / 'split.json').read_text())
+    assert [Path(b).name for b in split['heldout_expert']] == ['expert_2']
+    assert [Path(b).name for b in split['heldout_non-expert']] == ['non-expert_2']
+    assert load_checkpoint(out / LAST_CHECKPOINT).epoch == 2
+    assert evaluate.main(['--model', str(out / LAST_CHECKPOINT), '--split',
+                          str(out / 'split.json')]) == 0
+    result = json.loads((out / 'evaluation.json').read_text())
+    assert result['trials'][0]['non_expert'].endswith('non-expert_2')
+    assert set(result['mean']['distances']) == {'non-expert', 'generated'}
+    # bad input: an error message and exit code 2, not a traceback
+    assert train_cli.main(['--bags', str(tmp_path / 'nothing-here')]) == 2
+    assert evaluate.main(['--model', str(small), '--split', str(out / 'split.json')]) == 2

@@ -1,0 +1,186 @@
+"""Paper Table II: per-axis DTW distance to the expert of the non-expert and generated motions.
+
+    evaluate --model output/gan/checkpoint_last.safetensors --split output/gan/split.json
+    evaluate --model model.safetensors --bags heldout/expert_3 heldout/novice_6 \
+             --replay replay_bag --output table.json
+
+Each held-out non-expert trial is translated by the model and scored, with the non-expert
+itself, against the held-out expert trial nearest to it (the pairing distance of training).
+Distances follow mo2mo_ros.core.dtw.DEFINITION on motions resampled to the model's rate;
+ratios are candidate / non-expert, beside the paper's. Target of the project: every ratio of
+the generated motion <= 0.70.
+
+From Python: dtw_table(expert_motion, {'non-expert': m1, 'generated': m2}).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..core import dtw
+from ..core.motion import AXES, Motion
+from .train import find_bags, skill_of, strip_ros_args
+
+#: Paper Table II (Tanaka & Katsura): DTW distance to the expert, calligraphy robot.
+PAPER_TABLE_II = {
+    'non-expert': {'x': 2.82, 'y': 1.60, 'z': 0.683, 'fx': 7.07, 'fy': 8.60, 'fz': 31.7},
+    'generated': {'x': 2.02, 'y': 1.35, 'z': 0.589, 'fx': 9.95, 'fy': 9.45, 'fz': 35.0},
+}
+PAPER_RATIOS = {axis: PAPER_TABLE_II['generated'][axis] / PAPER_TABLE_II['non-expert'][axis]
+                for axis in AXES}
+TARGET_RATIO = 0.70
+BASELINE = 'non-expert'
+AXIS_LABELS = {'x': 'x', 'y': 'y', 'z': 'z', 'fx': 'Fx', 'fy': 'Fy', 'fz': 'Fz'}
+
+
+def dtw_table(expert: Motion, candidates: dict, rate_hz: float | None = 100.0,
+              window: int | None = None, baseline: str = BASELINE) -> dict:
+    """Per-axis DTW distance of each candidate Motion to the expert, and ratios to `baseline`.
+
+    Motions are resampled to rate_hz first (None: used as they are), because the distance sums
+    over samples and so depends on the rate. Returns a JSON-ready dict:
+    {'definition', 'rate_hz', 'axes', 'distances': {name: {axis: d}},
+     'ratios': {name: {axis: d / d_baseline}} (when baseline is a candidate), 'paper': ...}.
+    """
+    def prepared(motion):
+        return motion.resampled(rate_hz) if rate_hz else motion
+    reference = prepared(expert)
+    distances = {name: dtw.per_axis_distance(reference, prepared(m), AXES, window)
+                 for name, m in candidates.items()}
+    ratios = {}
+    if baseline in distances:
+        base = distances[baseline]
+        ratios = {name: {axis: (d[axis] / base[axis] if base[axis] > 0 else float('inf'))
+                         for axis in AXES}
+                  for name, d in distances.items() if name != baseline}
+    return {'definition': dtw.DEFINITION, 'rate_hz': rate_hz, 'axes': list(AXES),
+            'distances': distances, 'ratios': ratios,
+            'paper': {'distances': PAPER_TABLE_II, 'ratio_generated': PAPER_RATIOS},
+            'target_ratio': TARGET_RATIO}
+
+
+def mean_table(tables: list[dict]) -> dict:
+    """Mean distance per candidate and axis over trials; ratios of the means."""
+    names = list(tables[0]['distances'])
+    distances = {name: {axis: float(np.mean([t['distances'][name][axis] for t in tables]))
+                        for axis in AXES} for name in names}
+    ratios = {}
+    if BASELINE in distances:
+        ratios = {name: {axis: d[axis] / distances[BASELINE][axis]
+                         if distances[BASELINE][axis] > 0 else float('inf') for axis in AXES}
+                  for name, d in distances.items() if name != BASELINE}
+    return {**tables[0], 'distances': distances, 'ratios': ratios, 'trials': len(tables)}
+
+
+def format_table(table: dict, title: str = '') -> str:
+    names = list(table['distances'])
+    ratio_names = list(table['ratios'])
+    header = ['axis'] + names + [f'{n}/{BASELINE}' for n in ratio_names] \
+        + ['paper NE', 'paper gen', 'paper ratio']
+    rows = []
+    for axis in AXES:
+        row = [AXIS_LABELS[axis]]
+        row += [f"{table['distances'][n][axis]:.4g}" for n in names]
+        row += [f"{table['ratios'][n][axis]:.2f}" for n in ratio_names]
+        row += [f"{PAPER_TABLE_II['non-expert'][axis]:.3g}",
+                f"{PAPER_TABLE_II['generated'][axis]:.3g}", f'{PAPER_RATIOS[axis]:.2f}']
+        rows.append(row)
+    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
+    lines = [title] if title else []
+    lines.append('  '.join(h.rjust(w) for h, w in zip(header, widths)))
+    lines.append('  '.join('-' * w for w in widths))
+    lines += ['  '.join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    lines.append(f"({table['definition']}; motions at {table['rate_hz']} Hz; paper units differ, "
+                 f"compare ratios)")
+    if 'generated' in table['ratios']:
+        worst = max(table['ratios']['generated'].values())
+        verdict = 'met' if worst <= TARGET_RATIO else 'not met'
+        lines.append(f'target generated/{BASELINE} <= {TARGET_RATIO} on every axis: {verdict} '
+                     f'(worst {worst:.2f})')
+    return '\n'.join(lines)
+
+
+def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion],
+                     extra: dict | None = None) -> dict:
+    """Tables for each held-out non-expert trial against its nearest held-out expert.
+
+    extra: {name: Motion} more candidates added to every trial's table (e.g. a replay).
+    """
+    from ..core.gan.dataset import pair_with_experts
+    rate = translator.config.sample_rate_hz
+    at_rate = [m.resampled(rate) for m in experts]
+    trials = []
+    for pair in pair_with_experts([m.resampled(rate) for m in non_experts], at_rate):
+        novice = non_experts[pair.non_expert_index]
+        candidates = {BASELINE: novice, 'generated': translator.translate(novice),
+                      **(extra or {})}
+        table = dtw_table(experts[pair.expert_index], candidates, rate)
+        table['expert'] = str(experts[pair.expert_index].labels.get('bag', pair.expert_index))
+        table['non_expert'] = str(novice.labels.get('bag', pair.non_expert_index))
+        trials.append(table)
+    return {'trials': trials, 'mean': mean_table(trials),
+            'model': str(translator.path), 'model_sha256': translator.sha256}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='evaluate', description='Paper Table II on held-out '
+                                     'trials: DTW distance to the expert, per axis.')
+    parser.add_argument('--model', required=True, help='checkpoint (.safetensors)')
+    parser.add_argument('--bags', nargs='+', help='held-out bags (or folders of bags)')
+    parser.add_argument('--split', help="train's split.json: use its held-out bags")
+    parser.add_argument('--topic', default='/motion/leader', help='default: %(default)s')
+    parser.add_argument('--replay', help='bag recorded while the follower replayed the '
+                        'generated motion: adds a "replay" column (one non-expert trial only)')
+    parser.add_argument('--replay-topic', default='/motion/follower', help='default: %(default)s')
+    parser.add_argument('--output', help='JSON path (default: evaluation.json beside the model)')
+    parser.add_argument('--device', default='cpu')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
+    from ..core.bag_io import read_motion
+    from ..core.gan.translate import Translator
+    try:
+        bags = []
+        if args.split:
+            split = json.loads(Path(args.split).read_text())
+            bags += [Path(b) for b in split['heldout_expert'] + split['heldout_non-expert']]
+        if args.bags:
+            bags += find_bags(args.bags)
+        if not bags:
+            raise ValueError('give held-out bags with --bags or --split')
+        motions = [read_motion(bag, topic=args.topic) for bag in dict.fromkeys(bags)]
+        experts = [m for m in motions if skill_of(m) == 'expert']
+        novices = [m for m in motions if skill_of(m) == 'non-expert']
+        if not experts or not novices:
+            raise ValueError(f'need held-out expert and non-expert bags (got {len(experts)} '
+                             f'expert, {len(novices)} non-expert)')
+        extra = {}
+        if args.replay:
+            if len(novices) != 1:
+                raise ValueError('--replay needs exactly one held-out non-expert trial')
+            extra['replay'] = read_motion(args.replay, topic=args.replay_topic)
+        translator = Translator.load(args.model, args.device)
+        result = evaluate_motions(translator, experts, novices, extra)
+    except (OSError, ValueError, KeyError) as error:
+        print(f'[evaluate] error: {error}', file=sys.stderr)
+        return 2
+    for trial in result['trials']:
+        print(format_table(trial, f"non-expert {trial['non_expert']}  vs  expert "
+                                  f"{trial['expert']}"))
+        print()
+    if len(result['trials']) > 1:
+        print(format_table(result['mean'], f"mean over {len(result['trials'])} trials"))
+    output = Path(args.output) if args.output else Path(args.model).parent / 'evaluation.json'
+    output.write_text(json.dumps(result, indent=1))
+    print(f'[evaluate] saved {output}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,168 @@
+"""Train the non-expert -> expert translation GAN on recorded demonstration bags.
+
+    ros2 run mo2mo_ros train --bags data/demos --output-dir output/gan
+    train --bags data/demos --epochs 50 --seed 1 --resume
+
+Each bag's custom metadata 'skill' ('expert' | 'non-expert') says which side it is on. By
+default the last trial of each skill is held out (paper: one trial of each for evaluation); the
+split is written to <output-dir>/split.json, which `evaluate --split` reads.
+
+From Python, skip the bags: train_from_motions(expert_motions, non_expert_motions, output_dir).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..core.gan.config import GanConfig, load_config
+from ..core.gan.trainer import TrainResult, train
+from ..core.motion import Motion
+
+SKILLS = ('expert', 'non-expert')
+
+
+def strip_ros_args(argv: list[str]) -> list[str]:
+    """Drop `--ros-args ... [--]` blocks that `ros2 run` / launch append."""
+    kept, inside = [], False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif inside and arg == '--':
+            inside = False
+        elif not inside:
+            kept.append(arg)
+    return kept
+
+
+def find_bags(paths) -> list[Path]:
+    """Bag folders (holding metadata.yaml) named directly or found below the given folders."""
+    bags = []
+    for path in map(Path, paths):
+        if (path / 'metadata.yaml').is_file():
+            bags.append(path)
+        elif path.is_dir():
+            bags += sorted(p.parent for p in path.rglob('metadata.yaml'))
+        else:
+            raise FileNotFoundError(f'{path} is neither a bag nor a folder of bags')
+    unique = list(dict.fromkeys(p.resolve() for p in bags))
+    if not unique:
+        raise FileNotFoundError(f'no bag (folder with metadata.yaml) under {list(map(str, paths))}')
+    return unique
+
+
+def skill_of(motion: Motion) -> str | None:
+    """'expert' / 'non-expert' from the labels, tolerant of spelling ('non_expert', 'Novice')."""
+    skill = str(motion.labels.get('skill', '')).strip().lower().replace('_', '-').replace(' ', '-')
+    if skill in ('non-expert', 'nonexpert', 'novice', 'beginner'):
+        return 'non-expert'
+    return 'expert' if skill == 'expert' else None
+
+
+def load_demonstrations(bags, topic: str = '/motion/leader') -> dict[str, list[Motion]]:
+    """{'expert': [...], 'non-expert': [...]} read with bag_io; unlabelled bags are reported."""
+    from ..core.bag_io import read_motion  # lazy: bag I/O is not needed to train from Motions
+    found = {skill: [] for skill in SKILLS}
+    for bag in bags:
+        motion = read_motion(bag, topic=topic)
+        skill = skill_of(motion)
+        if skill is None:
+            print(f'[train] skipping {bag}: custom_data skill={motion.labels.get("skill")!r} '
+                  f'is neither expert nor non-expert', file=sys.stderr)
+            continue
+        found[skill].append(motion)
+    return found
+
+
+def _trial_key(motion: Motion):
+    trial = motion.labels.get('trial', '')
+    # numeric trials in numeric order, then anything else by name, then by bag path
+    return (0, int(trial), '') if str(trial).lstrip('-').isdigit() else (1, 0, str(trial)), \
+        str(motion.labels.get('bag', ''))
+
+
+def split_holdout(motions: list[Motion], holdout: int) -> tuple[list[Motion], list[Motion]]:
+    """(train, held_out): the `holdout` last trials (by trial label) are held out."""
+    ordered = sorted(motions, key=_trial_key)
+    if holdout <= 0:
+        return ordered, []
+    if len(ordered) <= holdout:
+        raise ValueError(f'{len(ordered)} trial(s) cannot spare {holdout} for evaluation '
+                         f'(use --holdout 0 to train on all)')
+    return ordered[:-holdout], ordered[-holdout:]
+
+
+def train_from_motions(expert: list[Motion], non_expert: list[Motion], output_dir,
+                       config: GanConfig | str | Path | None = None, **options) -> TrainResult:
+    """Python entry: train on Motion lists. config: a GanConfig, a YAML path or None (default
+    config/gan.yaml). options: epochs, epochs_decay, seed, resume, device, progress, info."""
+    if not isinstance(config, GanConfig):
+        config = load_config(config)
+    return train(expert, non_expert, config, output_dir, **options)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='train', description='Train the non-expert -> expert motion translation GAN.')
+    parser.add_argument('--bags', nargs='+', required=True,
+                        help='bag folders, or folders containing them (labelled by custom_data '
+                             'skill=expert|non-expert)')
+    parser.add_argument('--config', help='GAN YAML (default: config/gan.yaml)')
+    parser.add_argument('--output-dir', default='output/gan',
+                        help='checkpoints, loss curves, split.json (default: %(default)s)')
+    parser.add_argument('--epochs', type=int, help='epochs at constant learning rate')
+    parser.add_argument('--epochs-decay', type=int, help='epochs of linear learning-rate decay')
+    parser.add_argument('--seed', type=int, help='random seed (default: from the config)')
+    parser.add_argument('--resume', nargs='?', const=True, default=None, metavar='CHECKPOINT',
+                        help='continue from CHECKPOINT, or from the output dir\'s last one')
+    parser.add_argument('--device', help='auto | cpu | cuda | cuda:N (default: from the config)')
+    parser.add_argument('--topic', default='/motion/leader',
+                        help='RobotState topic holding the demonstration (default: %(default)s)')
+    parser.add_argument('--holdout', type=int, default=1,
+                        help='last trials of each skill kept out for evaluation (default: 1)')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
+    try:
+        demos = load_demonstrations(find_bags(args.bags), args.topic)
+        split = {skill: split_holdout(demos[skill], args.holdout) for skill in SKILLS}
+        for skill in SKILLS:
+            if not split[skill][0]:
+                raise ValueError(f'no {skill} demonstration left to train on')
+        config = load_config(args.config)
+    except (OSError, ValueError) as error:
+        print(f'[train] error: {error}', file=sys.stderr)
+        return 2
+    output_dir = Path(args.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    split_record = {f'{part}_{skill}': [str(m.labels.get('bag', '')) for m in motions]
+                    for skill in SKILLS for part, motions in zip(('train', 'heldout'),
+                                                                 split[skill])}
+    split_record['topic'] = args.topic
+    (output_dir / 'split.json').write_text(json.dumps(split_record, indent=1))
+    for skill in SKILLS:
+        print(f'[train] {skill}: {len(split[skill][0])} for training, '
+              f'{len(split[skill][1])} held out', file=sys.stderr)
+    try:
+        result = train(split['expert'][0], split['non-expert'][0], config, output_dir,
+                       epochs=args.epochs, epochs_decay=args.epochs_decay, seed=args.seed,
+                       resume=args.resume, device=args.device, progress=not args.no_progress,
+                       info={'split': split_record})
+    except (OSError, ValueError) as error:
+        print(f'[train] error: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'[train] interrupted; resume with --resume (last complete epoch is in '
+              f'{output_dir})', file=sys.stderr)
+        return 130
+    print(f'[train] {result.epochs_done} epochs, {len(result.dataset)} windows, '
+          f'{result.windows_per_second:.0f} windows/s; model: {result.checkpoint_path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
