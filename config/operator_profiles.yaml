@@ -15,12 +15,12 @@
 
 profiles:
   expert:
-    description: Trained calligrapher, writes 永 in about 7 s.
+    description: Trained calligrapher, writes 永 in about 7.5-8 s (rest to rest).
     pace:
       stroke_speed_mps: 0.095        # brush speed on the steady part of a stroke -> mean_stroke_speed_mps
       travel_speed_mps: 0.15         # mean speed of pen-up moves between strokes
       unevenness_cv: 0.04            # slow random speed modulation within strokes -> pace_unevenness_cv
-      unevenness_wavelength_m: 0.02  # spatial scale of that modulation
+      unevenness_wavelength_m: 0.06  # its spatial scale: at stroke speed a slow (~1-2 Hz) surge, well below tremor
       ramp_fraction: 0.12            # fraction of a stroke spent accelerating from / decelerating to rest
       corner_speed_factor: 0.45      # speed at a corner (turn) relative to the steady speed
       trial_pace_cv: 0.04            # trial-to-trial variation of the overall pace (seeded)
@@ -57,6 +57,8 @@ profiles:
       liftoff_s: 0.08                # rise from the paper to hover -> hane_lift_speed_mps (fast lift)
       release_s: 0.04                # down-force release before a straight (tome) lift
     tremor:                          # physiological tremor, band 6-12 Hz -> tremor_rms_mm
+                                     # (the metric has a floor of ~0.1 mm on 永: quick short strokes
+                                     #  have path content in the band themselves)
       amplitude_m: 0.00003           # in x and y of the hand's planned position
       frequency_hz: 9.0
       force_amplitude_n: 0.01        # in the down-force
@@ -72,16 +74,16 @@ profiles:
       max_force_n: 15.0              # a hand does not push harder than this on a brush
 
   non_expert:
-    description: Beginner copying the same model, writes 永 in about 10 s.
+    description: Beginner copying the same model, writes 永 in about 11.5-13 s (rest to rest).
     pace:
       stroke_speed_mps: 0.075
-      travel_speed_mps: 0.14
+      travel_speed_mps: 0.15
       unevenness_cv: 0.25            # the pace surges and drags
-      unevenness_wavelength_m: 0.015
+      unevenness_wavelength_m: 0.04
       ramp_fraction: 0.12
       corner_speed_factor: 0.7       # turns corners without slowing much (no re-press either)
       trial_pace_cv: 0.10
-      hover_pause_s: [0.1, 0.3]      # looks back at the model between strokes
+      hover_pause_s: [0.1, 0.25]     # looks back at the model between strokes
       rest_hold_s: 0.2
     pressure:
       level_n: 1.0                   # about 1 N, flat
@@ -110,16 +112,16 @@ profiles:
         lift_start: 1.0
     lift:
       hover_height_m: 0.012
-      touchdown_s: 0.18
-      liftoff_s: 0.22                # slow, cautious lift
+      touchdown_s: 0.15
+      liftoff_s: 0.20                # slow, cautious lift
       release_s: 0.06
     tremor:
-      amplitude_m: 0.00015
+      amplitude_m: 0.0002
       frequency_hz: 8.0
       force_amplitude_n: 0.06
     hesitation:
       count: [2, 3]
-      duration_s: [0.3, 0.5]
+      duration_s: [0.25, 0.45]
     shape:
       jitter: 0.015
       scale_cv: 0.04

@@ -458,7 +458,7 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
         g_down = (np.ones_like(u) if sweep_out else
                   _RAMP_FLOOR + (1 - _RAMP_FLOOR) * _smoothstep((1 - body_u) / ramp))
         speed = v_stroke * np.minimum(g_up, g_down)
-        width = 0.003  # a corner's influence along the path [m]
+        width = 0.005  # a corner's influence along the path [m] (wide enough to stay < 6 Hz)
         for cs in corner_s:
             if spec.ending == 'hane' and cs == corner_s[-1]:
                 continue  # the ramp-down into the gather already stops the brush there
@@ -668,6 +668,9 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
     for a, b in segments:
         contact[a:b] = True
 
+    # Tremor lives in what is left of the path once everything slow is removed; removed over the
+    # whole motion, not per stroke, so that a stroke's own start and end do not leak into the band.
+    fast_xy = np.column_stack([pos[:, k] - _gaussian_smooth(pos[:, k], 0.06 / dt) for k in (0, 1)])
     cv_num, cv_den, stds, hesitations, band_power, band_w = 0.0, 0, [], 0, 0.0, 0.0
     for a, b in segments:
         n = b - a
@@ -692,8 +695,7 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
             band = (freqs >= TREMOR_BAND_HZ[0]) & (freqs <= TREMOR_BAND_HZ[1])
             power = 0.0
             for axis in range(2):
-                x = pos[a:b, axis]
-                x = x - np.polyval(np.polyfit(np.arange(n), x, 2), np.arange(n))
+                x = fast_xy[a:b, axis]
                 spec = np.abs(np.fft.rfft(x * window)) ** 2
                 # one-sided periodogram normalised to mean square (Hann power gain 3/8)
                 power += 2 * spec[band].sum() / (n * n * 0.375)
