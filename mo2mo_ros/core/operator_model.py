@@ -153,7 +153,12 @@ def _profile(profile) -> OperatorProfile:
 
 @dataclass
 class HandImpedance:
-    """The synthetic hand: a spring-damper to the planned path plus the feed-forward down-force."""
+    """The synthetic hand: a spring-damper to the planned path plus the feed-forward down-force.
+
+    The plan's z is 0 (the paper surface) during strokes, so when the tip sinks d into paper of
+    stiffness k the hand's z spring pulls back by K_z d: the steady paper force is
+    press_force * k / (k + K_z), e.g. 83 % on 2000 N/m paper with the expert's K_z = 400 N/m.
+    """
     stiffness: np.ndarray = field(default_factory=lambda: np.array([500.0, 500.0, 400.0]))
     damping: np.ndarray = field(default_factory=lambda: np.array([25.0, 25.0, 20.0]))
     max_force_n: float = 15.0
