@@ -8,6 +8,8 @@ package_name = 'mo2mo_ros'
 # `.venv/lib/mo2mo_ros/<name>` (and `.venv/bin/<name>`) in the embedded environment.
 executables = {
     'sim_robot': 'mo2mo_ros.nodes.sim_robot:main',
+    'recorder': 'mo2mo_ros.nodes.recorder:main',
+    'bag_recover': 'mo2mo_ros.tools.bag_recover:main',
     'bilateral_controller': 'mo2mo_ros.nodes.bilateral_controller:main',
     'operator': 'mo2mo_ros.nodes.operator:main',
 }

@@ -1,0 +1,434 @@
+"""recorder: records demonstrations as rosbag2 MCAP bags (serialized CDR as received).
+
+    ros2 run mo2mo_ros recorder --ros-args --params-file config/recorder.yaml
+    # then: ~/start (mo2mo_msgs/srv/StartRecording), ~/stop (mo2mo_msgs/srv/StopRecording)
+
+A thin node over mo2mo_ros.core.bag_io. Why it takes messages itself instead of through an
+executor callback: an rclpy executor costs ~80 us per callback, which caps a Python recorder near
+12 k msg/s on these machines; a dedicated thread that waits on its own wait set and drains each
+ready subscription with take_message() handles more than 30 k msg/s. The recording subscriptions
+therefore belong to a callback group that no executor runs (the node's services and timers stay
+on the executor as usual), and the bag is written by a further thread (bag_io.BagRecording) so
+that neither waits for the disk.
+
+Topics: `topics` (exact names) and/or `topic_regex`, minus `exclude_regex`; a periodic graph scan
+subscribes to matching topics as they appear. Subscription QoS adapts to the publishers' offers as
+rosbag2 does (reliable / transient_local only if every publisher offers it), with the depth of
+`queue_depth`; `qos_overrides_path` is a YAML file in rosbag2's --qos-profile-overrides-path form.
+Drops are never silent: per topic it counts messages received, written, dropped by a full writer
+queue, and gaps in the publisher's sequence numbers (a lower bound of what DDS lost, counted on
+topics with a single publisher).
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+
+import rclpy
+import yaml
+from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import ExternalShutdownException
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+from mo2mo_msgs.srv import StartRecording, StopRecording
+from mo2mo_ros.core import bag_io
+
+DEFAULT_TOPICS = ['/leader/state', '/follower/state', '/leader/command', '/follower/command',
+                  '/leader/hand_wrench', '/motion/leader', '/motion/follower', '/clock']
+_BAG_NAME = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_.\-]*$')
+
+
+class _TakenByRecorderThread(CallbackGroup):
+    """Never executed by an executor: the recorder's take thread serves these subscriptions."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+def offered_qos(endpoint_qos: QoSProfile) -> dict:
+    """An rclpy QoS profile in rosbag2's metadata form."""
+    def name(policy) -> str:
+        return policy.name.lower()
+    return bag_io.qos_profile(
+        history=name(endpoint_qos.history), depth=endpoint_qos.depth,
+        reliability=name(endpoint_qos.reliability), durability=name(endpoint_qos.durability),
+        deadline_ns=endpoint_qos.deadline.nanoseconds,
+        lifespan_ns=endpoint_qos.lifespan.nanoseconds,
+        liveliness=name(endpoint_qos.liveliness),
+        liveliness_lease_duration_ns=endpoint_qos.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=endpoint_qos.avoid_ros_namespace_conventions)
+
+
+def message_class(type_name: str):
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+class _TopicTap:
+    """One recorded topic: its subscription and the counters of its sequence-number check."""
+
+    __slots__ = ('name', 'type', 'subscription', 'last_sequence', 'sequence_gaps',
+                 'single_publisher')
+
+    def __init__(self, name, type_name, subscription):
+        self.name, self.type, self.subscription = name, type_name, subscription
+        self.last_sequence = None
+        self.sequence_gaps = 0
+        self.single_publisher = True
+
+
+class RecorderNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__(kwargs.pop('node_name', 'recorder'), **kwargs)
+        p = self.declare_parameter
+        self.output_dir = Path(p('output_dir', '~/mo2mo_bags').value).expanduser()
+        self.topics = [t for t in p('topics', DEFAULT_TOPICS).value if t]
+        self.topic_regex = p('topic_regex', '').value
+        self.exclude_regex = p('exclude_regex', '').value
+        start_on_launch = p('start_on_launch', False).value
+        bag_name = p('bag_name', '').value
+        custom_data = p('custom_data', ['']).value  # 'key=value' items, as --custom-data
+        self.compression = p('compression', 'none').value
+        self.max_bag_duration = p('max_bag_duration', 0.0).value   # [s], 0 = no split
+        self.max_bag_size = p('max_bag_size', 0).value             # [bytes], 0 = no split
+        self.flush_period = p('flush_period', 0.5).value           # [s] of data a SIGKILL loses
+        self.queue_depth = p('queue_depth', 1000).value            # subscription history depth
+        self.max_queue = p('max_queue', 1_000_000).value           # writer queue [messages]
+        self.graph_scan_period = p('graph_scan_period', 0.5).value  # [s]
+        self.status_period = p('status_period', 5.0).value          # [s] log while recording
+        qos_overrides_path = p('qos_overrides_path', '').value
+
+        if self.compression not in bag_io.COMPRESSIONS:
+            raise ValueError(f'compression must be one of {sorted(bag_io.COMPRESSIONS)}')
+        self._include = re.compile(self.topic_regex) if self.topic_regex else None
+        self._exclude = re.compile(self.exclude_regex) if self.exclude_regex else None
+        self.qos_overrides = self._load_qos_overrides(qos_overrides_path)
+        self._use_sim_time = self.get_parameter('use_sim_time').value
+
+        self._lock = threading.Lock()          # recording state (services, scan, stop)
+        self._tap_lock = threading.Lock()      # held by the take thread while it uses handles
+        self._tap_yield = threading.Event()    # asks the take thread to let go of _tap_lock
+        self._taps: dict[str, _TopicTap] = {}
+        self._unusable: dict[str, str] = {}    # topic -> why it is not recorded (warned once)
+        self._recording: bag_io.BagRecording | None = None
+        self._recording_started = 0.0
+        self._running = True
+        self._group = _TakenByRecorderThread()
+        self._wake = GuardCondition(None, None, context=self.context)
+        self._take_thread = threading.Thread(target=self._take_loop, name='recorder-take',
+                                             daemon=True)
+        self._take_thread.start()
+
+        self.create_service(StartRecording, '~/start', self._on_start)
+        self.create_service(StopRecording, '~/stop', self._on_stop)
+        self.create_timer(self.graph_scan_period, self._scan_graph)
+        self.create_timer(self.status_period, self._log_status)
+        selection = ', '.join(self.topics) + (f' + regex {self.topic_regex}'
+                                              if self.topic_regex else '')
+        self.get_logger().info(f'ready to record {selection} into {self.output_dir} '
+                               f'(compression {self.compression}); services ~/start, ~/stop')
+
+        if start_on_launch:
+            labels = dict(item.split('=', 1) for item in custom_data if '=' in item)
+            ok, message, _ = self.start_recording(bag_name, labels)
+            if not ok:
+                raise RuntimeError(message)
+
+    # -- configuration --------------------------------------------------------------------------
+    def _load_qos_overrides(self, path: str) -> dict[str, dict]:
+        if not path:
+            return {}
+        try:
+            overrides = yaml.safe_load(Path(path).expanduser().read_text()) or {}
+        except (OSError, yaml.YAMLError) as err:
+            raise ValueError(f'cannot read qos_overrides_path {path}: {err}') from None
+        if not isinstance(overrides, dict):
+            raise ValueError(f'{path}: expected a mapping topic -> QoS policies')
+        return overrides
+
+    def wants(self, topic: str) -> bool:
+        if self._exclude and self._exclude.fullmatch(topic):
+            return False
+        return topic in self.topics or bool(self._include and self._include.fullmatch(topic))
+
+    def _subscription_qos(self, topic: str, endpoints) -> QoSProfile:
+        offers = [e.qos_profile for e in endpoints]
+        reliable = bool(offers) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
+        latched = bool(offers) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                       for q in offers)
+        qos = QoSProfile(depth=self.queue_depth, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                         else DurabilityPolicy.VOLATILE)
+        for policy, value in (self.qos_overrides.get(topic) or {}).items():
+            if policy == 'depth':
+                qos.depth = int(value)
+            elif policy in ('history', 'reliability', 'durability'):
+                enum = {'history': HistoryPolicy, 'reliability': ReliabilityPolicy,
+                        'durability': DurabilityPolicy}[policy]
+                setattr(qos, policy, enum[str(value).upper()])
+        return qos
+
+    # -- services -------------------------------------------------------------------------------
+    def _on_start(self, request, response):
+        labels = {'skill': request.skill, 'task': request.task}
+        if request.trial >= 0:
+            labels['trial'] = str(request.trial)
+        labels = {k: v for k, v in labels.items() if v != ''}
+        labels.update({kv.key: kv.value for kv in request.labels})
+        response.success, response.message, response.bag_path = self.start_recording(
+            request.bag_name, labels)
+        return response
+
+    def _on_stop(self, request, response):
+        summary = self.stop_recording()
+        if summary is None:
+            response.success, response.message = False, 'not recording'
+            return response
+        response.success = not summary.error
+        response.message = summary.describe() + self._gap_report() + self._missing_report(summary)
+        response.bag_path = str(summary.bag_path)
+        response.messages_received = summary.messages_received
+        response.messages_written = summary.messages_written
+        return response
+
+    # -- recording ------------------------------------------------------------------------------
+    def start_recording(self, bag_name: str = '', labels: dict | None = None
+                        ) -> tuple[bool, str, str]:
+        """(success, message, bag_path). Refuses a running recording or an existing bag."""
+        with self._lock:
+            if self._recording is not None:
+                return False, f'already recording into {self._recording.path}', ''
+            bag_name = bag_name or datetime.now().strftime('demo_%Y_%m_%d-%H_%M_%S')
+            if not _BAG_NAME.match(bag_name):
+                return False, (f'invalid bag_name {bag_name!r}: letters, digits, _ . - only '
+                               '(a folder name under output_dir)'), ''
+            path = self.output_dir / bag_name
+            try:
+                recording = bag_io.BagRecording(
+                    path, flush_period_s=self.flush_period, max_queue=self.max_queue,
+                    compression=self.compression, max_bag_duration_s=self.max_bag_duration,
+                    max_bag_size_bytes=self.max_bag_size, custom_data=labels or {})
+            except (OSError, ValueError) as err:
+                self.get_logger().error(str(err))
+                return False, str(err), str(path)
+            self._recording = recording
+            self._recording_started = time.monotonic()
+            self._unusable.clear()
+        self._scan_graph()  # subscribe now to what exists, rather than at the next scan
+        self._wait_for_matches(timeout=1.0)
+        topics = ', '.join(sorted(self._taps)) or 'none yet'
+        self.get_logger().info(f'recording {path} (topics: {topics})')
+        return True, f'recording into {path} (topics: {topics})', str(path)
+
+    def stop_recording(self) -> bag_io.RecordingSummary | None:
+        with self._lock:
+            recording, self._recording = self._recording, None
+            if recording is None:
+                return None
+            taps = list(self._taps.values())
+            with self._paused_take_thread():  # the take thread holds no handle meanwhile
+                self._taps = {}
+                for tap in taps:
+                    try:
+                        self.destroy_subscription(tap.subscription)
+                    except Exception:  # noqa: BLE001 - context already shut down (SIGINT)
+                        pass
+        self._last_taps = taps
+        summary = recording.close()
+        log = self.get_logger().warning if summary.messages_dropped or summary.error \
+            else self.get_logger().info
+        log('stopped: ' + summary.describe() + self._gap_report() + self._missing_report(summary))
+        return summary
+
+    def _missing_report(self, summary) -> str:
+        missing = [t for t in self.topics if t not in summary.received]
+        unusable = [f'{t} ({why})' for t, why in sorted(self._unusable.items())]
+        return ((f'; never published: {", ".join(missing)}' if missing else '')
+                + (f'; not recordable: {", ".join(unusable)}' if unusable else ''))
+
+    def _gap_report(self) -> str:
+        gaps = {t.name: t.sequence_gaps for t in getattr(self, '_last_taps', [])
+                if t.sequence_gaps}
+        if not gaps:
+            return ''
+        return '; lost before reception (sequence gaps): ' + ', '.join(
+            f'{k}: {v}' for k, v in sorted(gaps.items()))
+
+    def _wait_for_matches(self, timeout: float) -> None:
+        """Give DDS a moment to match the new subscriptions with the publishers already there,
+        so that a demonstration started by service is recorded from its first message."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            taps = list(self._taps.values())
+            if all(t.subscription.get_publisher_count() >= self.count_publishers(t.name)
+                   for t in taps):
+                return
+            time.sleep(0.01)
+
+    def _scan_graph(self) -> None:
+        with self._lock:
+            recording = self._recording
+            if recording is None:
+                return
+            for topic, types in self.get_topic_names_and_types():
+                if topic in self._taps or topic in self._unusable or not self.wants(topic):
+                    continue
+                self._add_topic(recording, topic, types)
+            for tap in self._taps.values():
+                tap.single_publisher = self.count_publishers(tap.name) <= 1
+
+    def _add_topic(self, recording, topic: str, types: list[str]) -> None:
+        if len(types) != 1:
+            self._unusable[topic] = f'several types {types}'
+            self.get_logger().warning(f'not recording {topic}: it has several types {types}')
+            return
+        type_name = types[0]
+        try:
+            msg_class = message_class(type_name)
+            endpoints = self.get_publishers_info_by_topic(topic)
+            offers = [offered_qos(e.qos_profile) for e in endpoints]
+            type_hash = bag_io.type_description_hash(type_name) or (
+                str(endpoints[0].topic_type_hash) if endpoints else '')
+            recording.add_topic(topic, type_name, offers, type_hash)
+        except (ImportError, AttributeError, ValueError) as err:
+            self._unusable[topic] = str(err)
+            self.get_logger().warning(f'not recording {topic} ({type_name}): {err}')
+            return
+        subscription = self.create_subscription(
+            msg_class, topic, lambda _: None, self._subscription_qos(topic, endpoints),
+            raw=True, callback_group=self._group)
+        with self._paused_take_thread():
+            self._taps[topic] = _TopicTap(topic, type_name, subscription)
+
+    # -- the take thread ------------------------------------------------------------------------
+    class _Paused:
+        def __init__(self, node):
+            self.node = node
+
+        def __enter__(self):
+            self.node._tap_yield.set()
+            self.node._wake.trigger()
+            self.node._tap_lock.acquire()
+
+        def __exit__(self, *exc):
+            self.node._tap_lock.release()
+            self.node._tap_yield.clear()
+            self.node._wake.trigger()
+
+    def _paused_take_thread(self):
+        return RecorderNode._Paused(self)
+
+    def _take_loop(self) -> None:
+        """Wait on the recording subscriptions, drain each ready one, queue the bytes."""
+        wait_set = None
+        size = -1
+        while self._running:
+            if self._tap_yield.is_set():
+                time.sleep(0.001)
+                continue
+            with self._tap_lock:
+                taps = list(self._taps.values())
+                recording = self._recording
+                try:
+                    if len(taps) != size:
+                        size = len(taps)
+                        wait_set = _rclpy.WaitSet(size, 1, 0, 0, 0, 0, self.context.handle)
+                    wait_set.clear_entities()
+                    for tap in taps:
+                        wait_set.add_subscription(tap.subscription.handle)
+                    wait_set.add_guard_condition(self._wake.handle)
+                    wait_set.wait(200_000_000)
+                    ready = wait_set.get_ready_entities('subscription')
+                except Exception:  # noqa: BLE001 - context shut down under us: we are done
+                    if not self.context.ok():
+                        return
+                    time.sleep(0.01)
+                    continue
+                if not ready or recording is None:
+                    continue
+                for tap in taps:
+                    if tap.subscription.handle.pointer in ready:
+                        self._drain(tap, recording)
+
+    def _drain(self, tap: _TopicTap, recording) -> None:
+        take = tap.subscription.handle.take_message
+        msg_type = tap.subscription.msg_type
+        put = recording.put
+        clock = self.get_clock() if self._use_sim_time else None
+        while True:
+            try:
+                taken = take(msg_type, True)
+            except Exception:  # noqa: BLE001 - subscription destroyed meanwhile
+                return
+            if taken is None:
+                return
+            data, info = taken
+            sequence = info.get('publication_sequence_number') or 0
+            if tap.single_publisher and tap.last_sequence is not None \
+                    and sequence > tap.last_sequence + 1:
+                tap.sequence_gaps += sequence - tap.last_sequence - 1
+            tap.last_sequence = sequence
+            # log time as rosbag2: reception (ROS time under use_sim_time); publish: source stamp
+            received = clock.now().nanoseconds if clock else info['received_timestamp']
+            put(tap.name, data, received, info['source_timestamp'], sequence)
+
+    def _log_status(self) -> None:
+        recording = self._recording
+        if recording is None:
+            return
+        dropped = sum(recording.dropped.values())
+        log = self.get_logger().warning if dropped else self.get_logger().info
+        log(f'{recording.path.name}: {time.monotonic() - self._recording_started:.0f} s, '
+            f'{sum(recording.received.values())} received, {sum(recording.written.values())} '
+            f'written, {recording.queued} queued, {dropped} dropped')
+
+    def close(self) -> None:
+        """Close the bag (if recording) and stop the take thread; safe to call twice."""
+        try:
+            self.stop_recording()
+        finally:
+            self._running = False
+            try:
+                self._wake.trigger()
+            except Exception:  # noqa: BLE001 - context already shut down
+                pass
+            self._take_thread.join(timeout=2.0)
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()  # SIGINT / SIGTERM: the bag is closed with its index and metadata
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

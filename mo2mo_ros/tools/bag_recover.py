@@ -1,0 +1,36 @@
+"""bag_recover: make a bag readable again after its recorder was killed (SIGKILL, power loss).
+
+    bag_recover <bag folder> [<bag folder> ...]
+
+Rewrites every MCAP file of the folder that has no valid summary from the records it holds up to
+its torn tail, and rebuilds metadata.yaml from the files' contents (custom_data kept from the
+metadata.yaml the recorder wrote at start). A complete bag is left as it is. Exit status 0 when
+every bag was recovered, 1 otherwise. `--ros-args ...` is ignored, so `ros2 run` works.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mo2mo_ros.core.bag_io import BagError, recover_bag
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if '--ros-args' in argv:
+        argv = argv[:argv.index('--ros-args')]
+    parser = argparse.ArgumentParser(prog='bag_recover', description=__doc__.split('\n\n')[0])
+    parser.add_argument('bags', nargs='+', help='rosbag2 bag folder(s)')
+    options = parser.parse_args(argv)
+    status = 0
+    for bag in options.bags:
+        try:
+            print(recover_bag(bag))
+        except (BagError, OSError) as err:
+            print(f'bag_recover: {bag}: {err}', file=sys.stderr)
+            status = 1
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,231 @@
+"""recorder node: a live graph recorded over real DDS, read back with independent readers.
+
+Every published message is compared, decoded, with what rosbags and mcap-ros2-support read from
+the bag (never bytes: rclpy leaves CDR padding uninitialised), counts included.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import KeyValue
+from geometry_msgs.msg import WrenchStamped
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosgraph_msgs.msg import Clock
+
+from mo2mo_msgs.msg import RobotState
+from mo2mo_msgs.srv import StartRecording, StopRecording
+from mo2mo_ros.core.bag_io import read_labels, read_metadata, read_motion
+from mo2mo_ros.nodes.recorder import RecorderNode
+from mo2mo_ros.testing import wait_until
+from mo2mo_ros.tools import bag_recover
+
+REPO = Path(__file__).resolve().parents[1]
+N = 200
+
+
+@pytest.fixture(scope='module')
+def typestore():
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg((REPO / 'msg_defs/msg/RobotState.msg').read_text(),
+                                      'mo2mo_msgs/msg/RobotState'))
+    return store
+
+
+def recorder(ros, tmp_path, **params):
+    values = {'output_dir': str(tmp_path), 'graph_scan_period': 0.1, 'flush_period': 0.2,
+              'topics': ['/leader/state', '/leader/hand_wrench', '/clock', '/no/such/topic']}
+    values.update(params)
+    return ros.add(RecorderNode, parameter_overrides=[Parameter(k, value=v)
+                                                      for k, v in values.items()])
+
+
+def state(i):
+    msg = RobotState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 100 + i // 1000, (i % 1000) * 1_000_000
+    msg.header.frame_id = 'leader'
+    msg.position = [0.001 * i, -0.002 * i, 0.5]
+    msg.velocity = [1.0, 2.0, float(i)]
+    msg.external_force = [np.sin(i), np.cos(i), -1.0 * i]
+    return msg
+
+
+def wrench(i):
+    msg = WrenchStamped()
+    msg.header.stamp.sec = i
+    msg.header.frame_id = 'hand'
+    msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z = 0.1 * i, -3.0, 1e-3 * i
+    return msg
+
+
+def clock(i):
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = i // 1000, (i % 1000) * 1_000_000
+    return msg
+
+
+def start(ros, probe, bag_name, **fields):
+    request = StartRecording.Request(bag_name=bag_name, trial=fields.pop('trial', -1), **fields)
+    return ros.call(probe.create_client(StartRecording, '/recorder/start'), request)
+
+
+def stop(ros, probe):
+    return ros.call(probe.create_client(StopRecording, '/recorder/stop'), StopRecording.Request())
+
+
+def test_records_live_graph_and_readers_agree(ros, tmp_path, typestore):
+    node = recorder(ros, tmp_path)
+    probe = ros.node('probe')
+    publishers = {
+        '/leader/state': probe.create_publisher(RobotState, '/leader/state', 1000),
+        '/leader/hand_wrench': probe.create_publisher(
+            WrenchStamped, '/leader/hand_wrench',
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)),
+        '/clock': probe.create_publisher(Clock, '/clock', 1000),
+        '/not/selected': probe.create_publisher(Clock, '/not/selected', 10),
+    }
+    wait_until(lambda: all(t in dict(node.get_topic_names_and_types()) for t in publishers),
+               what='publishers in the recorder graph')
+    response = start(ros, probe, 'demo', skill='expert', task='ei', trial=2,
+                     labels=[KeyValue(key='operator', value='A')])
+    assert response.success, response.message
+    assert response.bag_path == str(tmp_path / 'demo')
+    for topic in ('/leader/state', '/leader/hand_wrench', '/clock'):
+        ros.wait_for_subscribers(probe, topic)
+    for i in range(N):
+        publishers['/leader/state'].publish(state(i))
+        publishers['/leader/hand_wrench'].publish(wrench(i))
+        publishers['/clock'].publish(clock(i))
+        publishers['/not/selected'].publish(clock(i))
+        if i % 50 == 49:
+            time.sleep(0.01)  # best effort has no flow control: leave the reader time to take
+    wait_until(lambda: sum(node._recording.received.values()) >= 3 * N, timeout=10.0,
+               what='the recorder to receive every message')
+    response = stop(ros, probe)
+    assert response.success, response.message
+    assert response.messages_received == response.messages_written == 3 * N, response.message
+    assert '/no/such/topic' in response.message  # named as never published
+
+    bag = tmp_path / 'demo'
+    assert read_labels(bag) == {'skill': 'expert', 'task': 'ei', 'trial': 2, 'operator': 'A'}
+    info = read_metadata(bag)
+    topics = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
+    assert set(topics) == {'/leader/state', '/leader/hand_wrench', '/clock'}
+    assert all(t['message_count'] == N for t in topics.values())
+    wrench_qos = topics['/leader/hand_wrench']['topic_metadata']['offered_qos_profiles']
+    assert [q['reliability'] for q in wrench_qos] == ['best_effort']
+
+    with Reader(bag) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == {t: N for t in topics}
+        got = {}
+        for connection, timestamp, raw in reader.messages():
+            got.setdefault(connection.topic, []).append(
+                typestore.deserialize_cdr(raw, connection.msgtype))
+    assert {t: len(v) for t, v in got.items()} == {t: N for t in topics}
+    for i, msg in enumerate(got['/leader/state']):
+        expected = state(i)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (
+            expected.header.stamp.sec, expected.header.stamp.nanosec, 'leader')
+        np.testing.assert_array_equal(msg.position, expected.position)
+        np.testing.assert_array_equal(msg.velocity, expected.velocity)
+        np.testing.assert_array_equal(msg.external_force, expected.external_force)
+    for i, msg in enumerate(got['/leader/hand_wrench']):
+        assert (msg.header.stamp.sec, msg.wrench.force.x, msg.wrench.torque.z) == (
+            i, 0.1 * i, 1e-3 * i)
+    assert [(m.clock.sec, m.clock.nanosec) for m in got['/clock']] == [
+        (clock(i).clock.sec, clock(i).clock.nanosec) for i in range(N)]
+
+    decoded = {}
+    with open(bag / 'demo_0.mcap', 'rb') as stream:
+        for _, channel, message, msg in make_reader(
+                stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            decoded.setdefault(channel.topic, []).append((message, msg))
+    assert {t: len(v) for t, v in decoded.items()} == {t: N for t in topics}
+    for i, (message, msg) in enumerate(decoded['/leader/state']):
+        assert list(msg.external_force) == list(state(i).external_force)
+        assert 0 < message.publish_time <= message.log_time  # source stamp, then reception
+    assert [m.wrench.force.y for _, m in decoded['/leader/hand_wrench']] == [-3.0] * N
+
+    motion = read_motion(bag, '/leader/state')
+    assert len(motion) == N and motion.labels['skill'] == 'expert'
+    np.testing.assert_allclose(motion.t, np.arange(N) * 1e-3, atol=1e-9)
+
+
+def test_refusals_keep_the_node_serving(ros, tmp_path):
+    recorder(ros, tmp_path, topics=['/leader/state'])
+    probe = ros.node('probe')
+    (tmp_path / 'taken').mkdir()
+    response = start(ros, probe, 'taken')
+    assert not response.success and 'already exists' in response.message
+    assert not any((tmp_path / 'taken').iterdir())  # untouched
+    assert not start(ros, probe, '../escape').success
+    assert not stop(ros, probe).success  # not recording
+    assert start(ros, probe, 'fresh', skill='non-expert').success
+    second = start(ros, probe, 'another')
+    assert not second.success and 'already recording' in second.message
+    response = stop(ros, probe)
+    assert response.success and response.messages_written == 0
+    assert read_labels(tmp_path / 'fresh') == {'skill': 'non-expert'}
+    with Reader(tmp_path / 'fresh') as reader:
+        assert list(reader.messages()) == []
+
+
+def _recorder_process(tmp_path, bag_name, *extra):
+    env = dict(os.environ)
+    return subprocess.Popen(
+        [sys.executable, '-m', 'mo2mo_ros.nodes.recorder', '--ros-args',
+         '-p', f'output_dir:={tmp_path}', '-p', 'start_on_launch:=true',
+         '-p', f'bag_name:={bag_name}', '-p', 'topics:=[/leader/state]',
+         '-p', 'flush_period:=0.2', '-p', 'graph_scan_period:=0.1',
+         '-p', 'custom_data:=[skill=expert, trial=5]', *extra],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _publish_until_recorded(ros, bag_folder: Path, seconds: float):
+    probe = ros.node('probe')
+    publisher = probe.create_publisher(RobotState, '/leader/state', 1000)
+    ros.wait_for_subscribers(probe, '/leader/state', timeout=20.0)
+    wait_until(lambda: (bag_folder / 'metadata.yaml').exists(), what='the bag to be created')
+    i, t0 = 0, time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        publisher.publish(state(i))
+        i += 1
+        time.sleep(0.001)
+    return i
+
+
+@pytest.mark.parametrize('how', ['SIGKILL', 'SIGINT'])
+def test_killed_recorder(ros, tmp_path, how):
+    """SIGKILL: the bag is recovered, missing at most the last ~1 s; SIGINT: closed cleanly."""
+    process = _recorder_process(tmp_path, 'killed')
+    try:
+        published = _publish_until_recorded(ros, tmp_path / 'killed', 1.5)
+        time.sleep(0.3)  # what was published reaches the recorder's queue and its last flush
+        process.send_signal(signal.SIGKILL if how == 'SIGKILL' else signal.SIGINT)
+        output, _ = process.communicate(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    bag = tmp_path / 'killed'
+    if how == 'SIGINT':
+        assert process.returncode == 0, output
+        motion = read_motion(bag, '/leader/state')  # complete: no recovery needed
+        assert len(motion) == published
+    else:
+        with pytest.raises(ValueError, match='bag_recover'):
+            read_motion(bag, '/leader/state')
+        assert bag_recover.main([str(bag), '--ros-args', '-r', '__node:=x']) == 0
+        motion = read_motion(bag, '/leader/state')
+        assert published - 1000 <= len(motion) <= published  # at most ~1 s at 1 kHz lost
+    assert motion.labels['skill'] == 'expert' and motion.labels['trial'] == 5
+    np.testing.assert_array_equal(motion.position,
+                                  [state(i).position for i in range(len(motion))])
