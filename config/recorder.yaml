@@ -21,7 +21,7 @@ recorder:
     max_bag_duration: 0.0             # [s] split into <name>_N.mcap files; 0 = never
     max_bag_size: 0                   # [bytes] split by size; 0 = never
     flush_period: 0.5                 # [s] chunks reach the file this often: a SIGKILL loses ~this
-    queue_depth: 1000                 # subscription history depth (absorbs bursts)
+    queue_depth: 10000                # subscription history depth: absorbs ~0.5 s of scheduling hiccups
     max_queue: 1000000                # writer queue [messages]; beyond: counted as dropped
     graph_scan_period: 0.5            # [s] discovery of new matching topics
     status_period: 5.0                # [s] progress log while recording

@@ -106,7 +106,7 @@ class RecorderNode(Node):
         self.max_bag_duration = p('max_bag_duration', 0.0).value   # [s], 0 = no split
         self.max_bag_size = p('max_bag_size', 0).value             # [bytes], 0 = no split
         self.flush_period = p('flush_period', 0.5).value           # [s] of data a SIGKILL loses
-        self.queue_depth = p('queue_depth', 1000).value            # subscription history depth
+        self.queue_depth = p('queue_depth', 10000).value           # subscription history depth
         self.max_queue = p('max_queue', 1_000_000).value           # writer queue [messages]
         self.graph_scan_period = p('graph_scan_period', 0.5).value  # [s]
         self.status_period = p('status_period', 5.0).value          # [s] log while recording
