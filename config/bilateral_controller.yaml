@@ -21,7 +21,9 @@ bilateral_controller:
     max_force: 40.0              # [N] per-axis command saturation
     workspace_min: [-0.01, -0.01, -0.015]  # [m]
     workspace_max: [0.21, 0.21, 0.07]      # [m]
-    watchdog_periods: 200        # no state for this many periods (wall time) -> zero force, idle
+    # No state for this many periods of wall time -> zero force, idle. 200 suits a real-time robot;
+    # in lockstep a stalled state stalls physics too, so only a long gap means a dead robot.
+    watchdog_periods: 5000
     sync_duration: 1.0           # [s] robots that start apart are pulled together over this
     # Replay
     ease_in_duration: 1.0        # [s] from the follower's pose to the trajectory start

@@ -66,6 +66,7 @@ class BilateralControllerNode(Node):
         self.pending = {role: None for role in ROLES}       # newest unanswered state
         self.applied = {role: self._gravity() for role in ROLES}  # force applied since last state
         self.last_state_wall = {role: None for role in ROLES}
+        self.last_stamp = {role: -1 for role in ROLES}  # answered already: drop re-announcements
         self.sync_offset = np.zeros(3)
         self.sync_remaining = 0
         self.limit_hits = 0
@@ -141,6 +142,8 @@ class BilateralControllerNode(Node):
     def on_state(self, role: str, msg: RobotState) -> None:
         with self.lock:
             self.last_state_wall[role] = time.monotonic()
+            if time_to_ns(msg.header.stamp) <= self.last_stamp[role]:
+                return
             self.pending[role] = msg
             if self.mode == BILATERAL:
                 l, f = self.pending['leader'], self.pending['follower']
@@ -162,6 +165,7 @@ class BilateralControllerNode(Node):
         self.motion_pubs[role].publish(robot_state(
             stamp_ns, role, observer.position, observer.velocity, observer.external_force))
         self.pending[role] = None
+        self.last_stamp[role] = stamp_ns
 
     def step_bilateral(self, leader_msg, follower_msg) -> None:
         stamp = time_to_ns(leader_msg.header.stamp)
@@ -209,8 +213,10 @@ class BilateralControllerNode(Node):
                      if self.last_state_wall[r] is not None and now - self.last_state_wall[r] > limit]
             if not stale:
                 return
+            gap = max(now - self.last_state_wall[r] for r in stale)
             self.get_logger().error(
-                f'no state from {", ".join(stale)} for {limit * 1e3:g} ms: zero force, idle')
+                f'no state from {", ".join(stale)} for {gap * 1e3:.0f} ms '
+                f'(limit {limit * 1e3:g} ms): zero force, idle')
             if self.replay is not None:
                 self.replay.trajectory_end = min(self.replay.trajectory_end, self.replay.index)
                 self.replay.index = len(self.replay)

@@ -1,0 +1,178 @@
+"""The motion-copying system as a node graph: real nodes in-process over DDS, lockstep MuJoCo.
+
+The operator writes through the leader in bilateral mode (transparency), the saved leader motion
+is written to a bag, and the controller's replay action reproduces it with the follower alone.
+"""
+import numpy as np
+import pytest
+from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from mo2mo_msgs.action import Replay, WriteCharacter
+from mo2mo_msgs.msg import RobotCommand, RobotState
+from mo2mo_msgs.srv import SetMode
+from mo2mo_ros.core.bag_io import write_motion
+from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
+from mo2mo_ros.nodes.operator import OperatorNode
+from mo2mo_ros.nodes.sim_robot import SimRobotNode
+from mo2mo_ros.testing import wait_until
+
+HOME = [0.145, 0.055, 0.02]
+
+
+def params(**values):
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+class StateLog:
+    """Collects RobotState messages of one topic as arrays."""
+
+    def __init__(self, node, topic):
+        self.rows = []
+        self.active = True
+        node.create_subscription(RobotState, topic, self._on_msg, 1000)
+
+    def _on_msg(self, msg):
+        if self.active:
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            self.rows.append(np.concatenate([[stamp], msg.position, msg.external_force]))
+
+    def clear(self):
+        self.rows = []
+
+    def array(self):
+        return np.array(self.rows)
+
+    def motion(self):
+        a = self.array()
+        return Motion(a[:, 0], a[:, 1:4], a[:, 4:7])
+
+
+def run_action(ros, client, goal, timeout):
+    assert client.wait_for_server(timeout_sec=10)
+    sent = client.send_goal_async(goal)
+    wait_until(sent.done, 10, what='goal response')
+    handle = sent.result()
+    assert handle.accepted
+    result = handle.get_result_async()
+    wait_until(result.done, timeout, what='action result')
+    return result.result().result
+
+
+@pytest.fixture
+def graph(ros):
+    ros.add(SimRobotNode, namespace='leader', parameter_overrides=params(role='leader', home=HOME))
+    ros.add(SimRobotNode, namespace='follower',
+            parameter_overrides=params(role='follower', home=HOME, paper_stiffness=1000.0))
+    # lockstep: a wall-clock stall of a loaded machine stalls physics too, it is no dead robot
+    ros.add(BilateralControllerNode, parameter_overrides=params(watchdog_periods=5000))
+    ros.add(OperatorNode)
+    probe = ros.node('graph_probe')
+    logs = {topic: StateLog(probe, topic)
+            for topic in ('/leader/state', '/follower/state', '/motion/leader')}
+    wait_until(lambda: len(logs['/follower/state'].rows) > 50, 30, what='lockstep to run')
+    return probe, logs
+
+
+def test_bilateral_writing_is_transparent_then_motion_copy_reproduces_it(ros, graph, tmp_path):
+    probe, logs = graph
+    for log in logs.values():
+        log.clear()
+    result = run_action(ros, ActionClient(probe, WriteCharacter, '/operator/write'),
+                        WriteCharacter.Goal(character='ju', skill='expert', seed=3), timeout=120)
+    assert result.success, result.message
+    for log in logs.values():
+        log.active = False
+    leader, follower = logs['/leader/state'].array(), logs['/follower/state'].array()
+    # lockstep: both robots report the same periods
+    _, in_leader, in_follower = np.intersect1d(leader[:, 0], follower[:, 0], return_indices=True)
+    assert len(in_leader) > 0.99 * max(len(leader), len(follower)) > 4000
+    leader, follower = leader[in_leader], follower[in_follower]
+    n = len(follower)
+    position_rms = np.sqrt(np.mean((leader[:, 1:4] - follower[:, 1:4]) ** 2, axis=0))
+    assert follower[:, 6].max() > 1.0, 'the follower never pressed on the paper'
+    assert position_rms.max() < 1e-3, position_rms       # follower tracks the leader (< 1 mm rms)
+    # Action = reaction while writing: the hand's force balances the paper's. (In free pen-up
+    # travel f_l + f_f is the force that accelerates both robots' nominal masses.)
+    writing = follower[:, 6] > 0.1
+    force_rms = np.sqrt(np.mean((leader[writing, 4:7] + follower[writing, 4:7]) ** 2, axis=0))
+    print('position rms [mm]', position_rms * 1e3, 'force rms while writing [N]', force_rms)
+    assert force_rms[2] < 0.5, force_rms
+    # laterally the hand also accelerates 2 x 1.2 kg (x) and 2 x 0.7 kg (y) of nominal mass
+    assert force_rms[:2].max() < 1.5, force_rms
+
+    saved = logs['/motion/leader'].motion()
+    bag = write_motion(tmp_path / 'demo', saved)
+    logs['/follower/state'].clear()
+    logs['/follower/state'].active = True
+    replay = run_action(ros, ActionClient(probe, Replay, '/bilateral_controller/replay'),
+                        Replay.Goal(trajectory_bag=str(bag)), timeout=120)
+    assert replay.success, replay.message
+    assert replay.duration == pytest.approx(saved.duration, abs=0.01)
+    print('replay rms position [mm]', np.asarray(replay.rms_position_error) * 1e3,
+          'rms |f_saved + f_follower| [N]', replay.rms_force_error)
+    assert max(replay.rms_position_error) < 2e-3, replay.rms_position_error
+    # In free travel the saved leader force is the hand's push on both robots' masses, which the
+    # follower alone does not balance: the force error is bounded loosely laterally, tightly in z.
+    assert replay.rms_force_error[2] < 0.6, replay.rms_force_error
+    assert max(replay.rms_force_error) < 3.0, replay.rms_force_error
+
+    # The follower's replay, aligned to the bilateral recording by its ease-in offset.
+    logs['/follower/state'].active = False
+    replayed = logs['/follower/state'].array()
+    ease_in = 1000  # 1 s ease-in at 1 kHz, then one saved sample per period
+    replayed = replayed[ease_in:ease_in + n]
+    m = min(len(replayed), n)
+    position_rms = np.sqrt(np.mean((replayed[:m, 1:4] - follower[:m, 1:4]) ** 2, axis=0))
+    fz_rms = np.sqrt(np.mean((replayed[:m, 6] - follower[:m, 6]) ** 2))
+    assert position_rms.max() < 1e-3, position_rms
+    assert fz_rms < 0.5, fz_rms
+    # ends at rest, lifted, with zero force
+    assert logs['/follower/state'].rows[-1][6] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_controller_refuses_bad_requests_and_keeps_serving(ros, graph, tmp_path):
+    probe, logs = graph
+    set_mode = probe.create_client(SetMode, '/bilateral_controller/set_mode')
+    answer = ros.call(set_mode, SetMode.Request(mode='dance'))
+    assert not answer.success and 'unknown mode' in answer.message
+
+    replay = run_action(ros, ActionClient(probe, Replay, '/bilateral_controller/replay'),
+                        Replay.Goal(trajectory_bag=str(tmp_path / 'missing')), timeout=30)
+    assert not replay.success and 'missing' in replay.message
+
+    stop = ros.call(probe.create_client(Trigger, '/bilateral_controller/estop'), Trigger.Request())
+    assert stop.success
+    answer = ros.call(set_mode, SetMode.Request(mode='bilateral'))
+    assert answer.success and answer.mode == 'bilateral'
+    count = len(logs['/follower/state'].rows)
+    wait_until(lambda: len(logs['/follower/state'].rows) > count + 100, 20,
+               what='the loop to keep running after e-stop and resume')
+
+
+def test_watchdog_zeroes_the_force_when_the_states_stop(ros):
+    ros.add(BilateralControllerNode, parameter_overrides=params(watchdog_periods=100))
+    probe = ros.node('watchdog_probe')
+    commands = []
+    probe.create_subscription(RobotCommand, '/follower/command',
+                              lambda m: commands.append((m.header.stamp.sec, m.header.stamp.nanosec,
+                                                         list(m.force))), 100)
+    publishers = {role: probe.create_publisher(RobotState, f'/{role}/state', 100)
+                  for role in ('leader', 'follower')}
+    ros.wait_for_subscribers(probe, '/follower/state')
+    ros.wait_for_publishers(probe, '/follower/command')
+    for k in range(1, 50):
+        for publisher in publishers.values():
+            state = RobotState()
+            state.header.stamp.nanosec = k * 1_000_000
+            state.position = [0.1, 0.1, 0.02]
+            publisher.publish(state)
+    wait_until(lambda: any(c[1] > 0 for c in commands), 10, what='bilateral commands')
+    # the robots go silent: after 100 periods (0.1 s) the controller zeroes the force and idles
+    wait_until(lambda: commands and commands[-1] == (0, 0, [0.0, 0.0, 0.0]), 10,
+               what='the watchdog zero-force command')
+    answer = ros.call(probe.create_client(SetMode, '/bilateral_controller/set_mode'),
+                      SetMode.Request(mode='idle'))
+    assert answer.mode == 'idle'
