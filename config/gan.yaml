@@ -31,6 +31,8 @@ dropout: 0.5                 # dropout probability: the generator's only noise s
 dropout_levels: 3            # innermost decoder levels that carry dropout
 dropout_at_inference: false  # false: deterministic translation (eval mode), true: sample like pix2pix test
 init_gain: 0.02              # weights ~ N(0, init_gain)
+residual_generator: true     # beyond the paper: G outputs sigmoid(logit(input) + U-Net(input)),
+                             # i.e. learns the correction and starts as the identity (false: paper)
 
 # --- optimisation -----------------------------------------------------------------------------
 epochs: 60                   # epochs at the initial learning rate

@@ -66,6 +66,16 @@ def test_generator_and_discriminator_shapes(config):
         assert all(o.shape[:2] == (2, 1) and o.shape[2] > 1 for o in outputs)  # patch logits
 
 
+def test_residual_generator_starts_as_the_identity(config):
+    x = 0.1 + 0.8 * torch.rand(2, 6, 64)
+    residual = networks.define_G(config.replace(residual_generator=True)).eval()
+    plain = networks.define_G(config.replace(residual_generator=False)).eval()
+    assert (residual(x) - x).abs().max() < 0.05          # learns a correction of the input
+    assert (plain(x) - 0.5).abs().max() < 0.05           # paper: rebuilds from sigmoid(~0)
+    assert (plain(x) - x).abs().max() > 0.3
+    assert 0 <= residual(x * 3 - 1).min() and residual(x * 3 - 1).max() <= 1  # out of range in
+
+
 def test_weights_start_normal_002(config):
     netG = networks.define_G(config.replace(ngf=32))
     weights = torch.cat([m.weight.flatten() for m in netG.modules()

@@ -40,6 +40,7 @@ class GanConfig:
     dropout_levels: int
     dropout_at_inference: bool
     init_gain: float
+    residual_generator: bool
     # optimisation
     epochs: int
     epochs_decay: int

@@ -12,6 +12,8 @@ import torch
 from torch import nn
 
 POSITION_CHANNELS = (0, 1, 2)
+#: Inputs of a residual generator are clamped to [eps, 1 - eps] before the logit (|logit| < 6.9).
+RESIDUAL_EPS = 1e-3
 FORCE_CHANNELS = (3, 4, 5)
 
 
@@ -56,7 +58,7 @@ class UnetSkipConnectionBlock1d(nn.Module):
 
     def __init__(self, outer_nc, inner_nc, input_nc=None, submodule=None, outermost=False,
                  innermost=False, norm_layer=nn.BatchNorm1d, use_dropout=False, dropout=0.5,
-                 kernel_size=4, leaky_slope=0.2):
+                 kernel_size=4, leaky_slope=0.2, output_activation=True):
         super().__init__()
         self.outermost = outermost
         use_bias = _uses_bias(norm_layer)
@@ -75,7 +77,8 @@ class UnetSkipConnectionBlock1d(nn.Module):
                                         stride=2, padding=1)
             down = [downconv]
             # Sigmoid, not pix2pix's Tanh: the motion channels are min/max normalised to [0, 1].
-            up = [uprelu, upconv, nn.Sigmoid()]
+            # (A residual generator applies it itself, after adding the input.)
+            up = [uprelu, upconv] + ([nn.Sigmoid()] if output_activation else [])
             model = down + [submodule] + up
         elif innermost:
             upconv = nn.ConvTranspose1d(inner_nc, outer_nc, kernel_size=kernel_size, stride=2,
@@ -105,14 +108,23 @@ class UnetGenerator1d(nn.Module):
 
     Inputs whose length is not a multiple of 2**num_downs are padded (edge values repeated) and
     the output is cropped back, so any window length works.
+
+    residual=True (beyond the paper): output = sigmoid(logit(input) + U-Net(input)). The U-Net
+    then learns the *correction* from non-expert to expert; with weights near zero at
+    initialisation the generator starts as the identity, so it starts as close to the expert as
+    the non-expert is, instead of having to rebuild millimetre-accurate position from scratch.
+    Needs input_nc == output_nc.
     """
 
     def __init__(self, input_nc=6, output_nc=6, num_downs=5, ngf=64, norm_layer=nn.BatchNorm1d,
-                 dropout=0.5, dropout_levels=3, kernel_size=4, leaky_slope=0.2):
+                 dropout=0.5, dropout_levels=3, kernel_size=4, leaky_slope=0.2, residual=False):
         super().__init__()
         if num_downs < 2:
             raise ValueError('the U-Net needs at least 2 levels')
+        if residual and input_nc != output_nc:
+            raise ValueError('a residual generator needs as many output as input channels')
         self.num_downs = num_downs
+        self.residual = residual
 
         def width(level):  # filters at the inner side of a level (0 = outermost)
             return ngf * min(2 ** level, 8)
@@ -127,15 +139,19 @@ class UnetGenerator1d(nn.Module):
                 width(level - 1), width(level), submodule=block,
                 use_dropout=innermost - level < dropout_levels, **common)
         self.model = UnetSkipConnectionBlock1d(output_nc, ngf, input_nc=input_nc, submodule=block,
-                                               outermost=True, **common)
+                                               outermost=True, output_activation=not residual,
+                                               **common)
 
     def forward(self, x):
         length = x.shape[-1]
         multiple = 2 ** self.num_downs
         pad = (-length) % multiple
-        if pad:
-            x = nn.functional.pad(x, (0, pad), mode='replicate')
-        return self.model(x)[..., :length]
+        padded = nn.functional.pad(x, (0, pad), mode='replicate') if pad else x
+        out = self.model(padded)[..., :length]
+        if self.residual:
+            # clamp: inputs may sit slightly outside [0, 1] ('dataset' scaling at translation)
+            out = torch.sigmoid(torch.logit(x.clamp(RESIDUAL_EPS, 1 - RESIDUAL_EPS)) + out)
+        return out
 
 
 class NLayerDiscriminator1d(nn.Module):
@@ -208,7 +224,7 @@ class GANLoss(nn.Module):
 def define_G(config) -> UnetGenerator1d:
     net = UnetGenerator1d(6, 6, config.unet_levels, config.ngf, get_norm_layer(config.norm),
                           config.dropout, config.dropout_levels, config.kernel_size,
-                          config.leaky_slope)
+                          config.leaky_slope, residual=config.residual_generator)
     return init_weights(net, config.init_gain)
 
 
