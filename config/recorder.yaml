@@ -11,6 +11,7 @@ recorder:
       - /leader/hand_wrench
       - /motion/leader
       - /motion/follower
+      - /motion/virtual_leader
       - /clock
     topic_regex: ""                   # also record topics fully matching this (e.g. "/sim/.*")
     exclude_regex: ""                 # never record topics fully matching this

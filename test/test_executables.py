@@ -1,8 +1,8 @@
 """Every executable resolves as `ros2 run` resolves it and starts, serves and stops cleanly.
 
-ros2 run looks the package up in the ament index (AMENT_PREFIX_PATH) and executes
-<prefix>/lib/<package>/<executable>; the same path is started here as a subprocess, with the
-same --ros-args a user passes, then interrupted with SIGINT and must exit 0.
+ros2_run_path() finds <prefix>/lib/<package>/<executable> through the ament index as ros2 run
+does; each node is started there as a subprocess with the --ros-args a user passes, then
+interrupted with SIGINT and must exit 0.
 """
 import os
 from pathlib import Path
@@ -10,11 +10,12 @@ import signal
 import subprocess
 import time
 
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from ament_index_python.packages import get_package_share_directory
 import importlib.metadata
 import pytest
 
 from mo2mo_ros.testing import NodeHarness, wait_until
+from mo2mo_ros.tools.processes import ros2_run_path
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -35,13 +36,6 @@ def declared_executables():
                   .select(group='console_scripts'))
 
 
-def ros2_run_path(package: str, executable: str) -> Path:
-    """The file `ros2 run package executable` would execute."""
-    path = Path(get_package_prefix(package)) / 'lib' / package / executable
-    assert path.is_file() and os.access(path, os.X_OK), f'{path} is not an executable file'
-    return path
-
-
 def test_package_is_in_the_ament_index():
     share = Path(get_package_share_directory('mo2mo_ros'))
     assert (share / 'package.xml').is_file()
@@ -49,14 +43,15 @@ def test_package_is_in_the_ament_index():
 
 
 def test_every_declared_executable_is_where_ros2_run_looks():
-    for name in declared_executables():
-        ros2_run_path('mo2mo_ros', name)
+    names = declared_executables()
+    assert set(NODES) <= set(names)
+    for name in names:
+        path = ros2_run_path('mo2mo_ros', name)
+        assert path.is_file() and os.access(path, os.X_OK)
 
 
 @pytest.mark.parametrize('executable', sorted(NODES))
 def test_node_executable_starts_and_exits_cleanly_on_sigint(executable, tmp_path):
-    if executable not in declared_executables():
-        pytest.skip(f'{executable} is not declared in setup.py yet')
     ros_args, node_name = NODES[executable]
     env = dict(os.environ, MO2MO_OUTPUT_DIR=str(tmp_path))
     process = subprocess.Popen(

@@ -4,7 +4,8 @@ Subscribes /leader/state and /follower/state (mo2mo_msgs/RobotState) and answers
 period with /leader/command and /follower/command (mo2mo_msgs/RobotCommand, stamped with the
 state they answer, which is what lockstep simulation waits for). Publishes what the
 motion-copying system saves, /motion/leader and /motion/follower (RobotState: position,
-pseudo-derivative velocity, RFOB force estimate).
+pseudo-derivative velocity, RFOB force estimate), and during a replay /motion/virtual_leader
+(the saved trajectory sample of each period, without ease-in and ease-out).
 
 Modes: idle (gravity compensation only: the robots float, zero force otherwise), bilateral
 (teleoperation), motion_copy (the ~/replay action, mo2mo_msgs/Replay: a bag's leader trajectory
@@ -28,7 +29,8 @@ from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
 from mo2mo_ros.core.replay import build_replay_plan
-from mo2mo_ros.nodes.common import CONTROL_QOS, robot_command, robot_state, run_node, time_to_ns
+from mo2mo_ros.nodes.common import (CONTROL_QOS, ReusedRobotCommand, ReusedRobotState,
+                                    robot_command, robot_state, run_node, time_to_ns)
 
 IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
 ROLES = ('leader', 'follower')
@@ -76,6 +78,11 @@ class BilateralControllerNode(Node):
                              for r in ROLES}
         self.motion_pubs = {r: self.create_publisher(RobotState, f'/motion/{r}', CONTROL_QOS)
                             for r in ROLES}
+        self._command_msgs = {r: ReusedRobotCommand() for r in ROLES}  # refilled each period
+        self._motion_msgs = {r: ReusedRobotState(r) for r in ROLES}
+        # the saved trajectory as replayed (ease-in/out excluded): aligns a replay with its source
+        self.virtual_leader_pub = self.create_publisher(RobotState, '/motion/virtual_leader',
+                                                        CONTROL_QOS)
         for role in ROLES:
             self.create_subscription(RobotState, f'/{role}/state',
                                      lambda msg, role=role: self.on_state(role, msg),
@@ -160,10 +167,10 @@ class BilateralControllerNode(Node):
     def send(self, role: str, stamp_ns: int, force) -> None:
         force = np.zeros(3) if self.estopped else force
         self.applied[role] = np.asarray(force, dtype=float)
-        self.command_pubs[role].publish(robot_command(stamp_ns, force))
+        self.command_pubs[role].publish(self._command_msgs[role].fill(stamp_ns, force))
         observer = self.law.leader if role == 'leader' else self.law.follower
-        self.motion_pubs[role].publish(robot_state(
-            stamp_ns, role, observer.position, observer.velocity, observer.external_force))
+        self.motion_pubs[role].publish(self._motion_msgs[role].fill(
+            stamp_ns, observer.position, observer.velocity, observer.external_force))
         self.pending[role] = None
         self.last_stamp[role] = stamp_ns
 
@@ -186,6 +193,8 @@ class BilateralControllerNode(Node):
         if role == 'follower' and self.mode == MOTION_COPY and replay is not None and not replay.done:
             p, v, f = replay.sample()
             tau = self.law.motion_copy(p, v, f)
+            if replay.in_trajectory:
+                self.virtual_leader_pub.publish(robot_state(stamp, 'virtual_leader', p, v, f))
             replay.record_error(self.law.follower.position, self.law.follower.external_force)
             replay.index += 1
             self.log_limits()

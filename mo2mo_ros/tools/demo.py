@@ -1,0 +1,457 @@
+"""demo: the main job, from nothing to the paper's result, on the node graph.
+
+    demo [--output-dir output/demo] [--character ei] [--expert-trials 3] [--non-expert-trials 6]
+         [--epochs N --epochs-decay M] [--redo record train translate replay report]
+
+1. bring up the graph as separate processes, as `ros2 run` starts them: leader and follower
+   sim_robot, bilateral_controller, operator, recorder, translator (parameters from config/);
+2. record demonstrations in bilateral mode, one labelled bag per trial (the paper's protocol:
+   expert 3, non-expert 6 trials of one character; the last of each is held out);
+3. train the translator (the `train` command, progress bar);
+4. translate the held-out non-expert bag with a call to the translator's ~/translate service;
+5. replay the translation with the controller's ~/replay action, recording the follower;
+6. evaluate and report: Table II, waveform and x-y figures, the calligraphy, report.md.
+
+Each step is skipped when its result exists (resumable); --redo STEP forces it again.
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import json
+import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from rclpy.action import ActionClient
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+
+from mo2mo_msgs.action import Replay, WriteCharacter
+from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
+from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
+from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.tools.processes import NodeProcess
+
+STEPS = ('record', 'train', 'translate', 'replay', 'report')
+PACKAGE_ROOT = Path(__file__).resolve().parents[2]
+
+
+def log(message: str) -> None:
+    print(f'[demo {time.strftime("%H:%M:%S")}] {message}', flush=True)
+
+
+@dataclass(frozen=True)
+class Trial:
+    skill: str      # expert | non-expert
+    number: int     # 1-based
+    character: str
+
+    @property
+    def bag_name(self) -> str:
+        return f'{self.skill}_{self.character}_{self.number}'
+
+    @property
+    def seed(self) -> int:
+        # expert and non-expert trials never share a seed
+        return self.number + (0 if self.skill == 'expert' else 100)
+
+
+def protocol(character: str, expert_trials: int, non_expert_trials: int) -> list[Trial]:
+    return ([Trial('expert', k, character) for k in range(1, expert_trials + 1)]
+            + [Trial('non-expert', k, character) for k in range(1, non_expert_trials + 1)])
+
+
+def bag_is_complete(path: Path) -> bool:
+    try:
+        read_labels(path)
+        read_motion(path, '/motion/leader')
+        return True
+    except (BagError, OSError):
+        return False
+
+
+# ----------------------------------------------------------------------------------------------
+# The graph
+# ----------------------------------------------------------------------------------------------
+
+class Graph:
+    """The node processes of the motion-copying system, stopped with SIGINT on exit."""
+
+    def __init__(self, out: Path, config_dir: Path):
+        self.out, self.config = out, config_dir
+        self.processes: list[NodeProcess] = []
+
+    def start(self, executable: str, params_file: str, *extra: str) -> None:
+        args = ['--params-file', str(self.config / params_file), *extra]
+        log_name = params_file.replace('.yaml', '')
+        self.processes.append(NodeProcess(executable, args, self.out / 'logs' / f'{log_name}.log'))
+
+    def __enter__(self) -> 'Graph':
+        self.start('sim_robot', 'sim_leader.yaml', '-r', '__ns:=/leader')
+        self.start('sim_robot', 'sim_follower.yaml', '-r', '__ns:=/follower')
+        self.start('bilateral_controller', 'bilateral_controller.yaml')
+        self.start('operator', 'operator.yaml')
+        self.start('recorder', 'recorder.yaml', '-p', f'output_dir:={self.out / "bags"}')
+        self.start('translator', 'translator.yaml',
+                   '-p', f'output_dir:={self.out / "translations"}')
+        log(f'graph up: {len(self.processes)} node processes, logs in {self.out / "logs"}')
+        return self
+
+    def check_alive(self) -> None:
+        for p in self.processes:
+            if not p.alive():
+                raise RuntimeError(f'node {p.name} exited ({p.process.returncode}); its log:\n'
+                                   + p.log_tail())
+
+    def __exit__(self, *exc) -> None:
+        codes = {p.log_path.stem: p.stop() for p in reversed(self.processes)}
+        bad = {name: code for name, code in codes.items() if code != 0}
+        log('graph stopped' + (f'; non-zero exits: {bad}' if bad else ' cleanly'))
+
+
+class DemoClient(Node):
+    """The operator's console: service and action calls into the graph."""
+
+    def __init__(self):
+        super().__init__('mo2mo_demo')
+        self.set_mode = self.create_client(SetMode, '/bilateral_controller/set_mode')
+        self.start_recording = self.create_client(StartRecording, '/recorder/start')
+        self.stop_recording = self.create_client(StopRecording, '/recorder/stop')
+        self.translate_client = self.create_client(Translate, '/translator/translate')
+        self.write = ActionClient(self, WriteCharacter, '/operator/write')
+        self.replay = ActionClient(self, Replay, '/bilateral_controller/replay')
+
+    def wait_ready(self, graph: Graph, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        for client in (self.set_mode, self.start_recording, self.stop_recording,
+                       self.translate_client):
+            while not client.wait_for_service(timeout_sec=0.5):
+                graph.check_alive()
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'service {client.srv_name} did not come up')
+        for action in (self.write, self.replay):
+            while not action.wait_for_server(timeout_sec=0.5):
+                graph.check_alive()
+                if time.monotonic() > deadline:
+                    raise TimeoutError('action servers did not come up')
+
+    @staticmethod
+    def wait(future, timeout: float, what: str):
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'no answer to {what} after {timeout:.0f} s')
+            time.sleep(0.01)
+        return future.result()
+
+    def call(self, client, request, timeout: float = 60.0):
+        return self.wait(client.call_async(request), timeout, client.srv_name)
+
+    def run_action(self, client, goal, timeout: float, on_feedback=None):
+        handle = self.wait(client.send_goal_async(goal, feedback_callback=on_feedback), 30,
+                           'action goal')
+        if not handle.accepted:
+            raise RuntimeError(f'goal refused: {goal}')
+        return self.wait(handle.get_result_async(), timeout, 'action result').result
+
+
+class Progress:
+    """A one-line progress bar for action feedback (tqdm when the output is a terminal)."""
+
+    def __init__(self, label: str):
+        from tqdm import tqdm
+        self.bar = tqdm(total=100, desc=label, unit='%', leave=False, file=sys.stdout,
+                        disable=not sys.stdout.isatty(), bar_format='{desc} {bar} {n:.0f}%')
+
+    def __call__(self, feedback_msg) -> None:
+        self.bar.n = round(100 * feedback_msg.feedback.progress)
+        self.bar.refresh()
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+# ----------------------------------------------------------------------------------------------
+# Steps
+# ----------------------------------------------------------------------------------------------
+
+def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: bool) -> None:
+    answer = client.call(client.set_mode, SetMode.Request(mode='bilateral'))
+    if not answer.success:
+        raise RuntimeError(f'cannot enter bilateral mode: {answer.message}')
+    for index, trial in enumerate(trials, 1):
+        path = bags / trial.bag_name
+        if path.exists() and bag_is_complete(path) and not redo:
+            log(f'[{index}/{len(trials)}] {trial.bag_name}: recorded already, kept')
+            continue
+        if path.exists():
+            shutil.rmtree(path)  # incomplete (interrupted) or --redo: record it again
+        request = StartRecording.Request(bag_name=trial.bag_name, skill=trial.skill,
+                                         task=trial.character, trial=trial.number)
+        started = client.call(client.start_recording, request)
+        if not started.success:
+            raise RuntimeError(f'recorder refused {trial.bag_name}: {started.message}')
+        t0 = time.monotonic()
+        progress = Progress(f'[{index}/{len(trials)}] {trial.bag_name}')
+        try:
+            result = client.run_action(
+                client.write, WriteCharacter.Goal(character=trial.character, skill=trial.skill,
+                                                  seed=trial.seed), timeout=600,
+                on_feedback=progress)
+        finally:
+            progress.close()
+            stopped = client.call(client.stop_recording, StopRecording.Request())
+        if not result.success:
+            raise RuntimeError(f'writing failed: {result.message}')
+        if not stopped.success:
+            raise RuntimeError(f'recorder stop failed: {stopped.message}')
+        log(f'[{index}/{len(trials)}] {trial.bag_name}: {result.duration:.2f} s written in '
+            f'{time.monotonic() - t0:.1f} s wall, {stopped.messages_written} messages '
+            f'({stopped.messages_received - stopped.messages_written} dropped)')
+
+
+def train_model(out: Path, epochs: int | None, epochs_decay: int | None, gan_config: str | None,
+                redo: bool) -> Path:
+    gan_dir = out / 'gan'
+    checkpoint = gan_dir / 'checkpoint_last.safetensors'
+    done_marker = gan_dir / 'trained.json'
+    if done_marker.exists() and checkpoint.exists() and not redo:
+        log(f'train: model exists ({checkpoint}), kept')
+        return checkpoint
+    if redo and gan_dir.exists():
+        shutil.rmtree(gan_dir)
+    command = [sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags', str(out / 'bags'),
+               '--output-dir', str(gan_dir), '--holdout', '1']
+    if gan_config:
+        command += ['--config', gan_config]
+    if epochs is not None:
+        command += ['--epochs', str(epochs)]
+    if epochs_decay is not None:
+        command += ['--epochs-decay', str(epochs_decay)]
+    if checkpoint.exists():
+        command += ['--resume']  # an interrupted training goes on where it stopped
+    log('train: ' + ' '.join(command[1:]))
+    subprocess.run(command, check=True)
+    done_marker.write_text(json.dumps({'command': command[1:]}, indent=1))
+    return checkpoint
+
+
+def translate_heldout(client: DemoClient, out: Path, heldout: Trial, model: Path,
+                      redo: bool) -> Path:
+    output = out / 'translations' / f'generated_{heldout.character}'
+    if output.exists() and bag_is_complete(output) and not redo:
+        log(f'translate: {output} exists, kept')
+        return output
+    if output.exists():
+        shutil.rmtree(output)
+    request = Translate.Request(input_bag=str(out / 'bags' / heldout.bag_name),
+                                output_bag=output.name, model=str(model))
+    answer = client.call(client.translate_client, request, timeout=300)
+    if not answer.success:
+        raise RuntimeError(f'translation failed: {answer.message}')
+    log(f'translate: {answer.message}')
+    return Path(answer.output_bag)
+
+
+def replay_translation(client: DemoClient, out: Path, generated: Path, redo: bool) -> Path:
+    name = 'replay_' + generated.name
+    path = out / 'bags' / name
+    if path.exists() and not redo:
+        log(f'replay: {path} exists, kept')
+        return path
+    if path.exists():
+        shutil.rmtree(path)
+    started = client.call(client.start_recording, StartRecording.Request(
+        bag_name=name, skill='generated', task=read_labels(generated).get('task', ''), trial=-1))
+    if not started.success:
+        raise RuntimeError(f'recorder refused {name}: {started.message}')
+    progress = Progress('replay')
+    try:
+        result = client.run_action(client.replay, Replay.Goal(trajectory_bag=str(generated)),
+                                   timeout=900, on_feedback=progress)
+    finally:
+        progress.close()
+        client.call(client.stop_recording, StopRecording.Request())
+    if not result.success:
+        raise RuntimeError(f'replay failed: {result.message}')
+    log(f'replay: {result.message}')
+    (out / 'replay_result.json').write_text(json.dumps({
+        'rms_position_error_m': list(result.rms_position_error),
+        'rms_force_error_n': list(result.rms_force_error), 'duration_s': result.duration},
+        indent=1))
+    return path
+
+
+def pressing_force(motion: Motion) -> Motion:
+    """A leader motion with its force as the operator's push on the paper side (-f_leader).
+
+    The leader's external force is the hand pushing down (negative z); under bilateral control it
+    balances the paper's reaction on the follower, which is what the paper plots (Fz > 0 when
+    the brush presses)."""
+    return Motion(motion.t, motion.position, -motion.force, dict(motion.labels))
+
+
+def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Path,
+                 model: Path, argv: list[str]) -> Path:
+    from mo2mo_ros.core.calligraphy import default_extent, render_calligraphy
+    from mo2mo_ros.core.gan.translate import Translator
+    from mo2mo_ros.core.plots import plot_waveforms, plot_xy_trajectories
+    from mo2mo_ros.tools.evaluate import dtw_table, format_table
+
+    figures = out / 'figures'
+    figures.mkdir(parents=True, exist_ok=True)
+    bags = out / 'bags'
+    expert = next(t for t in reversed(trials) if t.skill == 'expert')
+    novice = next(t for t in reversed(trials) if t.skill == 'non-expert')
+    leader = {'non-expert': read_motion(bags / novice.bag_name),
+              'expert': read_motion(bags / expert.bag_name),
+              'generated': read_motion(generated)}
+    # the follower during the replayed trajectory (ease-in/out cut off), on the leader's sign
+    # convention (its -f is the reaction the virtual leader's force stands for)
+    virtual = read_motion(replay_bag, '/motion/virtual_leader')
+    replayed = read_motion(replay_bag, '/motion/follower')
+    offset = (virtual.labels['start_stamp_ns'] - replayed.labels['start_stamp_ns']) * 1e-9
+    inside = (replayed.t >= offset - 1e-9) & (replayed.t <= offset + virtual.duration + 1e-9)
+    replay_motion = Motion(replayed.t[inside] - offset, replayed.position[inside],
+                           -replayed.force[inside])
+    table = dtw_table(leader['expert'], {'non-expert': leader['non-expert'],
+                                         'generated': leader['generated'],
+                                         'replay': replay_motion})
+    table_text = format_table(table, title='Table II: DTW distance to the held-out expert')
+    (out / 'dtw_table.json').write_text(json.dumps(table, indent=1))
+    (out / 'dtw_table.txt').write_text(table_text + '\n')
+
+    shown = {name: pressing_force(m) for name, m in leader.items()}
+    plot_waveforms(shown, figures / 'waveforms.png', title='leader motion: x, y, z, Fx, Fy, Fz')
+    plot_xy_trajectories(shown, figures / 'xy_trajectories.png',
+                         title='x-y trajectory, red where Fz > 0.1 N')
+    follower_paths = {'non-expert': read_motion(bags / novice.bag_name, '/follower/state'),
+                      'expert': read_motion(bags / expert.bag_name, '/follower/state'),
+                      'robot replay of the translation': read_motion(replay_bag, '/follower/state')}
+    extent = default_extent(follower_paths['expert'])
+    ink = {}
+    for name, motion in follower_paths.items():
+        file = figures / f'calligraphy_{name.split()[0].replace("-", "_")}.png'
+        render_calligraphy(motion, file, extent=extent)
+        ink[name] = file.name
+
+    translator = Translator.load(model)
+    replay_result = json.loads((out / 'replay_result.json').read_text())
+    lines = [
+        '# mo2mo_ros demo report', '',
+        f'Character `{trials[0].character}`; {sum(t.skill == "expert" for t in trials)} expert and '
+        f'{sum(t.skill == "non-expert" for t in trials)} non-expert trials recorded in bilateral '
+        f'mode; held out: `{expert.bag_name}`, `{novice.bag_name}`.',
+        f'Model: `{model}` (sha256 `{translator.sha256[:16]}`).', '',
+        '## Table II: DTW distance to the held-out expert', '', '```', table_text, '```', '',
+        f'Replay tracking (controller): rms position error '
+        f'{np.round(np.array(replay_result["rms_position_error_m"]) * 1e3, 3).tolist()} mm, '
+        f'rms force error {np.round(replay_result["rms_force_error_n"], 3).tolist()} N.', '',
+        '## Calligraphy (follower brush, rendered from tip path and pressure)', '',
+        ' | '.join(ink), ' | '.join('---' for _ in ink),
+        ' | '.join(f'![{name}](figures/{file})' for name, file in ink.items()), '',
+        '## Motion (paper Fig. 9) and x-y trajectories (Figs. 10-12)', '',
+        '![waveforms](figures/waveforms.png)', '', '![xy](figures/xy_trajectories.png)', '',
+        '![loss curves](gan/loss_curves.png)', '',
+        '## Redo any step', '',
+        '```',
+        'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo record      # re-record every trial',
+        'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo train       # retrain (then translate, replay)',
+        'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo translate replay report',
+        f'python -m mo2mo_ros.tools.train --bags {bags} --output-dir {out / "gan"} --holdout 1',
+        f'python -m mo2mo_ros.tools.evaluate --help',
+        '```', '']
+    report = out / 'report.md'
+    report.write_text('\n'.join(lines))
+    return report
+
+
+# ----------------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='demo', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--output-dir', default='output/demo', help='default: %(default)s')
+    parser.add_argument('--character', default='ei', help='default: %(default)s (永)')
+    parser.add_argument('--expert-trials', type=int, default=3, help='paper: %(default)s')
+    parser.add_argument('--non-expert-trials', type=int, default=6, help='paper: %(default)s')
+    parser.add_argument('--epochs', type=int, help='GAN epochs (default: config/gan.yaml)')
+    parser.add_argument('--epochs-decay', type=int, help='GAN decay epochs (default: config)')
+    parser.add_argument('--gan-config', help='GAN YAML (default: config/gan.yaml)')
+    parser.add_argument('--redo', nargs='+', choices=STEPS, default=[],
+                        help='redo these steps even if their results exist')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if '--ros-args' in argv:
+        argv = argv[:argv.index('--ros-args')]
+    args = build_parser().parse_args(argv)
+    if args.expert_trials < 2 or args.non_expert_trials < 2:
+        print('demo: need at least 2 trials per skill (one is held out)', file=sys.stderr)
+        return 2
+    out = Path(args.output_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    trials = protocol(args.character, args.expert_trials, args.non_expert_trials)
+    redo = set(args.redo)
+    # a redone step invalidates everything after it
+    for step in STEPS:
+        if step in redo:
+            redo.update(STEPS[STEPS.index(step):])
+            break
+    t_start = time.monotonic()
+    config_dir = PACKAGE_ROOT / 'config'
+    rclpy.init()
+    client = DemoClient()
+    executor = MultiThreadedExecutor()
+    executor.add_node(client)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    timings = {}
+    try:
+        with Graph(out, config_dir) as graph:
+            client.wait_ready(graph)
+            t = time.monotonic()
+            record_trials(client, trials, out / 'bags', 'record' in redo)
+            timings['record'] = time.monotonic() - t
+            t = time.monotonic()
+            model = train_model(out, args.epochs, args.epochs_decay, args.gan_config,
+                                'train' in redo)
+            timings['train'] = time.monotonic() - t
+            heldout = next(t for t in reversed(trials) if t.skill == 'non-expert')
+            t = time.monotonic()
+            generated = translate_heldout(client, out, heldout, model, 'translate' in redo)
+            timings['translate'] = time.monotonic() - t
+            t = time.monotonic()
+            replay_bag = replay_translation(client, out, generated, 'replay' in redo)
+            timings['replay'] = time.monotonic() - t
+        t = time.monotonic()
+        report = write_report(out, trials, generated, replay_bag, model, argv)
+        timings['report'] = time.monotonic() - t
+    except KeyboardInterrupt:
+        log('interrupted: finished steps are kept; run the same command to resume')
+        return 130
+    except (RuntimeError, TimeoutError, subprocess.CalledProcessError, BagError) as error:
+        log(f'failed: {error}')
+        return 1
+    finally:
+        executor.shutdown()
+        client.destroy_node()
+        rclpy.try_shutdown()
+    total = time.monotonic() - t_start
+    timings['total'] = total
+    (out / 'timings.json').write_text(json.dumps(timings, indent=1))
+    log(f'done in {total / 60:.1f} min: {report}')
+    print((out / 'dtw_table.txt').read_text())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
