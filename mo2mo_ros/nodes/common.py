@@ -6,6 +6,7 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 
@@ -58,3 +59,51 @@ def robot_command(stamp_ns: int, force) -> RobotCommand:
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.force = np.asarray(force, dtype=float)
     return msg
+
+
+# Per-period messages of the control loop, built once per publisher and refilled in place:
+# rclpy's publish() serializes the message before it returns, so the next fill cannot change
+# what was sent. Constructing a RobotState costs ~10x more than refilling one (the generated
+# constructor and setters build and check every field), and the loop publishes several per period.
+class ReusedRobotState:
+    """One publisher's RobotState, refilled every period (what robot_state() builds, in place)."""
+
+    def __init__(self, frame_id: str):
+        self.msg = RobotState()
+        self.msg.header.frame_id = frame_id
+        self._stamp = self.msg.header.stamp
+        self._position, self._velocity = self.msg.position, self.msg.velocity
+        self._external_force = self.msg.external_force
+
+    def fill(self, stamp_ns: int, position, velocity, external_force) -> RobotState:
+        self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._position[:] = position
+        self._velocity[:] = velocity
+        self._external_force[:] = external_force
+        return self.msg
+
+
+class ReusedRobotCommand:
+    """One publisher's RobotCommand, refilled every period (what robot_command() builds, in place)."""
+
+    def __init__(self):
+        self.msg = RobotCommand()
+        self._stamp = self.msg.header.stamp
+        self._force = self.msg.force
+
+    def fill(self, stamp_ns: int, force) -> RobotCommand:
+        self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._force[:] = force
+        return self.msg
+
+
+class ReusedClock:
+    """The /clock message, refilled every period."""
+
+    def __init__(self):
+        self.msg = Clock()
+        self._stamp = self.msg.clock
+
+    def fill(self, stamp_ns: int) -> Clock:
+        self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        return self.msg
