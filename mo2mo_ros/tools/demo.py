@@ -313,18 +313,26 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     leader = {'non-expert': read_motion(bags / novice.bag_name),
               'expert': read_motion(bags / expert.bag_name),
               'generated': read_motion(generated)}
-    # the follower during the replayed trajectory (ease-in/out cut off), on the leader's sign
-    # convention (its -f is the reaction the virtual leader's force stands for)
+    # The robot's replay: the follower during the replayed trajectory (ease-in/out cut off),
+    # compared with what the follower did while the expert wrote: follower against follower,
+    # since a leader's force also carries the hand's push on both robots' masses.
     virtual = read_motion(replay_bag, '/motion/virtual_leader')
     replayed = read_motion(replay_bag, '/motion/follower')
     offset = (virtual.labels['start_stamp_ns'] - replayed.labels['start_stamp_ns']) * 1e-9
     inside = (replayed.t >= offset - 1e-9) & (replayed.t <= offset + virtual.duration + 1e-9)
     replay_motion = Motion(replayed.t[inside] - offset, replayed.position[inside],
-                           -replayed.force[inside])
+                           replayed.force[inside])
     table = dtw_table(leader['expert'], {'non-expert': leader['non-expert'],
-                                         'generated': leader['generated'],
-                                         'replay': replay_motion})
+                                         'generated': leader['generated']})
+    replay_table = dtw_table(read_motion(bags / expert.bag_name, '/motion/follower'),
+                             {'non-expert': read_motion(bags / novice.bag_name, '/motion/follower'),
+                              'replay': replay_motion})
+    table['distances']['replay (follower)'] = replay_table['distances']['replay']
+    table['ratios']['replay (follower)'] = replay_table['ratios']['replay']
     table_text = format_table(table, title='Table II: DTW distance to the held-out expert')
+    table_text += ('\n"replay (follower)": the follower replaying the translation, against the '
+                   "follower's record of the expert demonstration; its ratio is to the "
+                   "follower's record of the non-expert demonstration.")
     (out / 'dtw_table.json').write_text(json.dumps(table, indent=1))
     (out / 'dtw_table.txt').write_text(table_text + '\n')
 
