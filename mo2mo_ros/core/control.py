@@ -24,6 +24,8 @@ GRAVITY = 9.81
 
 
 def _vec(values) -> np.ndarray:
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.shape == (3,):
+        return values.copy()  # the common case, per period: skip broadcast_to (~10x slower)
     return np.broadcast_to(np.asarray(values, dtype=float), (3,)).copy()
 
 
@@ -98,6 +100,7 @@ class AxisObserver:
         """Advance one period given the new encoder position and the force applied since last."""
         c = self.config
         position = _vec(position)
+        applied_force = _vec(applied_force)
         if self.position is None:
             self.position = position
         raw_velocity = (position - self.position) / c.period
@@ -109,14 +112,14 @@ class AxisObserver:
         momentum_term = c.nominal_mass * self.observer_velocity
         if not self._primed:
             # Start the filters at steady state (robot at rest holding gravity): no start-up kick.
-            self._dob_state = _vec(applied_force) + c.dob_pole * momentum_term
-            self._rfob_state = _vec(applied_force) + c.force_filter_pole * momentum_term
+            self._dob_state = applied_force + c.dob_pole * momentum_term
+            self._rfob_state = applied_force + c.force_filter_pole * momentum_term
             self._primed = True
         self._dob_state = first_order_lowpass_step(
-            self._dob_state, _vec(applied_force) + c.dob_pole * momentum_term, c.dob_pole, c.period)
+            self._dob_state, applied_force + c.dob_pole * momentum_term, c.dob_pole, c.period)
         self.disturbance = self._dob_state - c.dob_pole * momentum_term
         self._rfob_state = first_order_lowpass_step(
-            self._rfob_state, _vec(applied_force) + c.force_filter_pole * momentum_term,
+            self._rfob_state, applied_force + c.force_filter_pole * momentum_term,
             c.force_filter_pole, c.period)
         rfob_disturbance = self._rfob_state - c.force_filter_pole * momentum_term
         self.external_force = -(rfob_disturbance - self._known_forces(self.observer_velocity))
@@ -165,8 +168,9 @@ class BilateralController:
         if blocked.any():
             sat.workspace = True
             tau = np.where(blocked, 0.0, tau)
-        clipped = np.clip(tau, -c.max_force, c.max_force)
-        sat.force = bool(np.any(clipped != tau))
+        # np.clip's result, bit for bit (NaN and signed zeros included), at half its cost
+        clipped = np.minimum(np.maximum(tau, -c.max_force), c.max_force)
+        sat.force = bool((clipped != tau).any())
         return clipped, sat
 
     def bilateral(self, sync_offset=0.0) -> tuple[np.ndarray, np.ndarray]:
