@@ -25,7 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
 from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
-from mo2mo_ros.nodes.common import CONTROL_QOS, ns_to_time, robot_state, run_node, time_to_ns
+from mo2mo_ros.nodes.common import CONTROL_QOS, ReusedClock, ReusedRobotState, run_node, time_to_ns
 
 
 class SimRobotNode(Node):
@@ -77,6 +77,8 @@ class SimRobotNode(Node):
 
         self.state_pub = self.create_publisher(RobotState, 'state', CONTROL_QOS)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if publish_clock else None
+        self._state_msg = ReusedRobotState(self.frame_id)
+        self._clock_msg = ReusedClock()
         self.create_subscription(RobotCommand, 'command', self.on_command, CONTROL_QOS)
         if self.role == 'leader':
             self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand, CONTROL_QOS)
@@ -150,10 +152,10 @@ class SimRobotNode(Node):
 
     def publish_state(self) -> None:
         r = self.robot
-        self.state_pub.publish(robot_state(self.stamp_ns, self.frame_id, r.position, r.velocity,
-                                           r.external_force))
+        self.state_pub.publish(self._state_msg.fill(self.stamp_ns, r.position, r.velocity,
+                                                    r.external_force))
         if self.clock_pub is not None:
-            self.clock_pub.publish(Clock(clock=ns_to_time(self.stamp_ns)))
+            self.clock_pub.publish(self._clock_msg.fill(self.stamp_ns))
         self.last_publish_wall = time.monotonic()
 
     def republish_if_waiting(self) -> None:
