@@ -1,0 +1,71 @@
+"""The main job end to end, reduced (2 + 2 trials of 十, a thin GAN, 2 epochs), through the same
+entry point as `bash scripts/demo.sh`: separate node processes, services and actions."""
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import yaml
+
+from mo2mo_ros.core.bag_io import read_labels, read_motion
+from mo2mo_ros.core.calligraphy import ink_stats
+
+from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL_GAN = dict(window=128, train_window_step=16, translate_window_step=32, ngf=8, ndf=8,
+                 unet_levels=4, n_layers_d=2, batch_size=8, epochs=2, epochs_decay=0,
+                 device='cpu')
+
+
+def run_demo(out: Path, gan_config: Path) -> subprocess.CompletedProcess:
+    command = [sys.executable, '-m', 'mo2mo_ros.tools.demo', '--output-dir', str(out),
+               '--character', 'ju', '--expert-trials', '2', '--non-expert-trials', '2',
+               '--gan-config', str(gan_config)]
+    return subprocess.run(command, capture_output=True, text=True, timeout=1500)
+
+
+def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore):  # noqa: F811
+    gan_config = tmp_path / 'gan_small.yaml'
+    values = yaml.safe_load((ROOT / 'config' / 'gan.yaml').read_text())
+    values.update(SMALL_GAN)
+    gan_config.write_text(yaml.safe_dump(values))
+    out = tmp_path / 'demo'
+
+    first = run_demo(out, gan_config)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    assert 'graph stopped cleanly' in first.stdout, first.stdout[-2000:]
+
+    bags = {p.name: p for p in (out / 'bags').iterdir()}
+    assert set(bags) == {'expert_ju_1', 'expert_ju_2', 'non-expert_ju_1', 'non-expert_ju_2',
+                         'replay_generated_ju'}
+    for name in ('expert_ju_2', 'non-expert_ju_1'):
+        counts, _ = read_with_rosbags(typestore, bags[name])   # an independent reader
+        assert counts['/motion/leader'] > 3000 and counts['/follower/state'] > 3000
+        skill, trial = name.rsplit('_', 2)[0], int(name[-1])
+        assert read_labels(bags[name])['skill'] == skill and read_labels(bags[name])['trial'] == trial
+    generated = read_motion(out / 'translations' / 'generated_ju')
+    source = read_motion(bags['non-expert_ju_2'])
+    assert len(generated) == len(source) and generated.is_finite()
+    assert read_labels(out / 'translations' / 'generated_ju')['source_bag'].endswith('non-expert_ju_2')
+    replay = read_motion(bags['replay_generated_ju'], '/follower/state')
+    assert replay.duration > source.duration and replay.force[:, 2].max() > 0.3
+
+    table = json.loads((out / 'dtw_table.json').read_text())
+    for name in ('non-expert', 'generated', 'replay (follower)'):
+        values = list(table['distances'][name].values())
+        assert len(values) == 6 and np.all(np.isfinite(values)) and min(values) > 0
+    for png in ('calligraphy_expert.png', 'calligraphy_non_expert.png', 'calligraphy_robot.png'):
+        stats = ink_stats(out / 'figures' / png)
+        assert 0.005 < stats['coverage'] < 0.5, (png, stats)
+    for png in ('waveforms.png', 'xy_trajectories.png'):
+        assert (out / 'figures' / png).stat().st_size > 20_000
+    report = (out / 'report.md').read_text()
+    assert 'Table II' in report and 'calligraphy_robot.png' in report
+    assert (out / 'gan' / 'loss_curves.png').is_file()
+
+    # resumable: a second run keeps every finished step
+    second = run_demo(out, gan_config)
+    assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
+    assert second.stdout.count('kept') >= 6, second.stdout
