@@ -9,8 +9,11 @@
 #
 # The two profiles differ the way the paper (and calligraphy teaching) describes experts: the expert
 # presses into strokes and varies the pressure, ends strokes with tome / hane / harai, and moves at a
-# confident, smooth pace; the non-expert writes the same shape slower and unevenly, with flat
-# pressure, weak stroke endings, tremor and hesitations.
+# confident, smooth pace, and writes the model's proportions the same way every trial; the
+# non-expert writes slower and unevenly, with flat pressure, weak stroke endings, tremor and
+# hesitations, and with *systematic* shape errors (proportions and slant off, harai cut short,
+# hane a stub) on top of a larger trial-to-trial jitter. Only the systematic part of the skill gap
+# can be learned from demonstrations: random jitter is different in every trial.
 # Units: SI (m, s, N, N/m, N s/m).
 
 profiles:
@@ -68,13 +71,20 @@ profiles:
     shape:
       jitter: 0.005                  # per-trial displacement of each control point (normalised box units)
       scale_cv: 0.01                 # per-trial size variation
+      # systematic shape (the same in every trial; an expert writes the model's proportions):
+      # (operator_model.systematic_shape; measured as repeatable offsets of stroke_endpoints())
+      width_factor: 1.0              # x extent relative to the model (about the box centre)
+      height_factor: 1.0             # y extent relative to the model
+      slant: 0.0                     # shear x += slant * (y - 0.5): > 0 verticals lean right at the top
+      harai_length_factor: 1.0       # share of a harai's sweep (after its last corner) drawn
+      hane_length_factor: 1.0        # share of the hane's hook drawn
     impedance:                       # hand impedance to the planned path (HandImpedance)
       stiffness_n_per_m: [500.0, 500.0, 400.0]
       damping_ns_per_m: [25.0, 25.0, 20.0]
       max_force_n: 15.0              # a hand does not push harder than this on a brush
 
   non_expert:
-    description: Beginner copying the same model, writes 永 in about 11.5-13 s (rest to rest).
+    description: Beginner copying the same model, writes 永 in about 11-13.5 s (rest to rest).
     pace:
       stroke_speed_mps: 0.075
       travel_speed_mps: 0.15
@@ -125,6 +135,12 @@ profiles:
     shape:
       jitter: 0.015
       scale_cv: 0.04
+      # Systematic errors, the same in every trial (what a teacher corrects; random jitter is not):
+      width_factor: 1.08             # spreads the character sideways ...
+      height_factor: 0.92            # ... and squats it: proportions off
+      slant: 0.06                    # verticals lean right at the top (the tate is not upright)
+      harai_length_factor: 0.8       # sweeps cut short (stopped, blunt) instead of swept out
+      hane_length_factor: 0.35       # the hook is a stub: the hane is all but missing
     impedance:
       stiffness_n_per_m: [400.0, 400.0, 300.0]
       damping_ns_per_m: [20.0, 20.0, 15.0]

@@ -5,7 +5,8 @@ import pytest
 
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.operator_model import (
-    HandImpedance, HandPlan, load_characters, load_profiles, measure_features, plan_writing)
+    SHAPE_DEFAULTS, HandImpedance, HandPlan, load_characters, load_profiles, measure_features,
+    plan_writing, stroke_endpoints, systematic_shape)
 
 SEEDS = (0, 1, 2)
 
@@ -160,3 +161,43 @@ def test_plan_sample_interpolates_and_holds_at_the_ends():
     np.testing.assert_array_equal(p0, plan.position[0])
     assert not v0.any()
     assert plan.sample(plan.duration + 5)[2] == plan.press_force[-1]
+
+
+def test_systematic_shape_transform():
+    points = np.array([[0.5, 0.5], [0.5, 1.0], [1.0, 0.5]])
+    np.testing.assert_allclose(systematic_shape(points, SHAPE_DEFAULTS), points)
+    np.testing.assert_allclose(systematic_shape(points, {}), points)
+    out = systematic_shape(points, {'width_factor': 1.1, 'height_factor': 0.9, 'slant': 0.1})
+    np.testing.assert_allclose(out, [[0.5, 0.5], [0.5 + 0.1 * 0.45, 0.95], [1.05, 0.5]])
+    expert = load_profiles()['expert'].shape
+    assert all(expert[k] == v for k, v in SHAPE_DEFAULTS.items())
+
+
+def test_non_expert_shape_errors_are_systematic_not_only_random():
+    """The skill gap in x-y must be learnable: the non-expert's stroke ends are displaced from
+    the expert's the same way in every trial (short harai, stub hane, slanted, squat and wide),
+    by more than the non-expert's own trial-to-trial spread; the expert is consistent."""
+    seeds = range(6)
+    expert = np.array([stroke_endpoints(plan_writing('ei', 'expert', s)) for s in seeds])
+    novice = np.array([stroke_endpoints(plan_writing('ei', 'non_expert', s)) for s in seeds])
+    assert expert.shape == novice.shape == (6, 5, 2, 2)
+    offset = np.linalg.norm(novice.mean(0) - expert.mean(0), axis=-1)    # (5 strokes, start/end)
+    spread = np.linalg.norm(novice.std(0), axis=-1)
+    ends = [s.ending for s in load_characters()['ei'].strokes]
+    for k, ending in enumerate(ends):
+        if ending == 'harai':   # cut short: the sweep ends millimetres early
+            assert offset[k, 1] > 0.003 and offset[k, 1] > 2 * spread[k, 1], (k, offset, spread)
+    assert np.median(offset) > 1.5 * np.median(spread)
+    assert np.linalg.norm(expert.std(0), axis=-1).max() < 0.5 * np.median(offset)
+
+    def hook_length(plan):   # x-y path of the hane from its ending to the top of its lift
+        span = next(s for s in plan.strokes if s.ending == 'hane')
+        hover = load_profiles()[plan.profile].lift['hover_height_m']
+        z = plan.position[span.end_index:, 2]
+        top = span.end_index + int(np.argmax(z >= 0.9 * hover))
+        return np.linalg.norm(np.diff(plan.position[span.ending_index:top, :2], axis=0),
+                              axis=1).sum()
+    expert_hooks = [hook_length(plan_writing('ei', 'expert', s)) for s in seeds]
+    novice_hooks = [hook_length(plan_writing('ei', 'non_expert', s)) for s in seeds]
+    # (the novice's path length includes its tremor)
+    assert np.mean(novice_hooks) < 0.7 * np.mean(expert_hooks), (novice_hooks, expert_hooks)

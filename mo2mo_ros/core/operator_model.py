@@ -394,6 +394,40 @@ class _PlanBuilder:
                 np.vstack(self.xy).copy())
 
 
+#: Neutral values of the systematic shape keys of a profile's `shape` section (an expert's).
+SHAPE_DEFAULTS = {'width_factor': 1.0, 'height_factor': 1.0, 'slant': 0.0,
+                  'harai_length_factor': 1.0, 'hane_length_factor': 1.0}
+
+
+def systematic_shape(points: np.ndarray, shape: dict) -> np.ndarray:
+    """Control points (normalised box) as a writer with this `shape` section draws them every
+    time: proportions scaled about the box centre (width_factor in x, height_factor in y), then
+    sheared by `slant` (x moves by slant * (y - 0.5): > 0 leans the verticals to the right at the
+    top). Identity for the neutral values (SHAPE_DEFAULTS)."""
+    get = lambda key: float(shape.get(key, SHAPE_DEFAULTS[key]))  # noqa: E731
+    centred = np.asarray(points, float) - 0.5
+    x = centred[:, 0] * get('width_factor')
+    y = centred[:, 1] * get('height_factor')
+    return np.column_stack([x + get('slant') * y, y]) + 0.5
+
+
+def _shorten_ending(path, ending: str, shape: dict):
+    """A stroke path (xy, s, corner_s) cut short where the writer ends the stroke early: a harai
+    keeps harai_length_factor of its length measured from the last corner (the whole stroke when
+    it has none), a hane keeps hane_length_factor of its hook (the piece after the last corner)."""
+    xy, s, corner_s = path
+    key = {'harai': 'harai_length_factor', 'hane': 'hane_length_factor'}.get(ending)
+    factor = float(shape.get(key, 1.0)) if key else 1.0
+    if factor >= 1.0:
+        return path
+    if not 0.0 < factor:
+        raise ValueError(f'{key} must be in (0, 1], got {factor}')
+    last_corner = corner_s[-1] if corner_s else 0.0
+    keep = last_corner + factor * (s[-1] - last_corner)
+    n = max(2, int(np.searchsorted(s, keep)) + 1)
+    return xy[:n].copy(), s[:n].copy(), corner_s
+
+
 def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: float = 0.08,
                  rest=None, rate_hz: float = 1000.0) -> HandPlan:
     """Plan one trial of writing `character` with skill `profile` (names or loaded objects).
@@ -423,9 +457,12 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
     stroke_lengths = []
     strokes_m = []
     for spec in char.strokes:
-        pts = spec.points + prof.shape['jitter'] * rng.standard_normal(spec.points.shape)
+        # systematic shape of the writer (same every trial), then this trial's random jitter
+        pts = systematic_shape(spec.points, prof.shape)
+        pts = pts + prof.shape['jitter'] * rng.standard_normal(spec.points.shape)
         pts_m = origin + (pts - 0.5) * scale
-        strokes_m.append(_stroke_path(pts_m, spec.corners))
+        path = _stroke_path(pts_m, spec.corners)
+        strokes_m.append(_shorten_ending(path, spec.ending, prof.shape))
         stroke_lengths.append(strokes_m[-1][1][-1])
     # Hesitations fall on strokes in proportion to their length (long strokes invite a pause).
     weights = np.array(stroke_lengths) / np.sum(stroke_lengths)
@@ -636,7 +673,8 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
     strokes), hesitation_count, harai_taper_slope_n_per_s (slope of Fz over time over the moving
     last quarter of each harai; negative = tapering), harai_end_force_ratio (Fz over the last
     10 % of a harai's length / its middle), hane_lift_speed_mps (peak upward speed around the end
-    of a hane), tome_end_press_ratio (peak Fz of a tome's end / its middle).
+    of a hane), tome_end_press_ratio (peak Fz of a tome's end / its middle). The systematic
+    shape (proportions, slant, short harai / hane) is measured by stroke_endpoints().
     """
     if isinstance(motion_or_plan, HandPlan):
         character = character or motion_or_plan.character
@@ -748,3 +786,15 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
     out['hane_lift_speed_mps'] = float(np.mean(lifts)) if lifts else nan
     out['tome_end_press_ratio'] = float(np.mean(tomes)) if tomes else nan
     return out
+
+
+def stroke_endpoints(motion_or_plan, contact_threshold_n: float = 0.1) -> np.ndarray:
+    """(strokes, 2, 2) x-y [m] where each stroke touches down and where it leaves the paper
+    (contact_segments of the motion, or of the plan's ideal motion): the systematic shape of a
+    writer shows in these points as an offset that repeats every trial (a short harai ends
+    early, a missing hane ends near its corner, a slanted tate ends displaced in x), the random
+    jitter as their trial-to-trial spread."""
+    motion = (motion_or_plan.as_ideal_motion() if isinstance(motion_or_plan, HandPlan)
+              else motion_or_plan)
+    segments = contact_segments(motion, contact_threshold_n)
+    return np.array([[motion.position[a, :2], motion.position[b - 1, :2]] for a, b in segments])
