@@ -6,16 +6,13 @@ interrupted with SIGINT and must exit 0.
 """
 import os
 from pathlib import Path
-import signal
-import subprocess
-import time
 
 from ament_index_python.packages import get_package_share_directory
 import importlib.metadata
 import pytest
 
 from mo2mo_ros.testing import NodeHarness, wait_until
-from mo2mo_ros.tools.processes import ros2_run_path
+from mo2mo_ros.tools.processes import NodeProcess, ros2_run_path
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -53,22 +50,22 @@ def test_every_declared_executable_is_where_ros2_run_looks():
 @pytest.mark.parametrize('executable', sorted(NODES))
 def test_node_executable_starts_and_exits_cleanly_on_sigint(executable, tmp_path):
     ros_args, node_name = NODES[executable]
-    env = dict(os.environ, MO2MO_OUTPUT_DIR=str(tmp_path))
-    process = subprocess.Popen(
-        [str(ros2_run_path('mo2mo_ros', executable)), '--ros-args', *ros_args],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, cwd=tmp_path)
+    # logger name of the node: what its own log lines carry (nodes of earlier tests may still be
+    # in the DDS graph for a moment, so the graph alone does not prove this process is up)
+    logger = node_name.lstrip('/').replace('/', '.')
+    node = NodeProcess(executable, ros_args, tmp_path / 'node.log',
+                       env=dict(os.environ, MO2MO_OUTPUT_DIR=str(tmp_path)))
     try:
         with NodeHarness() as ros:
             probe = ros.node('executable_probe')
+            wait_until(lambda: f'[{logger}]' in node.log_tail(50) or not node.alive(),
+                       timeout=60.0, what=f'{executable} to log as {logger}')
+            assert node.alive(), node.log_tail()
             wait_until(lambda: node_name in {
                 (ns.rstrip('/') + '/' + n) for n, ns in probe.get_node_names_and_namespaces()},
                 timeout=30.0, what=f'{node_name} to join the graph')
-        process.send_signal(signal.SIGINT)
-        output, _ = process.communicate(timeout=20)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
-    text = output.decode(errors='replace')
-    assert process.returncode == 0, f'{executable} exited {process.returncode}:\n{text}'
+        returncode = node.stop(timeout=20.0)
+    text = node.log_tail(200)
+    assert returncode == 0, f'{executable} exited {returncode}:\n{text}'
     assert 'Traceback' not in text, text

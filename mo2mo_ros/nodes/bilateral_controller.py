@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from mo2mo_msgs.action import Replay
@@ -61,10 +61,17 @@ class BilateralControllerNode(Node):
         if initial_mode not in (IDLE, BILATERAL):
             raise ValueError(f"mode must be '{IDLE}' or '{BILATERAL}', not {initial_mode!r}")
 
-        self.lock = threading.Lock()  # state callbacks vs services / action thread
+        # Callbacks never block (the replay action is a coroutine the control loop resolves), so
+        # one thread serves all; the lock guards the same state when hosted on a multithreaded
+        # executor (in-process tests may use one).
+        self.lock = threading.RLock()
         self.mode = IDLE
         self.estopped = False
-        self.replay = None
+        self.replay = None                # the running ReplayPlan
+        self.replay_goal = None           # its goal handle
+        self.replay_cancelled = False
+        self.replay_finished = None       # Future resolved by the control loop
+        self.feedback_periods = max(1, int(round(0.05 / self.config.period)))  # 20 Hz feedback
         self.pending = {role: None for role in ROLES}       # newest unanswered state
         self.applied = {role: self._gravity() for role in ROLES}  # force applied since last state
         self.last_state_wall = {role: None for role in ROLES}
@@ -73,7 +80,6 @@ class BilateralControllerNode(Node):
         self.sync_remaining = 0
         self.limit_hits = 0
 
-        control_group = MutuallyExclusiveCallbackGroup()
         self.command_pubs = {r: self.create_publisher(RobotCommand, f'/{r}/command', CONTROL_QOS)
                              for r in ROLES}
         self.motion_pubs = {r: self.create_publisher(RobotState, f'/motion/{r}', CONTROL_QOS)
@@ -86,14 +92,13 @@ class BilateralControllerNode(Node):
         for role in ROLES:
             self.create_subscription(RobotState, f'/{role}/state',
                                      lambda msg, role=role: self.on_state(role, msg),
-                                     CONTROL_QOS, callback_group=control_group)
+                                     CONTROL_QOS)
         self.create_service(SetMode, '~/set_mode', self.on_set_mode)
         self.create_service(Trigger, '~/estop', self.on_estop)
         self.create_timer(0.05, self.check_watchdog)
         self.replay_server = ActionServer(
             self, Replay, '~/replay', execute_callback=self.execute_replay,
-            goal_callback=self.on_replay_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
-            callback_group=ReentrantCallbackGroup())
+            goal_callback=self.on_replay_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.set_mode(initial_mode)
         self.get_logger().info(
             f'controller up in {self.mode} mode: Kp {self.config.kp:g}, Kd {self.config.kd:g}, '
@@ -134,9 +139,7 @@ class BilateralControllerNode(Node):
     def on_estop(self, request, response):
         with self.lock:
             self.estopped = True
-            if self.replay is not None:
-                self.replay.trajectory_end = min(self.replay.trajectory_end, self.replay.index)
-                self.replay.index = len(self.replay)
+            self.interrupt_replay()
             self.set_mode(IDLE)
             for role in ROLES:
                 self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
@@ -198,6 +201,7 @@ class BilateralControllerNode(Node):
             replay.record_error(self.law.follower.position, self.law.follower.external_force)
             replay.index += 1
             self.log_limits()
+            self.advance_replay(replay)
         else:
             tau = self._gravity()
         self.send(role, stamp, tau)
@@ -226,9 +230,7 @@ class BilateralControllerNode(Node):
             self.get_logger().error(
                 f'no state from {", ".join(stale)} for {gap * 1e3:.0f} ms '
                 f'(limit {limit * 1e3:g} ms): zero force, idle')
-            if self.replay is not None:
-                self.replay.trajectory_end = min(self.replay.trajectory_end, self.replay.index)
-                self.replay.index = len(self.replay)
+            self.interrupt_replay()
             self.set_mode(IDLE)
             for role in ROLES:
                 self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
@@ -242,7 +244,9 @@ class BilateralControllerNode(Node):
                 return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def execute_replay(self, goal_handle):
+    async def execute_replay(self, goal_handle):
+        """Set the plan up, then wait (without blocking the executor) for the control loop,
+        which steps the plan, publishes feedback and resolves replay_finished."""
         goal = goal_handle.request
         result = Replay.Result()
         try:
@@ -256,6 +260,9 @@ class BilateralControllerNode(Node):
                 plan = build_replay_plan(motion, start, self.config.period, ease_in=ease,
                                          lift=self.ease_out_lift)
                 self.replay = plan
+                self.replay_goal = goal_handle
+                self.replay_cancelled = False
+                self.replay_finished = Future()
                 self.set_mode(MOTION_COPY)
         except (ValueError, OSError) as error:
             goal_handle.abort()
@@ -265,37 +272,16 @@ class BilateralControllerNode(Node):
             return result
 
         self.get_logger().info(f'replaying {goal.trajectory_bag} ({motion.duration:.2f} s)')
-        feedback = Replay.Feedback()
-        cancelled = False
-        while True:
-            with self.lock:
-                done = plan.done or self.mode != MOTION_COPY
-                if goal_handle.is_cancel_requested and not cancelled:
-                    cancelled = True
-                    plan.abort_from(self.law.follower.position, self.config.period,
-                                    self.ease_out_lift, 0.3)
-                if plan.position_error:
-                    feedback.position_error = plan.position_error[-1]
-                    feedback.force_error = plan.force_error[-1]
-                feedback.progress = plan.progress
-            if done:
-                break
-            goal_handle.publish_feedback(feedback)
-            time.sleep(0.05)
+        outcome = await self.replay_finished
 
-        with self.lock:
-            interrupted = self.mode != MOTION_COPY  # e-stop or watchdog
-            self.replay = None
-            if self.mode == MOTION_COPY:
-                self.set_mode(IDLE)
         rms_position, rms_force = plan.rms_errors()
         result.rms_position_error = rms_position
         result.rms_force_error = rms_force
         result.duration = (min(plan.index, plan.trajectory_end) - plan.trajectory_start) * self.config.period
-        if cancelled:
+        if outcome == 'cancelled':
             goal_handle.canceled()
             result.message = 'replay cancelled: eased out and lifted'
-        elif interrupted:
+        elif outcome == 'interrupted':
             goal_handle.abort()
             result.message = 'replay interrupted by e-stop or watchdog'
         else:
@@ -307,9 +293,42 @@ class BilateralControllerNode(Node):
         self.get_logger().info(result.message)
         return result
 
+    def interrupt_replay(self) -> None:
+        replay = self.replay
+        if replay is not None:
+            replay.trajectory_end = min(replay.trajectory_end, replay.index)
+            replay.index = len(replay)
+            self.finish_replay('interrupted')
+
+    def advance_replay(self, replay) -> None:
+        """Per-period bookkeeping of a running replay: feedback, cancel, completion."""
+        goal_handle = self.replay_goal
+        if replay.index % self.feedback_periods == 0:
+            if goal_handle.is_cancel_requested and not self.replay_cancelled:
+                self.replay_cancelled = True
+                replay.abort_from(self.law.follower.position, self.config.period,
+                                  self.ease_out_lift, 0.3)
+            feedback = Replay.Feedback()
+            feedback.progress = replay.progress
+            if replay.position_error:
+                feedback.position_error = replay.position_error[-1]
+                feedback.force_error = replay.force_error[-1]
+            goal_handle.publish_feedback(feedback)
+        if replay.done:
+            self.set_mode(IDLE)
+            self.finish_replay('cancelled' if self.replay_cancelled else 'done')
+
+    def finish_replay(self, outcome: str) -> None:
+        if self.replay is None:
+            return
+        self.replay = None
+        self.replay_goal = None
+        if not self.replay_finished.done():
+            self.replay_finished.set_result(outcome)
+
 
 def main(args=None):
-    run_node(BilateralControllerNode, args, multithreaded=True)
+    run_node(BilateralControllerNode, args)
 
 
 if __name__ == '__main__':

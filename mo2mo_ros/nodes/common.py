@@ -4,7 +4,7 @@ from __future__ import annotations
 from builtin_interfaces.msg import Time
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -16,21 +16,23 @@ CONTROL_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
 
 
-def run_node(node_class, args=None, multithreaded: bool = False) -> None:
-    """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly."""
+def run_node(node_class, args=None) -> None:
+    """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly.
+
+    One thread: no node callback blocks (long actions are coroutines resolved by the control
+    loop), and rclpy's MultiThreadedExecutor costs ~2 ms per control period here.
+    """
     rclpy.init(args=args)
     node = None
+    executor = SingleThreadedExecutor()
     try:
         node = node_class()
-        if multithreaded:
-            executor = MultiThreadedExecutor()
-            executor.add_node(node)
-            executor.spin()
-        else:
-            rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

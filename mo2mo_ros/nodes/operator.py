@@ -12,13 +12,12 @@ or lets go (zero force).
 from __future__ import annotations
 
 import threading
-import time
 
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
@@ -38,7 +37,10 @@ class OperatorNode(Node):
         self.characters = load_characters(characters_file or None)
         self.profiles = load_profiles(profiles_file or None)
 
-        self.lock = threading.Lock()
+        self.lock = threading.Lock()  # for multithreaded hosts; callbacks never block
+        self.feedback_periods = 50
+        self.writing = None   # (goal_handle, Future resolved by on_leader_state) while writing
+        self.periods = 0
         self.plan = None
         self.hand = None
         self.plan_start_ns = None
@@ -48,12 +50,10 @@ class OperatorNode(Node):
         self.stroke_name = ''
 
         self.wrench_pub = self.create_publisher(WrenchStamped, '/leader/hand_wrench', CONTROL_QOS)
-        self.create_subscription(RobotState, '/leader/state', self.on_leader_state, CONTROL_QOS,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_subscription(RobotState, '/leader/state', self.on_leader_state, CONTROL_QOS)
         self.write_server = ActionServer(
             self, WriteCharacter, '~/write', execute_callback=self.execute_write,
-            goal_callback=self.on_write_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
-            callback_group=ReentrantCallbackGroup())
+            goal_callback=self.on_write_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.get_logger().info(
             f'operator ready: characters {sorted(self.characters)}, skills {sorted(self.profiles)}')
 
@@ -69,6 +69,8 @@ class OperatorNode(Node):
                 self.plan_time = (stamp_ns - self.plan_start_ns) * 1e-9
                 p, pv, press = self.plan.sample(self.plan_time)
                 force = self.hand.force(p, pv, press, x, v)
+                self.periods += 1
+                self.track_writing()
             elif self.hold is not None:
                 position, impedance = self.hold
                 force = impedance.force(position, np.zeros(3), 0.0, x, v)
@@ -97,7 +99,7 @@ class OperatorNode(Node):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def execute_write(self, goal_handle):
+    async def execute_write(self, goal_handle):
         goal = goal_handle.request
         with self.lock:
             rest = self.leader_position.copy()
@@ -105,32 +107,18 @@ class OperatorNode(Node):
         plan = plan_writing(self.characters[goal.character], profile,
                             seed=goal.seed, origin=self.origin, size=self.size, rest=rest)
         hand = HandImpedance.from_profile(profile)
+        finished = Future()
         with self.lock:
             self.plan, self.hand, self.plan_start_ns, self.plan_time = plan, hand, None, 0.0
+            self.periods = 0
+            self.writing = (goal_handle, finished)
         self.get_logger().info(f'writing {goal.character!r} as {goal.skill}, seed {goal.seed}: '
                                f'{plan.duration:.2f} s planned')
-        feedback = WriteCharacter.Feedback()
-        cancelled = False
-        while True:
-            with self.lock:
-                elapsed = self.plan_time
-            if goal_handle.is_cancel_requested:
-                cancelled = True
-                break
-            if elapsed >= plan.duration:
-                break
-            feedback.progress = float(elapsed / plan.duration)
-            index = int(np.searchsorted(plan.t, elapsed))
-            feedback.stroke = next((s.name for s in plan.strokes
-                                    if s.start_index <= index < s.end_index), '')
-            goal_handle.publish_feedback(feedback)
-            time.sleep(0.05)
-        with self.lock:
-            self.plan = None
-            self.hold = (self.leader_position.copy(), hand) if self.hold_between_trials else None
+        outcome = await finished
+        elapsed = plan.duration if outcome == 'done' else self.plan_time
         result = WriteCharacter.Result()
         result.duration = float(elapsed)
-        if cancelled:
+        if outcome == 'cancelled':
             goal_handle.canceled()
             result.message = 'writing cancelled'
         else:
@@ -140,9 +128,32 @@ class OperatorNode(Node):
         self.get_logger().info(result.message)
         return result
 
+    def track_writing(self) -> None:
+        """Per period while writing: feedback, cancel, and the end of the plan."""
+        goal_handle, finished = self.writing
+        plan = self.plan
+        outcome = None
+        if self.plan_time >= plan.duration:
+            outcome = 'done'
+        elif self.periods % self.feedback_periods == 0:
+            if goal_handle.is_cancel_requested:
+                outcome = 'cancelled'
+            else:
+                feedback = WriteCharacter.Feedback()
+                feedback.progress = float(self.plan_time / plan.duration)
+                index = int(np.searchsorted(plan.t, self.plan_time))
+                feedback.stroke = next((s.name for s in plan.strokes
+                                        if s.start_index <= index < s.end_index), '')
+                goal_handle.publish_feedback(feedback)
+        if outcome:
+            self.plan = None
+            self.writing = None
+            self.hold = (self.leader_position.copy(), self.hand) if self.hold_between_trials else None
+            finished.set_result(outcome)
+
 
 def main(args=None):
-    run_node(OperatorNode, args, multithreaded=True)
+    run_node(OperatorNode, args)
 
 
 if __name__ == '__main__':

@@ -20,7 +20,7 @@ from typing import Callable, TypeVar
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import Executor, MultiThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 
 NodeT = TypeVar('NodeT', bound=Node)
@@ -56,7 +56,8 @@ class NodeHarness:
     def __init__(self, executor: Executor | None = None, args: list[str] | None = None):
         self.context = Context()
         rclpy.init(args=args, context=self.context)
-        self.executor = executor or MultiThreadedExecutor(num_threads=4, context=self.context)
+        # one thread, as the nodes run in their own processes (see nodes/common.run_node)
+        self.executor = executor or SingleThreadedExecutor(context=self.context)
         self._nodes: list[Node] = []
         self._thread = threading.Thread(target=self._spin, name='node-harness', daemon=True)
         self._thread.start()
