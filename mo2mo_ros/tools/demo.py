@@ -37,6 +37,7 @@ from mo2mo_msgs.action import Replay, WriteCharacter
 from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
 from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.testing import isolated_ros_environment
 from mo2mo_ros.tools.processes import NodeProcess
 
 STEPS = ('record', 'train', 'translate', 'replay', 'report')
@@ -392,6 +393,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--epochs', type=int, help='GAN epochs (default: config/gan.yaml)')
     parser.add_argument('--epochs-decay', type=int, help='GAN decay epochs (default: config)')
     parser.add_argument('--gan-config', help='GAN YAML (default: config/gan.yaml)')
+    parser.add_argument('--domain-id', type=int,
+                        help='ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID if set, else a '
+                             'random private one, so two demos on a machine never mix)')
     parser.add_argument('--redo', nargs='+', choices=STEPS, default=[],
                         help='redo these steps even if their results exist')
     return parser
@@ -416,6 +420,11 @@ def main(argv: list[str] | None = None) -> int:
             break
     t_start = time.monotonic()
     config_dir = PACKAGE_ROOT / 'config'
+    if args.domain_id is not None or 'ROS_DOMAIN_ID' not in os.environ:
+        domain = isolated_ros_environment(args.domain_id)   # the node processes inherit it
+    else:
+        domain = int(os.environ['ROS_DOMAIN_ID'])
+    log(f'ROS_DOMAIN_ID={domain} (to watch: ROS_DOMAIN_ID={domain} ros2 topic list)')
     rclpy.init()
     client = DemoClient()
     executor = MultiThreadedExecutor()
