@@ -137,3 +137,21 @@ def test_motion_copy_reproduces_saved_position_and_force():
     steady = slice(1000, None)
     assert np.sqrt(np.mean((log[steady, :3] - saved[steady, 4:7]) ** 2)) < 5e-4
     assert np.sqrt(np.mean((log[steady, 5] - saved[steady, 12]) ** 2)) < 0.3
+
+
+def test_commands_saturate_at_the_force_and_workspace_limits():
+    config = ControllerConfig(max_force=5.0)
+    law = BilateralController(config)
+    law.observe([0.30, 0.05, 0.02], np.zeros(3), [0.25, 0.05, 0.02], np.zeros(3))
+    # 5 cm apart in x: the PD asks for far more than 5 N
+    tau_l, tau_f = law.bilateral()
+    assert np.abs(tau_l).max() <= 5.0 and np.abs(tau_f).max() <= 5.0
+    assert law.last_saturation.force
+    # both are outside the workspace (x > 0.21 m): the follower, pulled further out towards
+    # the leader, gets no x force; the leader, pulled back in, keeps its (clipped) force
+    assert law.last_saturation.workspace
+    assert tau_f[0] == 0.0 and tau_l[0] == -5.0
+    law = BilateralController(ControllerConfig())
+    law.observe([0.05, 0.05, 0.02], np.zeros(3), [0.05, 0.05, 0.02], np.zeros(3))
+    law.bilateral()
+    assert not law.last_saturation.force and not law.last_saturation.workspace
