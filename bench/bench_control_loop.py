@@ -502,7 +502,7 @@ def main() -> None:
     finally:
         procs.close()
 
-    print(f'\n(c) bare rclpy ping-pong, RobotState on CONTROL_QOS (round trip)')
+    print('\n(c) bare rclpy ping-pong, RobotState on CONTROL_QOS (round trip)')
     print(f'   {"":40s} {"trips/s":>8s} {"mean us":>8s} {"p50 us":>8s} {"p99 us":>8s}   CPU')
     for r in bare:
         print(f'   {r["name"]:40s} {r["per_s"]:8.0f} {r["mean_us"]:8.0f} {r["p50_us"]:8.0f} '

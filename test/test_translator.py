@@ -56,7 +56,7 @@ def workspace(tmp_path_factory):
 
 @pytest.fixture
 def translator(ros, workspace):
-    node = ros.add(TranslatorNode, parameter_overrides=[
+    ros.add(TranslatorNode, parameter_overrides=[
         Parameter('model', value=str(workspace['model'])),
         Parameter('output_dir', value=str(workspace['out']))])
     client = ros.node('translator_client').create_client(Translate, '/translator/translate')

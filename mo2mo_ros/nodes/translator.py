@@ -14,7 +14,6 @@ import os
 from pathlib import Path
 import threading
 
-import numpy as np
 from rclpy.node import Node
 
 from mo2mo_msgs.msg import AxisSummary

@@ -375,7 +375,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo train       # retrain (then translate, replay)',
         'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo translate replay report',
         f'python -m mo2mo_ros.tools.train --bags {bags} --output-dir {out / "gan"} --holdout 1',
-        f'python -m mo2mo_ros.tools.evaluate --help',
+        'python -m mo2mo_ros.tools.evaluate --help',
         '```', '']
     report = out / 'report.md'
     report.write_text('\n'.join(lines))
