@@ -2,15 +2,18 @@
 
     python bench/bench_gan.py                     # latency, throughput, DTW timings
     python bench/bench_gan.py --model ckpt.safetensors
-    python bench/bench_gan.py --ablation          # paper-like vs force-aware, Table II ratios
+    python bench/bench_gan.py --ablation          # paper-like vs improved, Table II ratios
+    python bench/bench_gan.py --ablation --ablation-data /tmp/gan_demo/bags   # on recorded bags
 
 Prints
   * translation latency of 8 s and 60 s motions after the model is loaded (median of repeats),
   * training throughput in windows/s (optimize_parameters on batches of the config),
   * DTW of two 800-sample series: the project's plain-Python reference recurrence beside
     dtaidistance's C kernel, in the same run, with their ratio,
-  * with --ablation: the force ablation (config force_aware false = paper-like, true = improved)
-    trained on the synthetic operator's demonstrations and scored on held-out trials.
+  * with --ablation: paper-like vs improved variants (ABLATION_VARIANTS) trained on the paper's
+    protocol (2 expert + 5 non-expert trials of 'ei', the last of each held out) and scored on
+    the held-out trials (Table II ratios); data from recorded demo bags, or synthetic: the
+    operator's ideal plan motion or a recorded-like simulation of the leader (recorded_like).
 Numbers depend on the machine and its load; the script prints the device and thread count.
 """
 from __future__ import annotations
@@ -35,7 +38,7 @@ from mo2mo_ros.core.gan.dataset import Normaliser  # noqa: E402
 from mo2mo_ros.core.gan.model import Pix2Pix1d  # noqa: E402
 from mo2mo_ros.core.gan.trainer import resolve_device  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
-from mo2mo_ros.core.motion import Motion  # noqa: E402
+from mo2mo_ros.core.motion import AXES, Motion  # noqa: E402
 from mo2mo_ros.core.windowing import MinMax  # noqa: E402
 
 
@@ -115,42 +118,114 @@ def bench_dtw(length: int, repeats: int):
           f'2-D path (C) {1e3 * statistics.median(c_path):.2f} ms')
 
 
-#: Variants of the ablation: name -> config overrides. Same data, seed and epochs for each.
+#: Variants of the ablation: name -> config overrides of config/gan.yaml. Same data, seed and
+#: epochs for each. 'paper-like' is the paper's setup (section 3 / Table II): per-input min/max
+#: of every channel, one discriminator, one L1 weight, a plain (non-residual) U-Net.
 ABLATION_VARIANTS = {
-    'paper-like': dict(force_aware=False, residual_generator=False),
-    'force-aware': dict(force_aware=True, residual_generator=False),
-    'force-aware + residual G': dict(force_aware=True, residual_generator=True),
+    'paper-like': dict(force_aware=False, residual_generator=False, position_scaling='input'),
+    'force-aware': dict(force_aware=True, residual_generator=False, position_scaling='input'),
+    'force-aware + residual G': dict(force_aware=True, residual_generator=True,
+                                     position_scaling='input'),
+    'improved (config/gan.yaml)': dict(),
 }
 
+#: The paper's protocol as the demo records it (mo2mo_ros.tools.demo): 'ei', expert trials 1-3
+#: (seeds 1-3) and non-expert trials 1-6 (seeds 101-106); the last trial of each is held out.
+PROTOCOL_SEEDS = {'expert': (1, 2, 3), 'non_expert': (101, 102, 103, 104, 105, 106)}
+#: Where the demo writes (config/operator.yaml) and the leader's rest pose at the start.
+DEMO_ORIGIN, DEMO_SIZE, DEMO_REST = (0.10, 0.10), 0.08, (0.145, 0.055, 0.02)
+#: Moving masses the hand accelerates under bilateral control: leader + follower, each the
+#: controller's nominal mass (config/bilateral_controller.yaml, 1.2 / 0.7 / 0.3 kg in x / y / z).
+PAIR_MASS_KG = (2.4, 1.4, 0.6)
 
-def bench_ablation(config, epochs: int, epochs_decay: int, device: str, n_train: int,
-                   character: str, variants=None):
-    """Train and score each variant (default ABLATION_VARIANTS) on the same data."""
-    from mo2mo_ros.core.gan.trainer import train
+
+def recorded_like(plan, mass=PAIR_MASS_KG, paper_stiffness=1000.0, paper_damping=10.0,
+                  friction=0.3, rate_hz: float = 100.0) -> Motion:
+    """A cheap stand-in for the leader motion the node graph records (/motion/leader): the hand
+    impedance (HandImpedance of the plan's profile) drives the combined mass of leader and
+    follower, the paper (config/sim_follower.yaml: 1000 N/m, 10 N s/m, friction 0.3) pushes on
+    the follower, and the recorded force is the hand's (pushing down: Fz < 0; it includes the
+    push that accelerates the masses). Against a recorded demo of the same plan it tracks the
+    position to ~1 mm and the force with correlation ~0.7; it is for benchmarking only."""
+    from mo2mo_ros.core.operator_model import HandImpedance
+    hand = HandImpedance.from_profile(plan.profile)
+    mass = np.asarray(mass, float)
+    dt = 1.0 / plan.rate_hz
+    x, v = plan.position[0].copy(), np.zeros(3)
+    positions, forces = np.empty_like(plan.position), np.empty_like(plan.position)
+    for i in range(len(plan.t)):
+        f = hand.force(plan.position[i], plan.velocity[i], plan.press_force[i], x, v)
+        env = np.zeros(3)
+        if x[2] < 0:
+            normal = max(0.0, -paper_stiffness * x[2] - paper_damping * v[2])
+            env[2] = normal
+            env[:2] = -friction * normal * v[:2] / max(np.hypot(v[0], v[1]), 1e-4)
+        v = v + (f + env) / mass * dt
+        x = x + v * dt
+        positions[i], forces[i] = x, f
+    labels = {'skill': plan.profile, 'task': plan.character, 'trial': plan.seed,
+              'source': 'recorded_like'}
+    return Motion(plan.t.copy(), positions, forces, labels).resampled(rate_hz)
+
+
+def protocol_motions(data: str, seed_offset: int = 0, character: str = 'ei'):
+    """((train experts, train non-experts), (held-out experts, held-out non-experts)) of the
+    paper protocol; data: 'ideal' (HandPlan.as_ideal_motion, drag 0.3), 'recorded-like'
+    (recorded_like) or a folder of recorded bags (the demo's bags/, split as `train --holdout 1`).
+    seed_offset shifts every seed (another draw of the same protocol, synthetic data only)."""
+    if data not in ('ideal', 'recorded-like'):
+        from mo2mo_ros.tools.train import find_bags, load_demonstrations, split_holdout
+        demos = load_demonstrations(find_bags([data]))
+        (e_train, e_held), (n_train, n_held) = (split_holdout(demos[k], 1)
+                                                for k in ('expert', 'non-expert'))
+        return (e_train, n_train), (e_held, n_held)
     from mo2mo_ros.core.operator_model import plan_writing
-    from mo2mo_ros.tools.evaluate import evaluate_motions, format_table
 
-    def trials(profile, seeds):
-        return [plan_writing(character, profile, seed=s, rate_hz=config.sample_rate_hz)
-                .as_ideal_motion(0.3) for s in seeds]
-    experts, novices = trials('expert', range(n_train)), trials('non_expert', range(n_train))
-    held_experts = trials('expert', [100])
-    held_novices = trials('non_expert', [100, 101])
-    for motion in experts + novices + held_experts + held_novices:
-        motion.labels['bag'] = f"{motion.labels['skill']}#{motion.labels['trial']}"
-    print(f'ablation: character {character!r}, {n_train} expert + {n_train} non-expert '
-          f'training trials, held out: 1 expert, 2 non-expert; {epochs}+{epochs_decay} epochs')
+    def trial(profile, seed):
+        plan = plan_writing(character, profile, seed=seed + seed_offset, origin=DEMO_ORIGIN,
+                            size=DEMO_SIZE, rest=DEMO_REST)
+        motion = (plan.as_ideal_motion(0.3).resampled(100.0) if data == 'ideal'
+                  else recorded_like(plan))
+        motion.labels['bag'] = f'{profile}#{seed + seed_offset}'
+        return motion
+    experts = [trial('expert', s) for s in PROTOCOL_SEEDS['expert']]
+    novices = [trial('non_expert', s) for s in PROTOCOL_SEEDS['non_expert']]
+    return (experts[:-1], novices[:-1]), (experts[-1:], novices[-1:])
+
+
+def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: int = 1,
+                   epochs: int | None = None, epochs_decay: int | None = None, variants=None):
+    """Train and score each variant (default ABLATION_VARIANTS) on the paper protocol's data;
+    Table II on the held-out trials, and the mean ratio over `repeats` draws of the protocol."""
+    from mo2mo_ros.core.gan.trainer import train
+    from mo2mo_ros.tools.evaluate import AXIS_LABELS, evaluate_motions, format_table, mean_table
+    draws = [protocol_motions(data, 1000 * k) for k in range(repeats if data in
+                                                             ('ideal', 'recorded-like') else 1)]
+    (e_train, n_train), (e_held, n_held) = draws[0]
+    print(f'\nablation on {data!r} data: {len(e_train)} expert + {len(n_train)} non-expert '
+          f'training trials, held out {len(e_held)} + {len(n_held)}; {len(draws)} draw(s)')
+    summary = {}
     for name, overrides in (variants or ABLATION_VARIANTS).items():
         variant = config.replace(**overrides)
-        started = time.perf_counter()
-        result = train(experts, novices, variant, tempfile.mkdtemp(), epochs=epochs,
-                       epochs_decay=epochs_decay, device=device, progress=False)
-        translator = Translator.load(result.checkpoint_path)
-        table = evaluate_motions(translator, held_experts, held_novices)['mean']
-        print(format_table(table, f'\n{name} ({overrides}): '
-                                  f'{len(result.dataset)} windows, '
-                                  f'{time.perf_counter() - started:.0f} s training, final L1 '
-                                  f"{result.history['G_L1'][-1]:.4f}"))
+        tables, seconds = [], []
+        for (e_train, n_train), (e_held, n_held) in draws:
+            started = time.perf_counter()
+            result = train(e_train, n_train, variant, tempfile.mkdtemp(), epochs=epochs,
+                           epochs_decay=epochs_decay, device=device, progress=False)
+            seconds.append(time.perf_counter() - started)
+            translator = Translator.load(result.checkpoint_path)
+            tables += evaluate_motions(translator, e_held, n_held)['trials']
+        table = mean_table(tables)
+        summary[name] = table['ratios']['generated']
+        print(format_table(table, f'\n{name} {overrides or ""}: window {variant.window}, '
+                                  f'ngf {variant.ngf}, {variant.total_epochs if epochs is None else epochs + (epochs_decay or 0)} epochs, '
+                                  f'{len(result.dataset)} windows, {statistics.mean(seconds):.0f} s '
+                                  f'training per run, final L1 {result.history["G_L1"][-1]:.4f}'))
+    print('\nsummary: generated / non-expert DTW ratio on held-out trials (target <= 0.70)')
+    print('  '.join(['variant'.ljust(28)] + [AXIS_LABELS[a].rjust(5) for a in AXES]))
+    for name, ratios in summary.items():
+        print('  '.join([name.ljust(28)] + [f'{ratios[a]:5.2f}' for a in AXES]))
+    return summary
 
 
 def main(argv=None):
@@ -162,12 +237,13 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--train-steps', type=int, default=5)
     parser.add_argument('--ablation', action='store_true')
-    parser.add_argument('--ablation-epochs', type=int, default=30)
-    parser.add_argument('--ablation-epochs-decay', type=int, default=10)
-    parser.add_argument('--ablation-trials', type=int, default=4)
-    parser.add_argument('--ablation-character', default='ei')
-    parser.add_argument('--ablation-window', type=int, help='override window (and steps /4)')
-    parser.add_argument('--ablation-ngf', type=int)
+    parser.add_argument('--ablation-data', default='recorded-like',
+                        help="'ideal', 'recorded-like' (default) or a folder of demo bags")
+    parser.add_argument('--ablation-repeats', type=int, default=1,
+                        help='draws of the synthetic protocol (seeds shifted by 1000 each)')
+    parser.add_argument('--ablation-epochs', type=int, help='default: the config')
+    parser.add_argument('--ablation-epochs-decay', type=int, help='default: the config')
+    parser.add_argument('--ablation-variants', nargs='+', help='names of ABLATION_VARIANTS')
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     device = str(resolve_device(args.device))
@@ -177,17 +253,10 @@ def main(argv=None):
     bench_training(config, device, args.train_steps)
     bench_dtw(800, args.repeats)
     if args.ablation:
-        overrides = {}
-        if args.ablation_window:
-            overrides.update(window=args.ablation_window,
-                             train_window_step=max(1, args.ablation_window // 8),
-                             translate_window_step=max(1, args.ablation_window // 4))
-        if args.ablation_ngf:
-            overrides.update(ngf=args.ablation_ngf, ndf=args.ablation_ngf)
-        bench_ablation(config.replace(**overrides), args.ablation_epochs,
-                       args.ablation_epochs_decay, device, args.ablation_trials,
-                       args.ablation_character)
-
+        variants = ({k: ABLATION_VARIANTS[k] for k in args.ablation_variants}
+                    if args.ablation_variants else None)
+        bench_ablation(config, device, args.ablation_data, args.ablation_repeats,
+                       args.ablation_epochs, args.ablation_epochs_decay, variants)
 
 if __name__ == '__main__':
     main()

@@ -5,24 +5,35 @@
 
 # --- data -------------------------------------------------------------------------------------
 sample_rate_hz: 100          # paper: 100 Hz; every motion is resampled to this before use
-window: 800                  # n, samples per generator window (paper: 800 = 8 s at 100 Hz)
-train_window_step: 20        # d while cutting training windows (small d = more, overlapping windows)
-translate_window_step: 100   # d while translating; the overlap n - d is cross-faded by Eq. (6)
+window: 256                  # n, samples per generator window (paper: 800 = 8 s at 100 Hz; on 12 s
+                             # recordings 800 leaves few windows and trains ~7x slower per window)
+train_window_step: 16        # d while cutting training windows (small d = more, overlapping windows)
+translate_window_step: 32    # d while translating; the overlap n - d is cross-faded by Eq. (6)
 dtw_window_s: null           # Sakoe-Chiba band for pairing/alignment [s]; null = unconstrained
                              # (same definition as evaluation: see mo2mo_ros/core/dtw.py)
+trim_idle_s: 0.5             # training motions keep this much rest before the first / after the last
+                             # movement (a recording that waited at rest would fill the training set
+                             # with windows of a resting leader); null = as recorded
+alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
+                             # non-expert (pairing itself is always on x, y as in the paper). [x, y]
+                             # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's
+                             # force pulses there are averaged away in the target.
 
 # --- normalisation ----------------------------------------------------------------------------
 # 'input': each motion is scaled by its own per-channel min/max and the output is rescaled with
 #          the input's min/max (paper 3.1: the task's extent comes from the input).
 # 'dataset': one min/max over all training motions (both skills), stored in the checkpoint, so the
 #          generator can produce amplitudes the input never reached (e.g. an expert's pressure).
-position_scaling: input
+position_scaling: dataset    # paper: input. 'dataset' lets G correct the proportions and the cut-short
+                             # sweeps (input min/max would copy the non-expert's extent)
 dataset_range_margin: 0.1    # 'dataset' bounds widened by this fraction of the span on each side
+dataset_range_quantile: 0.001  # 'dataset' bounds are these quantiles (0 = min/max): recorded force has
+                             # rare spikes of hundreds of N that would crush the +-5 N of writing
 
 # --- networks (junyanz/pytorch-CycleGAN-and-pix2pix defaults, converted to 1-D) ------------------
-ngf: 64                      # generator filters in the first level
-ndf: 64                      # discriminator filters in the first layer
-unet_levels: 5               # down-sampling levels; 800 = 2^5 * 25 needs no padding
+ngf: 32                      # generator filters in the first level (pix2pix: 64)
+ndf: 32                      # discriminator filters in the first layer (pix2pix: 64)
+unet_levels: 5               # down-sampling levels; 256 = 2^5 * 8 (800 = 2^5 * 25) needs no padding
 n_layers_d: 3                # PatchGAN conv layers with stride 2 (pix2pix "basic" D)
 kernel_size: 4               # conv kernel (stride 2, padding 1 halves the length exactly)
 norm: batch                  # batch | instance | none
@@ -31,12 +42,14 @@ dropout: 0.5                 # dropout probability: the generator's only noise s
 dropout_levels: 3            # innermost decoder levels that carry dropout
 dropout_at_inference: false  # false: deterministic translation (eval mode), true: sample like pix2pix test
 init_gain: 0.02              # weights ~ N(0, init_gain)
-residual_generator: true     # beyond the paper: G outputs sigmoid(logit(input) + U-Net(input)),
-                             # i.e. learns the correction and starts as the identity (false: paper)
+residual_generator: position # beyond the paper: G outputs sigmoid(logit(input) + U-Net(input)),
+                             # i.e. learns the correction and starts as the identity; 'position':
+                             # x, y, z only, force generated outright (the expert's force is not a
+                             # small correction of the non-expert's); true: all; false: paper
 
 # --- optimisation -----------------------------------------------------------------------------
-epochs: 60                   # epochs at the initial learning rate
-epochs_decay: 40             # further epochs with the rate decayed linearly to zero (pix2pix 'linear')
+epochs: 40                   # epochs at the initial learning rate
+epochs_decay: 20             # further epochs with the rate decayed linearly to zero (pix2pix 'linear')
 batch_size: 16
 lr: 0.0002                   # Adam, both networks
 beta1: 0.5
@@ -54,6 +67,6 @@ keep_epoch_checkpoints: false  # true: also keep checkpoint_epoch_NNNN.safetenso
 # settings below.
 force_aware: true
 force_scaling: dataset       # pressure is part of the skill: let the model set its amplitude
-lambda_l1_force: 200.0       # L1 weight of the force channels (position keeps lambda_l1)
+lambda_l1_force: 400.0       # L1 weight of the force channels (position keeps lambda_l1)
 split_discriminator: true    # separate PatchGAN heads judge position and force, so D cannot
                              # reach its optimum from position alone and G must get force right

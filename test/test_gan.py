@@ -255,9 +255,17 @@ def test_translate_keeps_length_and_time_stamps(trained, demos):
     fast = Motion(fast.t[:-3], fast.position[:-3], fast.force[:-3], fast.labels)
     out_fast = translator.translate(fast)
     assert len(out_fast) == len(fast) and np.array_equal(out_fast.t, fast.t)
-    # Position stays within the input's extent ('input' scaling, paper 3.1).
-    assert out.position.min() >= novice.position.min() - 1e-9
-    assert out.position.max() <= novice.position.max() + 1e-9
+    # Position stays within the bounds it is rescaled with: the input's extent with 'input'
+    # scaling (paper 3.1), the training set's (quantile) range with 'dataset' scaling.
+    bounds = translator.normaliser.stats_for(
+        novice.resampled(translator.config.sample_rate_hz).channels())
+    assert np.all(out.position >= bounds.low[:3] - 1e-9)
+    assert np.all(out.position <= bounds.high[:3] + 1e-9)
+    paper = Translator(translator.netG, translator.config, type(translator.normaliser)(
+        ('input',) * 6, translator.normaliser.dataset_bounds))
+    out_paper = paper.translate(novice)
+    assert out_paper.position.min() >= novice.position.min() - 1e-9
+    assert out_paper.position.max() <= novice.position.max() + 1e-9
 
 
 def test_translate_refuses_short_and_non_finite_motions(trained, demos):

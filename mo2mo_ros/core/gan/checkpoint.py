@@ -138,7 +138,12 @@ def load_checkpoint(path, device: str | torch.device = 'cpu') -> Checkpoint:
         raise ValueError(f'{path}: checkpoint format version {metadata.get("format_version")} '
                          f'is not supported (expected {FORMAT_VERSION})')
     try:
-        config = config_from_dict(json.loads(metadata['config']))
+        config_data = json.loads(metadata['config'])
+        # checkpoints written before alignment_axes was configurable aligned on x, y
+        config_data.setdefault('alignment_axes', ['x', 'y'])
+        config_data.setdefault('trim_idle_s', None)
+        config_data.setdefault('dataset_range_quantile', 0.0)
+        config = config_from_dict(config_data)
         normaliser = Normaliser.from_dict(json.loads(metadata['normaliser']))
         epoch = int(metadata['epoch'])
         history = json.loads(metadata['history'])

@@ -15,6 +15,7 @@ import yaml
 
 SCALINGS = ('input', 'dataset')
 NORMS = ('batch', 'instance', 'none')
+POSITION_AXES = ('x', 'y', 'z')
 
 
 @dataclass(frozen=True)
@@ -25,9 +26,12 @@ class GanConfig:
     train_window_step: int
     translate_window_step: int
     dtw_window_s: float | None
+    alignment_axes: tuple
+    trim_idle_s: float | None
     # normalisation
     position_scaling: str
     dataset_range_margin: float
+    dataset_range_quantile: float
     # networks
     ngf: int
     ndf: int
@@ -40,7 +44,7 @@ class GanConfig:
     dropout_levels: int
     dropout_at_inference: bool
     init_gain: float
-    residual_generator: bool
+    residual_generator: bool | str
     # optimisation
     epochs: int
     epochs_decay: int
@@ -59,7 +63,10 @@ class GanConfig:
     split_discriminator: bool
 
     def __post_init__(self):
+        object.__setattr__(self, 'alignment_axes', tuple(self.alignment_axes))
         problems = []
+        if not self.alignment_axes or not set(self.alignment_axes) <= set(POSITION_AXES):
+            problems.append(f'alignment_axes must be a non-empty subset of {POSITION_AXES}')
         for name in ('window', 'train_window_step', 'translate_window_step', 'ngf', 'ndf',
                      'unet_levels', 'n_layers_d', 'batch_size', 'kernel_size'):
             if int(getattr(self, name)) < 1:
@@ -70,6 +77,10 @@ class GanConfig:
         for name in ('position_scaling', 'force_scaling'):
             if getattr(self, name) not in SCALINGS:
                 problems.append(f'{name} must be one of {SCALINGS}')
+        if self.residual_generator not in (True, False, 'position'):
+            problems.append("residual_generator must be true, false or 'position'")
+        if not 0.0 <= self.dataset_range_quantile < 0.5:
+            problems.append('dataset_range_quantile must be in [0, 0.5)')
         if self.norm not in NORMS:
             problems.append(f'norm must be one of {NORMS}')
         if not 0.0 <= self.dropout < 1.0:
@@ -108,7 +119,9 @@ class GanConfig:
         return max(1, int(round(self.dtw_window_s * self.sample_rate_hz)))
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        data = dataclasses.asdict(self)
+        data['alignment_axes'] = list(self.alignment_axes)   # YAML / JSON friendly
+        return data
 
     def replace(self, **changes) -> 'GanConfig':
         return config_from_dict({**self.to_dict(), **changes})

@@ -3,8 +3,10 @@
 1. Every motion is resampled to config.sample_rate_hz (paper: 100 Hz).
 2. Each non-expert demonstration is paired with the expert demonstration at the smallest
    pairing distance (per-axis DTW on x plus y, the definition of mo2mo_ros.core.dtw).
-3. The expert is aligned onto the non-expert's time axis along the joint (x, y) DTW path, so
-   sample i of both corresponds in the motion (same place in the character), not in clock time.
+3. The expert is aligned onto the non-expert's time axis along the joint DTW path of the
+   brush-tip position (config.alignment_axes: x, y as the pairing, or x, y, z so that touchdown,
+   press-in and lift, where x-y stand still, are aligned too), so sample i of both corresponds
+   in the motion (same place in the character), not in clock time.
 4. Both are normalised per channel (see Normaliser) and cut into windows of n samples, step d.
 """
 from __future__ import annotations
@@ -41,7 +43,10 @@ class Normaliser:
     def fit(cls, motions, config: GanConfig) -> 'Normaliser':
         modes = (config.position_scaling,) * 3 + (config.effective_force_scaling,) * 3
         everything = np.concatenate([m.channels() for m in motions])
-        low, high = everything.min(axis=0), everything.max(axis=0)
+        # quantiles, not min/max: one force spike of a recording (hundreds of N for a sample)
+        # would otherwise squeeze the real +-5 N into a few hundredths of the unit range
+        q = config.dataset_range_quantile
+        low, high = np.quantile(everything, q, axis=0), np.quantile(everything, 1 - q, axis=0)
         margin = config.dataset_range_margin * (high - low)
         return cls(modes, MinMax(low - margin, high + margin))
 
@@ -77,6 +82,30 @@ def to_model_rate(motion: Motion, config: GanConfig) -> Motion:
     return motion.resampled(config.sample_rate_hz)
 
 
+#: Brush-tip speed [m/s] above which a demonstration counts as moving (trim_idle).
+IDLE_SPEED_MPS = 0.005
+
+
+def trim_idle(motion: Motion, keep_s: float | None) -> Motion:
+    """`motion` without the idle stretches at its start and end beyond keep_s seconds before
+    its first / after its last movement (x-y-z speed above IDLE_SPEED_MPS). A recording that
+    waited long at rest (a slow start of the writing) would otherwise fill the training set
+    with windows of a drifting, resting leader. None: unchanged."""
+    if keep_s is None or len(motion) < 3:
+        return motion
+    speed = np.linalg.norm(np.gradient(motion.position, motion.t, axis=0), axis=1)
+    moving = np.flatnonzero(speed > IDLE_SPEED_MPS)
+    if not len(moving):
+        return motion
+    first = int(np.searchsorted(motion.t, motion.t[moving[0]] - keep_s))
+    last = int(np.searchsorted(motion.t, motion.t[moving[-1]] + keep_s, side='right'))
+    if first == 0 and last >= len(motion):
+        return motion
+    keep = slice(first, last)
+    return Motion(motion.t[keep] - motion.t[first], motion.position[keep], motion.force[keep],
+                  dict(motion.labels))
+
+
 def pair_with_experts(non_expert: list[Motion], expert: list[Motion],
                       window: int | None = None) -> list[Pair]:
     """For each non-expert motion, the expert motion at the minimum x+y DTW distance."""
@@ -90,13 +119,17 @@ def pair_with_experts(non_expert: list[Motion], expert: list[Motion],
     return pairs
 
 
-def align_onto(reference: Motion, other: Motion, window: int | None = None) -> Motion:
-    """`other` re-timed onto `reference`'s time stamps along their joint (x, y) DTW path.
+def align_onto(reference: Motion, other: Motion, window: int | None = None,
+               axes=dtw.ALIGNMENT_AXES) -> Motion:
+    """`other` re-timed onto `reference`'s time stamps along their joint DTW path on the
+    position `axes` (default x, y; squared Euclidean distance of the samples, in metres).
 
     Where the path maps one reference sample to several samples of `other` (other lingers),
     their mean is taken; every reference sample is matched at least once.
     """
-    idx_ref, idx_other = dtw.xy_path(reference, other, window)
+    columns = [AXES.index(axis) for axis in axes]
+    idx_ref, idx_other = dtw.path(reference.channels()[:, columns],
+                                  other.channels()[:, columns], window)
     channels = other.channels()[idx_other]
     counts = np.bincount(idx_ref, minlength=len(reference))
     aligned = np.stack([np.bincount(idx_ref, weights=channels[:, k], minlength=len(reference))
@@ -131,8 +164,8 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
     """
     if not non_expert:
         raise ValueError('no non-expert demonstration to learn from')
-    expert = [to_model_rate(m, config) for m in expert]
-    non_expert = [to_model_rate(m, config) for m in non_expert]
+    expert = [trim_idle(to_model_rate(m, config), config.trim_idle_s) for m in expert]
+    non_expert = [trim_idle(to_model_rate(m, config), config.trim_idle_s) for m in non_expert]
     for motion in non_expert:
         if len(motion) < config.window:
             raise ValueError(f'non-expert motion {_describe(motion)} has {len(motion)} samples '
@@ -146,7 +179,7 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
     inputs, targets, sources = [], [], []
     for pair in pairs:
         novice = non_expert[pair.non_expert_index]
-        master = align_onto(novice, expert[pair.expert_index], window)
+        master = align_onto(novice, expert[pair.expert_index], window, config.alignment_axes)
         a = normaliser.stats_for(novice.channels()).normalise(novice.channels())
         b = normaliser.stats_for(master.channels()).normalise(master.channels())
         windows_a, _ = cut_windows(a, config.window, config.train_window_step)

@@ -113,7 +113,8 @@ class UnetGenerator1d(nn.Module):
     then learns the *correction* from non-expert to expert; with weights near zero at
     initialisation the generator starts as the identity, so it starts as close to the expert as
     the non-expert is, instead of having to rebuild millimetre-accurate position from scratch.
-    Needs input_nc == output_nc.
+    Needs input_nc == output_nc. residual may also be a tuple of channel indices: only those
+    are residual (e.g. position, POSITION_CHANNELS), the others are a plain sigmoid output.
     """
 
     def __init__(self, input_nc=6, output_nc=6, num_downs=5, ngf=64, norm_layer=nn.BatchNorm1d,
@@ -124,7 +125,12 @@ class UnetGenerator1d(nn.Module):
         if residual and input_nc != output_nc:
             raise ValueError('a residual generator needs as many output as input channels')
         self.num_downs = num_downs
-        self.residual = residual
+        if residual is True:
+            residual = tuple(range(output_nc))
+        self.residual = tuple(residual) if residual else ()
+        mask = torch.zeros(1, output_nc, 1, dtype=torch.bool)
+        mask[:, list(self.residual)] = True
+        self.register_buffer('residual_mask', mask, persistent=False)
 
         def width(level):  # filters at the inner side of a level (0 = outermost)
             return ngf * min(2 ** level, 8)
@@ -139,8 +145,8 @@ class UnetGenerator1d(nn.Module):
                 width(level - 1), width(level), submodule=block,
                 use_dropout=innermost - level < dropout_levels, **common)
         self.model = UnetSkipConnectionBlock1d(output_nc, ngf, input_nc=input_nc, submodule=block,
-                                               outermost=True, output_activation=not residual,
-                                               **common)
+                                               outermost=True,
+                                               output_activation=not self.residual, **common)
 
     def forward(self, x):
         length = x.shape[-1]
@@ -150,7 +156,8 @@ class UnetGenerator1d(nn.Module):
         out = self.model(padded)[..., :length]
         if self.residual:
             # clamp: inputs may sit slightly outside [0, 1] ('dataset' scaling at translation)
-            out = torch.sigmoid(torch.logit(x.clamp(RESIDUAL_EPS, 1 - RESIDUAL_EPS)) + out)
+            skip = torch.logit(x.clamp(RESIDUAL_EPS, 1 - RESIDUAL_EPS))
+            out = torch.sigmoid(torch.where(self.residual_mask, skip + out, out))
         return out
 
 
@@ -221,10 +228,19 @@ class GANLoss(nn.Module):
         return self.loss(prediction, self.get_target_tensor(prediction, target_is_real))
 
 
+def residual_channels(config) -> tuple:
+    """Channels the generator learns as a correction of its input: config.residual_generator
+    true = all six, 'position' = x, y, z only (force is generated outright), false = none."""
+    value = config.residual_generator
+    if value == 'position':
+        return POSITION_CHANNELS
+    return POSITION_CHANNELS + FORCE_CHANNELS if value else ()
+
+
 def define_G(config) -> UnetGenerator1d:
     net = UnetGenerator1d(6, 6, config.unet_levels, config.ngf, get_norm_layer(config.norm),
                           config.dropout, config.dropout_levels, config.kernel_size,
-                          config.leaky_slope, residual=config.residual_generator)
+                          config.leaky_slope, residual=residual_channels(config))
     return init_weights(net, config.init_gain)
 
 
