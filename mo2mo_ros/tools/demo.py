@@ -35,6 +35,7 @@ from rclpy.node import Node
 
 from mo2mo_msgs.action import Replay, WriteCharacter
 from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
+from std_srvs.srv import SetBool
 from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.testing import isolated_ros_environment
@@ -126,13 +127,15 @@ class DemoClient(Node):
         self.start_recording = self.create_client(StartRecording, '/recorder/start')
         self.stop_recording = self.create_client(StopRecording, '/recorder/stop')
         self.translate_client = self.create_client(Translate, '/translator/translate')
+        self.pause_clients = [self.create_client(SetBool, f'/{role}/sim_robot/pause')
+                              for role in ('leader', 'follower')]
         self.write = ActionClient(self, WriteCharacter, '/operator/write')
         self.replay = ActionClient(self, Replay, '/bilateral_controller/replay')
 
     def wait_ready(self, graph: Graph, timeout: float = 60.0) -> None:
         deadline = time.monotonic() + timeout
         for client in (self.set_mode, self.start_recording, self.stop_recording,
-                       self.translate_client):
+                       self.translate_client, *self.pause_clients):
             while not client.wait_for_service(timeout_sec=0.5):
                 graph.check_alive()
                 if time.monotonic() > deadline:
@@ -142,6 +145,13 @@ class DemoClient(Node):
                 graph.check_alive()
                 if time.monotonic() > deadline:
                     raise TimeoutError('action servers did not come up')
+
+    def pause_simulation(self, paused: bool) -> None:
+        """Hold the lockstep loop (it would otherwise run on, taking the CPU from training)."""
+        for client in self.pause_clients:
+            answer = self.call(client, SetBool.Request(data=paused))
+            if not answer.success:
+                raise RuntimeError(f'{client.srv_name}: {answer.message}')
 
     @staticmethod
     def wait(future, timeout: float, what: str):
@@ -183,10 +193,12 @@ class Progress:
 # Steps
 # ----------------------------------------------------------------------------------------------
 
-def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: bool) -> None:
+def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: bool) -> int:
+    """Record every trial whose bag is missing or incomplete; returns how many were recorded."""
     answer = client.call(client.set_mode, SetMode.Request(mode='bilateral'))
     if not answer.success:
         raise RuntimeError(f'cannot enter bilateral mode: {answer.message}')
+    recorded = 0
     for index, trial in enumerate(trials, 1):
         path = bags / trial.bag_name
         if path.exists() and bag_is_complete(path) and not redo:
@@ -216,18 +228,16 @@ def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: boo
         log(f'[{index}/{len(trials)}] {trial.bag_name}: {result.duration:.2f} s written in '
             f'{time.monotonic() - t0:.1f} s wall, {stopped.messages_written} messages '
             f'({stopped.messages_received - stopped.messages_written} dropped)')
+        recorded += 1
+    return recorded
 
 
 def train_model(out: Path, epochs: int | None, epochs_decay: int | None, gan_config: str | None,
-                redo: bool) -> Path:
+                redo: bool) -> tuple[Path, bool]:
+    """(checkpoint, whether it was trained now)."""
     gan_dir = out / 'gan'
     checkpoint = gan_dir / 'checkpoint_last.safetensors'
     done_marker = gan_dir / 'trained.json'
-    if done_marker.exists() and checkpoint.exists() and not redo:
-        log(f'train: model exists ({checkpoint}), kept')
-        return checkpoint
-    if redo and gan_dir.exists():
-        shutil.rmtree(gan_dir)
     command = [sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags', str(out / 'bags'),
                '--output-dir', str(gan_dir), '--holdout', '1']
     if gan_config:
@@ -236,12 +246,28 @@ def train_model(out: Path, epochs: int | None, epochs_decay: int | None, gan_con
         command += ['--epochs', str(epochs)]
     if epochs_decay is not None:
         command += ['--epochs-decay', str(epochs_decay)]
+    # what the model is trained from: the command and the GAN configuration's text
+    config_text = Path(gan_config or PACKAGE_ROOT / 'config' / 'gan.yaml').read_text()
+    recipe = {'command': command[1:], 'config': config_text}
+    started_marker = gan_dir / 'started.json'
+    same_recipe = (started_marker.exists()
+                   and json.loads(started_marker.read_text()) == recipe)
+    if done_marker.exists() and checkpoint.exists() and same_recipe and not redo:
+        log(f'train: model exists ({checkpoint}), kept')
+        return checkpoint, False
+    if gan_dir.exists() and (redo or not same_recipe or done_marker.exists()):
+        if not same_recipe and not redo:
+            log('train: the GAN configuration or options changed: training anew')
+        shutil.rmtree(gan_dir)
+    gan_dir.mkdir(parents=True, exist_ok=True)
     if checkpoint.exists():
-        command += ['--resume']  # an interrupted training goes on where it stopped
+        command += ['--resume']  # an interrupted training of the same recipe goes on
+    else:
+        started_marker.write_text(json.dumps(recipe, indent=1))
     log('train: ' + ' '.join(command[1:]))
     subprocess.run(command, check=True)
-    done_marker.write_text(json.dumps({'command': command[1:]}, indent=1))
-    return checkpoint
+    done_marker.write_text(json.dumps(recipe, indent=1))
+    return checkpoint, True
 
 
 def translate_heldout(client: DemoClient, out: Path, heldout: Trial, model: Path,
@@ -436,15 +462,20 @@ def main(argv: list[str] | None = None) -> int:
         with Graph(out, config_dir) as graph:
             client.wait_ready(graph)
             t = time.monotonic()
-            record_trials(client, trials, out / 'bags', 'record' in redo)
+            if record_trials(client, trials, out / 'bags', 'record' in redo):
+                redo.update(STEPS[STEPS.index('train'):])   # new data: everything after it
             timings['record'] = time.monotonic() - t
             t = time.monotonic()
-            model = train_model(out, args.epochs, args.epochs_decay, args.gan_config,
-                                'train' in redo)
+            client.pause_simulation(True)
+            model, trained = train_model(out, args.epochs, args.epochs_decay, args.gan_config,
+                                         'train' in redo)
+            if trained:
+                redo.update(STEPS[STEPS.index('translate'):])
             timings['train'] = time.monotonic() - t
             heldout = next(t for t in reversed(trials) if t.skill == 'non-expert')
             t = time.monotonic()
             generated = translate_heldout(client, out, heldout, model, 'translate' in redo)
+            client.pause_simulation(False)
             timings['translate'] = time.monotonic() - t
             t = time.monotonic()
             replay_bag = replay_translation(client, out, generated, 'replay' in redo)
