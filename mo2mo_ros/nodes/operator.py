@@ -47,7 +47,6 @@ class OperatorNode(Node):
         self.plan_time = 0.0
         self.hold = None   # (position, HandImpedance) between trials
         self.leader_position = None
-        self.stroke_name = ''
 
         self.wrench_pub = self.create_publisher(WrenchStamped, '/leader/hand_wrench', CONTROL_QOS)
         self.create_subscription(RobotState, '/leader/state', self.on_leader_state, CONTROL_QOS)

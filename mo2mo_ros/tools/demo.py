@@ -328,7 +328,7 @@ def pressing_force(motion: Motion) -> Motion:
 def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Path,
                  model: Path, argv: list[str]) -> Path:
     from mo2mo_ros.core.calligraphy import default_extent, render_calligraphy
-    from mo2mo_ros.core.gan.translate import Translator
+    from mo2mo_ros.core.gan.checkpoint import file_sha256
     from mo2mo_ros.core.plots import plot_waveforms, plot_xy_trajectories
     from mo2mo_ros.tools.evaluate import dtw_table, format_table
 
@@ -377,14 +377,13 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         render_calligraphy(motion, file, extent=extent)
         ink[name] = file.name
 
-    translator = Translator.load(model)
     replay_result = json.loads((out / 'replay_result.json').read_text())
     lines = [
         '# mo2mo_ros demo report', '',
         f'Character `{trials[0].character}`; {sum(t.skill == "expert" for t in trials)} expert and '
         f'{sum(t.skill == "non-expert" for t in trials)} non-expert trials recorded in bilateral '
         f'mode; held out: `{expert.bag_name}`, `{novice.bag_name}`.',
-        f'Model: `{model}` (sha256 `{translator.sha256[:16]}`).', '',
+        f'Model: `{model}` (sha256 `{file_sha256(model)[:16]}`).', '',
         '## Table II: DTW distance to the held-out expert', '', '```', table_text, '```', '',
         f'Replay tracking (controller): rms position error '
         f'{np.round(np.array(replay_result["rms_position_error_m"]) * 1e3, 3).tolist()} mm, '
