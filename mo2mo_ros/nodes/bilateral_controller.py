@@ -27,6 +27,7 @@ from std_srvs.srv import Trigger
 from mo2mo_msgs.action import Replay
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
+from mo2mo_ros.core.bag_io import read_motion
 from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
 from mo2mo_ros.core.replay import build_replay_plan
 from mo2mo_ros.nodes.common import (CONTROL_QOS, ReusedRobotCommand, ReusedRobotState,
@@ -136,13 +137,17 @@ class BilateralControllerNode(Node):
             response.mode = self.mode
         return response
 
+    def publish_zero_force(self) -> None:
+        """Zero actuator force to both robots at once, outside the lockstep (stamp 0)."""
+        for role in ROLES:
+            self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
+
     def on_estop(self, request, response):
         with self.lock:
             self.estopped = True
             self.interrupt_replay()
             self.set_mode(IDLE)
-            for role in ROLES:
-                self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
+            self.publish_zero_force()
         self.get_logger().error('E-STOP: zero force, idle; call ~/set_mode to resume')
         response.success = True
         response.message = 'e-stop engaged: zero force, idle'
@@ -232,8 +237,7 @@ class BilateralControllerNode(Node):
                 f'(limit {limit * 1e3:g} ms): zero force, idle')
             self.interrupt_replay()
             self.set_mode(IDLE)
-            for role in ROLES:
-                self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
+            self.publish_zero_force()
 
     # --- replay action -----------------------------------------------------------------------
     def on_replay_goal(self, goal) -> GoalResponse:
@@ -250,7 +254,6 @@ class BilateralControllerNode(Node):
         goal = goal_handle.request
         result = Replay.Result()
         try:
-            from mo2mo_ros.core.bag_io import read_motion
             motion = read_motion(goal.trajectory_bag, topic=goal.topic or self.trajectory_topic)
             with self.lock:
                 start = self.law.follower.position
