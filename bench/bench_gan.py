@@ -3,7 +3,8 @@
     python bench/bench_gan.py                     # latency, throughput, DTW timings
     python bench/bench_gan.py --model ckpt.safetensors
     python bench/bench_gan.py --ablation          # paper-like vs improved, Table II ratios
-    python bench/bench_gan.py --ablation --ablation-data /tmp/gan_demo/bags   # on recorded bags
+    python bench/bench_gan.py --ablation --ablation-data output/demo/bags   # on recorded bags
+    python bench/bench_gan.py --ablation --ablation-data output/demo/bags --ablation-repeats 3
 
 Prints
   * translation latency of 8 s and 60 s motions after the model is loaded (median of repeats),
@@ -168,17 +169,44 @@ def recorded_like(plan, mass=PAIR_MASS_KG, paper_stiffness=1000.0, paper_damping
     return Motion(plan.t.copy(), positions, forces, labels).resampled(rate_hz)
 
 
-def protocol_motions(data: str, seed_offset: int = 0, character: str = 'ei'):
-    """((train experts, train non-experts), (held-out experts, held-out non-experts)) of the
-    paper protocol; data: 'ideal' (HandPlan.as_ideal_motion, drag 0.3), 'recorded-like'
-    (recorded_like) or a folder of recorded bags (the demo's bags/, split as `train --holdout 1`).
-    seed_offset shifts every seed (another draw of the same protocol, synthetic data only)."""
+def crossval_folds(experts: list[Motion], novices: list[Motion], folds: int):
+    """Fold k of `folds` holds out the k-th share of the expert and of the non-expert trials
+    (in trial order; with 3 experts and 6 non-experts and 3 folds: expert k and non-experts
+    2k-1, 2k) and trains on the rest: every trial is held out once."""
+    if not 1 <= folds <= min(len(experts), len(novices)):
+        raise ValueError(f'{folds} folds need at least as many expert and non-expert trials '
+                         f'(have {len(experts)}, {len(novices)})')
+    def share(motions, k):
+        return set(np.array_split(np.arange(len(motions)), folds)[k].tolist())
+    draws = []
+    for k in range(folds):
+        held_e, held_n = share(experts, k), share(novices, k)
+        draws.append((([m for i, m in enumerate(experts) if i not in held_e],
+                       [m for i, m in enumerate(novices) if i not in held_n]),
+                      ([experts[i] for i in sorted(held_e)], [novices[i] for i in sorted(held_n)])))
+    return draws
+
+
+def protocol_draws(data: str, draws: int = 1, character: str = 'ei'):
+    """[((train experts, train non-experts), (held-out experts, held-out non-experts)), ...]
+    of the paper protocol. data: 'ideal' (HandPlan.as_ideal_motion, drag 0.3) or
+    'recorded-like' (recorded_like): `draws` independent draws, seeds shifted by 1000 each, the
+    last trial of each skill held out; or a folder of recorded bags (the demo's bags/):
+    `draws` cross-validation folds (crossval_folds; 1 = the split of `train --holdout 1`)."""
     if data not in ('ideal', 'recorded-like'):
         from mo2mo_ros.tools.train import find_bags, load_demonstrations, split_holdout
         demos = load_demonstrations(find_bags([data]))
-        (e_train, e_held), (n_train, n_held) = (split_holdout(demos[k], 1)
-                                                for k in ('expert', 'non-expert'))
-        return (e_train, n_train), (e_held, n_held)
+        experts, novices = (split_holdout(demos[k], 0)[0] for k in ('expert', 'non-expert'))
+        if draws == 1:
+            return [((experts[:-1], novices[:-1]), (experts[-1:], novices[-1:]))]
+        return crossval_folds(experts, novices, draws)
+    return [protocol_motions(data, 1000 * k, character) for k in range(draws)]
+
+
+def protocol_motions(data: str, seed_offset: int = 0, character: str = 'ei'):
+    """((train experts, train non-experts), (held-out experts, held-out non-experts)) of the
+    paper protocol on synthetic data: 'ideal' or 'recorded-like' (see protocol_draws).
+    seed_offset shifts every seed (another draw of the same protocol)."""
     from mo2mo_ros.core.operator_model import plan_writing
 
     def trial(profile, seed):
@@ -193,18 +221,51 @@ def protocol_motions(data: str, seed_offset: int = 0, character: str = 'ei'):
     return (experts[:-1], novices[:-1]), (experts[-1:], novices[-1:])
 
 
+class NearestExpertRetrieval:
+    """A reference point, not a model: 'translates' a non-expert motion into the training expert
+    nearest to it (the pairing distance), DTW-aligned onto the input's time axis as the
+    training targets are. What a generator could reach by reproducing its training targets
+    exactly; it cannot produce anything no expert has demonstrated."""
+
+    path = sha256 = None
+
+    def __init__(self, experts: list[Motion], config):
+        from mo2mo_ros.core.gan.dataset import to_model_rate
+        self.config = config
+        self.experts = [to_model_rate(m, config) for m in experts]
+
+    def translate(self, motion: Motion) -> Motion:
+        from mo2mo_ros.core.gan.dataset import align_onto, pair_with_experts
+        at_rate = motion.resampled(self.config.sample_rate_hz)
+        pair, = pair_with_experts([at_rate], self.experts, self.config.dtw_window_samples)
+        aligned = align_onto(at_rate, self.experts[pair.expert_index],
+                             self.config.dtw_window_samples, self.config.alignment_axes,
+                             self.config.alignment_smoothing_samples).channels()
+        back = np.stack([np.interp(motion.t, at_rate.t, aligned[:, k]) for k in range(6)], 1)
+        return Motion.from_channels(motion.t.copy(), back, {'skill': 'generated'})
+
+
+RETRIEVAL = 'nearest expert (no model)'
+
+
 def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: int = 1,
                    epochs: int | None = None, epochs_decay: int | None = None, variants=None):
     """Train and score each variant (default ABLATION_VARIANTS) on the paper protocol's data;
     Table II on the held-out trials, and the mean ratio over `repeats` draws of the protocol."""
     from mo2mo_ros.core.gan.trainer import train
     from mo2mo_ros.tools.evaluate import AXIS_LABELS, evaluate_motions, format_table, mean_table
-    draws = [protocol_motions(data, 1000 * k) for k in range(repeats if data in
-                                                             ('ideal', 'recorded-like') else 1)]
+    draws = protocol_draws(data, repeats)
     (e_train, n_train), (e_held, n_held) = draws[0]
+    kind = 'draw(s)' if data in ('ideal', 'recorded-like') else 'cross-validation fold(s)'
     print(f'\nablation on {data!r} data: {len(e_train)} expert + {len(n_train)} non-expert '
-          f'training trials, held out {len(e_held)} + {len(n_held)}; {len(draws)} draw(s)')
-    summary = {}
+          f'training trials, held out {len(e_held)} + {len(n_held)}; {len(draws)} {kind}')
+    summary, worst = {}, {}
+    tables = []
+    for (e_train, n_train), (e_held, n_held) in draws:
+        tables += evaluate_motions(NearestExpertRetrieval(e_train, config), e_held,
+                                   n_held)['trials']
+    summary[RETRIEVAL] = mean_table(tables)['ratios']['generated']
+    worst[RETRIEVAL] = {a: max(t['ratios']['generated'][a] for t in tables) for a in AXES}
     for name, overrides in (variants or ABLATION_VARIANTS).items():
         variant = config.replace(**overrides)
         tables, seconds = [], []
@@ -217,14 +278,21 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
             tables += evaluate_motions(translator, e_held, n_held)['trials']
         table = mean_table(tables)
         summary[name] = table['ratios']['generated']
+        worst[name] = {a: max(t['ratios']['generated'][a] for t in tables) for a in AXES}
+        for trial in tables:
+            print(f"  held out {trial['non_expert']} vs {trial['expert']}: " + ' '.join(
+                f"{AXIS_LABELS[a]} {trial['ratios']['generated'][a]:.2f}" for a in AXES))
         print(format_table(table, f'\n{name} {overrides or ""}: window {variant.window}, '
                                   f'ngf {variant.ngf}, {variant.total_epochs if epochs is None else epochs + (epochs_decay or 0)} epochs, '
                                   f'{len(result.dataset)} windows, {statistics.mean(seconds):.0f} s '
                                   f'training per run, final L1 {result.history["G_L1"][-1]:.4f}'))
-    print('\nsummary: generated / non-expert DTW ratio on held-out trials (target <= 0.70)')
-    print('  '.join(['variant'.ljust(28)] + [AXIS_LABELS[a].rjust(5) for a in AXES]))
+    print(f'\nsummary: generated / non-expert DTW ratio on held-out trials (target <= 0.70), '
+          f'ratio of the mean distances over {len(tables)} trial(s) | worst trial')
+    print('  '.join(['variant'.ljust(28)] + [AXIS_LABELS[a].rjust(5) for a in AXES] + ['|']
+                    + [AXIS_LABELS[a].rjust(5) for a in AXES]))
     for name, ratios in summary.items():
-        print('  '.join([name.ljust(28)] + [f'{ratios[a]:5.2f}' for a in AXES]))
+        print('  '.join([name.ljust(28)] + [f'{ratios[a]:5.2f}' for a in AXES] + ['|']
+                        + [f'{worst[name][a]:5.2f}' for a in AXES]))
     return summary
 
 
@@ -240,7 +308,9 @@ def main(argv=None):
     parser.add_argument('--ablation-data', default='recorded-like',
                         help="'ideal', 'recorded-like' (default) or a folder of demo bags")
     parser.add_argument('--ablation-repeats', type=int, default=1,
-                        help='draws of the synthetic protocol (seeds shifted by 1000 each)')
+                        help='draws of the synthetic protocol (seeds shifted by 1000 each), or '
+                             'cross-validation folds of the recorded bags (every trial held '
+                             'out once; 1 = the last trial of each skill)')
     parser.add_argument('--ablation-epochs', type=int, help='default: the config')
     parser.add_argument('--ablation-epochs-decay', type=int, help='default: the config')
     parser.add_argument('--ablation-variants', nargs='+', help='names of ABLATION_VARIANTS')

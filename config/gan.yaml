@@ -11,13 +11,21 @@ train_window_step: 16        # d while cutting training windows (small d = more,
 translate_window_step: 32    # d while translating; the overlap n - d is cross-faded by Eq. (6)
 dtw_window_s: null           # Sakoe-Chiba band for pairing/alignment [s]; null = unconstrained
                              # (same definition as evaluation: see mo2mo_ros/core/dtw.py)
+pairing: nearest             # nearest: each non-expert trial is paired with the expert trial at the
+                             # smallest x+y DTW distance (paper); all: with every expert trial
 trim_idle_s: 0.5             # training motions keep this much rest before the first / after the last
                              # movement (a recording that waited at rest would fill the training set
                              # with windows of a resting leader); null = as recorded
+time_warp: 0.0               # beyond the paper: every epoch, each training pair is replayed at a random
+                             # pace (log pace = time_warp * N(0, 1) + a smooth wave of that std);
+                             # 0 = windows of the recorded pace only
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's
                              # force pulses there are averaged away in the target.
+alignment_smoothing_s: 0.0   # > 0: the aligned expert is interpolated along the DTW path's index map
+                             # averaged over this time, instead of repeating samples where the expert
+                             # was faster (a staircase the generator imitates as jitter); 0 = steps
 
 # --- normalisation ----------------------------------------------------------------------------
 # 'input': each motion is scaled by its own per-channel min/max and the output is rescaled with
@@ -41,6 +49,7 @@ leaky_slope: 0.2             # LeakyReLU slope in the encoder and D (0 = ReLU as
 dropout: 0.5                 # dropout probability: the generator's only noise source (Pix2Pix)
 dropout_levels: 3            # innermost decoder levels that carry dropout
 dropout_at_inference: false  # false: deterministic translation (eval mode), true: sample like pix2pix test
+upsampling: transpose        # decoder: transpose (pix2pix ConvTranspose) | linear (resize-convolution)
 init_gain: 0.02              # weights ~ N(0, init_gain)
 residual_generator: position # beyond the paper: G outputs sigmoid(logit(input) + U-Net(input)),
                              # i.e. learns the correction and starts as the identity; 'position':

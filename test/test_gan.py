@@ -15,7 +15,8 @@ from safetensors.torch import save_file
 from mo2mo_ros.core.gan import networks
 from mo2mo_ros.core.gan.checkpoint import load_checkpoint, load_generator, save_checkpoint
 from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.dataset import align_onto, build_paired_dataset, pair_with_experts
+from mo2mo_ros.core.gan.dataset import (align_onto, build_paired_dataset, pair_with_experts,
+                                        random_time_warp)
 from mo2mo_ros.core.gan.model import Pix2Pix1d
 from mo2mo_ros.core.gan.trainer import LAST_CHECKPOINT, train
 from mo2mo_ros.core.gan.translate import Translator
@@ -74,6 +75,15 @@ def test_residual_generator_starts_as_the_identity(config):
     assert (plain(x) - 0.5).abs().max() < 0.05           # paper: rebuilds from sigmoid(~0)
     assert (plain(x) - x).abs().max() > 0.3
     assert 0 <= residual(x * 3 - 1).min() and residual(x * 3 - 1).max() <= 1  # out of range in
+
+
+def test_resize_convolution_generator(config):
+    linear = networks.define_G(config.replace(upsampling='linear'))
+    assert not any(isinstance(m, torch.nn.ConvTranspose1d) for m in linear.modules())
+    x = torch.rand(2, 6, 70)
+    assert linear(x).shape == (2, 6, 70)
+    with pytest.raises(ValueError, match='upsampling'):
+        config.replace(upsampling='cubic')
 
 
 def test_weights_start_normal_002(config):
@@ -143,6 +153,49 @@ def test_pairing_picks_the_matching_expert_and_aligns_onto_the_novice(config, de
     n = len(experts[0])
     misfit_clock = np.abs(experts[0].position[:, :2] - novices[0].position[:n, :2]).mean()
     assert misfit_aligned < 0.2 * misfit_clock
+
+
+def test_pairing_with_every_expert(config, demos):
+    experts, novices = demos
+    far = Motion(experts[0].t, experts[0].position + [0.05, 0.05, 0], experts[0].force)
+    pairs = pair_with_experts(novices, [far, experts[0]], pairing='all')
+    assert [(p.non_expert_index, p.expert_index) for p in pairs] == [
+        (0, 1), (0, 0), (1, 1), (1, 0), (2, 1), (2, 0)]    # nearest first
+    assert len(build_paired_dataset(experts, novices, config.replace(pairing='all'))) \
+        == len(experts) * len(build_paired_dataset(experts, novices, config))
+
+
+def test_smoothed_alignment_recovers_a_time_warp_without_steps():
+    # `fast` is `slow` played 1.7x faster: aligned back onto slow, it should be slow again.
+    t_slow = np.arange(0, 6, 0.01)
+    shape = lambda t: np.stack([np.sin(t), np.cos(0.7 * t), 0.01 * np.sin(2 * t)], 1) * 0.05
+    slow = Motion(t_slow, shape(t_slow), shape(t_slow) * 40)
+    t_fast = np.arange(0, 6 / 1.7, 0.01)
+    fast = Motion(t_fast, shape(1.7 * t_fast), shape(1.7 * t_fast) * 40)
+    steps = align_onto(slow, fast)
+    smooth = align_onto(slow, fast, smoothing=9)
+    error = lambda m: np.sqrt(np.mean((m.position - slow.position) ** 2))
+    roughness = lambda m: np.abs(np.diff(m.force, 2, axis=0)).max()
+    assert error(smooth) < 0.5 * error(steps) and error(smooth) < 5e-5   # 0.05 mm rms
+    assert roughness(smooth) < 0.2 * roughness(steps)   # the staircase is gone
+    assert np.array_equal(smooth.t, slow.t)
+
+
+def test_time_warp_keeps_pairs_aligned_and_is_reproducible(config, demos):
+    positions = random_time_warp(500, 0.2, 100.0, np.random.default_rng(1))
+    assert positions[0] == 0 and positions[-1] == 499 and np.all(np.diff(positions) > 0)
+    experts, novices = demos
+    warped = config.replace(time_warp=0.2)
+    dataset = build_paired_dataset(experts, novices, warped)
+    # a pair whose target is its input must stay so: one warp for both sides
+    dataset.sequences = [(a, a.copy()) for a, _ in dataset.sequences]
+    dataset.rewarp(np.random.default_rng(7))
+    assert torch.equal(dataset.inputs, dataset.targets)
+    first = dataset.inputs.clone()
+    dataset.rewarp(np.random.default_rng(7))
+    assert torch.equal(first, dataset.inputs)
+    dataset.rewarp(np.random.default_rng(8))
+    assert first.shape != dataset.inputs.shape or not torch.equal(first, dataset.inputs)
 
 
 def test_dataset_windows(config, demos):

@@ -15,6 +15,8 @@ import yaml
 
 SCALINGS = ('input', 'dataset')
 NORMS = ('batch', 'instance', 'none')
+PAIRINGS = ('nearest', 'all')
+UPSAMPLINGS = ('transpose', 'linear')
 POSITION_AXES = ('x', 'y', 'z')
 
 
@@ -26,8 +28,11 @@ class GanConfig:
     train_window_step: int
     translate_window_step: int
     dtw_window_s: float | None
+    pairing: str
     alignment_axes: tuple
+    alignment_smoothing_s: float
     trim_idle_s: float | None
+    time_warp: float
     # normalisation
     position_scaling: str
     dataset_range_margin: float
@@ -45,6 +50,7 @@ class GanConfig:
     dropout_at_inference: bool
     init_gain: float
     residual_generator: bool | str
+    upsampling: str
     # optimisation
     epochs: int
     epochs_decay: int
@@ -77,8 +83,16 @@ class GanConfig:
         for name in ('position_scaling', 'force_scaling'):
             if getattr(self, name) not in SCALINGS:
                 problems.append(f'{name} must be one of {SCALINGS}')
+        if self.upsampling not in UPSAMPLINGS:
+            problems.append(f'upsampling must be one of {UPSAMPLINGS}')
+        if self.pairing not in PAIRINGS:
+            problems.append(f'pairing must be one of {PAIRINGS}')
         if self.residual_generator not in (True, False, 'position'):
             problems.append("residual_generator must be true, false or 'position'")
+        if self.alignment_smoothing_s < 0:
+            problems.append('alignment_smoothing_s must be >= 0')
+        if not 0.0 <= self.time_warp <= 1.0:
+            problems.append('time_warp must be in [0, 1]')
         if not 0.0 <= self.dataset_range_quantile < 0.5:
             problems.append('dataset_range_quantile must be in [0, 0.5)')
         if self.norm not in NORMS:
@@ -117,6 +131,10 @@ class GanConfig:
         if self.dtw_window_s is None:
             return None
         return max(1, int(round(self.dtw_window_s * self.sample_rate_hz)))
+
+    @property
+    def alignment_smoothing_samples(self) -> int:
+        return int(round(self.alignment_smoothing_s * self.sample_rate_hz))
 
     def to_dict(self) -> dict:
         data = dataclasses.asdict(self)

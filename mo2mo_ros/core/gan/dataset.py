@@ -107,47 +107,120 @@ def trim_idle(motion: Motion, keep_s: float | None) -> Motion:
 
 
 def pair_with_experts(non_expert: list[Motion], expert: list[Motion],
-                      window: int | None = None) -> list[Pair]:
-    """For each non-expert motion, the expert motion at the minimum x+y DTW distance."""
+                      window: int | None = None, pairing: str = 'nearest') -> list[Pair]:
+    """For each non-expert motion, the expert motion at the minimum x+y DTW distance
+    (pairing='nearest', the paper), or every expert motion, nearest first (pairing='all')."""
     if not expert:
         raise ValueError('no expert demonstration to pair with')
     pairs = []
     for i, novice in enumerate(non_expert):
         distances = [dtw.pairing_distance(novice, master, window) for master in expert]
-        best = int(np.argmin(distances))
-        pairs.append(Pair(i, best, float(distances[best])))
+        order = np.argsort(distances, kind='stable')
+        pairs += [Pair(i, int(j), float(distances[j]))
+                  for j in (order[:1] if pairing == 'nearest' else order)]
     return pairs
 
 
 def align_onto(reference: Motion, other: Motion, window: int | None = None,
-               axes=dtw.ALIGNMENT_AXES) -> Motion:
+               axes=dtw.ALIGNMENT_AXES, smoothing: int = 0) -> Motion:
     """`other` re-timed onto `reference`'s time stamps along their joint DTW path on the
     position `axes` (default x, y; squared Euclidean distance of the samples, in metres).
 
-    Where the path maps one reference sample to several samples of `other` (other lingers),
-    their mean is taken; every reference sample is matched at least once.
+    smoothing = 0: where the path maps one reference sample to several samples of `other`
+    (other lingers), their mean is taken; where it maps several reference samples to one
+    (other is faster, an expert usually is), that sample repeats: a staircase.
+    smoothing = k > 0 samples: the path's mean `other` index per reference sample, a
+    non-decreasing map, is averaged over k samples and `other` is interpolated at it, so a
+    faster `other` is stretched smoothly instead of in steps (the steps would be high-frequency
+    content of the training target, which the generator learns to imitate as jitter).
     """
     columns = [AXES.index(axis) for axis in axes]
     idx_ref, idx_other = dtw.path(reference.channels()[:, columns],
                                   other.channels()[:, columns], window)
-    channels = other.channels()[idx_other]
     counts = np.bincount(idx_ref, minlength=len(reference))
-    aligned = np.stack([np.bincount(idx_ref, weights=channels[:, k], minlength=len(reference))
-                        for k in range(channels.shape[1])], axis=1) / counts[:, None]
-    return Motion.from_channels(reference.t, aligned, {**other.labels, 'aligned_to':
-                                                       reference.labels.get('trial')})
+    labels = {**other.labels, 'aligned_to': reference.labels.get('trial')}
+    if smoothing <= 0:
+        channels = other.channels()[idx_other]
+        aligned = np.stack([np.bincount(idx_ref, weights=channels[:, k],
+                                        minlength=len(reference))
+                            for k in range(channels.shape[1])], axis=1) / counts[:, None]
+        return Motion.from_channels(reference.t, aligned, labels)
+    index = np.bincount(idx_ref, weights=idx_other, minlength=len(reference)) / counts
+    # point-symmetric padding keeps the map non-decreasing and its slope at both ends
+    padded = np.pad(index, (smoothing // 2, smoothing - 1 - smoothing // 2), mode='reflect',
+                    reflect_type='odd')
+    index = np.clip(np.convolve(padded, np.full(smoothing, 1.0 / smoothing), mode='valid'),
+                    0, len(other) - 1)
+    return Motion.from_channels(reference.t, resample_at(other.channels(), index), labels)
+
+
+def random_time_warp(length: int, strength: float, rate_hz: float,
+                     rng: np.random.Generator) -> np.ndarray:
+    """Fractional sample positions into a series of `length` samples that replay it at a
+    randomly varying pace: log(pace) = strength * (a constant + a smooth wave of a few random
+    sinusoids below 1 Hz), each of unit standard deviation. Monotone, starts at 0, ends at
+    length - 1; the warped series has length / mean pace samples."""
+    t = np.arange(length) / rate_hz
+    frequencies = rng.uniform(0.1, 1.0, 3)
+    phases = rng.uniform(0.0, 2 * np.pi, 3)
+    wave = np.sqrt(2.0 / 3.0) * np.sin(2 * np.pi * frequencies[:, None] * t + phases[:, None]).sum(0)
+    pace = np.exp(strength * (rng.standard_normal() + wave))
+    clock = np.concatenate([[0.0], np.cumsum(0.5 * (pace[1:] + pace[:-1]))])
+    count = max(2, int(round(clock[-1])) + 1)
+    return np.interp(np.linspace(0.0, clock[-1], count), clock, np.arange(length, dtype=float))
+
+
+def resample_at(channels: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(N, C) channels linearly interpolated at fractional sample positions."""
+    index = np.arange(len(channels), dtype=float)
+    return np.stack([np.interp(positions, index, channels[:, k])
+                     for k in range(channels.shape[1])], axis=1)
 
 
 class PairedWindowDataset(Dataset):
-    """Windows A (non-expert) and B (aligned expert), float32 tensors (W, 6, n) in [0, 1]."""
+    """Windows A (non-expert) and B (aligned expert), float32 tensors (W, 6, n) in [0, 1].
 
-    def __init__(self, inputs: np.ndarray, targets: np.ndarray, pairs: list[Pair],
-                 normaliser: Normaliser, window_sources: list[int]):
-        self.inputs = torch.as_tensor(inputs, dtype=torch.float32)
-        self.targets = torch.as_tensor(targets, dtype=torch.float32)
+    Keeps the full normalised pairs (`sequences`) so that `rewarp` can cut a fresh set of
+    windows from randomly time-warped copies (config.time_warp, beyond the paper).
+    """
+
+    def __init__(self, sequences: list[tuple[np.ndarray, np.ndarray]], pairs: list[Pair],
+                 normaliser: Normaliser, config: GanConfig):
+        self.sequences = sequences  # (non-expert, aligned expert) (N, 6) arrays, one per pair
         self.pairs = pairs
         self.normaliser = normaliser
-        self.window_sources = window_sources  # non-expert index of each window
+        self.config = config
+        self._cut(sequences)
+
+    def _cut(self, sequences):
+        inputs, targets, sources = [], [], []
+        for (a, b), pair in zip(sequences, self.pairs):
+            windows_a, _ = cut_windows(a, self.config.window, self.config.train_window_step)
+            windows_b, _ = cut_windows(b, self.config.window, self.config.train_window_step)
+            inputs.append(windows_a)
+            targets.append(windows_b)
+            sources += [pair.non_expert_index] * len(windows_a)
+        # (W, n, C) -> (W, C, n): channels first for Conv1d
+        self.inputs = torch.as_tensor(np.concatenate(inputs).transpose(0, 2, 1),
+                                      dtype=torch.float32)
+        self.targets = torch.as_tensor(np.concatenate(targets).transpose(0, 2, 1),
+                                       dtype=torch.float32)
+        self.window_sources = sources  # non-expert index of each window
+
+    def rewarp(self, rng: np.random.Generator) -> None:
+        """Replace the windows by windows of the pairs replayed at a random pace: the same
+        warp for a non-expert and its aligned expert, so they stay aligned. The non-expert's
+        pace surges and drags differently in every trial; the warp teaches the generator
+        that pace, unlike the shape, is not what tells it where in the character it is."""
+        warped = []
+        for a, b in self.sequences:
+            positions = random_time_warp(len(a), self.config.time_warp,
+                                         self.config.sample_rate_hz, rng)
+            if len(positions) < self.config.window:  # warped shorter than a window: as is
+                warped.append((a, b))
+            else:
+                warped.append((resample_at(a, positions), resample_at(b, positions)))
+        self._cut(warped)
 
     def __len__(self):
         return len(self.inputs)
@@ -175,22 +248,15 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
         normaliser = Normaliser.fit(expert + non_expert, config)
 
     window = config.dtw_window_samples
-    pairs = pair_with_experts(non_expert, expert, window)
-    inputs, targets, sources = [], [], []
+    pairs = pair_with_experts(non_expert, expert, window, config.pairing)
+    sequences = []
     for pair in pairs:
         novice = non_expert[pair.non_expert_index]
-        master = align_onto(novice, expert[pair.expert_index], window, config.alignment_axes)
-        a = normaliser.stats_for(novice.channels()).normalise(novice.channels())
-        b = normaliser.stats_for(master.channels()).normalise(master.channels())
-        windows_a, _ = cut_windows(a, config.window, config.train_window_step)
-        windows_b, _ = cut_windows(b, config.window, config.train_window_step)
-        inputs.append(windows_a)
-        targets.append(windows_b)
-        sources += [pair.non_expert_index] * len(windows_a)
-    # (W, n, C) -> (W, C, n): channels first for Conv1d
-    inputs = np.concatenate(inputs).transpose(0, 2, 1)
-    targets = np.concatenate(targets).transpose(0, 2, 1)
-    return PairedWindowDataset(inputs, targets, pairs, normaliser, sources)
+        master = align_onto(novice, expert[pair.expert_index], window, config.alignment_axes,
+                            config.alignment_smoothing_samples)
+        sequences.append((normaliser.stats_for(novice.channels()).normalise(novice.channels()),
+                          normaliser.stats_for(master.channels()).normalise(master.channels())))
+    return PairedWindowDataset(sequences, pairs, normaliser, config)
 
 
 def _describe(motion: Motion) -> str:

@@ -58,7 +58,7 @@ class UnetSkipConnectionBlock1d(nn.Module):
 
     def __init__(self, outer_nc, inner_nc, input_nc=None, submodule=None, outermost=False,
                  innermost=False, norm_layer=nn.BatchNorm1d, use_dropout=False, dropout=0.5,
-                 kernel_size=4, leaky_slope=0.2, output_activation=True):
+                 kernel_size=4, leaky_slope=0.2, output_activation=True, upsampling='transpose'):
         super().__init__()
         self.outermost = outermost
         use_bias = _uses_bias(norm_layer)
@@ -72,23 +72,31 @@ class UnetSkipConnectionBlock1d(nn.Module):
         uprelu = nn.ReLU(True)
         upnorm = norm_layer(outer_nc)
 
+        def up_conv(in_nc, bias=use_bias):
+            if upsampling == 'linear':
+                # resize-convolution: a transposed conv of stride 2 overlaps its kernel unevenly
+                # on odd and even output samples, which shows as a 2-sample ripple (jitter)
+                return nn.Sequential(nn.Upsample(scale_factor=2, mode='linear',
+                                                 align_corners=False),
+                                     nn.Conv1d(in_nc, outer_nc, kernel_size=3, padding=1,
+                                               bias=bias))
+            return nn.ConvTranspose1d(in_nc, outer_nc, kernel_size=kernel_size, stride=2,
+                                      padding=1, bias=bias)
+
         if outermost:
-            upconv = nn.ConvTranspose1d(inner_nc * 2, outer_nc, kernel_size=kernel_size,
-                                        stride=2, padding=1)
+            upconv = up_conv(inner_nc * 2, bias=True)
             down = [downconv]
             # Sigmoid, not pix2pix's Tanh: the motion channels are min/max normalised to [0, 1].
             # (A residual generator applies it itself, after adding the input.)
             up = [uprelu, upconv] + ([nn.Sigmoid()] if output_activation else [])
             model = down + [submodule] + up
         elif innermost:
-            upconv = nn.ConvTranspose1d(inner_nc, outer_nc, kernel_size=kernel_size, stride=2,
-                                        padding=1, bias=use_bias)
+            upconv = up_conv(inner_nc)
             down = [downrelu, downconv]
             up = [uprelu, upconv, upnorm]
             model = down + up
         else:
-            upconv = nn.ConvTranspose1d(inner_nc * 2, outer_nc, kernel_size=kernel_size,
-                                        stride=2, padding=1, bias=use_bias)
+            upconv = up_conv(inner_nc * 2)
             down = [downrelu, downconv, downnorm]
             up = [uprelu, upconv, upnorm]
             model = down + [submodule] + up
@@ -118,7 +126,8 @@ class UnetGenerator1d(nn.Module):
     """
 
     def __init__(self, input_nc=6, output_nc=6, num_downs=5, ngf=64, norm_layer=nn.BatchNorm1d,
-                 dropout=0.5, dropout_levels=3, kernel_size=4, leaky_slope=0.2, residual=False):
+                 dropout=0.5, dropout_levels=3, kernel_size=4, leaky_slope=0.2, residual=False,
+                 upsampling='transpose'):
         super().__init__()
         if num_downs < 2:
             raise ValueError('the U-Net needs at least 2 levels')
@@ -136,7 +145,7 @@ class UnetGenerator1d(nn.Module):
             return ngf * min(2 ** level, 8)
 
         common = dict(norm_layer=norm_layer, dropout=dropout, kernel_size=kernel_size,
-                      leaky_slope=leaky_slope)
+                      leaky_slope=leaky_slope, upsampling=upsampling)
         innermost = num_downs - 1
         block = UnetSkipConnectionBlock1d(width(innermost - 1), width(innermost), innermost=True,
                                           use_dropout=dropout_levels >= 1, **common)
@@ -240,7 +249,8 @@ def residual_channels(config) -> tuple:
 def define_G(config) -> UnetGenerator1d:
     net = UnetGenerator1d(6, 6, config.unet_levels, config.ngf, get_norm_layer(config.norm),
                           config.dropout, config.dropout_levels, config.kernel_size,
-                          config.leaky_slope, residual=residual_channels(config))
+                          config.leaky_slope, residual=residual_channels(config),
+                          upsampling=config.upsampling)
     return init_weights(net, config.init_gain)
 
 
