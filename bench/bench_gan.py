@@ -121,12 +121,16 @@ def bench_dtw(length: int, repeats: int):
 
 #: Variants of the ablation: name -> config overrides of config/gan.yaml. Same data, seed and
 #: epochs for each. 'paper-like' is the paper's setup (section 3 / Table II): per-input min/max
-#: of every channel, one discriminator, one L1 weight, a plain (non-residual) U-Net.
+#: of every channel, one discriminator, one L1 weight, a plain (non-residual) U-Net, and the
+#: nearest expert as the only target, aligned in steps, windows of the recorded pace.
+PAPER_DATA = dict(pairing='nearest', time_warp=0.0, alignment_smoothing_s=0.0,
+                  upsampling='transpose')
 ABLATION_VARIANTS = {
-    'paper-like': dict(force_aware=False, residual_generator=False, position_scaling='input'),
-    'force-aware': dict(force_aware=True, residual_generator=False, position_scaling='input'),
-    'force-aware + residual G': dict(force_aware=True, residual_generator=True,
-                                     position_scaling='input'),
+    'paper-like': dict(force_aware=False, residual_generator=False, position_scaling='input',
+                       **PAPER_DATA),
+    'force-aware': dict(force_aware=True, residual_generator=False, position_scaling='input',
+                        **PAPER_DATA),
+    '+ residual G, dataset scaling': dict(PAPER_DATA),
     'improved (config/gan.yaml)': dict(),
 }
 
@@ -282,16 +286,18 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
         for trial in tables:
             print(f"  held out {trial['non_expert']} vs {trial['expert']}: " + ' '.join(
                 f"{AXIS_LABELS[a]} {trial['ratios']['generated'][a]:.2f}" for a in AXES))
+        run_epochs = variant.total_epochs if epochs is None else epochs + (epochs_decay or 0)
         print(format_table(table, f'\n{name} {overrides or ""}: window {variant.window}, '
-                                  f'ngf {variant.ngf}, {variant.total_epochs if epochs is None else epochs + (epochs_decay or 0)} epochs, '
-                                  f'{len(result.dataset)} windows, {statistics.mean(seconds):.0f} s '
-                                  f'training per run, final L1 {result.history["G_L1"][-1]:.4f}'))
+                                  f'ngf {variant.ngf}, {run_epochs} epochs, '
+                                  f'{len(result.dataset)} windows, {statistics.mean(seconds):.0f} '
+                                  f's training per run, final L1 '
+                                  f'{result.history["G_L1"][-1]:.4f}'))
     print(f'\nsummary: generated / non-expert DTW ratio on held-out trials (target <= 0.70), '
           f'ratio of the mean distances over {len(tables)} trial(s) | worst trial')
-    print('  '.join(['variant'.ljust(28)] + [AXIS_LABELS[a].rjust(5) for a in AXES] + ['|']
+    print('  '.join(['variant'.ljust(30)] + [AXIS_LABELS[a].rjust(5) for a in AXES] + ['|']
                     + [AXIS_LABELS[a].rjust(5) for a in AXES]))
     for name, ratios in summary.items():
-        print('  '.join([name.ljust(28)] + [f'{ratios[a]:5.2f}' for a in AXES] + ['|']
+        print('  '.join([name.ljust(30)] + [f'{ratios[a]:5.2f}' for a in AXES] + ['|']
                         + [f'{worst[name][a]:5.2f}' for a in AXES]))
     return summary
 

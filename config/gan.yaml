@@ -7,23 +7,26 @@
 sample_rate_hz: 100          # paper: 100 Hz; every motion is resampled to this before use
 window: 256                  # n, samples per generator window (paper: 800 = 8 s at 100 Hz; on 12 s
                              # recordings 800 leaves few windows and trains ~7x slower per window)
-train_window_step: 16        # d while cutting training windows (small d = more, overlapping windows)
+train_window_step: 16        # d while cutting training windows (small d = more, overlapping windows;
+                             # 32 halves the training time, x ratio 0.57 -> 0.68 in cross-validation)
 translate_window_step: 32    # d while translating; the overlap n - d is cross-faded by Eq. (6)
 dtw_window_s: null           # Sakoe-Chiba band for pairing/alignment [s]; null = unconstrained
                              # (same definition as evaluation: see mo2mo_ros/core/dtw.py)
-pairing: nearest             # nearest: each non-expert trial is paired with the expert trial at the
-                             # smallest x+y DTW distance (paper); all: with every expert trial
+pairing: all                 # nearest: each non-expert trial is paired with the expert trial at the
+                             # smallest x+y DTW distance (paper); all: with every expert trial, so
+                             # G learns what the experts share, not one trial's quirks (2x windows)
 trim_idle_s: 0.5             # training motions keep this much rest before the first / after the last
                              # movement (a recording that waited at rest would fill the training set
                              # with windows of a resting leader); null = as recorded
-time_warp: 0.0               # beyond the paper: every epoch, each training pair is replayed at a random
-                             # pace (log pace = time_warp * N(0, 1) + a smooth wave of that std);
-                             # 0 = windows of the recorded pace only
+time_warp: 0.15              # beyond the paper: every epoch, each training pair is replayed at a random
+                             # pace (log pace = time_warp * N(0, 1) + a smooth wave of that std), so
+                             # G does not key on a trial's pace; 0 = the recorded pace only (0.25:
+                             # no better in cross-validation)
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's
                              # force pulses there are averaged away in the target.
-alignment_smoothing_s: 0.0   # > 0: the aligned expert is interpolated along the DTW path's index map
+alignment_smoothing_s: 0.09  # > 0: the aligned expert is interpolated along the DTW path's index map
                              # averaged over this time, instead of repeating samples where the expert
                              # was faster (a staircase the generator imitates as jitter); 0 = steps
 
@@ -49,7 +52,8 @@ leaky_slope: 0.2             # LeakyReLU slope in the encoder and D (0 = ReLU as
 dropout: 0.5                 # dropout probability: the generator's only noise source (Pix2Pix)
 dropout_levels: 3            # innermost decoder levels that carry dropout
 dropout_at_inference: false  # false: deterministic translation (eval mode), true: sample like pix2pix test
-upsampling: transpose        # decoder: transpose (pix2pix ConvTranspose) | linear (resize-convolution)
+upsampling: linear           # decoder: linear (x2 linear interpolation + conv, no 2-sample ripple) |
+                             # transpose (pix2pix ConvTranspose1d)
 init_gain: 0.02              # weights ~ N(0, init_gain)
 residual_generator: position # beyond the paper: G outputs sigmoid(logit(input) + U-Net(input)),
                              # i.e. learns the correction and starts as the identity; 'position':

@@ -162,7 +162,8 @@ def test_pairing_with_every_expert(config, demos):
     assert [(p.non_expert_index, p.expert_index) for p in pairs] == [
         (0, 1), (0, 0), (1, 1), (1, 0), (2, 1), (2, 0)]    # nearest first
     assert len(build_paired_dataset(experts, novices, config.replace(pairing='all'))) \
-        == len(experts) * len(build_paired_dataset(experts, novices, config))
+        == len(experts) * len(build_paired_dataset(experts, novices,
+                                                   config.replace(pairing='nearest')))
 
 
 def test_smoothed_alignment_recovers_a_time_warp_without_steps():
@@ -200,7 +201,7 @@ def test_time_warp_keeps_pairs_aligned_and_is_reproducible(config, demos):
 
 def test_dataset_windows(config, demos):
     experts, novices = demos
-    dataset = build_paired_dataset(experts, novices, config)
+    dataset = build_paired_dataset(experts, novices, config.replace(pairing='nearest'))
     per_motion = [len(range(0, len(m) - 64 + 1, 16)) + ((len(m) - 64) % 16 != 0)
                   for m in novices]
     assert len(dataset) == sum(per_motion)

@@ -2,12 +2,16 @@
 
 1. Every motion is resampled to config.sample_rate_hz (paper: 100 Hz).
 2. Each non-expert demonstration is paired with the expert demonstration at the smallest
-   pairing distance (per-axis DTW on x plus y, the definition of mo2mo_ros.core.dtw).
+   pairing distance (per-axis DTW on x plus y, the definition of mo2mo_ros.core.dtw), or with
+   every expert demonstration (config.pairing: all).
 3. The expert is aligned onto the non-expert's time axis along the joint DTW path of the
    brush-tip position (config.alignment_axes: x, y as the pairing, or x, y, z so that touchdown,
    press-in and lift, where x-y stand still, are aligned too), so sample i of both corresponds
-   in the motion (same place in the character), not in clock time.
-4. Both are normalised per channel (see Normaliser) and cut into windows of n samples, step d.
+   in the motion (same place in the character), not in clock time; smoothly interpolated with
+   config.alignment_smoothing_s > 0.
+4. Both are normalised per channel (see Normaliser) and cut into windows of n samples, step d;
+   with config.time_warp > 0 the trainer cuts each epoch's windows from randomly re-paced
+   copies of the pairs instead (PairedWindowDataset.rewarp).
 """
 from __future__ import annotations
 
@@ -163,7 +167,9 @@ def random_time_warp(length: int, strength: float, rate_hz: float,
     t = np.arange(length) / rate_hz
     frequencies = rng.uniform(0.1, 1.0, 3)
     phases = rng.uniform(0.0, 2 * np.pi, 3)
-    wave = np.sqrt(2.0 / 3.0) * np.sin(2 * np.pi * frequencies[:, None] * t + phases[:, None]).sum(0)
+    # three unit sinusoids of variance 1/2 each, scaled to a unit-variance sum
+    wave = np.sqrt(2.0 / 3.0) * np.sin(2 * np.pi * frequencies[:, None] * t
+                                       + phases[:, None]).sum(0)
     pace = np.exp(strength * (rng.standard_normal() + wave))
     clock = np.concatenate([[0.0], np.cumsum(0.5 * (pace[1:] + pace[:-1]))])
     count = max(2, int(round(clock[-1])) + 1)
