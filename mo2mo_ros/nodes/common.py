@@ -1,11 +1,14 @@
 """What every mo2mo_ros node shares: message conversions, the control-loop QoS, main()."""
 from __future__ import annotations
 
+import signal
+
 from builtin_interfaces.msg import Time
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
@@ -16,19 +19,32 @@ CONTROL_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
 
 
+#: Longest a node takes to notice Ctrl-C / SIGTERM while it has nothing else to do.
+STOP_POLL_S = 0.1
+
+
 def run_node(node_class, args=None) -> None:
     """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly.
 
     One thread: no node callback blocks (long actions are coroutines resolved by the control
     loop), and rclpy's MultiThreadedExecutor costs ~2 ms per control period here.
+
+    Ctrl-C and SIGTERM only raise a flag, seen within STOP_POLL_S (the wait is bounded so that
+    Python gets to run its handler at all). rclpy's own handler ends in a KeyboardInterrupt
+    wherever Python happens to be; inside rclpy's C++ message take that surfaced as
+    "RuntimeError: Unable to convert call argument" and an exit status of 1.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop_requested = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda number, frame: stop_requested.append(number))
     node = None
     executor = SingleThreadedExecutor()
     try:
         node = node_class()
         executor.add_node(node)
-        executor.spin()
+        while not stop_requested and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
