@@ -283,15 +283,16 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
         table = mean_table(tables)
         summary[name] = table['ratios']['generated']
         worst[name] = {a: max(t['ratios']['generated'][a] for t in tables) for a in AXES}
-        for trial in tables:
-            print(f"  held out {trial['non_expert']} vs {trial['expert']}: " + ' '.join(
-                f"{AXIS_LABELS[a]} {trial['ratios']['generated'][a]:.2f}" for a in AXES))
         run_epochs = variant.total_epochs if epochs is None else epochs + (epochs_decay or 0)
         print(format_table(table, f'\n{name} {overrides or ""}: window {variant.window}, '
                                   f'ngf {variant.ngf}, {run_epochs} epochs, '
                                   f'{len(result.dataset)} windows, {statistics.mean(seconds):.0f} '
                                   f's training per run, final L1 '
                                   f'{result.history["G_L1"][-1]:.4f}'))
+        for trial in tables:
+            print(f"  held out {Path(trial['non_expert']).name} vs {Path(trial['expert']).name}: "
+                  + ' '.join(f"{AXIS_LABELS[a]} {trial['ratios']['generated'][a]:.2f}"
+                             for a in AXES))
     print(f'\nsummary: generated / non-expert DTW ratio on held-out trials (target <= 0.70), '
           f'ratio of the mean distances over {len(tables)} trial(s) | worst trial')
     print('  '.join(['variant'.ljust(30)] + [AXIS_LABELS[a].rjust(5) for a in AXES] + ['|']
