@@ -15,6 +15,8 @@ Prints
     protocol (2 expert + 5 non-expert trials of 'ei', the last of each held out) and scored on
     the held-out trials (Table II ratios); data from recorded demo bags, or synthetic: the
     operator's ideal plan motion or a recorded-like simulation of the leader (recorded_like).
+    On bags, --ablation-repeats K cross-validates over K folds (every trial held out once).
+    A nearest-expert reference (NearestExpertRetrieval, no model) is scored beside them.
 Numbers depend on the machine and its load; the script prints the device and thread count.
 """
 from __future__ import annotations

@@ -385,6 +385,9 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         f'mode; held out: `{expert.bag_name}`, `{novice.bag_name}`.',
         f'Model: `{model}` (sha256 `{file_sha256(model)[:16]}`).', '',
         '## Table II: DTW distance to the held-out expert', '', '```', table_text, '```', '',
+        'One held-out pair is a noisy judge: to hold out every trial in turn (3 folds, a '
+        'training run each), `python bench/bench_gan.py --ablation --ablation-data '
+        f'{bags} --ablation-repeats 3`.', '',
         f'Replay tracking (controller): rms position error '
         f'{np.round(np.array(replay_result["rms_position_error_m"]) * 1e3, 3).tolist()} mm, '
         f'rms force error {np.round(replay_result["rms_force_error_n"], 3).tolist()} N.', '',
