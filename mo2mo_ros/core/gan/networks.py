@@ -74,8 +74,9 @@ class UnetSkipConnectionBlock1d(nn.Module):
 
         def up_conv(in_nc, bias=use_bias):
             if upsampling == 'linear':
-                # resize-convolution: a transposed conv of stride 2 overlaps its kernel unevenly
-                # on odd and even output samples, which shows as a 2-sample ripple (jitter)
+                # resize-convolution: a transposed conv of stride 2 computes odd and even output
+                # samples with different kernel taps, so unless training balances them it
+                # leaves a 2-sample ripple (jitter) in the motion
                 return nn.Sequential(nn.Upsample(scale_factor=2, mode='linear',
                                                  align_corners=False),
                                      nn.Conv1d(in_nc, outer_nc, kernel_size=3, padding=1,
