@@ -246,9 +246,9 @@ class NearestExpertRetrieval:
         pair, = pair_with_experts([at_rate], self.experts, self.config.dtw_window_samples)
         aligned = align_onto(at_rate, self.experts[pair.expert_index],
                              self.config.dtw_window_samples, self.config.alignment_axes,
-                             self.config.alignment_smoothing_samples).channels()
-        back = np.stack([np.interp(motion.t, at_rate.t, aligned[:, k]) for k in range(6)], 1)
-        return Motion.from_channels(motion.t.copy(), back, {'skill': 'generated'})
+                             self.config.alignment_smoothing_samples)
+        return Motion.from_channels(aligned.t, aligned.channels(),
+                                    {'skill': 'generated'}).at_times(motion.t)
 
 
 RETRIEVAL = 'nearest expert (no model)'

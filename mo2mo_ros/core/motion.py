@@ -57,6 +57,10 @@ class Motion:
         if len(self) < 2:
             raise ValueError('cannot resample a motion of fewer than 2 samples')
         n = int(np.floor(self.duration * rate_hz + 1e-9)) + 1
-        t = self.t[0] + np.arange(n) / rate_hz
+        return self.at_times(self.t[0] + np.arange(n) / rate_hz)
+
+    def at_times(self, t) -> 'Motion':
+        """Linear interpolation onto the time stamps t (held constant beyond either end)."""
+        t = np.asarray(t, dtype=float)
         ch = np.stack([np.interp(t, self.t, c) for c in self.channels().T], axis=1)
         return Motion.from_channels(t, ch, self.labels)

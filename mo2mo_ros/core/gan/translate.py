@@ -48,11 +48,9 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
     merged = merge_windows(np.concatenate(generated), starts, len(at_rate))
     physical = stats.rescale(merged)
 
-    back = np.stack([np.interp(motion.t, at_rate.t, physical[:, k])
-                     for k in range(physical.shape[1])], axis=1)
     labels = {**motion.labels, 'skill': 'generated',
               'source_skill': motion.labels.get('skill', '')}
-    return Motion.from_channels(motion.t.copy(), back, labels)
+    return Motion.from_channels(at_rate.t, physical, labels).at_times(motion.t.copy())
 
 
 class Translator:
