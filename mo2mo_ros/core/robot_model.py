@@ -5,9 +5,12 @@ and each motor's force acts along one axis. The follower writes on a compliant p
 bristles on paper on a desk) at z = 0; the leader has no paper and is pushed by the operator's
 hand. `external_force` is what a force sensor between tool and environment reads (the ground
 truth the controller's observers are validated against; the controller never uses it).
+With a SensorConfig it also reports what hardware would, sampled once per step(): `measured_*`
+from a quantised noisy linear encoder (velocity by backward difference) and a noisy force sensor.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 
@@ -31,11 +34,40 @@ class PaperContact:
     friction: float = 0.3       # brush-on-paper sliding friction coefficient
 
 
+@dataclass(frozen=True)
+class SensorConfig:
+    """Hardware-like sensors, per axis. Defaults: a 1 um optical linear scale whose interpolation
+    jitter is ~0.2 count rms (so the count dithers near edges, as real readings do), and a small
+    strain-gauge force sensor with 0.02 N rms white noise at 1 kHz, ~1 % of a 2-4 N writing force.
+    """
+    encoder_resolution: float = 1e-6   # [m] quantisation step; 0 = no quantisation
+    encoder_noise: float = 0.2e-6      # [m] std of white noise added before quantisation
+    force_noise: float = 0.02          # [N] std of white noise on each force component
+    seed: int = 0                      # PCG64 seed of the noise
+
+    def __post_init__(self):
+        for name in ('encoder_resolution', 'encoder_noise', 'force_noise'):
+            value = getattr(self, name)
+            number = (isinstance(value, (int, float, np.integer, np.floating))
+                      and not isinstance(value, bool))
+            if not (number and math.isfinite(value) and value >= 0):
+                raise ValueError(f'SensorConfig.{name} must be a finite number >= 0, not {value!r}')
+        seed = self.seed
+        if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
+            raise ValueError(f'SensorConfig.seed must be an integer >= 0, not {seed!r}')
+
+
 class BrushRobot:
-    """One simulated robot. step() applies actuator (and hand) force for a number of physics steps."""
+    """One simulated robot. step() applies actuator (and hand) force for a number of physics steps.
+
+    sensors=None: ideal sensors, the measured_* properties are the ground truth. With a SensorConfig
+    each reset() and each step() with n_steps >= 1 samples one measurement (6 standard normals:
+    3 encoder, then 3 force) that the measured_* properties repeat until the next sample.
+    """
 
     def __init__(self, with_paper: bool, paper: PaperContact | None = None,
-                 model_path: str | None = None, home: tuple[float, float, float] | None = None):
+                 model_path: str | None = None, home: tuple[float, float, float] | None = None,
+                 sensors: SensorConfig | None = None):
         self.model = mujoco.MjModel.from_xml_path(model_path or default_model_path())
         self.data = mujoco.MjData(self.model)
         self.with_paper = with_paper
@@ -47,6 +79,17 @@ class BrushRobot:
         self._configure_paper()
         self._home = np.array(home if home is not None else self.model.key('home').qpos, float)
         self._hand_force = np.zeros(3)
+        self.sensors = sensors
+        if sensors is not None:
+            self._rng = np.random.Generator(np.random.PCG64(sensors.seed))
+            self._normals = np.zeros(6)
+            self._resolution = float(sensors.encoder_resolution)
+            self._encoder_noise = float(sensors.encoder_noise)
+            self._force_noise = float(sensors.force_noise)
+            # Measurements as tuples of Python floats: scalar arithmetic on 3 values is ~3x
+            # cheaper than numpy calls, and the same IEEE operations as the numpy formulas.
+            self._measured_position = self._measured_velocity = self._force_sample = (0.0,) * 3
+            self._measured_force: tuple[float, float, float] | None = None
         self.reset()
 
     @property
@@ -81,6 +124,8 @@ class BrushRobot:
         self.data.qpos[:] = self._home if position is None else np.asarray(position, float)
         self._hand_force[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
+        if self.sensors is not None:
+            self._sample(0.0)
 
     def step(self, actuator_force, hand_force=None, n_steps: int = 1) -> None:
         self.data.ctrl[:] = actuator_force
@@ -88,6 +133,34 @@ class BrushRobot:
         self.data.xfrc_applied[self._tool_body, :3] = self._hand_force
         for _ in range(n_steps):
             mujoco.mj_step(self.model, self.data)
+        if self.sensors is not None and n_steps >= 1:
+            self._sample(n_steps * self.model.opt.timestep)
+
+    def _sample(self, elapsed: float) -> None:
+        """One measurement of the current state; elapsed [s] since the last one (0: none)."""
+        self._rng.standard_normal(out=self._normals)
+        n = self._normals.tolist()
+        q = self.data.qpos.tolist()
+        en, res = self._encoder_noise, self._resolution
+        if res > 0.0:
+            # round() is half-to-even like np.round; exact on floats of this size
+            p = (round((q[0] + en * n[0]) / res) * res, round((q[1] + en * n[1]) / res) * res,
+                 round((q[2] + en * n[2]) / res) * res)
+        else:
+            p = (q[0] + en * n[0], q[1] + en * n[1], q[2] + en * n[2])
+        if elapsed > 0.0:
+            prev = self._measured_position
+            self._measured_velocity = ((p[0] - prev[0]) / elapsed, (p[1] - prev[1]) / elapsed,
+                                       (p[2] - prev[2]) / elapsed)
+        else:
+            self._measured_velocity = (0.0, 0.0, 0.0)
+        self._measured_position = p
+        fn = self._force_noise
+        self._force_sample = (fn * n[3], fn * n[4], fn * n[5])
+        # The force's true part (contact_force, ~4 us) is evaluated at the first read: the state
+        # only changes in step() and reset(), so it is the force at this sample, and a loop that
+        # does not read it every period does not pay for it.
+        self._measured_force = None
 
     @property
     def time(self) -> float:
@@ -124,3 +197,23 @@ class BrushRobot:
     def external_force(self) -> np.ndarray:
         """What a tool force sensor reads: paper contact plus the operator's hand [N]."""
         return self.contact_force() + self._hand_force
+
+    @property
+    def measured_position(self) -> np.ndarray:
+        """Encoder reading [m], last sample: round((q + noise) / resolution) * resolution."""
+        return self.position if self.sensors is None else np.array(self._measured_position)
+
+    @property
+    def measured_velocity(self) -> np.ndarray:
+        """Last two encoder readings' backward difference over that step() [m/s]; 0 after reset."""
+        return self.velocity if self.sensors is None else np.array(self._measured_velocity)
+
+    @property
+    def measured_external_force(self) -> np.ndarray:
+        """Force sensor reading [N]: external_force plus white noise, from the last sample."""
+        if self.sensors is None:
+            return self.external_force
+        if self._measured_force is None:
+            f, noise = self.external_force.tolist(), self._force_sample
+            self._measured_force = (f[0] + noise[0], f[1] + noise[1], f[2] + noise[2])
+        return np.array(self._measured_force)
