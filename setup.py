@@ -12,6 +12,7 @@ executables = {
     'bag_recover': 'mo2mo_ros.tools.bag_recover:main',
     'bilateral_controller': 'mo2mo_ros.nodes.bilateral_controller:main',
     'operator': 'mo2mo_ros.nodes.operator:main',
+    'motion_copy_system': 'mo2mo_ros.nodes.motion_copy_system:main',
     'translator': 'mo2mo_ros.nodes.translator:main',
     'train': 'mo2mo_ros.tools.train:main',
     'evaluate': 'mo2mo_ros.tools.evaluate:main',

@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotState.msg"
   "msg/RobotCommand.msg"
   "msg/AxisSummary.msg"
+  "msg/LoopStatus.msg"
   "srv/Translate.srv"
   "srv/StartRecording.srv"
   "srv/StopRecording.srv"

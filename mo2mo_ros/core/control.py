@@ -132,18 +132,83 @@ class Saturation:
     workspace: bool = False
 
 
+ROLES = ('leader', 'follower')
+
+
 class BilateralController:
-    """4-channel bilateral law; also the motion-copying law with a saved (virtual) leader."""
+    """4-channel bilateral law; also the motion-copying law with a saved (virtual) leader.
+
+    Per period, one step_*() call per robot answered: it updates the robot's observer with the
+    new encoder position and the force applied since the last period (kept here, in `applied`),
+    evaluates the law and returns the new actuator force. The low-level observe() / bilateral() /
+    motion_copy() are what the steps are made of.
+    """
 
     def __init__(self, config: ControllerConfig | None = None):
         self.config = config or ControllerConfig()
         self.leader = AxisObserver(self.config)
         self.follower = AxisObserver(self.config)
         self.last_saturation = Saturation()
+        self.enabled = True        # False (e-stop): every step answers zero force
+        self.gravity = np.array([0.0, 0.0, self.config.gravity_axis_mass * GRAVITY])
+        self.applied = {role: self.gravity.copy() for role in ROLES}  # [N] since the last state
+        self.sync_offset = np.zeros(3)   # [m] tolerated x_l - x_f, ramped to zero
+        self._sync_periods = 0           # ramp length requested by start_sync()
+        self._sync_remaining = 0
 
     def reset(self) -> None:
         self.leader.reset()
         self.follower.reset()
+
+    def observer(self, role: str) -> AxisObserver:
+        return self.leader if role == 'leader' else self.follower
+
+    def start_sync(self, duration: float) -> None:
+        """Pull the robots together over `duration` s from wherever the next bilateral step
+        finds them, never in one jump."""
+        self._sync_periods = max(int(round(duration / self.config.period)), 0)
+        self._sync_remaining = -1   # measured at the next bilateral step
+
+    def _apply(self, role: str, tau) -> np.ndarray:
+        tau = tau if self.enabled else np.zeros(3)
+        self.applied[role] = tau
+        return tau
+
+    def step_bilateral(self, leader_position, follower_position) -> tuple[np.ndarray, np.ndarray]:
+        """One teleoperation period with both robots' encoder positions of the same instant."""
+        self.leader.update(leader_position, self.applied['leader'])
+        self.follower.update(follower_position, self.applied['follower'])
+        if self._sync_remaining < 0:
+            self.sync_offset = self.leader.position - self.follower.position
+            self._sync_remaining = self._sync_periods
+        if self._sync_remaining > 0:
+            self._sync_remaining -= 1
+            self.sync_offset *= self._sync_remaining / (self._sync_remaining + 1)
+        else:
+            self.sync_offset = np.zeros(3)
+        tau_l, tau_f = self.bilateral(sync_offset=self.sync_offset)
+        return self._apply('leader', tau_l), self._apply('follower', tau_f)
+
+    def step_bilateral_one(self, role: str, position) -> np.ndarray:
+        """Real-time bilateral: one robot's new sample against the other's latest."""
+        self.observer(role).update(position, self.applied[role])
+        if self.leader.position is None or self.follower.position is None:
+            return self._apply(role, self.gravity.copy())
+        tau_l, tau_f = self.bilateral()
+        return self._apply(role, tau_l if role == 'leader' else tau_f)
+
+    def step_motion_copy(self, follower_position, leader_position, leader_velocity,
+                         leader_force) -> np.ndarray:
+        """One replay period: the follower against a saved (virtual) leader sample."""
+        self.follower.update(follower_position, self.applied['follower'])
+        return self._apply('follower', self.motion_copy(leader_position, leader_velocity,
+                                                        leader_force))
+
+    def step_idle(self, role: str, position) -> np.ndarray:
+        """Gravity compensation only: the robot floats."""
+        self.observer(role).update(position, self.applied[role])
+        self.last_saturation = Saturation()
+        return self._apply(role, self.gravity.copy())
 
     def observe(self, leader_position=None, leader_applied=None,
                 follower_position=None, follower_applied=None) -> None:

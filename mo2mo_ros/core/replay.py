@@ -50,6 +50,15 @@ class ReplayPlan:
         i = min(self.index, len(self) - 1)
         return self.position[i], self.velocity[i], self.force[i]
 
+    def advance(self) -> None:
+        """On to the next control period's sample."""
+        self.index += 1
+
+    def interrupt(self) -> None:
+        """Stop now (e-stop, watchdog): no more samples, the trajectory ends here."""
+        self.trajectory_end = min(self.trajectory_end, self.index)
+        self.index = len(self)
+
     def record_error(self, follower_position, follower_force) -> None:
         if self.in_trajectory:
             p, _, f = self.sample()

@@ -25,16 +25,16 @@ from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from mo2mo_msgs.action import Replay
-from mo2mo_msgs.msg import RobotCommand, RobotState
+from mo2mo_msgs.msg import LoopStatus, RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import read_motion
-from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
+from mo2mo_ros.core.control import ROLES, BilateralController, ControllerConfig
 from mo2mo_ros.core.replay import build_replay_plan
-from mo2mo_ros.nodes.common import (CONTROL_QOS, ReusedRobotCommand, ReusedRobotState,
-                                    robot_command, robot_state, run_node, time_to_ns)
+from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
+                                    ReusedRobotState, ns_to_time, robot_command, robot_state,
+                                    run_node, time_to_ns, wait_for_condition)
 
 IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
-ROLES = ('leader', 'follower')
 
 
 def declare_config(node: Node, defaults: ControllerConfig) -> ControllerConfig:
@@ -54,71 +54,91 @@ class BilateralControllerNode(Node):
         self.config = declare_config(self, ControllerConfig())
         self.law = BilateralController(self.config)
         initial_mode = self.declare_parameter('mode', BILATERAL).value
+        self.sync_mode = self.declare_parameter('sync_mode', 'lockstep').value
+        self.robots = tuple(self.declare_parameter('robots', list(ROLES)).value)
         self.watchdog_periods = self.declare_parameter('watchdog_periods', 200).value
+        self.stall_timeout = self.declare_parameter('stall_timeout', 1.0).value
+        self.ready_periods = self.declare_parameter('ready_periods', 10).value
+        self.peer_timeout = self.declare_parameter('peer_timeout', 30.0).value
         self.sync_duration = self.declare_parameter('sync_duration', 1.0).value
         self.ease_in_duration = self.declare_parameter('ease_in_duration', 1.0).value
         self.ease_out_lift = self.declare_parameter('ease_out_lift', 0.01).value
         self.trajectory_topic = self.declare_parameter('trajectory_topic', '/motion/leader').value
         if initial_mode not in (IDLE, BILATERAL):
             raise ValueError(f"mode must be '{IDLE}' or '{BILATERAL}', not {initial_mode!r}")
+        if self.sync_mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"sync_mode must be 'lockstep' or 'realtime', not {self.sync_mode!r}")
+        if not self.robots or set(self.robots) - set(ROLES) or len(set(self.robots)) != len(self.robots):
+            raise ValueError(f'robots must name leader and/or follower once each, not {self.robots}')
+        if 'follower' not in self.robots:
+            raise ValueError('robots must include the follower')
+        if initial_mode == BILATERAL and 'leader' not in self.robots:
+            raise ValueError('bilateral mode needs the leader in robots')
 
         # Callbacks never block (the replay action is a coroutine the control loop resolves), so
         # one thread serves all; the lock guards the same state when hosted on a multithreaded
         # executor (in-process tests may use one).
         self.lock = threading.RLock()
         self.mode = IDLE
-        self.estopped = False
+        self.period_ns = int(round(self.config.period * 1e9))
         self.replay = None                # the running ReplayPlan
         self.replay_goal = None           # its goal handle
         self.replay_cancelled = False
         self.replay_finished = None       # Future resolved by the control loop
         self.feedback_periods = max(1, int(round(0.05 / self.config.period)))  # 20 Hz feedback
-        self.pending = {role: None for role in ROLES}       # newest unanswered state
-        self.applied = {role: self._gravity() for role in ROLES}  # force applied since last state
+        self.pending = {role: None for role in ROLES}     # newest unanswered (stamp, position)
+        self.pending_since = {role: None for role in ROLES}
         self.last_state_wall = {role: None for role in ROLES}
-        self.last_stamp = {role: -1 for role in ROLES}  # answered already: drop re-announcements
-        self.sync_offset = np.zeros(3)
-        self.sync_remaining = 0
+        self.last_stamp = {role: -1 for role in ROLES}    # answered; its command is cached
+        self.periods_answered = 0         # lockstep periods answered since start (all robots)
+        self.stalled = ''                 # what a stalled loop waits for
+        self.period_mismatch_logged = False
         self.limit_hits = 0
 
         self.command_pubs = {r: self.create_publisher(RobotCommand, f'/{r}/command', CONTROL_QOS)
                              for r in ROLES}
         self.motion_pubs = {r: self.create_publisher(RobotState, f'/motion/{r}', CONTROL_QOS)
                             for r in ROLES}
-        self._command_msgs = {r: ReusedRobotCommand() for r in ROLES}  # refilled each period
+        # refilled each period; each holds the answer to last_stamp, re-sent as is when asked again
+        self._command_msgs = {r: ReusedRobotCommand() for r in ROLES}
         self._motion_msgs = {r: ReusedRobotState(r) for r in ROLES}
         # the saved trajectory as replayed (ease-in/out excluded): aligns a replay with its source
         self.virtual_leader_pub = self.create_publisher(RobotState, '/motion/virtual_leader',
                                                         CONTROL_QOS)
-        for role in ROLES:
-            self.create_subscription(RobotState, f'/{role}/state',
-                                     lambda msg, role=role: self.on_state(role, msg),
-                                     CONTROL_QOS)
+        self.status_pub = self.create_publisher(LoopStatus, '~/status', LATCHED_QOS)
+        self._status = None
+        self.state_subs = {
+            role: self.create_subscription(RobotState, f'/{role}/state',
+                                           lambda msg, role=role: self.on_state(role, msg),
+                                           CONTROL_QOS)
+            for role in self.robots}
         self.create_service(SetMode, '~/set_mode', self.on_set_mode)
         self.create_service(Trigger, '~/estop', self.on_estop)
-        self.create_timer(0.05, self.check_watchdog)
+        # watchdog and stall checks on the wall clock: /clock stops when the loop does
+        self.create_timer(0.05, self.check_watchdog, clock=STEADY_CLOCK)
         self.replay_server = ActionServer(
             self, Replay, '~/replay', execute_callback=self.execute_replay,
             goal_callback=self.on_replay_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.set_mode(initial_mode)
+        self.publish_status()
         self.get_logger().info(
-            f'controller up in {self.mode} mode: Kp {self.config.kp:g}, Kd {self.config.kd:g}, '
+            f'controller up in {self.mode} mode ({self.sync_mode}, robots {", ".join(self.robots)}): '
+            f'Kp {self.config.kp:g}, Kd {self.config.kd:g}, '
             f'Kf {self.config.kf:g}, g_pd {self.config.pseudo_derivative_pole:g} rad/s, '
             f'g_f {self.config.force_filter_pole:g} rad/s, period {self.config.period * 1e3:g} ms')
 
-    def _gravity(self) -> np.ndarray:
-        return np.array([0.0, 0.0, self.config.gravity_axis_mass * GRAVITY])
+    @property
+    def estopped(self) -> bool:
+        return not self.law.enabled
 
     # --- modes -------------------------------------------------------------------------------
     def set_mode(self, mode: str) -> None:
         if mode == BILATERAL and self.mode != BILATERAL:
-            # Pull the robots together gradually if they start apart, never in one jump.
-            l, f = self.law.leader.position, self.law.follower.position
-            self.sync_offset = (l - f) if l is not None and f is not None else np.zeros(3)
-            self.sync_remaining = int(round(self.sync_duration / self.config.period))
+            self.law.start_sync(self.sync_duration)
         if mode != self.mode:
             self.get_logger().info(f'mode {self.mode} -> {mode}')
         self.mode = mode
+        self.publish_status()
 
     def on_set_mode(self, request, response):
         with self.lock:
@@ -126,11 +146,14 @@ class BilateralControllerNode(Node):
                 response.success = False
                 response.message = (f"unknown mode {request.mode!r}: use '{IDLE}' or '{BILATERAL}' "
                                     '(motion copy runs through the ~/replay action)')
+            elif request.mode == BILATERAL and 'leader' not in self.robots:
+                response.success = False
+                response.message = 'bilateral mode needs the leader (parameter robots)'
             elif self.replay is not None:
                 response.success = False
                 response.message = 'a replay is running: cancel it first'
             else:
-                self.estopped = False
+                self.law.enabled = True
                 self.set_mode(request.mode)
                 response.success = True
                 response.message = f'mode {self.mode}'
@@ -139,12 +162,12 @@ class BilateralControllerNode(Node):
 
     def publish_zero_force(self) -> None:
         """Zero actuator force to both robots at once, outside the lockstep (stamp 0)."""
-        for role in ROLES:
+        for role in self.robots:
             self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
 
     def on_estop(self, request, response):
         with self.lock:
-            self.estopped = True
+            self.law.enabled = False
             self.interrupt_replay()
             self.set_mode(IDLE)
             self.publish_zero_force()
@@ -155,61 +178,102 @@ class BilateralControllerNode(Node):
 
     # --- control loop ------------------------------------------------------------------------
     def on_state(self, role: str, msg: RobotState) -> None:
+        stamp = time_to_ns(msg.header.stamp)
         with self.lock:
-            self.last_state_wall[role] = time.monotonic()
-            if time_to_ns(msg.header.stamp) <= self.last_stamp[role]:
+            now = time.monotonic()
+            self.last_state_wall[role] = now
+            if stamp == self.last_stamp[role]:
+                # re-announced (our answer was lost or is late): the same answer, bit for bit
+                self.command_pubs[role].publish(self._command_msgs[role].msg)
                 return
-            self.pending[role] = msg
-            if self.mode == BILATERAL:
-                l, f = self.pending['leader'], self.pending['follower']
-                if l is None or f is None or time_to_ns(l.header.stamp) != time_to_ns(f.header.stamp):
-                    return
-                self.step_bilateral(l, f)
+            if stamp < self.last_stamp[role]:
+                return  # a late duplicate of a period answered already
+            if self.pending[role] is None or self.pending[role][0] != stamp:
+                self.pending_since[role] = now
+            self.pending[role] = (stamp, np.array(msg.position, dtype=float))
+            if self.sync_mode == 'realtime':
+                self.step_realtime(role)
             else:
-                self.step_single(role, msg)
+                self.step_lockstep()
 
-    def observe(self, role: str, msg: RobotState) -> None:
-        observer = self.law.leader if role == 'leader' else self.law.follower
-        observer.update(msg.position, self.applied[role])
+    def step_lockstep(self) -> None:
+        """Answer period k once every robot's state for k is in; robots behind catch up first."""
+        pending = [self.pending[r] for r in self.robots]
+        if any(p is None for p in pending):
+            return
+        stamps = [p[0] for p in pending]
+        newest = max(stamps)
+        if min(stamps) != newest:
+            # the robots are at different periods (one started or was paused later): answer the
+            # ones behind alone, as in idle, until all are at the same period
+            for role, stamp in zip(self.robots, stamps):
+                if stamp < newest:
+                    self.send(role, stamp, self.law.step_idle(role, self.pending[role][1]))
+            return
+        self.check_period(newest)
+        positions = {r: self.pending[r][1] for r in self.robots}
+        if self.mode == BILATERAL:
+            taus = dict(zip(ROLES, self.law.step_bilateral(positions['leader'],
+                                                           positions['follower'])))
+            self.log_limits()
+        else:
+            taus = {r: self.law.step_idle(r, positions[r]) for r in self.robots if r != 'follower'}
+            taus['follower'] = self.step_follower(newest, positions['follower'])
+        for role in self.robots:
+            self.send(role, newest, taus[role])
+        self.periods_answered += 1
+        if self.stalled or self.periods_answered == self.ready_periods:
+            self.stalled = ''
+            self.publish_status()
+
+    def step_realtime(self, role: str) -> None:
+        """Real-time robots step on their own clocks: answer each state as it comes."""
+        stamp, position = self.pending[role]
+        if self.mode == BILATERAL:
+            tau = self.law.step_bilateral_one(role, position)
+            self.log_limits()
+        elif role == 'follower':
+            tau = self.step_follower(stamp, position)
+        else:
+            tau = self.law.step_idle(role, position)
+        self.send(role, stamp, tau)
+        self.periods_answered += role == 'follower'
+        if self.periods_answered == self.ready_periods:
+            self.publish_status()
+
+    def step_follower(self, stamp: int, position) -> np.ndarray:
+        """The follower outside bilateral mode: the replay's virtual leader, or idle."""
+        replay = self.replay
+        if self.mode != MOTION_COPY or replay is None or replay.done:
+            return self.law.step_idle('follower', position)
+        p, v, f = replay.sample()
+        tau = self.law.step_motion_copy(position, p, v, f)
+        if replay.in_trajectory:
+            self.virtual_leader_pub.publish(robot_state(stamp, 'virtual_leader', p, v, f))
+        replay.record_error(self.law.follower.position, self.law.follower.external_force)
+        replay.advance()
+        self.log_limits()
+        self.advance_replay(replay)
+        return tau
 
     def send(self, role: str, stamp_ns: int, force) -> None:
-        force = np.zeros(3) if self.estopped else force
-        self.applied[role] = np.asarray(force, dtype=float)
         self.command_pubs[role].publish(self._command_msgs[role].fill(stamp_ns, force))
-        observer = self.law.leader if role == 'leader' else self.law.follower
+        observer = self.law.observer(role)
         self.motion_pubs[role].publish(self._motion_msgs[role].fill(
             stamp_ns, observer.position, observer.velocity, observer.external_force))
         self.pending[role] = None
         self.last_stamp[role] = stamp_ns
 
-    def step_bilateral(self, leader_msg, follower_msg) -> None:
-        stamp = time_to_ns(leader_msg.header.stamp)
-        self.observe('leader', leader_msg)
-        self.observe('follower', follower_msg)
-        if self.sync_remaining > 0:
-            self.sync_remaining -= 1
-            self.sync_offset *= self.sync_remaining / (self.sync_remaining + 1)
-        tau_l, tau_f = self.law.bilateral(sync_offset=self.sync_offset)
-        self.log_limits()
-        self.send('leader', stamp, tau_l)
-        self.send('follower', stamp, tau_f)
-
-    def step_single(self, role: str, msg: RobotState) -> None:
-        stamp = time_to_ns(msg.header.stamp)
-        self.observe(role, msg)
-        replay = self.replay
-        if role == 'follower' and self.mode == MOTION_COPY and replay is not None and not replay.done:
-            p, v, f = replay.sample()
-            tau = self.law.motion_copy(p, v, f)
-            if replay.in_trajectory:
-                self.virtual_leader_pub.publish(robot_state(stamp, 'virtual_leader', p, v, f))
-            replay.record_error(self.law.follower.position, self.law.follower.external_force)
-            replay.index += 1
-            self.log_limits()
-            self.advance_replay(replay)
-        else:
-            tau = self._gravity()
-        self.send(role, stamp, tau)
+    def check_period(self, stamp: int) -> None:
+        """The robots' control period is theirs to set; it must be the controller's."""
+        last = self.last_stamp['follower']
+        if last < 0 or stamp - last == self.period_ns or self.period_mismatch_logged:
+            return
+        self.period_mismatch_logged = True
+        self.get_logger().error(
+            f'state stamps advance by {(stamp - last) * 1e-6:g} ms but the controller period is '
+            f'{self.config.period * 1e3:g} ms: set the robots\' control_period to the controller\'s '
+            'period (the observers and gains assume it)')
 
     def log_limits(self) -> None:
         sat = self.law.last_saturation
@@ -220,13 +284,66 @@ class BilateralControllerNode(Node):
                                       f'({self.limit_hits} periods so far)',
                                       throttle_duration_sec=1.0)
 
+    # --- status, stall, watchdog -------------------------------------------------------------
+    def waiting_for(self) -> str:
+        """What the loop waits for, '' when it has all it needs."""
+        missing = [r for r in self.robots if self.last_state_wall[r] is None]
+        if missing:
+            return ' and '.join(f'the first {self.state_subs[r].topic_name}' for r in missing)
+        if self.sync_mode == 'lockstep' and any(self.pending[r] is not None for r in self.robots):
+            waiting = [r for r in self.robots if self.pending[r] is None]
+            stamp = max(p[0] for p in self.pending.values() if p is not None)
+            return ' and '.join(f'{self.state_subs[r].topic_name} stamped {stamp * 1e-9:.3f} s '
+                                f'(last answered {self.last_stamp[r] * 1e-9:.3f} s)'
+                                for r in waiting)
+        return ''
+
+    @property
+    def ready(self) -> bool:
+        return self.periods_answered >= self.ready_periods and not self.stalled
+
+    def publish_status(self) -> None:
+        waiting = self.stalled or ('' if self.ready else self.waiting_for())
+        status = (self.ready, self.mode, waiting)
+        if status == self._status:
+            return
+        self._status = status
+        msg = LoopStatus(ready=self.ready, mode=self.mode, waiting_for=waiting)
+        msg.stamp = ns_to_time(max(self.last_stamp['follower'], 0))
+        if self.stalled:
+            msg.message = f'lockstep stalled: waiting for {waiting}'
+        elif self.ready:
+            msg.message = f'ready: {", ".join(self.robots)} answered every period, mode {self.mode}'
+        else:
+            msg.message = f'starting: waiting for {waiting or "the first periods"}'
+        self.status_pub.publish(msg)
+
+    def check_stall(self, now: float) -> None:
+        """A robot's state has waited stall_timeout for a partner that went silent: say which.
+
+        A partner that keeps re-announcing a period answered already is waiting for something
+        else (its hand input, a pause): that robot reports its own stall."""
+        if self.sync_mode != 'lockstep' or self.stalled or not self.periods_answered:
+            return
+        since = [self.pending_since[r] for r in self.robots if self.pending[r] is not None]
+        silent = [r for r in self.robots if self.pending[r] is None
+                  and now - self.last_state_wall[r] >= self.stall_timeout]
+        if not since or not silent or now - min(since) < self.stall_timeout:
+            return
+        self.stalled = self.waiting_for()
+        self.get_logger().warning(f'lockstep stalled for {now - min(since):.1f} s: waiting for '
+                                  f'{self.stalled}')
+        self.publish_status()
+
     def check_watchdog(self) -> None:
         with self.lock:
+            now = time.monotonic()
+            self.check_stall(now)
+            self.publish_status()
             if self.mode == IDLE:
                 return
-            needed = ('follower',) if self.mode == MOTION_COPY else ROLES
+            needed = ('follower',) if self.mode == MOTION_COPY else self.robots
             limit = self.watchdog_periods * self.config.period
-            now = time.monotonic()
             stale = [r for r in needed
                      if self.last_state_wall[r] is not None and now - self.last_state_wall[r] > limit]
             if not stale:
@@ -255,10 +372,12 @@ class BilateralControllerNode(Node):
         result = Replay.Result()
         try:
             motion = read_motion(goal.trajectory_bag, topic=goal.topic or self.trajectory_topic)
+            if not await wait_for_condition(self, lambda: self.law.follower.position is not None,
+                                            self.peer_timeout):
+                raise ValueError(f'no follower state on {self.state_subs["follower"].topic_name} '
+                                 f'within {self.peer_timeout:g} s: is the follower sim_robot running?')
             with self.lock:
                 start = self.law.follower.position
-                if start is None:
-                    raise ValueError('no follower state received yet')
                 ease = goal.ease_in_duration if goal.ease_in_duration > 0 else self.ease_in_duration
                 plan = build_replay_plan(motion, start, self.config.period, ease_in=ease,
                                          lift=self.ease_out_lift)
@@ -299,8 +418,7 @@ class BilateralControllerNode(Node):
     def interrupt_replay(self) -> None:
         replay = self.replay
         if replay is not None:
-            replay.trajectory_end = min(replay.trajectory_end, replay.index)
-            replay.index = len(replay)
+            replay.interrupt()
             self.finish_replay('interrupted')
 
     def advance_replay(self, replay) -> None:

@@ -2,13 +2,17 @@
 from __future__ import annotations
 
 import signal
+import time
+from typing import Callable
 
 from builtin_interfaces.msg import Time
 import numpy as np
 import rclpy
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
@@ -17,15 +21,21 @@ from mo2mo_msgs.msg import RobotCommand, RobotState
 # Every period's message matters in lockstep: reliable, and deep enough to never drop one.
 CONTROL_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
+# Status topics: the last message reaches late subscribers (subscribe with the same profile).
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Timers of watchdogs, stall checks and bounded waits: the wall clock, never sim time.
+STEADY_CLOCK = RosClock(clock_type=ClockType.STEADY_TIME)
 
 
 #: Longest a node takes to notice Ctrl-C / SIGTERM while it has nothing else to do.
 STOP_POLL_S = 0.1
 
 
-def run_node(node_class, args=None) -> None:
+def run_node(node_class, args=None, executor_class=SingleThreadedExecutor) -> None:
     """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly.
 
+    node_class: a Node class, or a callable returning a list of nodes (a composed process).
     One thread: no node callback blocks (long actions are coroutines resolved by the control
     loop), and rclpy's MultiThreadedExecutor costs ~2 ms per control period here.
 
@@ -38,18 +48,20 @@ def run_node(node_class, args=None) -> None:
     stop_requested = []
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda number, frame: stop_requested.append(number))
-    node = None
-    executor = SingleThreadedExecutor()
+    nodes = []
+    executor = executor_class()
     try:
-        node = node_class()
-        executor.add_node(node)
+        made = node_class()
+        nodes = list(made) if isinstance(made, (list, tuple)) else [made]
+        for node in nodes:
+            executor.add_node(node)
         while not stop_requested and rclpy.ok():
             executor.spin_once(timeout_sec=STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         executor.shutdown(timeout_sec=1.0)
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
 
@@ -125,3 +137,24 @@ class ReusedClock:
     def fill(self, stamp_ns: int) -> Clock:
         self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         return self.msg
+
+
+async def wait_for_condition(node, condition: Callable[[], bool], timeout: float,
+                             period: float = 0.01) -> bool:
+    """In a coroutine callback: wait, without blocking the executor, until condition() holds.
+
+    Polls on the wall clock (sim time stands still while peers are missing); False after
+    timeout s."""
+    if condition():
+        return True
+    done = Future()
+    deadline = time.monotonic() + timeout
+
+    def poll():
+        if not done.done() and (condition() or time.monotonic() > deadline):
+            done.set_result(condition())
+    timer = node.create_timer(period, poll, clock=STEADY_CLOCK)
+    try:
+        return await done
+    finally:
+        node.destroy_timer(timer)

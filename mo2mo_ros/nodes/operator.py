@@ -1,11 +1,14 @@
 """operator: a synthetic human hand that writes calligraphy with the leader robot.
 
 Subscribes /leader/state and answers each state with /leader/hand_wrench
-(geometry_msgs/WrenchStamped, same stamp, which lockstep simulation waits for). The hand is an
+(geometry_msgs/WrenchStamped, same stamp, which lockstep simulation waits for); a re-announced
+state gets the same answer again. The hand is an
 impedance to a planned path (mo2mo_ros.core.operator_model); the plan comes from a character's
 strokes (config/characters.yaml) and a skill profile (config/operator_profiles.yaml).
 
-Action ~/write (mo2mo_msgs/WriteCharacter): write one character with a skill and a trial seed.
+Action ~/write (mo2mo_msgs/WriteCharacter): write one character with a skill and a trial seed,
+from the first period after the goal; a goal sent before any leader state waits for one up to
+peer_timeout.
 Between writings the hand holds the leader where the last writing left it (hold_between_trials)
 or lets go (zero force).
 """
@@ -22,7 +25,8 @@ from rclpy.task import Future
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.core.operator_model import HandImpedance, load_characters, load_profiles, plan_writing
-from mo2mo_ros.nodes.common import CONTROL_QOS, ns_to_time, run_node, time_to_ns
+from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, run_node, time_to_ns,
+                                    wait_for_condition)
 
 
 class OperatorNode(Node):
@@ -34,6 +38,7 @@ class OperatorNode(Node):
         self.origin = self.declare_parameter('origin', [0.10, 0.10]).value
         self.size = self.declare_parameter('size', 0.08).value
         self.hold_between_trials = self.declare_parameter('hold_between_trials', True).value
+        self.peer_timeout = self.declare_parameter('peer_timeout', 30.0).value
         self.characters = load_characters(characters_file or None)
         self.profiles = load_profiles(profiles_file or None)
 
@@ -47,9 +52,13 @@ class OperatorNode(Node):
         self.plan_time = 0.0
         self.hold = None   # (position, HandImpedance) between trials
         self.leader_position = None
+        self.answered_stamp = -1  # the last state answered; self.wrench holds its answer
+        self.wrench = WrenchStamped()
+        self.wrench.header.frame_id = 'leader'
 
         self.wrench_pub = self.create_publisher(WrenchStamped, '/leader/hand_wrench', CONTROL_QOS)
-        self.create_subscription(RobotState, '/leader/state', self.on_leader_state, CONTROL_QOS)
+        self.state_sub = self.create_subscription(RobotState, '/leader/state',
+                                                  self.on_leader_state, CONTROL_QOS)
         self.write_server = ActionServer(
             self, WriteCharacter, '~/write', execute_callback=self.execute_write,
             goal_callback=self.on_write_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
@@ -60,6 +69,11 @@ class OperatorNode(Node):
         stamp_ns = time_to_ns(msg.header.stamp)
         x, v = np.asarray(msg.position), np.asarray(msg.velocity)
         with self.lock:
+            if stamp_ns <= self.answered_stamp:
+                if stamp_ns == self.answered_stamp:  # re-announced: the same answer
+                    self.wrench_pub.publish(self.wrench)
+                return
+            self.answered_stamp = stamp_ns
             self.leader_position = x
             force = np.zeros(3)
             if self.plan is not None:
@@ -73,11 +87,11 @@ class OperatorNode(Node):
             elif self.hold is not None:
                 position, impedance = self.hold
                 force = impedance.force(position, np.zeros(3), 0.0, x, v)
-        wrench = WrenchStamped()
-        wrench.header.stamp = ns_to_time(stamp_ns)
-        wrench.header.frame_id = 'leader'
-        wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (float(f) for f in force)
-        self.wrench_pub.publish(wrench)
+            wrench = self.wrench
+            wrench.header.stamp = ns_to_time(stamp_ns)
+            wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (
+                float(f) for f in force)
+            self.wrench_pub.publish(wrench)
 
     def profile_name(self, skill: str) -> str:
         """Bag labels say non-expert, profile keys non_expert: accept both."""
@@ -89,10 +103,8 @@ class OperatorNode(Node):
             problem = f'unknown character {goal.character!r} (have {sorted(self.characters)})'
         elif self.profile_name(goal.skill) not in self.profiles:
             problem = f'unknown skill {goal.skill!r} (have {sorted(self.profiles)})'
-        elif self.plan is not None:
+        elif self.plan is not None or self.writing is not None:
             problem = 'already writing'
-        elif self.leader_position is None:
-            problem = 'no leader state received yet'
         if problem:
             self.get_logger().error(f'write refused: {problem}')
             return GoalResponse.REJECT
@@ -100,6 +112,13 @@ class OperatorNode(Node):
 
     async def execute_write(self, goal_handle):
         goal = goal_handle.request
+        if not await wait_for_condition(self, lambda: self.leader_position is not None,
+                                        self.peer_timeout):
+            goal_handle.abort()
+            message = (f'no leader state on {self.state_sub.topic_name} within '
+                       f'{self.peer_timeout:g} s: is the leader sim_robot running?')
+            self.get_logger().error(f'write failed: {message}')
+            return WriteCharacter.Result(success=False, message=message)
         with self.lock:
             rest = self.leader_position.copy()
         profile = self.profiles[self.profile_name(goal.skill)]

@@ -8,8 +8,11 @@ Topics (relative names: run it in the /leader or /follower namespace, or remap):
 Services: ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool), ~/step (mo2mo_msgs/StepSimulation)
 
 Lockstep: the state for period k (stamped t_k) is published, then physics advances one control
-period only when the inputs named in lockstep_inputs, stamped t_k, have arrived. The simulation
-is the clock. Real-time: a wall timer steps physics each period with the latest inputs; inputs
+period only when the inputs named in lockstep_inputs, stamped t_k, have arrived; inputs stamped
+otherwise (lost, duplicated, late) are ignored, and the state is re-announced every
+republish_period until its inputs arrive, so a lost message costs one re-announcement. A loop
+that does not advance for stall_timeout logs "lockstep stalled" naming the input it waits for.
+The simulation is the clock. Real-time: a wall timer steps physics each period with the latest inputs; inputs
 older than command_timeout are replaced by zero force, as a drive's watchdog would.
 """
 from __future__ import annotations
@@ -25,7 +28,8 @@ from std_srvs.srv import SetBool, Trigger
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
 from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
-from mo2mo_ros.nodes.common import CONTROL_QOS, ReusedClock, ReusedRobotState, run_node, time_to_ns
+from mo2mo_ros.nodes.common import (CONTROL_QOS, STEADY_CLOCK, ReusedClock, ReusedRobotState,
+                                    run_node, time_to_ns)
 
 
 class SimRobotNode(Node):
@@ -44,7 +48,9 @@ class SimRobotNode(Node):
             stiffness=self.declare_parameter('paper_stiffness', 1000.0).value,
             damping=self.declare_parameter('paper_damping', 10.0).value,
             friction=self.declare_parameter('paper_friction', 0.3).value)
-        self.republish_period = self.declare_parameter('republish_period', 0.2).value
+        self.republish_period = self.declare_parameter('republish_period', 0.02).value
+        self.stall_timeout = self.declare_parameter('stall_timeout', 1.0).value
+        start_paused = self.declare_parameter('start_paused', False).value
 
         if self.role not in ('leader', 'follower'):
             raise ValueError(f"role must be 'leader' or 'follower', not {self.role!r}")
@@ -65,23 +71,30 @@ class SimRobotNode(Node):
         self.needs_hand = 'hand' in lockstep_inputs and self.role == 'leader'
 
         self.stamp_ns = 0
-        self.paused = False
+        self.paused = bool(start_paused)
         self.command = np.zeros(3)
         self.hand = np.zeros(3)
         self.command_stamp_ns = -1
         self.hand_stamp_ns = -1
         self.command_wall_time = -np.inf
         self.hand_wall_time = -np.inf
+        self.last_command_seen_ns = None
+        self.last_hand_seen_ns = None
         self.last_publish_wall = 0.0
+        self.last_advance_wall = time.monotonic()
+        self.advanced_once = False
+        self.stall_reported = False
         self.timed_out = False
 
         self.state_pub = self.create_publisher(RobotState, 'state', CONTROL_QOS)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if publish_clock else None
         self._state_msg = ReusedRobotState(self.frame_id)
         self._clock_msg = ReusedClock()
-        self.create_subscription(RobotCommand, 'command', self.on_command, CONTROL_QOS)
-        if self.role == 'leader':
-            self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand, CONTROL_QOS)
+        self.command_sub = self.create_subscription(RobotCommand, 'command', self.on_command,
+                                                    CONTROL_QOS)
+        self.hand_sub = (self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand,
+                                                  CONTROL_QOS)
+                         if self.role == 'leader' else None)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_service(SetBool, '~/pause', self.on_pause)
         self.create_service(StepSimulation, '~/step', self.on_step)
@@ -89,9 +102,10 @@ class SimRobotNode(Node):
         if self.sync_mode == 'realtime':
             self.create_timer(self.control_period, self.realtime_tick)
         else:
-            # Lockstep is driven by arriving inputs; this timer only re-announces the current
-            # state so that nodes joining late (DDS discovery) can answer it.
-            self.create_timer(self.republish_period, self.republish_if_waiting)
+            # Lockstep is driven by arriving inputs; this timer re-announces the current state
+            # (late joiners, lost messages) and reports stalls, on the wall clock.
+            self.create_timer(self.republish_period, self.republish_if_waiting,
+                              clock=STEADY_CLOCK)
         self.publish_state()
         self.get_logger().info(
             f'{self.role} robot up: {self.sync_mode}, control period {self.control_period * 1e3:g} ms '
@@ -100,16 +114,24 @@ class SimRobotNode(Node):
 
     # --- inputs ------------------------------------------------------------------------------
     def on_command(self, msg: RobotCommand) -> None:
+        stamp = time_to_ns(msg.header.stamp)
+        self.last_command_seen_ns = stamp
+        if self.sync_mode == 'lockstep' and stamp != self.stamp_ns:
+            return  # for another period: a duplicate or a late one
         self.command = np.asarray(msg.force, dtype=float)
-        self.command_stamp_ns = time_to_ns(msg.header.stamp)
+        self.command_stamp_ns = stamp
         self.command_wall_time = time.monotonic()
         if self.sync_mode == 'lockstep':
             self.try_lockstep()
 
     def on_hand(self, msg: WrenchStamped) -> None:
+        stamp = time_to_ns(msg.header.stamp)
+        self.last_hand_seen_ns = stamp
+        if self.sync_mode == 'lockstep' and stamp != self.stamp_ns and self.needs_hand:
+            return
         f = msg.wrench.force
         self.hand = np.array([f.x, f.y, f.z])
-        self.hand_stamp_ns = time_to_ns(msg.header.stamp)
+        self.hand_stamp_ns = stamp
         self.hand_wall_time = time.monotonic()
         if self.sync_mode == 'lockstep':
             self.try_lockstep()
@@ -149,6 +171,11 @@ class SimRobotNode(Node):
             self.robot.step(actuator_force, hand_force, self.substeps)
             self.stamp_ns += self.period_ns
         self.publish_state()
+        self.last_advance_wall = self.last_publish_wall
+        self.advanced_once = True
+        if self.stall_reported:
+            self.stall_reported = False
+            self.get_logger().info(f'lockstep running again at t = {self.stamp_ns * 1e-9:.3f} s')
 
     def publish_state(self) -> None:
         r = self.robot
@@ -159,8 +186,36 @@ class SimRobotNode(Node):
         self.last_publish_wall = time.monotonic()
 
     def republish_if_waiting(self) -> None:
-        if time.monotonic() - self.last_publish_wall >= self.republish_period:
+        now = time.monotonic()
+        if now - self.last_publish_wall >= self.republish_period:
             self.publish_state()
+        if self.paused:
+            self.last_advance_wall = now  # a paused loop is not stalled
+            return
+        waited = now - self.last_advance_wall
+        if waited < self.stall_timeout or self.stall_reported:
+            return
+        waiting_for = self.missing_inputs()
+        if not self.advanced_once:
+            # start-up: peers may still be discovering; say so, but it is not a stall yet
+            self.get_logger().info(f'waiting for {waiting_for} to start the lockstep',
+                                   throttle_duration_sec=5.0)
+            return
+        self.stall_reported = True
+        self.get_logger().warning(
+            f'lockstep stalled at t = {self.stamp_ns * 1e-9:.3f} s for {waited:.1f} s: '
+            f'waiting for {waiting_for}')
+
+    def missing_inputs(self) -> str:
+        t = self.stamp_ns * 1e-9
+        missing = []
+        for needed, stamp, seen, sub in (
+                (self.needs_command, self.command_stamp_ns, self.last_command_seen_ns, self.command_sub),
+                (self.needs_hand, self.hand_stamp_ns, self.last_hand_seen_ns, self.hand_sub)):
+            if needed and stamp != self.stamp_ns:
+                last = 'nothing received' if seen is None else f'last received {seen * 1e-9:.3f} s'
+                missing.append(f'{sub.topic_name} stamped {t:.3f} s ({last})')
+        return ' and '.join(missing) or 'nothing (inputs complete)'
 
     # --- services ----------------------------------------------------------------------------
     def on_reset(self, request, response):

@@ -95,15 +95,23 @@ class NodeHarness:
         wait_until(future.done, timeout, what=f'response of {client.srv_name}')
         return future.result()
 
+    def add_nodes(self, nodes: list[Node]) -> list[Node]:
+        """Spin nodes constructed elsewhere (on this harness's context), e.g. a composed graph."""
+        for node in nodes:
+            self._nodes.append(node)
+            self.executor.add_node(node)
+        return nodes
+
     def close(self) -> None:
+        # stop spinning first: a callback running on the executor thread must not meet a
+        # publisher destroyed under it
+        self.executor.shutdown(timeout_sec=5.0)
+        self._thread.join(timeout=5.0)
         for node in reversed(self._nodes):
-            self.executor.remove_node(node)
             node.destroy_node()
         self._nodes.clear()
-        self.executor.shutdown(timeout_sec=5.0)
         if self.context.ok():
             self.context.try_shutdown()
-        self._thread.join(timeout=5.0)
 
     def __enter__(self) -> 'NodeHarness':
         return self

@@ -1,0 +1,73 @@
+"""Waiting on the motion-copying graph: its "graph ready" condition and stall reports.
+
+The condition is the latched ~/status (mo2mo_msgs/LoopStatus) of bilateral_controller: ready
+once every robot it drives has advanced through its answers. Stalls are logged by the node that
+waits ("lockstep stalled: ... waiting for <topic> stamped <t>") and reach /rosout.
+"""
+from __future__ import annotations
+
+import time
+
+from rcl_interfaces.msg import Log
+from rclpy.node import Node
+
+from mo2mo_msgs.msg import LoopStatus
+from mo2mo_ros.nodes.common import LATCHED_QOS
+
+STATUS_TOPIC = '/bilateral_controller/status'
+STALL_MARK = 'lockstep stalled'
+
+
+class LoopStalled(RuntimeError):
+    """The lockstep loop stopped advancing; the message names what it waits for."""
+
+
+class GraphWatch:
+    """Follows the controller's status and /rosout of a graph, from one node of the caller's."""
+
+    def __init__(self, node: Node, status_topic: str = STATUS_TOPIC):
+        self.status: LoopStatus | None = None
+        self.stalls: list[str] = []
+        node.create_subscription(LoopStatus, status_topic, self._on_status, LATCHED_QOS)
+        node.create_subscription(Log, '/rosout', self._on_log, 1000)
+
+    def _on_status(self, msg: LoopStatus) -> None:
+        self.status = msg
+
+    def _on_log(self, msg: Log) -> None:
+        if msg.level >= Log.WARN and STALL_MARK in msg.msg:
+            self.stalls.append(f'{msg.name}: {msg.msg}')
+
+    def check(self) -> None:
+        """Raise LoopStalled if any node reported a stall."""
+        if self.stalls:
+            raise LoopStalled('; '.join(self.stalls))
+
+    @property
+    def ready(self) -> bool:
+        return self.status is not None and self.status.ready
+
+    def wait_ready(self, timeout: float = 60.0, alive=lambda: None) -> LoopStatus:
+        """Block until the graph is ready; TimeoutError naming what it waits for otherwise.
+        alive: called while waiting, to raise if a process of the graph died."""
+        deadline = time.monotonic() + timeout
+        while not self.ready:
+            self.check()
+            alive()
+            if time.monotonic() > deadline:
+                what = (f'no {STATUS_TOPIC} (is bilateral_controller running?)' if self.status is None
+                        else self.status.message)
+                raise TimeoutError(f'graph not ready after {timeout:.0f} s: {what}')
+            time.sleep(0.02)
+        return self.status
+
+    def wait(self, future, timeout: float, what: str, alive=lambda: None):
+        """Block until an rclpy future is done; fails fast on a stall or a dead process."""
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            self.check()
+            alive()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'no {what} after {timeout:.0f} s')
+            time.sleep(0.01)
+        return future.result()

@@ -1,0 +1,90 @@
+"""The lockstep loop under faults: lost, duplicated and late messages on every control topic
+cost re-announcements, never a deadlock, and never change what is recorded."""
+from collections import Counter
+import os
+
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+from rclpy.action import ActionClient
+from std_srvs.srv import SetBool
+
+from mo2mo_msgs.action import WriteCharacter
+from mo2mo_msgs.msg import RobotCommand, RobotState
+from mo2mo_ros.nodes.motion_copy_system import compose
+from mo2mo_ros.testing import GraphWatch, NodeHarness, wait_until
+from mo2mo_ros.testing.lossy_relay import FAULTS, LossyRelay
+
+# each of drop, duplicate and delay hits this fraction of the messages of every control topic
+FAULT_FRACTION = float(os.environ.get('MO2MO_FAULT_FRACTION', '0.05'))
+RECORDED = ('/leader/state', '/follower/state', '/motion/leader', '/motion/follower')
+GOAL = WriteCharacter.Goal(character='ju', skill='non-expert', seed=7)
+
+
+def lossy_links():
+    """Every control link through the relay: (source, type, relayed topic, consumer, remap)."""
+    return [
+        ('/leader/state', RobotState, '/lossy/controller/leader/state', 'controller'),
+        ('/follower/state', RobotState, '/lossy/controller/follower/state', 'controller'),
+        ('/leader/state', RobotState, '/lossy/operator/leader/state', 'operator'),
+        ('/leader/command', RobotCommand, '/lossy/leader/command', 'leader'),
+        ('/follower/command', RobotCommand, '/lossy/follower/command', 'follower'),
+        ('/leader/hand_wrench', WrenchStamped, '/lossy/leader/hand_wrench', 'leader'),
+    ]
+
+
+def write_once(fraction: float, seed: int = 1):
+    """Write GOAL from stamp 0 on a fresh graph; every recorded topic's samples by stamp."""
+    with NodeHarness() as ros:
+        overrides = {name: {'start_paused': True, 'republish_period': 0.005}
+                     for name in ('leader', 'follower')}
+        remaps, relays = {}, []
+        if fraction > 0:
+            for i, (source, msg_type, relayed, consumer) in enumerate(lossy_links()):
+                remaps.setdefault(consumer, []).extend(['-r', f'{source}:={relayed}'])
+                relays.append(ros.add(LossyRelay, routes={source: (msg_type, relayed)},
+                                      fraction=fraction, seed=seed + i, node_name=f'relay_{i}'))
+        nodes = dict(zip(('leader', 'follower', 'controller', 'operator'),
+                         compose(ros.context, overrides=overrides, ros_args=remaps)))
+        ros.add_nodes(list(nodes.values()))
+        probe = ros.node('fault_probe')
+        watch = GraphWatch(probe)
+        samples = {topic: {} for topic in RECORDED}
+
+        def keep(topic, msg):
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            row = np.concatenate([msg.position, msg.velocity, msg.external_force])
+            if stamp in samples[topic]:     # a re-announced state repeats its sample exactly
+                assert np.array_equal(samples[topic][stamp], row), (topic, stamp)
+            samples[topic][stamp] = row
+        for topic in RECORDED:
+            probe.create_subscription(RobotState, topic, lambda m, t=topic: keep(t, m), 10000)
+
+        # paused at stamp 0: the write starts at the same period in every run
+        wait_until(lambda: nodes['operator'].answered_stamp == 0, 30, what='stamp 0 answered')
+        client = ActionClient(probe, WriteCharacter, '/operator/write')
+        assert client.wait_for_server(timeout_sec=30)
+        handle = watch.wait(client.send_goal_async(GOAL), 30, 'goal response')
+        assert handle.accepted
+        wait_until(lambda: nodes['operator'].plan is not None, 30, what='the plan')
+        for role in ('leader', 'follower'):
+            pause = probe.create_client(SetBool, f'/{role}/sim_robot/pause')
+            assert ros.call(pause, SetBool.Request(data=False)).success
+        result = watch.wait(handle.get_result_async(), 600, 'write result').result
+        assert result.success, result.message
+        faults = sum((relay.total() for relay in relays), Counter())
+        return ({t: dict(s) for t, s in samples.items()}, faults, nodes['controller'].periods_answered)
+
+
+def test_faults_on_every_control_topic_change_nothing_recorded():
+    clean, _, _ = write_once(0.0)
+    lossy, faults, answered = write_once(FAULT_FRACTION)
+    print('faults', dict(faults), 'periods', answered)
+    for fault in FAULTS:
+        assert faults[fault] >= 0.5 * FAULT_FRACTION * faults['received'], (fault, faults)
+    for topic in RECORDED:
+        common = sorted(set(clean[topic]) & set(lossy[topic]))
+        assert len(common) > 3000, (topic, len(common))
+        assert common == sorted(clean[topic])[:len(common)] == sorted(lossy[topic])[:len(common)]
+        a = np.array([clean[topic][k] for k in common])
+        b = np.array([lossy[topic][k] for k in common])
+        assert np.array_equal(a, b), (topic, np.abs(a - b).max())
