@@ -693,7 +693,8 @@ def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None =
 
     t [s] comes from the header stamps, relative to the first one (t[0] == 0); samples are put in
     stamp order and a repeated stamp keeps its first sample. labels: the bag's custom_data
-    (read_labels) plus 'bag', 'topic' and 'start_stamp_ns' (the first stamp, to align topics). rate_hz: resample linearly onto a uniform grid.
+    (read_labels) plus 'bag', 'topic' and 'start_stamp_ns' (the first stamp, to align topics).
+    rate_hz: resample linearly onto a uniform grid.
     Raises BagError (a ValueError) for a missing or corrupt bag, a missing or empty topic.
     """
     bag_path = Path(bag_path)

@@ -244,13 +244,13 @@ class BilateralController:
         sync_offset: a leader-follower position offset the differential mode tolerates, ramped
         to zero by the caller so robots that start apart are pulled together smoothly.
         """
-        c, l, f = self.config, self.leader, self.follower
-        xdd_diff, xdd_comm = self._references(l.position, l.velocity, l.external_force,
+        c, lead, f = self.config, self.leader, self.follower
+        xdd_diff, xdd_comm = self._references(lead.position, lead.velocity, lead.external_force,
                                               f.position, f.velocity, f.external_force,
                                               sync_offset)
-        tau_l = c.nominal_mass * (xdd_comm + xdd_diff) / 2 + l.disturbance
+        tau_l = c.nominal_mass * (xdd_comm + xdd_diff) / 2 + lead.disturbance
         tau_f = c.nominal_mass * (xdd_comm - xdd_diff) / 2 + f.disturbance
-        tau_l, sat_l = self._saturate(tau_l, l.position)
+        tau_l, sat_l = self._saturate(tau_l, lead.position)
         tau_f, sat_f = self._saturate(tau_f, f.position)
         self.last_saturation = Saturation(sat_l.force or sat_f.force,
                                           sat_l.workspace or sat_f.workspace)
