@@ -3,6 +3,8 @@ bilateral_controller:
   ros__parameters:
     use_sim_time: true
     mode: bilateral              # idle | bilateral at start; motion copy is the ~/replay action
+    sync_mode: lockstep          # lockstep: answer both robots' period k together | realtime
+    robots: [leader, follower]   # the robots driven; [follower] replays without a leader
     period: 0.001                # [s] must equal the robots' control_period (paper: 100 us)
     # Paper Table I
     kp: 1200.0                   # [1/s^2] position P gain
@@ -24,6 +26,9 @@ bilateral_controller:
     # No state for this many periods of wall time -> zero force, idle. 200 suits a real-time robot;
     # in lockstep a stalled state stalls physics too, so only a long gap means a dead robot.
     watchdog_periods: 5000
+    stall_timeout: 1.0           # [s] wall: warn when a robot's state waits this long for the other's
+    ready_periods: 10            # ~/status says ready after this many periods answered
+    peer_timeout: 30.0           # [s] a replay goal waits this long for a follower state
     sync_duration: 1.0           # [s] robots that start apart are pulled together over this
     # Replay
     ease_in_duration: 1.0        # [s] from the follower's pose to the trajectory start

@@ -7,3 +7,4 @@ operator:
     origin: [0.10, 0.10]         # [m] centre of the character on the paper
     size: 0.08                   # [m] character box
     hold_between_trials: true    # hold the leader still between writings (false: let go)
+    peer_timeout: 30.0           # [s] a write goal waits this long for a leader state

@@ -1,7 +1,8 @@
 """The motion-copying system as a node graph: real nodes in-process over DDS, lockstep MuJoCo.
 
-The operator writes through the leader in bilateral mode (transparency), the saved leader motion
-is written to a bag, and the controller's replay action reproduces it with the follower alone.
+The robot loop is composed as motion_copy_system composes it (config/ parameter files). The
+operator writes through the leader in bilateral mode (transparency), the saved leader motion is
+written to a bag, and the controller's replay action reproduces it with the follower alone.
 """
 import numpy as np
 import pytest
@@ -15,9 +16,8 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import write_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
-from mo2mo_ros.nodes.operator import OperatorNode
-from mo2mo_ros.nodes.sim_robot import SimRobotNode
-from mo2mo_ros.testing import wait_until
+from mo2mo_ros.nodes.motion_copy_system import compose
+from mo2mo_ros.testing import GraphWatch, wait_until
 
 HOME = [0.145, 0.055, 0.02]
 
@@ -50,29 +50,28 @@ class StateLog:
         return Motion(a[:, 0], a[:, 1:4], a[:, 4:7])
 
 
-def run_action(ros, client, goal, timeout):
+def run_action(ros, client, goal, timeout, watch=None):
+    """Send a goal and wait for its result; with a GraphWatch, fail fast on a stalled loop."""
     assert client.wait_for_server(timeout_sec=10)
-    sent = client.send_goal_async(goal)
-    wait_until(sent.done, 10, what='goal response')
-    handle = sent.result()
+    wait = watch.wait if watch else lambda future, timeout, what: (
+        wait_until(future.done, timeout, what=what), future.result())[1]
+    handle = wait(client.send_goal_async(goal), 10, 'goal response')
     assert handle.accepted
-    result = handle.get_result_async()
-    wait_until(result.done, timeout, what='action result')
-    return result.result().result
+    return wait(handle.get_result_async(), timeout, 'action result').result
 
 
 @pytest.fixture
 def graph(ros):
-    ros.add(SimRobotNode, namespace='leader', parameter_overrides=params(role='leader', home=HOME))
-    ros.add(SimRobotNode, namespace='follower',
-            parameter_overrides=params(role='follower', home=HOME, paper_stiffness=1000.0))
-    # lockstep: a wall-clock stall of a loaded machine stalls physics too, it is no dead robot
-    ros.add(BilateralControllerNode, parameter_overrides=params(watchdog_periods=5000))
-    ros.add(OperatorNode)
+    """The composed robot loop, ready: (probe node, state logs, GraphWatch)."""
+    ros.add_nodes(compose(ros.context, overrides={'leader': {'home': HOME},
+                                                  'follower': {'home': HOME}}))
     probe = ros.node('graph_probe')
+    watch = GraphWatch(probe)
     logs = {topic: StateLog(probe, topic)
             for topic in ('/leader/state', '/follower/state', '/motion/leader')}
+    watch.wait_ready(60)
     wait_until(lambda: len(logs['/follower/state'].rows) > 50, 30, what='lockstep to run')
+    probe.watch = watch
     return probe, logs
 
 
@@ -81,7 +80,8 @@ def test_bilateral_writing_is_transparent_then_motion_copy_reproduces_it(ros, gr
     for log in logs.values():
         log.clear()
     result = run_action(ros, ActionClient(probe, WriteCharacter, '/operator/write'),
-                        WriteCharacter.Goal(character='ju', skill='expert', seed=3), timeout=120)
+                        WriteCharacter.Goal(character='ju', skill='expert', seed=3), timeout=120,
+                        watch=probe.watch)
     assert result.success, result.message
     for log in logs.values():
         log.active = False
@@ -108,7 +108,7 @@ def test_bilateral_writing_is_transparent_then_motion_copy_reproduces_it(ros, gr
     logs['/follower/state'].clear()
     logs['/follower/state'].active = True
     replay = run_action(ros, ActionClient(probe, Replay, '/bilateral_controller/replay'),
-                        Replay.Goal(trajectory_bag=str(bag)), timeout=120)
+                        Replay.Goal(trajectory_bag=str(bag)), timeout=120, watch=probe.watch)
     assert replay.success, replay.message
     assert replay.duration == pytest.approx(saved.duration, abs=0.01)
     print('replay rms position [mm]', np.asarray(replay.rms_position_error) * 1e3,
@@ -176,3 +176,46 @@ def test_watchdog_zeroes_the_force_when_the_states_stop(ros):
     answer = ros.call(probe.create_client(SetMode, '/bilateral_controller/set_mode'),
                       SetMode.Request(mode='idle'))
     assert answer.mode == 'idle'
+
+
+def test_every_mode_change_keeps_the_robots_in_step_and_writing_works_after_each(ros, graph,
+                                                                                 tmp_path):
+    """idle, bilateral, e-stop, bilateral, motion copy, bilateral: both robots stay at the same
+    period (they used to drift apart in idle and stall bilateral for good), and the operator
+    writes after each return to bilateral."""
+    probe, logs = graph
+    watch = probe.watch
+    set_mode = probe.create_client(SetMode, '/bilateral_controller/set_mode')
+    estop = probe.create_client(Trigger, '/bilateral_controller/estop')
+    write = ActionClient(probe, WriteCharacter, '/operator/write')
+    replay_client = ActionClient(probe, Replay, '/bilateral_controller/replay')
+    short = Motion(np.arange(0, 1.0, 1e-3), np.tile(HOME, (1000, 1)), np.zeros((1000, 3)))
+    bag = write_motion(tmp_path / 'still', short)
+
+    def periods_advance(n=300):
+        start = len(logs['/follower/state'].rows)
+        wait_until(lambda: len(logs['/follower/state'].rows) > start + n, 60,
+                   what=f'{n} more periods')
+        watch.check()
+
+    def in_step():
+        leader = logs['/leader/state'].array()[-1, 0]
+        follower = logs['/follower/state'].array()[-1, 0]
+        return abs(leader - follower) <= 1.5e-3   # at most the period in flight
+
+    steps = [
+        ('idle', lambda: ros.call(set_mode, SetMode.Request(mode='idle')).success),
+        ('e-stop', lambda: ros.call(estop, Trigger.Request()).success),
+        ('motion copy', lambda: run_action(ros, replay_client, Replay.Goal(trajectory_bag=str(bag)),
+                                           120, watch=watch).success),
+    ]
+    for seed, (name, leave_bilateral) in enumerate(steps):
+        assert leave_bilateral(), name
+        periods_advance()
+        assert ros.call(set_mode, SetMode.Request(mode='bilateral')).mode == 'bilateral'
+        periods_advance()
+        wait_until(in_step, 10, what=f'leader and follower at the same period after {name}')
+        result = run_action(ros, write, WriteCharacter.Goal(character='ju', skill='expert',
+                                                            seed=seed), 180, watch=watch)
+        assert result.success, (name, result.message)
+    assert watch.ready and not watch.stalls

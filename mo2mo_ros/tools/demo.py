@@ -3,8 +3,10 @@
     demo [--output-dir output/demo] [--character ei] [--expert-trials 3] [--non-expert-trials 6]
          [--epochs N --epochs-decay M] [--redo record train translate replay report]
 
-1. bring up the graph as separate processes, as `ros2 run` starts them: leader and follower
-   sim_robot, bilateral_controller, operator, recorder, translator (parameters from config/);
+1. bring up the graph as `ros2 run` starts it: the robot loop (leader and follower sim_robot,
+   bilateral_controller, operator) composed in one motion_copy_system process, or one process
+   each with --separate-processes; recorder and translator (parameters from config/); wait
+   for the controller's ~/status to say ready;
 2. record demonstrations in bilateral mode, one labelled bag per trial (the paper's protocol:
    expert 3, non-expert 6 trials of one character; the last of each is held out);
 3. train the translator (the `train` command, progress bar);
@@ -38,7 +40,7 @@ from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
 from std_srvs.srv import SetBool
 from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.testing import isolated_ros_environment
+from mo2mo_ros.testing import GraphWatch, LoopStalled, isolated_ros_environment
 from mo2mo_ros.tools.processes import NodeProcess
 
 STEPS = ('record', 'train', 'translate', 'replay', 'report')
@@ -86,8 +88,8 @@ def bag_is_complete(path: Path) -> bool:
 class Graph:
     """The node processes of the motion-copying system, stopped with SIGINT on exit."""
 
-    def __init__(self, out: Path, config_dir: Path):
-        self.out, self.config = out, config_dir
+    def __init__(self, out: Path, config_dir: Path, separate: bool = False):
+        self.out, self.config, self.separate = out, config_dir, separate
         self.processes: list[NodeProcess] = []
 
     def start(self, executable: str, params_file: str, *extra: str) -> None:
@@ -96,10 +98,15 @@ class Graph:
         self.processes.append(NodeProcess(executable, args, self.out / 'logs' / f'{log_name}.log'))
 
     def __enter__(self) -> 'Graph':
-        self.start('sim_robot', 'sim_leader.yaml', '-r', '__ns:=/leader')
-        self.start('sim_robot', 'sim_follower.yaml', '-r', '__ns:=/follower')
-        self.start('bilateral_controller', 'bilateral_controller.yaml')
-        self.start('operator', 'operator.yaml')
+        if self.separate:
+            self.start('sim_robot', 'sim_leader.yaml', '-r', '__ns:=/leader')
+            self.start('sim_robot', 'sim_follower.yaml', '-r', '__ns:=/follower')
+            self.start('bilateral_controller', 'bilateral_controller.yaml')
+            self.start('operator', 'operator.yaml')
+        else:
+            self.processes.append(NodeProcess(
+                'motion_copy_system', [], self.out / 'logs' / 'motion_copy_system.log',
+                args=['--config-dir', str(self.config)]))
         self.start('recorder', 'recorder.yaml', '-p', f'output_dir:={self.out / "bags"}')
         self.start('translator', 'translator.yaml',
                    '-p', f'output_dir:={self.out / "translations"}')
@@ -131,8 +138,14 @@ class DemoClient(Node):
                               for role in ('leader', 'follower')]
         self.write = ActionClient(self, WriteCharacter, '/operator/write')
         self.replay = ActionClient(self, Replay, '/bilateral_controller/replay')
+        self.watch = GraphWatch(self)
+        self.alive = lambda: None
 
     def wait_ready(self, graph: Graph, timeout: float = 60.0) -> None:
+        """The graph-ready condition (controller ~/status), then every service and action."""
+        self.alive = graph.check_alive
+        status = self.watch.wait_ready(timeout, alive=graph.check_alive)
+        log(f'graph ready: {status.message}')
         deadline = time.monotonic() + timeout
         for client in (self.set_mode, self.start_recording, self.stop_recording,
                        self.translate_client, *self.pause_clients):
@@ -153,14 +166,9 @@ class DemoClient(Node):
             if not answer.success:
                 raise RuntimeError(f'{client.srv_name}: {answer.message}')
 
-    @staticmethod
-    def wait(future, timeout: float, what: str):
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'no answer to {what} after {timeout:.0f} s')
-            time.sleep(0.01)
-        return future.result()
+    def wait(self, future, timeout: float, what: str):
+        """The answer of a call; fails fast when the loop stalls or a node process dies."""
+        return self.watch.wait(future, timeout, f'answer to {what}', alive=self.alive)
 
     def call(self, client, request, timeout: float = 60.0):
         return self.wait(client.call_async(request), timeout, client.srv_name)
@@ -424,6 +432,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--domain-id', type=int,
                         help='ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID if set, else a '
                              'random private one, so two demos on a machine never mix)')
+    parser.add_argument('--separate-processes', action='store_true',
+                        help='run each node of the robot loop in its own process instead of '
+                             'composed in one motion_copy_system process')
     parser.add_argument('--redo', nargs='+', choices=STEPS, default=[],
                         help='redo these steps even if their results exist')
     return parser
@@ -461,7 +472,7 @@ def main(argv: list[str] | None = None) -> int:
     spinner.start()
     timings = {}
     try:
-        with Graph(out, config_dir) as graph:
+        with Graph(out, config_dir, separate=args.separate_processes) as graph:
             client.wait_ready(graph)
             t = time.monotonic()
             if record_trials(client, trials, out / 'bags', 'record' in redo):
@@ -488,7 +499,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         log('interrupted: finished steps are kept; run the same command to resume')
         return 130
-    except (RuntimeError, TimeoutError, subprocess.CalledProcessError, BagError) as error:
+    except (RuntimeError, TimeoutError, LoopStalled, subprocess.CalledProcessError, BagError) as error:
         log(f'failed: {error}')
         return 1
     finally:

@@ -25,13 +25,13 @@ class NodeProcess:
     """One node executable running in its own process, its output going to a log file."""
 
     def __init__(self, executable: str, ros_args: list[str], log_path: Path,
-                 package: str = 'mo2mo_ros', env: dict | None = None):
+                 package: str = 'mo2mo_ros', env: dict | None = None, args: list[str] = ()):
         self.name = executable
         self.log_path = Path(log_path)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, 'ab')
         self.process = subprocess.Popen(
-            [str(ros2_run_path(package, executable)), '--ros-args', *ros_args],
+            [str(ros2_run_path(package, executable)), *args, '--ros-args', *ros_args],
             stdout=self._log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
 
     def alive(self) -> bool:

@@ -1,0 +1,69 @@
+"""The robot loop as users start it: composed in one motion_copy_system process, or one process
+per node as `ros2 run` starts each. Both come up to the graph-ready condition, write a character
+and stop cleanly on SIGINT; a loop that stops advancing is reported, naming what it waits for."""
+from pathlib import Path
+import time
+
+from rclpy.action import ActionClient
+from rclpy.task import Future
+import pytest
+
+from mo2mo_msgs.action import WriteCharacter
+from mo2mo_ros.nodes.motion_copy_system import compose
+from mo2mo_ros.testing import GraphWatch, LoopStalled
+from mo2mo_ros.tools.processes import NodeProcess
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+SEPARATE = [('sim_robot', ['-r', '__ns:=/leader', '--params-file', str(CONFIG / 'sim_leader.yaml')]),
+            ('sim_robot', ['-r', '__ns:=/follower', '--params-file', str(CONFIG / 'sim_follower.yaml')]),
+            ('bilateral_controller', ['--params-file', str(CONFIG / 'bilateral_controller.yaml')]),
+            ('operator', ['--params-file', str(CONFIG / 'operator.yaml')])]
+
+
+@pytest.mark.parametrize('layout', ['composed', 'separate'])
+def test_graph_comes_up_ready_writes_and_stops_cleanly(ros, layout, tmp_path):
+    probe = ros.node('process_probe')
+    watch = GraphWatch(probe)
+    # the goal goes out before the graph exists: it must wait for its peers, not be refused
+    write = ActionClient(probe, WriteCharacter, '/operator/write')
+    specs = ([('motion_copy_system', [])] if layout == 'composed' else SEPARATE)
+    processes = [NodeProcess(exe, args, tmp_path / f'{i}_{exe}.log') for i, (exe, args) in enumerate(specs)]
+
+    def alive():
+        for p in processes:
+            if not p.alive():
+                raise RuntimeError(f'{p.name} exited {p.process.returncode}:\n{p.log_tail()}')
+    try:
+        assert write.wait_for_server(timeout_sec=60)
+        handle = watch.wait(write.send_goal_async(WriteCharacter.Goal(character='ju', skill='expert',
+                                                                      seed=1)),
+                            60, 'goal response', alive=alive)
+        assert handle.accepted
+        result = watch.wait(handle.get_result_async(), 300, 'write result', alive=alive).result
+        assert result.success, result.message
+        assert watch.ready, watch.status
+    finally:
+        codes = [p.stop(timeout=20) for p in processes]
+    assert codes == [0] * len(processes), [p.log_tail() for p in processes]
+
+
+def test_a_stalled_loop_is_reported_with_what_it_waits_for(ros):
+    nodes = ros.add_nodes(compose(ros.context))
+    watch = GraphWatch(ros.node('stall_probe'))
+    watch.wait_ready(60)
+    operator = nodes[-1]
+    ros.executor.remove_node(operator)    # the hand goes silent: the leader cannot advance
+    t0 = time.monotonic()
+    with pytest.raises(LoopStalled, match=r'leader.*waiting for /leader/hand_wrench stamped'):
+        watch.wait(Future(), 30, 'a stall report')
+    assert time.monotonic() - t0 < 10     # stall_timeout 1 s, not the 30 s of the wait
+
+
+def test_graph_not_ready_names_the_missing_robot(ros):
+    nodes = compose(ros.context)
+    follower = nodes.pop(1)
+    follower.destroy_node()
+    ros.add_nodes(nodes)
+    watch = GraphWatch(ros.node('ready_probe'))
+    with pytest.raises(TimeoutError, match='/follower/state'):
+        watch.wait_ready(5)
