@@ -7,8 +7,16 @@
     lockstep_inputs: [command]
     publish_clock: true          # in lockstep the simulation is the clock
     command_timeout: 0.05
+    republish_period: 0.02
+    stall_timeout: 1.0
+    start_paused: false
     home: [0.145, 0.055, 0.02]
     paper_stiffness: 1000.0      # [N/m] brush bristles + paper; modelled and tested 300..10000
     paper_damping: 10.0          # [N s/m]
     paper_friction: 0.3          # brush-on-paper sliding friction
+    ideal_sensors: false         # true: publish the simulator's ground truth instead
+    encoder_resolution: 1.0e-6   # [m]
+    encoder_noise: 2.0e-7        # [m]
+    force_noise: 0.02            # [N]
+    sensor_seed: 2               # independent of the leader's (1)
     use_sim_time: false

@@ -7,5 +7,14 @@
     lockstep_inputs: [command, hand]   # wait for the controller and the operator each period
     publish_clock: false         # the follower publishes /clock
     command_timeout: 0.05        # [s] stale command -> zero force (realtime mode)
+    republish_period: 0.02       # [s] lockstep: re-announce an unanswered state this often
+    stall_timeout: 1.0           # [s] lockstep: warn when not advanced for this long
+    start_paused: false          # true: wait for ~/pause false (or ~/step) before the first period
     home: [0.145, 0.055, 0.02]   # [m] x, y, z of the brush tip at reset
+    # Sensors as on hardware: the published state is what encoders and force sensor read
+    ideal_sensors: false         # true: publish the simulator's ground truth instead
+    encoder_resolution: 1.0e-6   # [m] linear encoder count (0.0: no quantisation)
+    encoder_noise: 2.0e-7        # [m] rms white noise added before quantisation
+    force_noise: 0.02            # [N] rms white noise on each force component
+    sensor_seed: 1               # noise seed (follower: 2), so runs repeat exactly
     use_sim_time: false

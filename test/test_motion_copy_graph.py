@@ -129,8 +129,8 @@ def test_bilateral_writing_is_transparent_then_motion_copy_reproduces_it(ros, gr
     fz_rms = np.sqrt(np.mean((replayed[:m, 6] - follower[:m, 6]) ** 2))
     assert position_rms.max() < 1e-3, position_rms
     assert fz_rms < 0.5, fz_rms
-    # ends at rest, lifted, with zero force
-    assert logs['/follower/state'].rows[-1][6] == pytest.approx(0.0, abs=1e-6)
+    # ends at rest, lifted, with zero force (the last 100 readings: 0.02 N sensor noise each)
+    assert abs(np.mean(np.array(logs['/follower/state'].rows[-100:])[:, 6])) < 0.01
 
 
 def test_controller_refuses_bad_requests_and_keeps_serving(ros, graph, tmp_path):

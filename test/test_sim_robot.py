@@ -1,11 +1,12 @@
 """sim_robot over ROS: lockstep waits for its command, pause / step / reset, real-time pacing
-with the command timeout."""
+with the command timeout, the published state as its sensors read it."""
 import numpy as np
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
+from mo2mo_ros.core.robot_model import BrushRobot, SensorConfig
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
 from mo2mo_ros.testing import wait_until
 
@@ -76,3 +77,54 @@ def test_realtime_mode_paces_itself_and_times_out_commands(ros):
     wait_until(lambda: states[-1].position[2] < 0.0, 30, what='the brush to reach the paper')
     wait_until(lambda: abs(states[-1].external_force[2] - 0.3 * 9.81) < 0.3, 30,
                what='the brush to rest on the paper')
+
+
+def test_published_state_is_the_sensors_reading_and_ideal_sensors_the_ground_truth(ros):
+    # the same commands to a robot with the default sensors and to one with ideal sensors
+    states = {'follower': {}, 'ideal': {}}
+    for ns, ideal in (('follower', False), ('ideal', True)):
+        ros.add(SimRobotNode, namespace=ns, parameter_overrides=[
+            Parameter(k, value=v) for k, v in dict(role='follower', home=HOME, publish_clock=False,
+                                                   ideal_sensors=ideal).items()])
+    probe = ros.node('sensor_probe')
+    commands = {}
+    for ns, by_stamp in states.items():
+        probe.create_subscription(RobotState, f'/{ns}/state',
+                                  lambda m, s=by_stamp: s.setdefault(stamp_ns(m), m), 1000)
+        commands[ns] = probe.create_publisher(RobotCommand, f'/{ns}/command', 100)
+        ros.wait_for_subscribers(probe, f'/{ns}/command')
+    wait_until(lambda: all(0 in s for s in states.values()), 10, what='the first states')
+    truth = BrushRobot(with_paper=True, home=HOME)
+    substeps = int(round(1e-3 / truth.timestep))
+    n, true_states = 200, [np.concatenate([truth.position, truth.velocity, truth.external_force])]
+    for k in range(n):
+        msg = RobotCommand()
+        msg.header.stamp.nanosec = k * 1_000_000
+        msg.force = [3.0 * np.sin(0.05 * k), -2.0, 0.3 * 9.81 + 1.0]   # moves x, y and z
+        for publisher in commands.values():
+            publisher.publish(msg)
+        wait_until(lambda: all((k + 1) * 1_000_000 in s for s in states.values()), 10,
+                   what=f'period {k + 1}')
+        truth.step(np.array(msg.force), None, substeps)
+        true_states.append(np.concatenate([truth.position, truth.velocity, truth.external_force]))
+
+    def rows(ns):
+        by_stamp = states[ns]
+        return np.array([np.concatenate([by_stamp[j * 1_000_000].position,
+                                         by_stamp[j * 1_000_000].velocity,
+                                         by_stamp[j * 1_000_000].external_force])
+                         for j in range(n + 1)])
+    measured, ideal = rows('follower'), rows('ideal')
+    assert np.array_equal(ideal, np.array(true_states))      # ideal sensors: the ground truth
+    assert np.ptp(ideal[:, :3], axis=0).min() > 1e-4         # it moved on every axis
+    counts = measured[:, :3] / 1e-6                          # encoder: whole 1 um counts
+    assert np.abs(counts - np.round(counts)).max() < 1e-6
+    noise = SensorConfig()
+    error = np.abs(measured[:, :3] - ideal[:, :3])
+    assert error.max() < 0.5e-6 + 5 * noise.encoder_noise
+    assert error.max() > 0                                   # and not the ground truth
+    np.testing.assert_allclose(measured[1:, 3:6], np.diff(measured[:, :3], axis=0) / 1e-3,
+                               rtol=1e-9, atol=1e-12)       # velocity: the counts' difference
+    force_error = measured[:, 6:] - ideal[:, 6:]
+    assert np.abs(force_error).max() < 5 * noise.force_noise
+    assert 0.5 * noise.force_noise < force_error.std() < 1.5 * noise.force_noise

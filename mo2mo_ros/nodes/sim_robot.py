@@ -14,6 +14,14 @@ republish_period until its inputs arrive, so a lost message costs one re-announc
 that does not advance for stall_timeout logs "lockstep stalled" naming the input it waits for.
 The simulation is the clock. Real-time: a wall timer steps physics each period with the latest inputs; inputs
 older than command_timeout are replaced by zero force, as a drive's watchdog would.
+
+Sensors as on hardware: the published state is what the robot's sensors read, sampled once per
+control period (robot_model.SensorConfig): position from a linear encoder (encoder_resolution
+quantisation of the position plus encoder_noise white noise), velocity as its backward difference
+over the period, external_force from a force sensor with force_noise white noise. The noise is
+seeded by sensor_seed (default 1 for the leader, 2 for the follower: runs repeat exactly, the two
+robots' noise is independent); a re-announced state repeats its period's reading. ideal_sensors
+true publishes the ground truth instead (the simulator's exact state and contact force).
 """
 from __future__ import annotations
 
@@ -27,7 +35,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
-from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
+from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig
 from mo2mo_ros.nodes.common import (CONTROL_QOS, STEADY_CLOCK, ReusedClock, ReusedRobotState,
                                     run_node, time_to_ns)
 
@@ -51,6 +59,12 @@ class SimRobotNode(Node):
         self.republish_period = self.declare_parameter('republish_period', 0.02).value
         self.stall_timeout = self.declare_parameter('stall_timeout', 1.0).value
         start_paused = self.declare_parameter('start_paused', False).value
+        sensors = SensorConfig(
+            encoder_resolution=self.declare_parameter('encoder_resolution', 1e-6).value,
+            encoder_noise=self.declare_parameter('encoder_noise', 0.2e-6).value,
+            force_noise=self.declare_parameter('force_noise', 0.02).value,
+            seed=self.declare_parameter('sensor_seed', 1 if self.role == 'leader' else 2).value)
+        ideal_sensors = self.declare_parameter('ideal_sensors', False).value
 
         if self.role not in ('leader', 'follower'):
             raise ValueError(f"role must be 'leader' or 'follower', not {self.role!r}")
@@ -60,7 +74,8 @@ class SimRobotNode(Node):
         if unknown_inputs:
             raise ValueError(f'lockstep_inputs may name command and hand only, not {unknown_inputs}')
 
-        self.robot = BrushRobot(with_paper=self.role == 'follower', paper=paper, home=home)
+        self.robot = BrushRobot(with_paper=self.role == 'follower', paper=paper, home=home,
+                                sensors=None if ideal_sensors else sensors)
         self.substeps = int(round(self.control_period / self.robot.timestep))
         if self.substeps < 1 or abs(self.substeps * self.robot.timestep - self.control_period) > 1e-9:
             raise ValueError(f'control_period {self.control_period} s must be a whole multiple '
@@ -110,7 +125,10 @@ class SimRobotNode(Node):
         self.get_logger().info(
             f'{self.role} robot up: {self.sync_mode}, control period {self.control_period * 1e3:g} ms '
             f'({self.substeps} physics steps of {self.robot.timestep * 1e6:g} us), '
-            f'paper {"%g N/m" % paper.stiffness if self.robot.with_paper else "none"}')
+            f'paper {"%g N/m" % paper.stiffness if self.robot.with_paper else "none"}, sensors '
+            + ('ideal (ground truth)' if ideal_sensors else
+               f'{sensors.encoder_resolution * 1e6:g} um encoder, noise '
+               f'{sensors.encoder_noise * 1e6:g} um / {sensors.force_noise:g} N, seed {sensors.seed}'))
 
     # --- inputs ------------------------------------------------------------------------------
     def on_command(self, msg: RobotCommand) -> None:
@@ -178,9 +196,10 @@ class SimRobotNode(Node):
             self.get_logger().info(f'lockstep running again at t = {self.stamp_ns * 1e-9:.3f} s')
 
     def publish_state(self) -> None:
+        # the sensors' reading of this period: reading it again (a re-announcement) draws nothing
         r = self.robot
-        self.state_pub.publish(self._state_msg.fill(self.stamp_ns, r.position, r.velocity,
-                                                    r.external_force))
+        self.state_pub.publish(self._state_msg.fill(self.stamp_ns, r.measured_position,
+                                                    r.measured_velocity, r.measured_external_force))
         if self.clock_pub is not None:
             self.clock_pub.publish(self._clock_msg.fill(self.stamp_ns))
         self.last_publish_wall = time.monotonic()
