@@ -2,6 +2,7 @@
 per node as `ros2 run` starts each. Both come up to the graph-ready condition, write a character
 and stop cleanly on SIGINT; a loop that stops advancing is reported, naming what it waits for."""
 from pathlib import Path
+import re
 import time
 
 from rclpy.action import ActionClient
@@ -10,7 +11,7 @@ import pytest
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_ros.nodes.motion_copy_system import compose
-from mo2mo_ros.testing import GraphWatch, LoopStalled
+from mo2mo_ros.testing import GraphWatch, LoopStalled, wait_until
 from mo2mo_ros.tools.processes import NodeProcess
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -54,9 +55,12 @@ def test_a_stalled_loop_is_reported_with_what_it_waits_for(ros):
     operator = nodes[-1]
     ros.executor.remove_node(operator)    # the hand goes silent: the leader cannot advance
     t0 = time.monotonic()
-    with pytest.raises(LoopStalled, match=r'leader.*waiting for /leader/hand_wrench stamped'):
+    with pytest.raises(LoopStalled, match='lockstep stalled'):
         watch.wait(Future(), 30, 'a stall report')
     assert time.monotonic() - t0 < 10     # stall_timeout 1 s, not the 30 s of the wait
+    # the follower waits for its command, the leader for the hand: the root cause is named
+    wait_until(lambda: any(re.search(r'leader\.sim_robot.*waiting for /leader/hand_wrench stamped', s)
+                           for s in watch.stalls), 5, what='the leader to name the hand wrench')
 
 
 def test_graph_not_ready_names_the_missing_robot(ros):
