@@ -5,6 +5,7 @@ from pathlib import Path
 import re
 import time
 
+from rcl_interfaces.msg import Log
 from rclpy.action import ActionClient
 from rclpy.task import Future
 import pytest
@@ -71,3 +72,16 @@ def test_graph_not_ready_names_the_missing_robot(ros):
     watch = GraphWatch(ros.node('ready_probe'))
     with pytest.raises(TimeoutError, match='/follower/state'):
         watch.wait_ready(5)
+
+
+def test_a_control_period_mismatch_stops_the_controller_and_says_why(ros):
+    probe = ros.node('period_probe')
+    errors = []
+    probe.create_subscription(Log, '/rosout', lambda m: errors.append(m.msg) if m.level >= Log.ERROR
+                              else None, 1000)
+    half = {'control_period': 0.0005}
+    nodes = ros.add_nodes(compose(ros.context, overrides={'leader': half, 'follower': half}))
+    wait_until(lambda: any('advance by 0.5 ms but the controller period is 1 ms' in e
+                           for e in errors), 30, what='the period mismatch error')
+    controller = nodes[2]
+    assert controller.mode == 'idle' and controller.estopped

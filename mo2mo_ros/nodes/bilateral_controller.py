@@ -270,10 +270,13 @@ class BilateralControllerNode(Node):
         if last < 0 or stamp - last == self.period_ns or self.period_mismatch_logged:
             return
         self.period_mismatch_logged = True
+        self.law.enabled = False   # the observers and gains assume the period: do not drive
+        self.interrupt_replay()
+        self.set_mode(IDLE)
         self.get_logger().error(
             f'state stamps advance by {(stamp - last) * 1e-6:g} ms but the controller period is '
-            f'{self.config.period * 1e3:g} ms: set the robots\' control_period to the controller\'s '
-            'period (the observers and gains assume it)')
+            f'{self.config.period * 1e3:g} ms: zero force, idle. Set the robots\' control_period '
+            'to the controller\'s period and restart')
 
     def log_limits(self) -> None:
         sat = self.law.last_saturation
