@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from mo2mo_msgs.action import Replay, WriteCharacter
@@ -153,8 +154,11 @@ def test_controller_refuses_bad_requests_and_keeps_serving(ros, graph, tmp_path)
 
 
 def test_watchdog_zeroes_the_force_when_the_states_stop(ros):
-    ros.add(BilateralControllerNode, parameter_overrides=params(watchdog_periods=100))
+    # on sim time, as shipped: /clock stops with the states, and the watchdog must still fire
+    ros.add(BilateralControllerNode, parameter_overrides=params(watchdog_periods=100,
+                                                                use_sim_time=True))
     probe = ros.node('watchdog_probe')
+    clock = probe.create_publisher(Clock, '/clock', 10)
     commands = []
     probe.create_subscription(RobotCommand, '/follower/command',
                               lambda m: commands.append((m.header.stamp.sec, m.header.stamp.nanosec,
@@ -169,6 +173,7 @@ def test_watchdog_zeroes_the_force_when_the_states_stop(ros):
             state.header.stamp.nanosec = k * 1_000_000
             state.position = [0.1, 0.1, 0.02]
             publisher.publish(state)
+        clock.publish(Clock(clock=state.header.stamp))
     wait_until(lambda: any(c[1] > 0 for c in commands), 10, what='bilateral commands')
     # the robots go silent: after 100 periods (0.1 s) the controller zeroes the force and idles
     wait_until(lambda: commands and commands[-1] == (0, 0, [0.0, 0.0, 0.0]), 10,
