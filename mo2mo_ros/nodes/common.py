@@ -9,7 +9,7 @@ from builtin_interfaces.msg import Time
 import numpy as np
 import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -32,12 +32,15 @@ STEADY_CLOCK = RosClock(clock_type=ClockType.STEADY_TIME)
 STOP_POLL_S = 0.1
 
 
-def run_node(node_class, args=None, executor_class=SingleThreadedExecutor) -> None:
+def run_node(node_class, args=None, executor_class=None) -> None:
     """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly.
 
     node_class: a Node class, or a callable returning a list of nodes (a composed process).
     One thread: no node callback blocks (long actions are coroutines resolved by the control
-    loop), and rclpy's MultiThreadedExecutor costs ~2 ms per control period here.
+    loop), and rclpy's MultiThreadedExecutor costs ~2 ms per control period here. The default
+    executor is rclpy's EventsExecutor: no wait set rebuilt per callback, 1.7x the lockstep
+    periods/s of the SingleThreadedExecutor across processes and 2.4x composed (nodes are added
+    before it spins: adding one from another thread while it spins deadlocks).
 
     Ctrl-C and SIGTERM only raise a flag, seen within STOP_POLL_S (the wait is bounded so that
     Python gets to run its handler at all). rclpy's own handler ends in a KeyboardInterrupt
@@ -49,6 +52,8 @@ def run_node(node_class, args=None, executor_class=SingleThreadedExecutor) -> No
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda number, frame: stop_requested.append(number))
     nodes = []
+    if executor_class is None:
+        from rclpy.experimental import EventsExecutor as executor_class
     executor = executor_class()
     try:
         made = node_class()
