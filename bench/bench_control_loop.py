@@ -15,7 +15,8 @@ one round trip sim -> controller -> sim, so the bare reference is a ping-pong ro
     latency p50/p99 from a probe process-side subscriber that timestamps /follower/state stamped
     t_k and /follower/command stamped t_k on arrival (raw subscriptions: the probe does not
     deserialize), CPU use of each process.
-(b) the same nodes composed in one process on one executor at 100 us (and 1 ms): the rate is
+(b) the same nodes composed in one process on one executor at 100 us (and 1 ms); the nodes
+    spin on the EventsExecutor in (a) too (run_node): the rate is
     read off the follower node without any probe; the latency comes from a second run with the
     probe node on the same executor (its callbacks slow the loop it measures: rate shown too).
 
@@ -463,7 +464,10 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=3.0, help='measurement window per row')
     parser.add_argument('--with-operator', action='store_true',
                         help='also run the separate-process loop with the operator process')
-    parser.add_argument('--executors', nargs='+', default=['single', 'multi', 'events'])
+    # 'multi' (MultiThreadedExecutor) is left out by default: composed at 100 us it live-locks at
+    # ~1 period/s (the lockstep loop reports itself stalled), which says nothing about the loop
+    parser.add_argument('--executors', nargs='+', default=['single', 'events'],
+                        choices=['single', 'multi', 'events'])
     parser.add_argument('--skip', nargs='*', default=[], choices=['pingpong', 'processes', 'inprocess'])
     options = parser.parse_args()
 

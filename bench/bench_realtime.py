@@ -1,0 +1,129 @@
+"""Real time at 1 kHz in the composed process: missed periods, period jitter, state->command latency.
+
+    source scripts/setup.sh && python bench/bench_realtime.py [--seconds 60] [--period 0.001]
+                                                              [--executor events]
+
+Runs motion_copy_system (leader and follower sim_robot, bilateral_controller, operator in one
+process) with sync_mode realtime in sims and controller (a copy of config/ with that one change),
+bilateral mode, the operator holding the leader. A probe in this process (raw subscriptions,
+nothing deserialized but the stamp) timestamps each /follower/state and /follower/command on
+arrival:
+- missed periods: wall-clock periods in the window minus periods simulated (a sim's timer that
+  fires late skips the periods it missed, so sim time falls behind);
+- period jitter: |interval between consecutive states - period|, p50 / p99 / max;
+- latency: command arrival - state arrival of the same stamp, p50 / p99 / max (both cross DDS to
+  this process, so the transport's own delay mostly cancels).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'bench'))
+from bench_control_loop import cdr_stamp_ns, percentile  # noqa: E402
+
+
+def realtime_config(folder: Path, period: float) -> Path:
+    config = folder / 'config'
+    shutil.copytree(ROOT / 'config', config)
+    for name, key in (('sim_leader.yaml', '/leader/sim_robot'), ('sim_follower.yaml', '/follower/sim_robot'),
+                      ('bilateral_controller.yaml', 'bilateral_controller')):
+        values = yaml.safe_load((config / name).read_text())
+        params = values[key]['ros__parameters']
+        params['sync_mode'] = 'realtime'
+        params['control_period' if 'sim' in name else 'period'] = period
+        (config / name).write_text(yaml.safe_dump(values))
+    return config
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seconds', type=float, default=60.0)
+    parser.add_argument('--period', type=float, default=1e-3)
+    parser.add_argument('--executor', default='events', choices=['events', 'single'])
+    options = parser.parse_args()
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from mo2mo_msgs.msg import RobotCommand, RobotState
+    from mo2mo_ros.nodes.common import CONTROL_QOS
+    from mo2mo_ros.testing import GraphWatch, isolated_ros_environment
+    from mo2mo_ros.tools.processes import ros2_run_path
+
+    domain = isolated_ros_environment()
+    folder = Path(tempfile.mkdtemp(prefix='bench_realtime_'))
+    os.environ.setdefault('ROS_LOG_DIR', str(folder / 'ros'))
+    config = realtime_config(folder, options.period)
+    log = open(folder / 'motion_copy_system.log', 'wb')
+    process = subprocess.Popen([str(ros2_run_path('mo2mo_ros', 'motion_copy_system')), '--config-dir',
+                                str(config), '--executor', options.executor, '--ros-args'],
+                               stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    rclpy.init()
+    node = Node('bench_realtime_probe')
+    state_at, command_at, recording = {}, {}, [False]
+
+    def on_state(data):
+        if recording[0]:
+            state_at[cdr_stamp_ns(data)] = time.perf_counter_ns()
+
+    def on_command(data):
+        if recording[0]:
+            command_at[cdr_stamp_ns(data)] = time.perf_counter_ns()
+    node.create_subscription(RobotState, '/follower/state', on_state, CONTROL_QOS, raw=True)
+    node.create_subscription(RobotCommand, '/follower/command', on_command, CONTROL_QOS, raw=True)
+    watch = GraphWatch(node)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    print(f'ROS_DOMAIN_ID {domain}; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}; '
+          f'{options.seconds:g} s at {options.period * 1e3:g} ms, {options.executor} executor; '
+          f'log {folder}', flush=True)
+    try:
+        watch.wait_ready(60, alive=lambda: process.poll() is None or sys.exit(
+            f'motion_copy_system exited {process.returncode}'))
+        time.sleep(1.0)
+        recording[0] = True
+        t0 = time.perf_counter_ns()
+        time.sleep(options.seconds)
+        recording[0] = False
+        wall = (time.perf_counter_ns() - t0) * 1e-9
+    finally:
+        process.send_signal(signal.SIGINT)
+        code = process.wait(20)
+        executor.shutdown(timeout_sec=2)
+        rclpy.try_shutdown()
+    stamps = sorted(state_at)
+    period_ns = int(round(options.period * 1e9))
+    simulated = (stamps[-1] - stamps[0]) // period_ns + 1
+    expected = int(wall / options.period)
+    lost_to_probe = simulated - len(stamps)
+    arrivals = [state_at[k] for k in stamps]
+    jitter = [abs((b - a) * 1e-3 - options.period * 1e6) for a, b in zip(arrivals, arrivals[1:])]
+    latency = [(command_at[k] - state_at[k]) * 1e-3 for k in stamps
+               if k in command_at and command_at[k] >= state_at[k]]
+    print(f'\nwindow {wall:.1f} s: {expected} periods of wall clock, {simulated} simulated '
+          f'(real-time factor {simulated / expected:.3f}); missed periods {max(expected - simulated, 0)} '
+          f'({max(expected - simulated, 0) / expected * 100:.2f} %); states not seen by the probe '
+          f'{lost_to_probe}; exit code {code}')
+    print('| measure | p50 | p99 | max |')
+    print('|---|---|---|---|')
+    for name, values in (('period jitter [us]', jitter), ('state -> command latency [us]', latency)):
+        print(f'| {name} | {percentile(values, 50):.0f} | {percentile(values, 99):.0f} | '
+              f'{max(values):.0f} |')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
