@@ -350,3 +350,182 @@ def _empty_dir(tmp_path):
     folder = tmp_path / 'empty_folder'
     folder.mkdir()
     return folder
+
+
+# --------------------------------------------------------------------------------------------
+# Hostile labels, damaged files, a full disk
+# --------------------------------------------------------------------------------------------
+
+HOSTILE_LABELS = {
+    'a: b': 'x: y', 'new\nline': 'two\nlines\n', '- x': '- y', '{x}': '{y: z}', '[x]': '[1, 2]',
+    '#k': '#v', 'true': 'true', 'yes': 'no', 'null': '~', '1e3': '0o17', '0x1F': '1_000',
+    '*alias': '&anchor', '!tag': '%directive', "'q'": '"dq"', 'back\\slash': '\\n',
+    ' lead': 'trail ', '': '', 'tab\tkey': '\x07\x00\x85\u2028', 'emoji 😀': '✍️ 書道 𝄞 é',
+    'k' * 300: 'v' * 10_000, 'skill': 'expert', 'trial': '4',
+}
+
+
+def _torn(path: Path, keep: float = 0.5) -> None:
+    """A killed writer: no summary, no footer."""
+    data = path.read_bytes()
+    path.write_bytes(data[:int(len(data) * keep)])
+
+
+def test_hostile_labels_round_trip_through_every_reader(tmp_path, typestore):
+    bag = write_motion(tmp_path / 'labels', make_motion(n=50), custom_data=HOSTILE_LABELS)
+    text = (bag / 'metadata.yaml').read_text(encoding='utf-8')
+    assert 'custom_data:\n' in text and '😀' in text  # block mapping, UTF-8 as yaml-cpp writes
+    expected = dict(HOSTILE_LABELS, trial=4)
+    assert read_labels(bag) == expected
+    assert yaml.safe_load(text)['rosbag2_bagfile_information']['custom_data'] == HOSTILE_LABELS
+    with Reader(bag) as reader:                                  # ruamel, YAML 1.2
+        assert reader.storage.metadata.custom == HOSTILE_LABELS
+        assert len(list(reader.messages())) == 50
+    assert len(read_motion(bag)) == 50
+    with open(bag / 'labels_0.mcap', 'rb') as stream:            # the rosbag2 record agrees
+        record = next(m for m in make_reader(stream).iter_metadata() if m.name == 'rosbag2')
+    assert yaml.safe_load(record.metadata['serialized_metadata'])[
+        'rosbag2_bagfile_information']['custom_data'] == HOSTILE_LABELS
+
+    killed = tmp_path / 'killed'                                 # and through bag_recover
+    writer = BagWriter(killed, custom_data=HOSTILE_LABELS)
+    writer.add_topic('/motion/leader', bag_io.ROBOT_STATE_TYPE, [qos_profile()])
+    for i in range(300):
+        writer.write('/motion/leader', bag_io.encode_robot_state(i * 10**6, [i, 0, 0], [0] * 3,
+                                                                 [0] * 3), i * 10**6)
+    writer.flush()
+    writer._stream.close()
+    recover_bag(killed)
+    assert read_labels(killed) == expected
+    with Reader(killed) as reader:
+        assert reader.storage.metadata.custom == HOSTILE_LABELS
+        assert len(list(reader.messages())) == 300
+
+
+def test_labels_read_as_yaml_cpp_reads_them(tmp_path):
+    """A bag written by rosbag2 itself may hold plain `true` or `1e3`: they stay strings."""
+    bag = write_motion(tmp_path / 'plain', make_motion(n=5))
+    meta = bag / 'metadata.yaml'
+    text = meta.read_text().replace(
+        'custom_data: ~', 'custom_data:\n    flag: true\n    rate: 1e3\n    none: ~\n'
+        '    octal: 0o17\n    trial: 2')
+    meta.write_text(text)
+    assert read_labels(bag) == {'flag': 'true', 'rate': '1e3', 'none': '', 'octal': '0o17',
+                                'trial': 2}
+
+
+def test_unwritable_labels_are_refused_before_any_file(tmp_path):
+    with pytest.raises(BagError, match='cannot write bag metadata'):
+        BagWriter(tmp_path / 'surrogate', custom_data={'k': 'lone \ud83d surrogate'})
+    assert not (tmp_path / 'surrogate').exists()
+
+
+def test_metadata_of_wrong_types_is_a_bag_error(tmp_path):
+    bag = write_motion(tmp_path / 'demo', make_motion(n=20))
+    good = (bag / 'metadata.yaml').read_text()
+    variants = {
+        'relative_file_paths': 5,
+        'topics_with_message_count': [1, 2],
+        'custom_data': ['a', 'b'],
+        'files': None,  # not read: still fine
+    }
+    for key, value in variants.items():
+        broken = yaml.safe_load(good)
+        broken['rosbag2_bagfile_information'][key] = value
+        (bag / 'metadata.yaml').write_text(yaml.safe_dump(broken))
+        if key == 'files':
+            assert len(read_motion(bag)) == 20
+            continue
+        with pytest.raises(BagError, match='not rosbag2 metadata'):
+            read_motion(bag)
+    for text in ('rosbag2_bagfile_information: 7', '[1, 2]', 'just text',
+                 'rosbag2_bagfile_information:\n  relative_file_paths: [a]\n  custom_data:\n'
+                 '    nested: {a: b}\n', '\xff\xfe'):
+        (bag / 'metadata.yaml').write_text(text, encoding='latin-1')
+        with pytest.raises(BagError, match='not rosbag2 metadata'):
+            read_motion(bag)
+
+
+def test_short_and_malformed_payloads_are_bag_errors(tmp_path):
+    path = tmp_path / 'short'
+    good = bag_io.encode_robot_state(0, [1, 2, 3], [0] * 3, [0] * 3, frame_id='world')
+    with BagWriter(path) as bag:
+        bag.add_topic('/motion/leader', bag_io.ROBOT_STATE_TYPE, [qos_profile()])
+        bag.write('/motion/leader', good, 0)
+        bag.write('/motion/leader', good[:40], 1000)  # truncated doubles
+    with pytest.raises(BagError, match='too short'):
+        read_motion(path)
+    long_name = bytearray(good)
+    long_name[12:16] = (10**6).to_bytes(4, 'little')  # a frame_id length past the end
+    for data in (good[:10], b'\x01\x00' + good[2:], bytes(long_name)):
+        with pytest.raises(BagError):
+            bag_io.decode_robot_state(data)
+
+
+@pytest.mark.parametrize('compression', ['lz4', 'zstd', 'none'])
+def test_corrupt_chunks_are_bag_errors(tmp_path, compression):
+    bag = write_motion(tmp_path / 'c', make_motion(n=3000), compression=compression)
+    mcap_file = bag / 'c_0.mcap'
+    with open(mcap_file, 'rb') as stream:
+        chunk = make_reader(stream).get_summary().chunk_indexes[0]
+    original = mcap_file.read_bytes()
+    data = bytearray(original)
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[middle:middle + 64] = bytes(b ^ 0x5A for b in data[middle:middle + 64])
+    mcap_file.write_bytes(bytes(data))
+    with pytest.raises(BagError, match='not a readable MCAP'):
+        read_motion(bag)
+    # a chunk whose data length asks for exabytes: opcode, record length, start, end, size,
+    # crc, compression string, then the records' length
+    data = bytearray(original)
+    at = chunk.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression)
+    data[at:at + 8] = (2**62).to_bytes(8, 'little')
+    mcap_file.write_bytes(bytes(data))
+    with pytest.raises(BagError, match='not a readable MCAP'):
+        read_motion(bag)
+
+
+def _full_disk_at(path: Path) -> None:
+    """Writes to `path` fail with ENOSPC, from the kernel: it is made a link to /dev/full."""
+    path.symlink_to('/dev/full')
+
+
+@pytest.mark.skipif(not os.path.exists('/dev/full'), reason='needs /dev/full')
+def test_recover_on_a_full_disk_changes_nothing_and_says_so(tmp_path, typestore, capsys):
+    from mo2mo_ros.tools import bag_recover
+    path = tmp_path / 'killed'
+    write_mixed_bag(typestore, path, max_bag_duration_s=0.1)
+    torn = path / 'killed_1.mcap'
+    _torn(torn)
+    before = {p.name: p.read_bytes() for p in path.iterdir()}
+    _full_disk_at(path / 'killed_1.mcap.recovering')
+    assert bag_recover.main([str(path)]) == 1
+    assert 'No space left on device' in capsys.readouterr().err
+    assert not (path / 'killed_1.mcap.recovering').exists()  # no 0-byte leftover
+    assert {p.name: p.read_bytes() for p in path.iterdir()} == before
+
+    _full_disk_at(path / 'metadata.yaml.tmp')  # the files fit, metadata.yaml does not
+    with pytest.raises(BagError, match=r'No space left on device.*\(killed_1.mcap\).*rerun'):
+        recover_bag(path)
+    assert not (path / 'metadata.yaml.tmp').exists()
+    assert (path / 'metadata.yaml').read_bytes() == before['metadata.yaml']
+
+    report = recover_bag(path)  # room again: the rebuilt file is kept, metadata.yaml follows
+    assert report.rebuilt_files == [] and 300 <= report.messages < 600
+    assert read_labels(path) == {'skill': 'non-expert', 'task': 'ei', 'trial': 7}
+    assert sorted(p.name for p in path.iterdir()) == ['killed_0.mcap', 'killed_1.mcap',
+                                                      'metadata.yaml']
+
+
+def test_recover_with_unreadable_metadata_keeps_the_labels(tmp_path, typestore):
+    """metadata.yaml damaged: the labels come from the rosbag2 record of a completed split."""
+    path = tmp_path / 'split'
+    write_mixed_bag(typestore, path, max_bag_duration_s=0.1)
+    _torn(path / 'split_1.mcap', keep=0.3)
+    (path / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed')
+    recover_bag(path)
+    assert read_labels(path) == {'skill': 'non-expert', 'task': 'ei', 'trial': 7}
+    assert (path / 'metadata.yaml.unreadable').read_text().endswith('[unclosed')
+    counts, got = read_with_rosbags(typestore, path)
+    assert counts['/leader/state'] >= 100 and len(got['/leader/state']) == counts['/leader/state']
+

@@ -168,6 +168,9 @@ def test_refusals_keep_the_node_serving(ros, tmp_path):
     assert not response.success and 'already exists' in response.message
     assert not any((tmp_path / 'taken').iterdir())  # untouched
     assert not start(ros, probe, '../escape').success
+    response = start(ros, probe, 'ok\n')  # `$` matches before a final newline: fullmatch
+    assert not response.success and 'invalid bag_name' in response.message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['taken']
     assert not stop(ros, probe).success  # not recording
     assert start(ros, probe, 'fresh', skill='non-expert').success
     second = start(ros, probe, 'another')
@@ -229,3 +232,61 @@ def test_killed_recorder(ros, tmp_path, how):
     assert motion.labels['skill'] == 'expert' and motion.labels['trial'] == 5
     np.testing.assert_array_equal(motion.position,
                                   [state(i).position for i in range(len(motion))])
+
+
+HOSTILE_LABELS = {'a: b': 'x', 'new\nline': 'v', '- x': '{x}', '{x}': '[y]', '#k': '#v',
+                  'true': 'true', 'emoji': '😀 ✍️ 𝄞', 'null': '~', '': ''}
+
+
+@pytest.mark.skipif(not os.path.exists('/dev/full'), reason='needs /dev/full')
+def test_a_full_disk_is_reported_and_the_next_recording_works(ros, tmp_path, typestore):
+    """The disk fills mid-recording (metadata.yaml cannot be written when a topic appears): the
+    status log and ~/stop turn to warnings and report it; the next, clean recording logs at info
+    from the same places (rclpy refuses one call site at two severities), and what reached the
+    full bag is kept."""
+    node = recorder(ros, tmp_path, topics=['/leader/state', '/leader/hand_wrench'],
+                    status_period=0.05)
+    probe = ros.node('probe')
+    states = probe.create_publisher(RobotState, '/leader/state', 1000)
+    wait_until(lambda: '/leader/state' in dict(node.get_topic_names_and_types()),
+               what='the publisher in the recorder graph')
+    assert start(ros, probe, 'full').success
+    ros.wait_for_subscribers(probe, '/leader/state')
+    for i in range(N):
+        states.publish(state(i))
+    wait_until(lambda: sum(node._recording.written.values()) >= N, what='N messages written')
+    (tmp_path / 'full' / 'metadata.yaml.tmp').symlink_to('/dev/full')  # ENOSPC from the kernel
+    probe.create_publisher(WrenchStamped, '/leader/hand_wrench', 10)  # a topic: metadata.yaml
+    wait_until(lambda: node._recording.error, what='the writer to fail')
+    for i in range(N, N + 10):
+        states.publish(state(i))  # dropped, and counted
+    wait_until(lambda: node._recording.dropped.get('/leader/state', 0) >= 10,
+               what='the drops to be counted')
+    time.sleep(0.2)  # the status log warns
+    response = stop(ros, probe)
+    assert not response.success
+    assert 'No space left on device' in response.message and 'bag_recover' in response.message
+    assert response.messages_written == N
+    assert not (tmp_path / 'full' / 'metadata.yaml.tmp').exists()  # no temporary file left
+
+    labels = [KeyValue(key=k, value=v) for k, v in HOSTILE_LABELS.items()]
+    response = start(ros, probe, 'next', skill='expert', labels=labels)
+    assert response.success, response.message
+    ros.wait_for_subscribers(probe, '/leader/state')
+    for i in range(N):
+        states.publish(state(i))
+    wait_until(lambda: sum(node._recording.written.values()) >= N, what='N messages written')
+    time.sleep(0.2)  # the status log informs, where it warned
+    response = stop(ros, probe)
+    assert response.success, response.message
+    assert response.messages_received == response.messages_written == N
+    assert not stop(ros, probe).success  # still serving: not recording
+
+    expected = dict(HOSTILE_LABELS, skill='expert')
+    assert read_labels(tmp_path / 'next') == expected
+    with Reader(tmp_path / 'next') as reader:
+        assert reader.storage.metadata.custom == expected
+        assert len(list(reader.messages())) == N
+    assert bag_recover.main([str(tmp_path / 'full')]) == 0  # nothing lost
+    motion = read_motion(tmp_path / 'full', '/leader/state')
+    np.testing.assert_array_equal(motion.position, [state(i).position for i in range(N)])

@@ -2,12 +2,22 @@
 
 A small model is trained here (seconds) on synthetic demonstrations, as `train` would.
 """
+import json
 import pickle
+import resource
+import signal
+import subprocess
+import sys
+import time
 
+from mcap.reader import make_reader
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from safetensors import safe_open
+from safetensors.torch import save_file
 import torch
+import yaml
 
 from mo2mo_msgs.srv import Translate
 from mo2mo_ros.core.bag_io import (ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile,
@@ -50,8 +60,52 @@ def workspace(tmp_path_factory):
     (corrupt / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed')
     evil = root / 'evil.safetensors'
     evil.write_bytes(pickle.dumps({'__reduce__': 'os.system'}))
+    _hostile_bags(bags, novice)
+    models = {'EVIL': evil, 'FOLDER': root / 'gan',
+              'HUGE': _with_config(result.checkpoint_path, root / 'huge.safetensors', ngf=10**6),
+              'FAST': _with_config(result.checkpoint_path, root / 'fast.safetensors',
+                                   sample_rate_hz=1e7)}
     return {'root': root, 'bags': bags, 'model': result.checkpoint_path, 'novice': novice,
-            'evil': evil, 'out': root / 'out'}
+            'models': models, 'out': root / 'out'}
+
+
+def _hostile_bags(bags, novice):
+    """Bags a careless user or a broken disk could hand over."""
+    stamps = np.round(novice.t * 1e9).astype(np.int64)
+    with BagWriter(bags / 'short_cdr') as bag:  # a RobotState payload cut short
+        bag.add_topic('/motion/leader', ROBOT_STATE_TYPE, [qos_profile()])
+        for k, stamp in enumerate(stamps):
+            data = encode_robot_state(stamp, novice.position[k], [0, 0, 0], novice.force[k])
+            bag.write('/motion/leader', data[:30] if k == 50 else data, int(stamp))
+    wrong = write_motion(bags / 'wrong_types', novice)  # metadata.yaml of wrong types
+    info = yaml.safe_load((wrong / 'metadata.yaml').read_text())
+    info['rosbag2_bagfile_information']['topics_with_message_count'] = ['/motion/leader']
+    (wrong / 'metadata.yaml').write_text(yaml.safe_dump(info))
+    for name, flip in (('corrupt_lz4', 'data'), ('huge_lz4_chunk', 'length')):
+        bag = write_motion(bags / name, novice, compression='lz4')
+        mcap_file = bag / f'{name}_0.mcap'
+        with open(mcap_file, 'rb') as stream:
+            chunk = make_reader(stream).get_summary().chunk_indexes[0]
+        data = bytearray(mcap_file.read_bytes())
+        if flip == 'data':  # bytes of the compressed records
+            at = chunk.chunk_start_offset + chunk.chunk_length // 2
+            data[at:at + 32] = bytes(b ^ 0xA5 for b in data[at:at + 32])
+        else:  # the chunk's records length: exabytes
+            at = chunk.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len('lz4')
+            data[at:at + 8] = (2**62).to_bytes(8, 'little')
+        mcap_file.write_bytes(bytes(data))
+
+
+def _with_config(checkpoint, path, **changes):
+    """A copy of a checkpoint whose stored config says otherwise than its weights."""
+    with safe_open(str(checkpoint), framework='pt') as reader:
+        metadata = dict(reader.metadata())
+        tensors = {name: reader.get_tensor(name) for name in reader.keys()}
+    config = json.loads(metadata['config'])
+    config.update(changes)
+    metadata['config'] = json.dumps(config)
+    save_file(tensors, str(path), metadata=metadata)
+    return path
 
 
 @pytest.fixture
@@ -97,13 +151,20 @@ def test_translates_a_bag_into_a_replayable_bag(translator, workspace, typestore
     (dict(input_bag='novice', output_bag=''), 'output_bag is empty'),
     (dict(input_bag='novice', output_bag='f', model='/no/such/model.safetensors'), 'does not exist'),
     (dict(input_bag='novice', output_bag='g', model='EVIL'), 'not usable'),
+    (dict(input_bag='short_cdr', output_bag='h'), 'too short'),
+    (dict(input_bag='wrong_types', output_bag='i'), 'not rosbag2 metadata'),
+    (dict(input_bag='corrupt_lz4', output_bag='j'), 'not a readable mcap'),
+    (dict(input_bag='huge_lz4_chunk', output_bag='k'), 'not a readable mcap'),
+    (dict(input_bag='novice', output_bag='l', model='FOLDER'), 'is a folder'),
+    (dict(input_bag='novice', output_bag='m', model='HUGE'), 'before allocating'),
+    (dict(input_bag='novice', output_bag='n', model='FAST'), 'samples'),
 ])
 def test_bad_requests_are_refused_and_the_node_keeps_serving(translator, workspace, fields,
                                                               complaint):
     fields = dict(fields)
     fields['input_bag'] = str(workspace['bags'] / fields['input_bag'])
-    if fields.get('model') == 'EVIL':
-        fields['model'] = str(workspace['evil'])
+    if fields.get('model') in workspace['models']:
+        fields['model'] = str(workspace['models'][fields['model']])
     answer = translator(**fields)
     assert not answer.success
     assert complaint in answer.message.lower(), answer.message
@@ -115,3 +176,81 @@ def test_bad_requests_are_refused_and_the_node_keeps_serving(translator, workspa
     assert good.success, good.message
     again = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag=name)
     assert not again.success and 'refusing to overwrite' in again.message
+
+
+@pytest.fixture(scope='module')
+def ten_minutes(workspace):
+    """A 10-minute recording at 1 kHz (600 000 samples): a long lesson."""
+    t = np.arange(600_000) / 1000.0
+    motion = Motion(t, np.c_[0.05 * np.sin(t), 0.05 * np.cos(1.3 * t), 0.01 * np.sin(5 * t)],
+                    np.c_[np.sin(t), np.cos(t), 1.0 + np.sin(3 * t)])
+    return write_motion(workspace['bags'] / 'ten_minutes', motion)
+
+
+def test_a_ten_minute_recording_answers_in_well_under_a_minute(translator, workspace,
+                                                               ten_minutes):
+    started = time.monotonic()
+    answer = translator(input_bag=str(ten_minutes), output_bag='ten_minutes')
+    elapsed = time.monotonic() - started
+    assert answer.success, answer.message
+    assert elapsed < 60, f'{elapsed:.0f} s'  # the full-rate O(N^2) DTW summary took hours
+    assert answer.num_samples == 600_000
+    assert all(np.isfinite(s.dtw_to_input) and s.dtw_to_input >= 0 for s in answer.summary)
+    assert len(read_motion(workspace['out'] / 'ten_minutes')) == 600_000
+    again = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag='after_long')
+    assert again.success, again.message  # still serving
+
+
+def test_motions_longer_than_max_duration_are_refused_before_reading(ros, workspace,
+                                                                      ten_minutes):
+    ros.add(TranslatorNode, parameter_overrides=[
+        Parameter('model', value=str(workspace['model'])),
+        Parameter('output_dir', value=str(workspace['out'])),
+        Parameter('max_duration', value=300.0)])
+    client = ros.node('translator_client').create_client(Translate, '/translator/translate')
+    started = time.monotonic()
+    answer = ros.call(client, Translate.Request(input_bag=str(ten_minutes), output_bag='capped'),
+                      timeout=60)
+    assert not answer.success and 'longer than max_duration (300 s)' in answer.message
+    assert time.monotonic() - started < 5  # from metadata.yaml, not by reading 600 000 samples
+    assert not (workspace['out'] / 'capped').exists()
+    good = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+                                              output_bag='capped_ok'), timeout=60)
+    assert good.success, good.message
+
+
+def test_a_failed_write_leaves_no_output_and_the_name_can_be_retried(ros, workspace):
+    """The translator in its own process, its files capped at 256 kB by the kernel (as a full
+    disk would): the write fails, the half-written bag is removed, the same name then works."""
+    t = np.arange(30_000) / 1000.0
+    big = write_motion(workspace['bags'] / 'half_minute', Motion(
+        t, np.c_[0.05 * np.sin(t), 0.05 * np.cos(t), 0 * t], np.c_[np.sin(t), 0 * t, 1 + 0 * t]))
+    limit = 256 * 1024
+
+    def capped():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the cap fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    out = workspace['root'] / 'capped_out'
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'mo2mo_ros.nodes.translator', '--ros-args',
+         '-p', f'model:={workspace["model"]}', '-p', f'output_dir:={out}'],
+        preexec_fn=capped, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        client = ros.node('probe').create_client(Translate, '/translator/translate')
+        answer = ros.call(client, Translate.Request(input_bag=str(big), output_bag='retry'),
+                          timeout=60)
+        assert not answer.success and 'File too large' in answer.message, answer.message
+        assert not (out / 'retry').exists()
+        again = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+                                                   output_bag='retry'), timeout=60)
+        assert again.success, again.message
+        assert len(read_motion(out / 'retry')) == len(workspace['novice'])
+    finally:
+        process.send_signal(signal.SIGINT)
+        try:
+            output, _ = process.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            output, _ = process.communicate()
+    assert process.returncode == 0, output

@@ -27,6 +27,7 @@ import collections
 import json
 import os
 import re
+import shutil
 import struct
 import threading
 import time
@@ -37,7 +38,6 @@ from typing import Iterable, Iterator
 import numpy as np
 import yaml
 
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -91,61 +91,42 @@ def qos_profile(history: str = 'keep_last', depth: int = 10, reliability: str = 
 
 
 # --------------------------------------------------------------------------------------------
-# A small YAML emitter with yaml-cpp's layout (what rosbag2 writes), so that metadata.yaml
-# reads the same as a Jazzy one; strings that YAML would read as another type are quoted so
-# that Python readers (rosbags, PyYAML) see the strings rosbag2's yaml-cpp reader sees.
+# metadata.yaml in yaml-cpp's layout (what rosbag2 writes), emitted by PyYAML: block style,
+# sequences indented under their key, `~` for null, double quotes where a string needs them.
+# A string that a YAML 1.1 (PyYAML) or 1.2 (rosbags' ruamel) reader would take for another type,
+# or that holds YAML syntax (`a: b`, `- x`, `{x}`, `#k`, a newline), is quoted, so every reader
+# sees the string rosbag2's yaml-cpp reader sees. UTF-8, unicode beyond the BMP written as is.
 # --------------------------------------------------------------------------------------------
 
-_PLAIN_SAFE = re.compile(r'^[A-Za-z_/.][A-Za-z0-9_/.\-+ ]*$')
-_YAML_SPECIAL = {'true', 'false', 'yes', 'no', 'on', 'off', 'null', 'y', 'n', '~'}
+class _MetadataDumper(yaml.SafeDumper):
+
+    def increase_indent(self, flow=False, indentless=False):
+        return super().increase_indent(flow, False)  # yaml-cpp indents a sequence in a mapping
+
+    def choose_scalar_style(self):
+        style = super().choose_scalar_style()
+        return '"' if style == "'" else style  # yaml-cpp quotes with double quotes
 
 
-def _scalar(value) -> str:
-    if value is None:
-        return '~'
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    text = str(value)
-    if (_PLAIN_SAFE.match(text) and text.lower() not in _YAML_SPECIAL
-            and not text.endswith(' ')):
-        return text
-    return json.dumps(text)  # a JSON string is a valid double-quoted YAML scalar
-
-
-def _emit(value, indent: int, lines: list[str], key: str | None = None) -> None:
-    pad = ' ' * indent
-    prefix = f'{pad}{key}:' if key is not None else None
-    if isinstance(value, dict) and value:
-        if prefix is not None:
-            lines.append(prefix)
-            indent += 2
-        for k, v in value.items():
-            _emit(v, indent, lines, k)
-    elif isinstance(value, list) and value:
-        if prefix is not None:
-            lines.append(prefix)
-            indent += 2
-        for item in value:
-            sub: list[str] = []
-            _emit(item, 0, sub)
-            lines.append(' ' * indent + '- ' + sub[0])
-            lines.extend(' ' * (indent + 2) + s for s in sub[1:])
-    else:
-        if isinstance(value, dict) or value is None:
-            text = '~' if value is None or not value else '{}'
-        elif isinstance(value, list):
-            text = '[]'
-        else:
-            text = _scalar(value)
-        lines.append(f'{prefix} {text}' if prefix is not None else text)
+_MetadataDumper.add_representer(type(None), lambda d, _: d.represent_scalar(
+    'tag:yaml.org,2002:null', '~'))
+_MetadataDumper.add_multi_representer(np.integer, lambda d, v: d.represent_int(int(v)))
+# YAML 1.2 core schema numbers that PyYAML (1.1) would leave plain: 1e3, 0o17, +.5 ...
+_MetadataDumper.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$'),
+    list('-+.0123456789'))
+_MetadataDumper.add_implicit_resolver(
+    'tag:yaml.org,2002:int', re.compile(r'^(?:0o[0-7]+|0x[0-9a-fA-F]+)$'), list('0'))
 
 
 def dump_yaml(value) -> str:
-    lines: list[str] = []
-    _emit(value, 0, lines)
-    return '\n'.join(lines)
+    try:
+        text = yaml.dump(value, Dumper=_MetadataDumper, default_flow_style=False,
+                         sort_keys=False, allow_unicode=True, width=float('inf'), indent=2)
+    except yaml.YAMLError as err:  # a type YAML cannot represent
+        raise BagError(f'cannot write bag metadata: {err}') from None
+    return text.rstrip('\n')
 
 
 # --------------------------------------------------------------------------------------------
@@ -292,6 +273,12 @@ class BagWriter:
         self.max_bag_size_bytes = max(int(max_bag_size_bytes), 1024) if max_bag_size_bytes else 0
         self.chunk_size = int(chunk_size)
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        for text in (*self.custom_data, *self.custom_data.values()):
+            try:
+                text.encode('utf-8')
+            except UnicodeError:  # a lone surrogate: no UTF-8 reader could take it back
+                raise BagError(f'cannot write bag metadata: label {text!r:.80} is not valid '
+                               'unicode text') from None
         self.topics: dict[str, TopicInfo] = {}
         self._channel_ids: dict[str, int] = {}
         self._counts: dict[str, int] = {}
@@ -311,10 +298,16 @@ class BagWriter:
         except OSError as err:
             raise PermissionError(f'cannot create bag folder {self.path}: {err.strerror}') \
                 from None
-        if not os.access(self.path, os.W_OK):
-            raise PermissionError(f'bag folder {self.path} is not writable')
-        self._open_file()
-        self._write_metadata()
+        try:
+            if not os.access(self.path, os.W_OK):
+                raise PermissionError(f'bag folder {self.path} is not writable')
+            self._open_file()
+            self._write_metadata()
+        except BaseException:  # a full disk: leave no half-made bag behind (we made the folder)
+            if getattr(self, '_stream', None) is not None:
+                self._stream.close()
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise
 
     # -- files --------------------------------------------------------------------------------
     def _open_file(self) -> None:
@@ -410,8 +403,14 @@ class BagWriter:
 
     def close(self) -> Path:
         if not self._closed:
-            self._finish_file()
-            self._closed = True
+            try:
+                self._finish_file()
+            finally:
+                self._closed = True
+                try:
+                    self._stream.close()  # after a failed finish (a full disk): no fd leaks
+                except OSError:
+                    pass
             self._write_metadata()
         return self.path
 
@@ -464,7 +463,8 @@ class RecordingSummary:
         if self.messages_dropped:
             text += f'; DROPPED {self.messages_dropped}'
         if self.error:
-            text += f'; writer failed: {self.error}'
+            text += (f'; writer failed: {self.error} (what reached the bag is kept: once the '
+                     f'disk has room, run: bag_recover {self.bag_path})')
         return text
 
 
@@ -514,6 +514,11 @@ class BagRecording:
     @property
     def queued(self) -> int:
         return len(self._queue)
+
+    @property
+    def error(self) -> str:
+        """The writer's failure ('' while it works)."""
+        return self._error
 
     @property
     def written(self) -> dict[str, int]:
@@ -599,9 +604,26 @@ def build_metadata(topics_with_message_count: list[dict],
 
 def write_metadata_file(bag_path: Path, metadata: dict) -> None:
     """Replace metadata.yaml atomically: a crash never leaves half a file."""
-    tmp = bag_path / (METADATA_FILE + '.tmp')
-    tmp.write_text(dump_yaml(metadata) + '\n')
-    os.replace(tmp, bag_path / METADATA_FILE)
+    _replace_file(bag_path / METADATA_FILE, (dump_yaml(metadata) + '\n').encode('utf-8'))
+
+
+def _replace_file(path: Path, data: bytes) -> None:
+    """Write through `<name>.tmp` and rename; on failure (a full disk) no .tmp is left."""
+    tmp = path.with_name(path.name + '.tmp')
+    try:
+        with open(tmp, 'wb') as stream:
+            stream.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+
+
+def _unlink_quietly(path: Path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 # --------------------------------------------------------------------------------------------
@@ -618,14 +640,78 @@ def read_metadata(bag_path) -> dict:
         raise BagError(f'bag {bag_path} has no {METADATA_FILE}; '
                        'if its recorder was killed, run: bag_recover ' + str(bag_path))
     try:
-        info = yaml.safe_load(meta_file.read_text())['rosbag2_bagfile_information']
-        info['relative_file_paths']
-    except (yaml.YAMLError, TypeError, KeyError) as err:
+        text = meta_file.read_text(encoding='utf-8')
+    except UnicodeError as err:
         raise BagError(f'{meta_file} is not rosbag2 metadata: {err}') from None
+    except OSError as err:
+        raise BagError(f'cannot read {meta_file}: {err.strerror or err}') from None
+    info = parse_metadata(text, meta_file)
     if info.get('storage_identifier') != 'mcap':
         raise BagError(f'bag {bag_path} uses storage {info.get("storage_identifier")!r}; '
                        'only mcap is supported')
     return info
+
+
+def parse_metadata(text: str, where='metadata') -> dict:
+    """The `rosbag2_bagfile_information` mapping of a metadata.yaml text (BagError naming
+    `where` if it is not one); custom_data as yaml-cpp reads it (see _custom_data_as_text)."""
+    try:
+        info = yaml.safe_load(text)['rosbag2_bagfile_information']
+        info['relative_file_paths']
+        custom = _custom_data_as_text(yaml.compose(text, Loader=yaml.SafeLoader))
+    except (yaml.YAMLError, TypeError, KeyError) as err:
+        raise BagError(f'{where} is not rosbag2 metadata: {err}') from None
+    if custom is not None:
+        info['custom_data'] = custom
+    _check_metadata_types(info, where)
+    return info
+
+
+def _check_metadata_types(info, meta_file) -> None:
+    """The fields this module reads have the types rosbag2 writes (BagError naming the first)."""
+    def fail(what: str):
+        raise BagError(f'{meta_file} is not rosbag2 metadata: {what}')
+    if not isinstance(info, dict):
+        fail('rosbag2_bagfile_information is not a mapping')
+    paths = info.get('relative_file_paths')
+    if not isinstance(paths, list) or not all(isinstance(p, str) for p in paths):
+        fail('relative_file_paths is not a list of file names')
+    topics = info.get('topics_with_message_count') or []
+    if not isinstance(topics, list):
+        fail('topics_with_message_count is not a list')
+    for entry in topics:
+        meta = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if not isinstance(meta, dict) or not isinstance(meta.get('name'), str) \
+                or not isinstance(meta.get('type'), str):
+            fail(f'a topics_with_message_count entry has no topic_metadata name and type: '
+                 f'{entry!r:.200}')
+        if not isinstance(meta.get('offered_qos_profiles', []), (list, str)):
+            fail(f'offered_qos_profiles of {meta["name"]} is not a list')
+    custom = info.get('custom_data')
+    if custom is not None and not isinstance(custom, dict):
+        fail('custom_data is not a mapping')
+    if not isinstance(info.get('ros_distro', ''), (str, type(None))):
+        fail('ros_distro is not a string')
+
+
+def _custom_data_as_text(root) -> dict | None:
+    """custom_data as yaml-cpp (rosbag2) reads it: every key and value the text written, so that
+    a plain `true` or `1e3` stays a string; a null value is ''. None if there is no mapping."""
+    def child(node, key):
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                if isinstance(k, yaml.ScalarNode) and k.value == key:
+                    return v
+        return None
+    node = child(child(root, 'rosbag2_bagfile_information'), 'custom_data')
+    if not isinstance(node, yaml.MappingNode):
+        return None
+    custom = {}
+    for k, v in node.value:
+        if not isinstance(k, yaml.ScalarNode) or not isinstance(v, yaml.ScalarNode):
+            raise TypeError('custom_data must map strings to strings')
+        custom[k.value] = '' if v.tag == 'tag:yaml.org,2002:null' else v.value
+    return custom
 
 
 def read_labels(bag_path) -> dict:
@@ -651,14 +737,18 @@ def iter_bag_messages(bag_path, topics: Iterable[str] | None = None
             raise BagError(f'bag {bag_path} lists {name}, which is missing')
         try:
             with open(path, 'rb') as stream:
-                reader = make_reader(stream)
+                reader = make_reader(stream, validate_crcs=True)  # a flipped bit is an error
                 if reader.get_summary() is None:
                     raise BagError(f'{path} has no index (was its recorder killed?); '
                                    f'run: bag_recover {bag_path}')
                 yield from reader.iter_messages(topics=wanted, log_time_order=False)
-        except (McapError, struct.error, EOFError, ValueError, KeyError) as err:
-            if isinstance(err, BagError):
-                raise
+        except BagError:
+            raise
+        except OSError as err:
+            raise BagError(f'cannot read {path}: {err.strerror or err}') from None
+        except Exception as err:  # noqa: BLE001 - a damaged file fails in any way: a corrupt
+            # lz4 or zstd chunk (RuntimeError, ZstdError), a length field asking for terabytes
+            # (MemoryError), a bad CRC or record (McapError, struct.error, UnicodeDecodeError)
             raise BagError(f'{path} is not a readable MCAP file ({type(err).__name__}: {err}); '
                            f'if its recorder was killed, run: bag_recover {bag_path}') from None
 
@@ -684,6 +774,9 @@ def decode_robot_state(data: bytes) -> tuple[int, np.ndarray]:
     sec, nanosec, strlen = struct.unpack_from(endian + 'iII', data, 4)
     offset = 16 + strlen  # CDR alignment is relative to the end of the 4-byte header
     offset = 4 + ((offset - 4 + 7) & ~7)
+    if offset + _NINE_DOUBLES.size > len(data):
+        raise BagError(f'RobotState message of {len(data)} bytes is too short for its frame_id '
+                       f'of {strlen} bytes and 9 doubles (truncated or not a RobotState)')
     values = struct.unpack_from(endian + '9d', data, offset)
     return sec * 1_000_000_000 + nanosec, np.asarray(values)
 
@@ -823,8 +916,11 @@ def recover_bag(bag_path) -> RecoveryReport:
 
     Every MCAP file of the folder without a valid summary is rewritten from the records it holds
     up to its torn tail (the last, unflushed chunk is lost); metadata.yaml is rebuilt from the
-    files' contents, keeping custom_data and ros_distro from the metadata.yaml written at start.
-    Idempotent: a complete bag is left as it is, apart from a fresh metadata.yaml.
+    files' contents, keeping custom_data and ros_distro from the metadata.yaml written at start
+    (or, if that is unreadable, from the `rosbag2` record of a file closed at a split; the
+    unreadable file is kept as metadata.yaml.unreadable). Idempotent: a complete bag is left as
+    it is, apart from a fresh metadata.yaml. A failure (a full disk) leaves every file as it was
+    and no temporary file behind; the BagError says what to do.
     """
     bag_path = Path(bag_path).absolute()
     if not bag_path.is_dir():
@@ -833,17 +929,17 @@ def recover_bag(bag_path) -> RecoveryReport:
     if not files:
         raise BagError(f'bag {bag_path} has no .mcap file to recover')
     old: dict = {}
+    unreadable = False
     try:
         old = read_metadata(bag_path)
     except BagError:
-        pass
-    old_topics = {t['topic_metadata']['name']: t['topic_metadata']
-                  for t in old.get('topics_with_message_count') or []}
+        unreadable = (bag_path / METADATA_FILE).is_file()
 
     rebuilt: list[str] = []
     topics: dict[str, dict] = {}
     counts: dict[str, int] = {}
     file_rows = []
+    recorded: list[str] = []  # metadata.yaml texts of the files' rosbag2 records
     for path in files:
         if not _file_is_complete(path):
             _rewrite_salvaged(path)
@@ -857,58 +953,99 @@ def recover_bag(bag_path) -> RecoveryReport:
                 start = message.log_time if not count else min(start, message.log_time)
                 end = max(end, message.log_time)
                 count += 1
+            if not old:
+                recorded += [m.metadata.get('serialized_metadata', '')
+                             for m in reader.iter_metadata() if m.name == 'rosbag2']
             for channel in summary.channels.values():
                 if channel.topic in topics:
                     continue
                 schema = summary.schemas.get(channel.schema_id)
                 qos_text = channel.metadata.get('offered_qos_profiles', '')
-                known = old_topics.get(channel.topic, {})
                 topics[channel.topic] = {
                     'name': channel.topic,
-                    'type': schema.name if schema else known.get('type', ''),
+                    'type': schema.name if schema else '',
                     'serialization_format': channel.message_encoding,
-                    'offered_qos_profiles': (yaml.safe_load(qos_text) if qos_text
-                                             else known.get('offered_qos_profiles', [])) or [],
-                    'type_description_hash': channel.metadata.get(
-                        'topic_type_hash', known.get('type_description_hash', '')),
+                    'offered_qos_profiles': _qos_from_text(qos_text),
+                    'type_description_hash': channel.metadata.get('topic_type_hash', ''),
                 }
         file_rows.append((path.name, start, end, count))
+    for text in reversed(recorded):  # the last split's record is the newest
+        try:
+            old = parse_metadata(text, f'the rosbag2 record of {bag_path}')
+            break
+        except BagError:
+            continue
+    old_topics = {t['topic_metadata']['name']: t['topic_metadata']
+                  for t in old.get('topics_with_message_count') or []}
+    for name, meta in topics.items():  # what a channel lacks, from what metadata.yaml said
+        known = old_topics.get(name, {})
+        meta['type'] = meta['type'] or known.get('type', '')
+        known_qos = known.get('offered_qos_profiles') or []
+        meta['offered_qos_profiles'] = meta['offered_qos_profiles'] or (
+            _qos_from_text(known_qos) if isinstance(known_qos, str) else list(known_qos))
+        meta['type_description_hash'] = meta['type_description_hash'] or known.get(
+            'type_description_hash', '')
     entries = [{'topic_metadata': meta, 'message_count': counts.get(name, 0)}
                for name, meta in topics.items()]
     metadata = build_metadata(entries, file_rows, old.get('custom_data'),
-                              old.get('ros_distro', ROS_DISTRO))
-    write_metadata_file(bag_path, metadata)
+                              old.get('ros_distro') or ROS_DISTRO)
+    try:
+        if unreadable:
+            shutil.copyfile(bag_path / METADATA_FILE, bag_path / (METADATA_FILE + '.unreadable'))
+        write_metadata_file(bag_path, metadata)
+    except OSError as err:
+        raise BagError(f'cannot write {bag_path / METADATA_FILE}: {err.strerror or err}; '
+                       f'the bag is unchanged apart from the rebuilt files '
+                       f'({", ".join(rebuilt) or "none"}): free space and rerun') from None
     return RecoveryReport(bag_path, rebuilt, sum(counts.values()), counts)
 
 
+def _qos_from_text(text: str) -> list:
+    try:
+        qos = yaml.safe_load(text) if text else []
+    except yaml.YAMLError:
+        return []
+    return qos if isinstance(qos, list) else []
+
+
 def _rewrite_salvaged(path: Path) -> None:
+    """Rewrite a torn MCAP file through `<name>.recovering`: on failure (a full disk) the torn
+    file is kept as it was and the temporary file removed."""
     schemas, channels, messages, metadata = _salvage_records(path)
     tmp = path.with_name(path.name + '.recovering')
-    with open(tmp, 'wb') as stream:
-        writer = McapWriter(stream, chunk_size=DEFAULT_CHUNK_SIZE,
-                            compression=CompressionType.NONE)
-        writer.start(profile='ros2', library='mo2mo_ros bag_recover (python mcap)')
-        schema_ids = {sid: writer.register_schema(s.name, s.encoding, s.data)
-                      for sid, s in schemas.items()}
-        channel_ids = {cid: writer.register_channel(c.topic, c.message_encoding,
-                                                    schema_ids.get(c.schema_id, 0),
-                                                    dict(c.metadata))
-                       for cid, c in channels.items()}
-        for message in messages:
-            if message.channel_id in channel_ids:
-                writer.add_message(channel_ids[message.channel_id], message.log_time,
-                                   message.data, message.publish_time, message.sequence)
-        for record in metadata:
-            writer.add_metadata(record.name, dict(record.metadata))
-        writer.finish()
-        stream.flush()
-        os.fsync(stream.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, 'wb') as stream:
+            writer = McapWriter(stream, chunk_size=DEFAULT_CHUNK_SIZE,
+                                compression=CompressionType.NONE)
+            writer.start(profile='ros2', library='mo2mo_ros bag_recover (python mcap)')
+            schema_ids = {sid: writer.register_schema(s.name, s.encoding, s.data)
+                          for sid, s in schemas.items()}
+            channel_ids = {cid: writer.register_channel(c.topic, c.message_encoding,
+                                                        schema_ids.get(c.schema_id, 0),
+                                                        dict(c.metadata))
+                           for cid, c in channels.items()}
+            for message in messages:
+                if message.channel_id in channel_ids:
+                    writer.add_message(channel_ids[message.channel_id], message.log_time,
+                                       message.data, message.publish_time, message.sequence)
+            for record in metadata:
+                writer.add_metadata(record.name, dict(record.metadata))
+            writer.finish()
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        _unlink_quietly(tmp)
+        raise BagError(f'cannot rewrite {path}: {err.strerror or err}; the file is unchanged: '
+                       f'free space (about {path.stat().st_size} bytes) and rerun') from None
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
 
 
 __all__ = [
-    'BagError', 'BagRecording', 'BagWriter', 'RecordingSummary', 'RecoveryReport', 'TopicInfo', 'decode_robot_state',
-    'encode_robot_state', 'iter_bag_messages', 'message_definition', 'qos_profile',
-    'read_labels', 'read_metadata', 'read_motion', 'recover_bag', 'topic_names',
-    'type_description_hash', 'write_motion',
+    'BagError', 'BagRecording', 'BagWriter', 'RecordingSummary', 'RecoveryReport', 'TopicInfo',
+    'decode_robot_state', 'encode_robot_state', 'iter_bag_messages', 'message_definition',
+    'parse_metadata', 'qos_profile', 'read_labels', 'read_metadata', 'read_motion', 'recover_bag',
+    'topic_names', 'type_description_hash', 'write_motion',
 ]

@@ -25,6 +25,7 @@ import importlib
 import re
 import threading
 import time
+import traceback
 from datetime import datetime
 from pathlib import Path
 
@@ -42,7 +43,7 @@ from mo2mo_ros.core import bag_io
 
 DEFAULT_TOPICS = ['/leader/state', '/follower/state', '/leader/command', '/follower/command',
                   '/leader/hand_wrench', '/motion/leader', '/motion/follower', '/clock']
-_BAG_NAME = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_.\-]*$')
+_BAG_NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.\-]*')  # fullmatch: 'ok\n' is refused
 
 
 class _TakenByRecorderThread(CallbackGroup):
@@ -191,12 +192,19 @@ class RecorderNode(Node):
             labels['trial'] = str(request.trial)
         labels = {k: v for k, v in labels.items() if v != ''}
         labels.update({kv.key: kv.value for kv in request.labels})
-        response.success, response.message, response.bag_path = self.start_recording(
-            request.bag_name, labels)
+        try:
+            response.success, response.message, response.bag_path = self.start_recording(
+                request.bag_name, labels)
+        except Exception as err:  # noqa: BLE001 - last resort: a request never kills the node
+            response.success, response.message = False, self._failure('start', err)
         return response
 
     def _on_stop(self, request, response):
-        summary = self.stop_recording()
+        try:
+            summary = self.stop_recording()
+        except Exception as err:  # noqa: BLE001 - last resort: a request never kills the node
+            response.success, response.message = False, self._failure('stop', err)
+            return response
         if summary is None:
             response.success, response.message = False, 'not recording'
             return response
@@ -207,6 +215,17 @@ class RecorderNode(Node):
         response.messages_written = summary.messages_written
         return response
 
+    def _failure(self, what: str, err: Exception) -> str:
+        self.get_logger().error(f'~/{what} failed:\n{traceback.format_exc()}')
+        return f'{what} failed: {type(err).__name__}: {err}'
+
+    def _log(self, warn: bool, text: str) -> None:
+        # rclpy refuses one call site logging at two severities: one call site per severity
+        if warn:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
     # -- recording ------------------------------------------------------------------------------
     def start_recording(self, bag_name: str = '', labels: dict | None = None
                         ) -> tuple[bool, str, str]:
@@ -215,7 +234,7 @@ class RecorderNode(Node):
             if self._recording is not None:
                 return False, f'already recording into {self._recording.path}', ''
             bag_name = bag_name or datetime.now().strftime('demo_%Y_%m_%d-%H_%M_%S')
-            if not _BAG_NAME.match(bag_name):
+            if not _BAG_NAME.fullmatch(bag_name):
                 return False, (f'invalid bag_name {bag_name!r}: letters, digits, _ . - only '
                                '(a folder name under output_dir)'), ''
             path = self.output_dir / bag_name
@@ -251,9 +270,9 @@ class RecorderNode(Node):
                         pass
         self._last_taps = taps
         summary = recording.close()
-        log = self.get_logger().warning if summary.messages_dropped or summary.error \
-            else self.get_logger().info
-        log('stopped: ' + summary.describe() + self._gap_report() + self._missing_report(summary))
+        self._log(bool(summary.messages_dropped or summary.error),
+                  'stopped: ' + summary.describe() + self._gap_report()
+                  + self._missing_report(summary))
         return summary
 
     def _missing_report(self, summary) -> str:
@@ -393,10 +412,12 @@ class RecorderNode(Node):
         if recording is None:
             return
         dropped = sum(recording.dropped.values())
-        log = self.get_logger().warning if dropped else self.get_logger().info
-        log(f'{recording.path.name}: {time.monotonic() - self._recording_started:.0f} s, '
-            f'{sum(recording.received.values())} received, {sum(recording.written.values())} '
-            f'written, {recording.queued} queued, {dropped} dropped')
+        self._log(bool(dropped or recording.error),
+                  f'{recording.path.name}: {time.monotonic() - self._recording_started:.0f} s, '
+                  f'{sum(recording.received.values())} received, '
+                  f'{sum(recording.written.values())} written, {recording.queued} queued, '
+                  f'{dropped} dropped' + (f'; writer failed: {recording.error}'
+                                          if recording.error else ''))
 
     def close(self) -> None:
         """Close the bag (if recording) and stop the take thread; safe to call twice."""

@@ -6,23 +6,40 @@ translated leader trajectory on the same topic and message type (mo2mo_msgs/Robo
 The output bag's custom metadata names the source bag and the model's SHA-256.
 
 Every bad request is answered with success=false and a message saying what was wrong; the node
-keeps serving. Output bags are confined to output_dir: a path that escapes it is refused.
+keeps serving (a last-resort catch logs the traceback of anything unforeseen). Output bags are
+confined to output_dir: a path that escapes it is refused, and a failed request leaves no output
+behind, so that it can be retried under the same name. A request is bounded: motions longer than
+`max_duration` [s] are refused, and the per-axis DTW summary (dtw_to_input) is computed as the
+evaluation tables are, on both motions resampled to the model's rate, within a Sakoe-Chiba band of
+one model window (the translation keeps the input's time stamps, so it never warps further):
+O(N * window) instead of O(N^2), seconds for a 10-minute recording.
 """
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
+import shutil
 import threading
+import traceback
 
 from rclpy.node import Node
+import torch
 
 from mo2mo_msgs.msg import AxisSummary
 from mo2mo_msgs.srv import Translate
-from mo2mo_ros.core.bag_io import read_labels, read_motion, write_motion
+from mo2mo_ros.core.bag_io import read_labels, read_metadata, read_motion, write_motion
 from mo2mo_ros.core.dtw import axis_distance
+from mo2mo_ros.core.gan import networks
+from mo2mo_ros.core.gan.checkpoint import load_checkpoint
 from mo2mo_ros.core.gan.translate import Translator
-from mo2mo_ros.core.motion import AXES
+from mo2mo_ros.core.motion import AXES, Motion
 from mo2mo_ros.nodes.common import run_node
+
+#: Most samples at the model's rate one request may translate (a checkpoint asking for 1 MHz).
+MAX_MODEL_SAMPLES = 2_000_000
+#: Most values in the generator's input windows of one request (800 MB as float64).
+MAX_WINDOW_VALUES = 100_000_000
 
 
 class TranslationRequestError(ValueError):
@@ -44,6 +61,40 @@ def confined_output_path(output_dir: Path, requested: str) -> Path:
     return path
 
 
+def check_generator_fits(path) -> None:
+    """Refuse a checkpoint whose config asks for another generator than its weights hold (ngf =
+    1e6 beside the weights of ngf = 8) before allocating it: the network is first built on the
+    meta device, which allocates nothing, and its shapes compared with the file's."""
+    checkpoint = load_checkpoint(path)  # FileNotFoundError / ValueError say what is wrong
+    with torch.device('meta'):
+        wanted = {k: tuple(v.shape) for k, v in networks.define_G(checkpoint.config)
+                  .state_dict().items()}
+    held = {k: tuple(v.shape) for k, v in checkpoint.generator_state.items()}
+    if wanted != held:
+        def size(shapes):
+            return sum(math.prod(shape) for shape in shapes.values())
+        raise ValueError(f'its config (ngf {checkpoint.config.ngf}, unet_levels '
+                         f'{checkpoint.config.unet_levels}) asks for a generator of '
+                         f'{size(wanted):,} values; its weights hold {size(held):,} that do not '
+                         'fit it (refused before allocating)')
+
+
+def axis_summaries(before: Motion, after: Motion, rate_hz: float,
+                   band: int) -> list[AxisSummary]:
+    """Per-axis ranges (as recorded) and DTW distances at `rate_hz` within a `band`-sample
+    Sakoe-Chiba window: bounded work for any length."""
+    full_before, full_after = before.channels(), after.channels()
+    at_rate_before = before.resampled(rate_hz).channels() if len(before) > 1 else full_before
+    at_rate_after = after.resampled(rate_hz).channels() if len(after) > 1 else full_after
+    return [AxisSummary(axis=axis, input_min=float(full_before[:, i].min()),
+                        input_max=float(full_before[:, i].max()),
+                        output_min=float(full_after[:, i].min()),
+                        output_max=float(full_after[:, i].max()),
+                        dtw_to_input=axis_distance(at_rate_after[:, i], at_rate_before[:, i],
+                                                   window=max(1, int(band))))
+            for i, axis in enumerate(AXES)]
+
+
 class TranslatorNode(Node):
 
     def __init__(self, **kwargs):
@@ -53,6 +104,7 @@ class TranslatorNode(Node):
             'output_dir', os.environ.get('MO2MO_OUTPUT_DIR', 'output') + '/translations').value
         self.topic = self.declare_parameter('topic', '/motion/leader').value
         self.device = self.declare_parameter('device', 'cpu').value
+        self.max_duration = float(self.declare_parameter('max_duration', 3600.0).value)  # [s]
         self.output_dir = Path(output_dir).expanduser().resolve()
         self.lock = threading.Lock()  # one translation at a time: the model is not re-entrant
         self.models: dict[str, Translator] = {}
@@ -68,14 +120,21 @@ class TranslatorNode(Node):
         self.get_logger().info(f'translator ready; outputs under {self.output_dir}')
 
     def load_model(self, path: str) -> Translator:
-        key = str(Path(path).expanduser().resolve())
+        given = Path(path).expanduser()
+        key = str(given.resolve())
         if key not in self.models:
+            if given.is_dir():
+                raise TranslationRequestError(f'model {path!r} is a folder, not a checkpoint file')
+            if not given.exists():
+                raise TranslationRequestError(f'model {path!r} does not exist')
             try:
+                check_generator_fits(key)
                 self.models[key] = Translator.load(key, device=self.device)
             except FileNotFoundError:
                 raise TranslationRequestError(f'model {path!r} does not exist') from None
-            except ValueError as error:
-                raise TranslationRequestError(f'model {path!r} is not usable: {error}') from None
+            except (ValueError, RuntimeError, MemoryError) as error:  # torch: no such device
+                raise TranslationRequestError(
+                    f'model {path!r} is not usable: {str(error) or type(error).__name__}') from None
         return self.models[key]
 
     def on_translate(self, request, response):
@@ -84,27 +143,62 @@ class TranslatorNode(Node):
                 self.translate(request, response)
                 response.success = True
             except (TranslationRequestError, ValueError, OSError) as error:
-                response.success = False
-                response.message = str(error)
-                response.output_bag = ''
-                response.summary = []
+                self.refuse(response, str(error))
                 self.get_logger().error(f'translate refused: {error}')
+            except Exception as error:  # noqa: BLE001 - last resort: no request kills the node
+                self.refuse(response, f'translate failed: {type(error).__name__}: '
+                                      f'{str(error) or "no details"} (a bug: please report it)')
+                self.get_logger().error(f'{response.message}\n{traceback.format_exc()}')
         return response
+
+    @staticmethod
+    def refuse(response, message: str) -> None:
+        response.success = False
+        response.message = message
+        response.output_bag = ''
+        response.num_samples = 0
+        response.summary = []
 
     def translate(self, request, response) -> None:
         model = self.load_model(request.model) if request.model else self.default_model
         if model is None:
             raise TranslationRequestError('no model: set the model parameter or name one in the request')
         output = confined_output_path(self.output_dir, request.output_bag)
-        motion = read_motion(request.input_bag, topic=self.topic)  # BagError says what is wrong
+        recorded = read_metadata(request.input_bag).get('duration')  # BagError says what is wrong
+        recorded_ns = recorded.get('nanoseconds') if isinstance(recorded, dict) else None
+        if isinstance(recorded_ns, int) and recorded_ns > self.max_duration * 1e9:
+            raise TranslationRequestError(  # before reading it all
+                f'bag of {recorded_ns * 1e-9:.1f} s is longer than max_duration '
+                f'({self.max_duration:g} s): cut it, or raise the parameter')
+        motion = read_motion(request.input_bag, topic=self.topic)
+        source_labels = read_labels(request.input_bag)
         if not motion.is_finite():
             raise TranslationRequestError(f'{request.input_bag} holds NaN or inf samples on {self.topic}')
         if motion.duration < model.min_duration_s:
             raise TranslationRequestError(
                 f'motion of {motion.duration:.2f} s is shorter than one model window '
                 f'({model.min_duration_s:.2f} s)')
+        if motion.duration > self.max_duration:
+            raise TranslationRequestError(
+                f'motion of {motion.duration:.1f} s is longer than max_duration '
+                f'({self.max_duration:g} s): cut it, or raise the parameter')
+        rate = model.config.sample_rate_hz
+        if motion.duration * rate > MAX_MODEL_SAMPLES:
+            raise TranslationRequestError(
+                f'motion of {motion.duration:.1f} s at the model rate of {rate:g} Hz is more than '
+                f'{MAX_MODEL_SAMPLES:,} samples')
+        window, step = model.config.window, model.config.translate_window_step
+        windows = max(1, (int(motion.duration * rate) - window) // step + 2)
+        if windows * window * len(AXES) > MAX_WINDOW_VALUES:
+            raise TranslationRequestError(
+                f'motion of {motion.duration:.1f} s would be cut into {windows:,} windows of '
+                f'{window} samples (model translate_window_step {step}): more than '
+                f'{MAX_WINDOW_VALUES:,} values')
         translated = model.translate(motion)
-        source_labels = read_labels(request.input_bag)
+        if not translated.is_finite():
+            raise TranslationRequestError(f'model {model.path.name} produced NaN or inf samples '
+                                          f'from {request.input_bag}: nothing written')
+        summary = axis_summaries(motion, translated, rate, model.config.window)
         custom = {'skill': 'generated',
                   'task': str(source_labels.get('task', '')),
                   'source_bag': str(Path(request.input_bag).resolve()),
@@ -112,15 +206,15 @@ class TranslatorNode(Node):
                   'model': str(model.path),
                   'model_sha256': model.sha256}
         output.parent.mkdir(parents=True, exist_ok=True)
-        write_motion(output, translated, topic=self.topic, custom_data=custom)
+        try:
+            write_motion(output, translated, topic=self.topic, custom_data=custom)
+        except FileExistsError:
+            raise  # someone else's: never removed
+        except BaseException:  # after its checks: the folder, if any, is ours, half written
+            shutil.rmtree(output, ignore_errors=True)  # (a full disk): a retry may use the name
+            raise
 
-        before, after = motion.channels(), translated.channels()
-        response.summary = [
-            AxisSummary(axis=axis, input_min=float(before[:, i].min()),
-                        input_max=float(before[:, i].max()), output_min=float(after[:, i].min()),
-                        output_max=float(after[:, i].max()),
-                        dtw_to_input=float(axis_distance(after[:, i], before[:, i])))
-            for i, axis in enumerate(AXES)]
+        response.summary = summary
         response.output_bag = str(output)
         response.num_samples = len(translated)
         response.message = (f'translated {motion.duration:.2f} s ({len(translated)} samples) '

@@ -4,7 +4,8 @@
 
 Rewrites every MCAP file of the folder that has no valid summary from the records it holds up to
 its torn tail, and rebuilds metadata.yaml from the files' contents (custom_data kept from the
-metadata.yaml the recorder wrote at start). A complete bag is left as it is. Exit status 0 when
+metadata.yaml the recorder wrote at start). A complete bag is left as it is. A failure (a full
+disk) leaves the bag as it was, without temporary files, and says what to do. Exit status 0 when
 every bag was recovered, 1 otherwise. `--ros-args ...` is ignored, so `ros2 run` works.
 """
 from __future__ import annotations
@@ -28,6 +29,10 @@ def main(argv=None) -> int:
             print(recover_bag(bag))
         except (BagError, OSError) as err:
             print(f'bag_recover: {bag}: {err}', file=sys.stderr)
+            status = 1
+        except Exception as err:  # noqa: BLE001 - a damaged file can fail in any way: say so, go on
+            print(f'bag_recover: {bag}: cannot recover ({type(err).__name__}: {err})',
+                  file=sys.stderr)
             status = 1
     return status
 
