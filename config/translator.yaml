@@ -5,3 +5,4 @@ translator:
     output_dir: output/translations  # translated bags are confined to this folder
     topic: /motion/leader        # leader trajectory topic read and written
     device: cpu                  # cpu | cuda
+    max_duration: 3600.0         # [s] longer recordings are refused before they are read
