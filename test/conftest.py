@@ -3,6 +3,10 @@ import tempfile
 
 from mo2mo_ros.testing import NodeHarness, isolated_ros_environment
 import pytest
+import torch
+
+# torch's intra-op threads thrash on a busy 2-core machine (7-9x slower per batch than one)
+torch.set_num_threads(1)
 
 # One private localhost DDS domain for the whole test run (subprocesses inherit it).
 DOMAIN_ID = isolated_ros_environment(int(os.environ['MO2MO_TEST_DOMAIN_ID'])

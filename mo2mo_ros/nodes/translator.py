@@ -105,6 +105,10 @@ class TranslatorNode(Node):
         self.topic = self.declare_parameter('topic', '/motion/leader').value
         self.device = self.declare_parameter('device', 'cpu').value
         self.max_duration = float(self.declare_parameter('max_duration', 3600.0).value)  # [s]
+        threads = self.declare_parameter('threads', 1).value
+        if threads < 1:
+            raise ValueError(f'threads must be at least 1, not {threads}')
+        torch.set_num_threads(threads)  # more only pays on an idle machine (see train --threads)
         self.output_dir = Path(output_dir).expanduser().resolve()
         self.lock = threading.Lock()  # one translation at a time: the model is not re-entrant
         self.models: dict[str, Translator] = {}

@@ -16,6 +16,8 @@ import json
 import sys
 from pathlib import Path
 
+import torch
+
 from ..core.gan.config import GanConfig, load_config
 from ..core.gan.trainer import TrainResult, train
 from ..core.motion import Motion
@@ -122,11 +124,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--holdout', type=int, default=1,
                         help='last trials of each skill kept out for evaluation (default: 1)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    parser.add_argument('--threads', type=int, default=1,
+                        help='torch CPU threads (default: %(default)s: on 2 cores with any other '
+                             'process busy, 2 threads ran 7-9x slower per batch than 1)')
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
+    if args.threads < 1:
+        print('[train] error: --threads must be at least 1', file=sys.stderr)
+        return 2
+    torch.set_num_threads(args.threads)
     try:
         demos = load_demonstrations(find_bags(args.bags), args.topic)
         split = {skill: split_holdout(demos[skill], args.holdout) for skill in SKILLS}
