@@ -33,4 +33,6 @@ bilateral_controller:
     # Replay
     ease_in_duration: 1.0        # [s] from the follower's pose to the trajectory start
     ease_out_lift: 0.01          # [m] lift at the end, then rest with zero force
+    replay_max_force: 10.0       # [N] a trajectory force above this per axis is refused (writing: 1-3 N)
+    replay_max_speed: 1.0        # [m/s] a replay faster than this between samples is refused
     trajectory_topic: /motion/leader

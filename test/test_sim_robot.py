@@ -1,6 +1,12 @@
 """sim_robot over ROS: lockstep waits for its command, pause / step / reset, real-time pacing
-with the command timeout, the published state as its sensors read it."""
+with the command timeout, the published state as its sensors read it; untrusted inputs (NaN,
+infinite, huge) made safe, no non-finite state published, a bounded ~/step."""
+import time
+
+from geometry_msgs.msg import WrenchStamped
 import numpy as np
+import pytest
+from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
@@ -128,3 +134,145 @@ def test_published_state_is_the_sensors_reading_and_ideal_sensors_the_ground_tru
     force_error = measured[:, 6:] - ideal[:, 6:]
     assert np.abs(force_error).max() < 5 * noise.force_noise
     assert 0.5 * noise.force_noise < force_error.std() < 1.5 * noise.force_noise
+
+
+# --- untrusted inputs (issue 13, item 7) ----------------------------------------------------
+GRAVITY_Z = 0.3 * 9.81
+ACTUATOR_LIMIT = 60.0      # the model's ctrlrange
+MAX_HAND_FORCE = 50.0      # sim_robot's default max_hand_force
+
+
+def rosout_log(probe):
+    logs = []
+    probe.create_subscription(Log, '/rosout', logs.append, 1000)
+    return logs
+
+
+def safe(values, limit):
+    """What the sim must apply for an input: zero force if any part is not finite, else clamped."""
+    values = np.asarray(values, dtype=float)
+    return np.zeros(3) if not np.isfinite(values).all() else np.clip(values, -limit, limit)
+
+
+def test_non_finite_and_huge_inputs_are_made_safe_and_the_lockstep_goes_on(ros):
+    """A NaN or infinite command or hand wrench stamped for the period is that period's input
+    replaced by zero force (the loop advances, no stall), a huge one is clamped (the command to the
+    actuator limit, the hand to max_hand_force): the leader moves exactly as a MuJoCo model given
+    the safe inputs, every published state is finite, and each kind of bad input is logged."""
+    ros.add(SimRobotNode, namespace='leader', parameter_overrides=[
+        Parameter(k, value=v) for k, v in dict(role='leader', home=HOME, ideal_sensors=True,
+                                               lockstep_inputs=['command', 'hand']).items()])
+    probe = ros.node('input_probe')
+    logs = rosout_log(probe)
+    received, by_stamp = [], {}
+
+    def on_state(msg):
+        received.append(msg)
+        by_stamp.setdefault(stamp_ns(msg), msg)
+    probe.create_subscription(RobotState, '/leader/state', on_state, 1000)
+    command = probe.create_publisher(RobotCommand, '/leader/command', 100)
+    hand = probe.create_publisher(WrenchStamped, '/leader/hand_wrench', 100)
+    ros.wait_for_subscribers(probe, '/leader/command')
+    ros.wait_for_subscribers(probe, '/leader/hand_wrench')
+    wait_until(lambda: 0 in by_stamp, 10, what='the first state')
+
+    nan, inf = float('nan'), float('inf')
+    bad = {   # period: (command, hand force); the other periods get a small plausible input
+        5: (None, [nan, 0.0, 0.0]),
+        8: ([inf, 0.0, GRAVITY_Z], None),
+        11: (None, [1e9, -1e9, 0.0]),
+        14: ([0.0, -1e9, GRAVITY_Z], None),
+        17: ([nan, nan, nan], [-inf, 0.0, 0.0]),
+        20: ([1e300, -inf, 0.0], [0.0, 0.0, 1e308]),
+    }
+    truth = BrushRobot(with_paper=False, home=HOME)
+    substeps = int(round(1e-3 / truth.timestep))
+    expected = [np.concatenate([truth.position, truth.velocity, truth.external_force])]
+    n = 30
+    for k in range(n):
+        force = [0.5 * np.sin(0.3 * k), 0.2, GRAVITY_Z]
+        hand_force = [0.3, -0.2 * np.cos(0.2 * k), 0.1]
+        force, hand_force = (b if b is not None else d for b, d in zip(bad.get(k, (None, None)),
+                                                                        (force, hand_force)))
+        c = RobotCommand()
+        c.header.stamp.nanosec = k * 1_000_000
+        c.force = [float(v) for v in force]
+        w = WrenchStamped()
+        w.header.stamp.nanosec = k * 1_000_000
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = (float(v) for v in hand_force)
+        command.publish(c)
+        hand.publish(w)
+        # the loop never stalls on a bad input: the next period comes at once
+        wait_until(lambda: (k + 1) * 1_000_000 in by_stamp, 5, what=f'period {k + 1}')
+        truth.step(safe(force, ACTUATOR_LIMIT), safe(hand_force, MAX_HAND_FORCE), substeps)
+        expected.append(np.concatenate([truth.position, truth.velocity, truth.external_force]))
+
+    rows = np.array([np.concatenate([by_stamp[j * 1_000_000].position, by_stamp[j * 1_000_000].velocity,
+                                     by_stamp[j * 1_000_000].external_force]) for j in range(n + 1)])
+    assert np.array_equal(rows, np.array(expected))
+    assert all(np.isfinite(np.concatenate([m.position, m.velocity, m.external_force])).all()
+               for m in received)
+    # no jump (a NaN hand wrench used to reset MuJoCo to (0, 0, 0), 15 cm away)
+    assert np.abs(np.diff(rows[:, :3], axis=0)).max() < 1e-3
+    assert np.abs(rows[:, :3] - HOME).max() < 5e-3
+    # the clamped hand force is what the force sensor reads at period 12: 50 N, not 1e9 N
+    np.testing.assert_allclose(rows[12, 6:8], [MAX_HAND_FORCE, -MAX_HAND_FORCE])
+    wanted = ('non-finite command', 'non-finite hand force', 'beyond the actuator limit',
+              'beyond max_hand_force')
+    wait_until(lambda: all(any(w in m.msg and m.level == Log.WARN for m in logs) for w in wanted), 10,
+               what=f'a warning for each of {wanted}')
+
+
+def test_a_state_that_is_not_finite_is_never_published(ros):
+    """Whatever breaks the physics (poked here: a NaN velocity in MuJoCo's state), no NaN state
+    reaches the controller; an error says why, and publishing resumes once the state is finite."""
+    node = ros.add(SimRobotNode, namespace='follower', parameter_overrides=[
+        Parameter(k, value=v) for k, v in dict(role='follower', home=HOME, ideal_sensors=True,
+                                               republish_period=0.01).items()])
+    probe = ros.node('nan_probe')
+    logs = rosout_log(probe)
+    states = []
+    probe.create_subscription(RobotState, '/follower/state', states.append, 1000)
+    wait_until(lambda: len(states) >= 3, 10, what='re-announced states')
+    node.robot.data.qvel[0] = np.nan
+    wait_until(lambda: any('is not finite' in m.msg and m.level == Log.ERROR for m in logs), 10,
+               what='the non-finite state error')
+    count = len(states)
+    time.sleep(0.2)                       # 20 re-announcement periods
+    assert len(states) <= count + 1       # at most one in flight when the state broke
+    node.robot.data.qvel[0] = 0.0
+    wait_until(lambda: len(states) > count + 5, 10, what='publishing to resume')
+    assert all(np.isfinite(np.concatenate([m.position, m.velocity, m.external_force])).all()
+               for m in states)
+
+
+def test_step_refuses_more_than_max_step_periods_and_keeps_serving(ros):
+    probe, states, command = start_follower(ros)
+    pause = probe.create_client(SetBool, '/follower/sim_robot/pause')
+    step = probe.create_client(StepSimulation, '/follower/sim_robot/step')
+    assert ros.call(pause, SetBool.Request(data=True)).success
+    for periods in (10**7, 2**32 - 1, 100001):
+        started = time.monotonic()
+        answer = ros.call(step, StepSimulation.Request(periods=periods))
+        assert time.monotonic() - started < 5.0
+        assert not answer.success
+        assert str(periods) in answer.message and 'max_step_periods' in answer.message
+        assert '100000' in answer.message
+    assert stamp_ns(states[-1]) == 0                       # nothing stepped
+    answer = ros.call(step, StepSimulation.Request(periods=20))
+    assert answer.success, answer.message
+    wait_until(lambda: stamp_ns(states[-1]) == 20_000_000, 10, what='20 stepped periods')
+
+
+def test_step_and_hand_limits_are_parameters_and_impossible_values_are_refused(ros):
+    probe, states, command = start_follower(ros, max_step_periods=50)
+    pause = probe.create_client(SetBool, '/follower/sim_robot/pause')
+    step = probe.create_client(StepSimulation, '/follower/sim_robot/step')
+    assert ros.call(pause, SetBool.Request(data=True)).success
+    assert not ros.call(step, StepSimulation.Request(periods=51)).success
+    assert ros.call(step, StepSimulation.Request(periods=50)).success
+    for name, value in (('max_step_periods', 0), ('max_hand_force', -1.0), ('max_hand_force', 0.0)):
+        with pytest.raises(ValueError, match=name):
+            SimRobotNode(context=ros.context, namespace='refused',
+                         parameter_overrides=[Parameter('role', value='leader'),
+                                              Parameter(name, value=value)])

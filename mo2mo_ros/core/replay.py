@@ -3,6 +3,11 @@
 The plan eases in from the follower's pose to the trajectory start (minimum-jerk, no force),
 plays the saved leader position/velocity/force one sample per control period, then eases out:
 it lifts the brush and ends at rest with zero force, so a replay never stops pressed on paper.
+
+check_trajectory() is the gate before a replay starts: a trajectory that leaves the controller's
+workspace (which also bounds how far below the paper, z = 0, the brush may press), whose force
+exceeds a plausible writing force, or whose speed is implausible is refused with a ValueError
+naming the first offending sample, the axis and the limit, before anything moves.
 """
 from __future__ import annotations
 
@@ -11,6 +16,96 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mo2mo_ros.core.motion import Motion
+
+
+AXIS_NAMES = ('x', 'y', 'z')
+#: peak speed of a minimum-jerk move over its mean speed (distance / duration)
+MINIMUM_JERK_PEAK_SPEED = 1.875
+
+
+@dataclass(frozen=True)
+class TrajectoryLimits:
+    """The envelope a replayed trajectory must stay in (per axis)."""
+    workspace_min: np.ndarray   # (3,) [m]
+    workspace_max: np.ndarray   # (3,) [m]
+    max_force: float = 10.0     # [N] |force| per axis: writing is 1-3 N
+    max_speed: float = 1.0      # [m/s] |velocity| per axis
+
+    def __post_init__(self):
+        for name in ('workspace_min', 'workspace_max'):
+            object.__setattr__(self, name, np.broadcast_to(
+                np.asarray(getattr(self, name), dtype=float), (3,)).copy())
+        if not (np.isfinite(self.workspace_min).all() and np.isfinite(self.workspace_max).all()
+                and np.all(self.workspace_min < self.workspace_max)):
+            raise ValueError(f'workspace_min {self.workspace_min.tolist()} must be below '
+                             f'workspace_max {self.workspace_max.tolist()} on every axis')
+        for name in ('max_force', 'max_speed'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a positive number, not {value}')
+
+
+def check_trajectory(motion: Motion, limits: TrajectoryLimits) -> None:
+    """Refuse a trajectory outside the envelope: ValueError naming the first offending sample.
+
+    Checked per sample and axis: finite values, position within [workspace_min, workspace_max]
+    (workspace_min z bounds the press into the paper at z = 0), |force| <= max_force, and
+    |speed| <= max_speed from the previous sample. The earliest offending sample is named (at
+    one sample, in that order), with the axis, its value and the limit."""
+    if len(motion) < 2:
+        raise ValueError('trajectory needs at least 2 samples')
+    t, p, f = motion.t, motion.position, motion.force
+    n = len(t)
+    v = np.zeros_like(p)
+    with np.errstate(invalid='ignore', over='ignore'):
+        v[1:] = np.diff(p, axis=0) / np.diff(t)[:, None]
+    lo, hi = limits.workspace_min, limits.workspace_max
+    # (violations (N, 3), message for sample i on axis a)
+    checks = (
+        (~np.isfinite(p) | ~np.isfinite(t)[:, None],
+         lambda i, a: f'{AXIS_NAMES[a]} = {p[i, a]} m is not finite'),
+        (~np.isfinite(f),
+         lambda i, a: f'force {AXIS_NAMES[a]} = {f[i, a]} N is not finite'),
+        (p < lo,
+         lambda i, a: (f'{AXIS_NAMES[a]} = {p[i, a]:.4g} m is below the workspace minimum '
+                       f'{lo[a]:.4g} m' + (' (pressed into the paper deeper than a brush '
+                                           'compresses)' if a == 2 else ''))),
+        (p > hi,
+         lambda i, a: f'{AXIS_NAMES[a]} = {p[i, a]:.4g} m is above the workspace maximum '
+                      f'{hi[a]:.4g} m'),
+        (np.abs(f) > limits.max_force,
+         lambda i, a: f'force {AXIS_NAMES[a]} = {f[i, a]:.4g} N exceeds the replay force limit '
+                      f'{limits.max_force:g} N'),
+        (np.abs(v) > limits.max_speed,
+         lambda i, a: f'speed {AXIS_NAMES[a]} = {v[i, a]:.4g} m/s (from sample {i - 1}) exceeds '
+                      f'the replay speed limit {limits.max_speed:g} m/s'),
+    )
+    first = None
+    for bad, message in checks:
+        rows = np.flatnonzero(bad.any(axis=1))
+        if len(rows) and (first is None or rows[0] < first[0]):
+            i = int(rows[0])
+            first = (i, message(i, int(np.flatnonzero(bad[i])[0])))
+    if first is not None:
+        i, message = first
+        when = f't = {t[i] - t[0]:.4f} s into it' if np.isfinite(t[i] - t[0]) else 't not finite'
+        raise ValueError(f'trajectory refused at sample {i} of {n} ({when}): {message}')
+
+
+def check_ease_in(start_position, trajectory_start, duration: float, limits: TrajectoryLimits,
+                  period: float = 0.0) -> None:
+    """The minimum-jerk ease-in of `duration` to the trajectory start (sampled every period, as
+    build_replay_plan does) must respect the speed limit too."""
+    moving = (max(int(round(duration / period)), 2) - 1) * period if period > 0 else duration
+    distance = np.abs(np.asarray(trajectory_start, float) - np.asarray(start_position, float))
+    peak = MINIMUM_JERK_PEAK_SPEED * distance / max(moving, 1e-12)
+    if np.any(peak > limits.max_speed):
+        a = int(np.argmax(peak))
+        raise ValueError(
+            f'ease-in of {duration:g} s to the trajectory start needs a speed {AXIS_NAMES[a]} of '
+            f'{peak[a]:.4g} m/s ({distance[a]:.4g} m away), above the replay speed limit '
+            f'{limits.max_speed:g} m/s: give a longer ease_in_duration (at least '
+            f'{MINIMUM_JERK_PEAK_SPEED * distance[a] / limits.max_speed + period:.3g} s)')
 
 
 def minimum_jerk(start, goal, n: int) -> np.ndarray:
@@ -92,11 +187,19 @@ def _ease_out(position, period, lift, settle):
 
 
 def build_replay_plan(motion: Motion, start_position, period: float, ease_in: float = 1.0,
-                      lift: float = 0.01, settle: float = 0.3) -> ReplayPlan:
+                      lift: float = 0.01, settle: float = 0.3,
+                      limits: TrajectoryLimits | None = None) -> ReplayPlan:
+    """The plan of a replay; with limits, the trajectory and its ease-in are checked first
+    (check_trajectory, check_ease_in) and the ease-out lift stops at the workspace top."""
+    if limits is not None:
+        check_trajectory(motion, limits)
     if len(motion) < 2 or not motion.is_finite():
         raise ValueError('trajectory needs at least 2 finite samples')
-    saved = motion.resampled(1.0 / period)
     n_in = max(int(round(ease_in / period)), 2)
+    if limits is not None:
+        check_ease_in(start_position, motion.position[0], ease_in, limits, period)
+        lift = float(np.clip(lift, 0.0, max(limits.workspace_max[2] - motion.position[-1, 2], 0.0)))
+    saved = motion.resampled(1.0 / period)
     ease_pos = minimum_jerk(start_position, saved.position[0], n_in)
     ease_vel = np.gradient(ease_pos, period, axis=0)
     traj_vel = np.gradient(saved.position, period, axis=0)

@@ -29,7 +29,7 @@ from mo2mo_msgs.msg import LoopStatus, RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import read_motion
 from mo2mo_ros.core.control import ROLES, BilateralController, ControllerConfig
-from mo2mo_ros.core.replay import build_replay_plan
+from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
                                     ReusedRobotState, ns_to_time, robot_command, robot_state,
                                     run_node, time_to_ns, wait_for_condition)
@@ -64,6 +64,9 @@ class BilateralControllerNode(Node):
         self.ease_in_duration = self.declare_parameter('ease_in_duration', 1.0).value
         self.ease_out_lift = self.declare_parameter('ease_out_lift', 0.01).value
         self.trajectory_topic = self.declare_parameter('trajectory_topic', '/motion/leader').value
+        # a replayed trajectory must stay in the workspace and under these (checked before it starts)
+        replay_max = {name: self.declare_parameter(name, default).value
+                      for name, default in (('replay_max_force', 10.0), ('replay_max_speed', 1.0))}
         if initial_mode not in (IDLE, BILATERAL):
             raise ValueError(f"mode must be '{IDLE}' or '{BILATERAL}', not {initial_mode!r}")
         if self.sync_mode not in ('lockstep', 'realtime'):
@@ -74,6 +77,12 @@ class BilateralControllerNode(Node):
             raise ValueError('robots must include the follower')
         if initial_mode == BILATERAL and 'leader' not in self.robots:
             raise ValueError('bilateral mode needs the leader in robots')
+        for name, value in replay_max.items():
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a positive number, not {value}')
+        self.replay_limits = TrajectoryLimits(
+            workspace_min=self.config.workspace_min, workspace_max=self.config.workspace_max,
+            max_force=replay_max['replay_max_force'], max_speed=replay_max['replay_max_speed'])
 
         # Callbacks never block (the replay action is a coroutine the control loop resolves), so
         # one thread serves all; the lock guards the same state when hosted on a multithreaded
@@ -382,8 +391,7 @@ class BilateralControllerNode(Node):
             with self.lock:
                 start = self.law.follower.position
                 ease = goal.ease_in_duration if goal.ease_in_duration > 0 else self.ease_in_duration
-                plan = build_replay_plan(motion, start, self.config.period, ease_in=ease,
-                                         lift=self.ease_out_lift)
+                plan = self.validated_replay_plan(motion, start, ease)
                 self.replay = plan
                 self.replay_goal = goal_handle
                 self.replay_cancelled = False
@@ -417,6 +425,15 @@ class BilateralControllerNode(Node):
                               f'{np.round(rms_force, 3).tolist()} N')
         self.get_logger().info(result.message)
         return result
+
+    def validated_replay_plan(self, motion, start, ease_in: float):
+        """The replay plan, once the trajectory and its ease-in are inside replay_limits
+        (workspace, replay_max_force, replay_max_speed); ValueError naming the first offending
+        sample otherwise, before anything moves."""
+        if not np.isfinite(ease_in):
+            raise ValueError(f'ease_in_duration {ease_in} s is not finite')
+        return build_replay_plan(motion, start, self.config.period, ease_in=ease_in,
+                                 lift=self.ease_out_lift, limits=self.replay_limits)
 
     def interrupt_replay(self) -> None:
         replay = self.replay

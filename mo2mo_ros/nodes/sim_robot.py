@@ -15,6 +15,13 @@ that does not advance for stall_timeout logs "lockstep stalled" naming the input
 The simulation is the clock. Real-time: a wall timer steps physics each period with the latest inputs; inputs
 older than command_timeout are replaced by zero force, as a drive's watchdog would.
 
+Inputs are not trusted, as a drive would not: a command or hand wrench with a NaN or infinite
+component is that period's input replaced by zero force (in lockstep it still counts as the
+period's input, so the loop never stalls on it), with a throttled warning; the command is clamped
+to the actuators' limit (the model's ctrlrange) and the hand force to max_hand_force per axis.
+A state that is not finite is never published (an error is logged instead). ~/step refuses more
+than max_step_periods periods, so the node never blocks for minutes.
+
 Sensors as on hardware: the published state is what the robot's sensors read, sampled once per
 control period (robot_model.SensorConfig): position from a linear encoder (encoder_resolution
 quantisation of the position plus encoder_noise white noise), velocity as its backward difference
@@ -25,6 +32,7 @@ true publishes the ground truth instead (the simulator's exact state and contact
 """
 from __future__ import annotations
 
+import math
 import time
 
 from geometry_msgs.msg import WrenchStamped
@@ -65,6 +73,8 @@ class SimRobotNode(Node):
             force_noise=self.declare_parameter('force_noise', 0.02).value,
             seed=self.declare_parameter('sensor_seed', 1 if self.role == 'leader' else 2).value)
         ideal_sensors = self.declare_parameter('ideal_sensors', False).value
+        self.max_hand_force = self.declare_parameter('max_hand_force', 50.0).value
+        self.max_step_periods = self.declare_parameter('max_step_periods', 100000).value
 
         if self.role not in ('leader', 'follower'):
             raise ValueError(f"role must be 'leader' or 'follower', not {self.role!r}")
@@ -73,6 +83,10 @@ class SimRobotNode(Node):
         unknown_inputs = set(lockstep_inputs) - {'command', 'hand'}
         if unknown_inputs:
             raise ValueError(f'lockstep_inputs may name command and hand only, not {unknown_inputs}')
+        if not (np.isfinite(self.max_hand_force) and self.max_hand_force > 0):
+            raise ValueError(f'max_hand_force must be a positive number [N], not {self.max_hand_force}')
+        if self.max_step_periods < 1:
+            raise ValueError(f'max_step_periods must be at least 1, not {self.max_step_periods}')
 
         self.robot = BrushRobot(with_paper=self.role == 'follower', paper=paper, home=home,
                                 sensors=None if ideal_sensors else sensors)
@@ -81,6 +95,14 @@ class SimRobotNode(Node):
             raise ValueError(f'control_period {self.control_period} s must be a whole multiple '
                              f'of the physics timestep {self.robot.timestep} s')
         self.period_ns = int(round(self.control_period * 1e9))
+        model = self.robot.model
+        limited = model.actuator_ctrllimited.astype(bool)
+        self.command_min = tuple(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf).tolist())
+        self.command_max = tuple(np.where(limited, model.actuator_ctrlrange[:, 1], np.inf).tolist())
+        self.hand_min = (-float(self.max_hand_force),) * 3
+        self.hand_max = (float(self.max_hand_force),) * 3
+        self.rejected_inputs = 0     # non-finite inputs replaced by zero force
+        self.clamped_inputs = 0      # inputs clamped to their limit
         self.frame_id = self.role
         self.needs_command = 'command' in lockstep_inputs
         self.needs_hand = 'hand' in lockstep_inputs and self.role == 'leader'
@@ -131,12 +153,52 @@ class SimRobotNode(Node):
                f'{sensors.encoder_noise * 1e6:g} um / {sensors.force_noise:g} N, seed {sensors.seed}'))
 
     # --- inputs ------------------------------------------------------------------------------
+    def sanitized(self, values, low, high) -> tuple[np.ndarray, str]:
+        """values (3 forces) as a finite force within [low, high] per axis, and what was done to
+        it: '' nothing, 'not finite' (zero force instead) or 'clamped'. Python scalars: this runs
+        for every input of every period."""
+        x, y, z = values.tolist() if isinstance(values, np.ndarray) else values
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            self.rejected_inputs += 1
+            return np.zeros(3), 'not finite'
+        (lx, ly, lz), (hx, hy, hz) = low, high
+        if lx <= x <= hx and ly <= y <= hy and lz <= z <= hz:
+            return np.array((x, y, z)), ''
+        self.clamped_inputs += 1
+        return np.array((min(max(x, lx), hx), min(max(y, ly), hy), min(max(z, lz), hz))), 'clamped'
+
+    def warn_input(self, problem: str, what: str, topic: str, values, stamp: int) -> None:
+        """A throttled warning per kind of bad input (one call site each: rclpy throttles per
+        call site, so a clamp does not hide a NaN)."""
+        values = [float(v) for v in values]
+        where = f'on {topic} (stamped {stamp * 1e-9:.3f} s)'
+        if problem == 'not finite' and what == 'command':
+            self.get_logger().warning(
+                f'non-finite command {values} {where}: zero force instead '
+                f'({self.rejected_inputs} non-finite inputs so far)', throttle_duration_sec=1.0)
+        elif problem == 'not finite':
+            self.get_logger().warning(
+                f'non-finite {what} {values} {where}: zero force instead '
+                f'({self.rejected_inputs} non-finite inputs so far)', throttle_duration_sec=1.0)
+        elif what == 'command':
+            self.get_logger().warning(
+                f'command {values} {where} beyond the actuator limit '
+                f'[{min(self.command_min):g}, {max(self.command_max):g}] N: clamped '
+                f'({self.clamped_inputs} inputs clamped so far)', throttle_duration_sec=1.0)
+        else:
+            self.get_logger().warning(
+                f'{what} {values} {where} beyond max_hand_force {self.max_hand_force:g} N: '
+                f'clamped ({self.clamped_inputs} inputs clamped so far)', throttle_duration_sec=1.0)
+
     def on_command(self, msg: RobotCommand) -> None:
         stamp = time_to_ns(msg.header.stamp)
         self.last_command_seen_ns = stamp
         if self.sync_mode == 'lockstep' and stamp != self.stamp_ns:
             return  # for another period: a duplicate or a late one
-        self.command = np.asarray(msg.force, dtype=float)
+        # for this period: a bad one is this period's input, made safe, so the loop goes on
+        self.command, problem = self.sanitized(msg.force, self.command_min, self.command_max)
+        if problem:
+            self.warn_input(problem, 'command', self.command_sub.topic_name, msg.force, stamp)
         self.command_stamp_ns = stamp
         self.command_wall_time = time.monotonic()
         if self.sync_mode == 'lockstep':
@@ -148,7 +210,10 @@ class SimRobotNode(Node):
         if self.sync_mode == 'lockstep' and stamp != self.stamp_ns and self.needs_hand:
             return
         f = msg.wrench.force
-        self.hand = np.array([f.x, f.y, f.z])
+        raw = (f.x, f.y, f.z)
+        self.hand, problem = self.sanitized(raw, self.hand_min, self.hand_max)
+        if problem:
+            self.warn_input(problem, 'hand force', self.hand_sub.topic_name, raw, stamp)
         self.hand_stamp_ns = stamp
         self.hand_wall_time = time.monotonic()
         if self.sync_mode == 'lockstep':
@@ -198,8 +263,18 @@ class SimRobotNode(Node):
     def publish_state(self) -> None:
         # the sensors' reading of this period: reading it again (a re-announcement) draws nothing
         r = self.robot
-        self.state_pub.publish(self._state_msg.fill(self.stamp_ns, r.measured_position,
-                                                    r.measured_velocity, r.measured_external_force))
+        position, velocity, force = (r.measured_position, r.measured_velocity,
+                                     r.measured_external_force)
+        # one sum is not finite when any term is (or, harmlessly, when it overflows)
+        if not math.isfinite(sum(position.tolist()) + sum(velocity.tolist()) + sum(force.tolist())):
+            # never hand a NaN to the controller: it would be an actuator command next period
+            self.get_logger().error(
+                f'state at t = {self.stamp_ns * 1e-9:.3f} s is not finite (position '
+                f'{position.tolist()}, velocity {velocity.tolist()}, external force '
+                f'{force.tolist()}): not published; call ~/reset', throttle_duration_sec=1.0)
+            self.last_publish_wall = time.monotonic()
+            return
+        self.state_pub.publish(self._state_msg.fill(self.stamp_ns, position, velocity, force))
         if self.clock_pub is not None:
             self.clock_pub.publish(self._clock_msg.fill(self.stamp_ns))
         self.last_publish_wall = time.monotonic()
@@ -258,6 +333,12 @@ class SimRobotNode(Node):
         if not self.paused:
             response.success = False
             response.message = 'step needs a paused simulation (call ~/pause first)'
+            return response
+        if request.periods > self.max_step_periods:
+            response.success = False
+            response.message = (f'step of {request.periods} periods refused: at most '
+                                f'{self.max_step_periods} per call (parameter max_step_periods)')
+            self.get_logger().warning(response.message)
             return response
         self.advance(self.command, self.held_hand(), periods=int(request.periods))
         response.success = True
