@@ -66,6 +66,8 @@ def write_once(fraction: float, seed: int = 1):
         handle = watch.wait(client.send_goal_async(GOAL), 30, 'goal response')
         assert handle.accepted
         wait_until(lambda: nodes['operator'].plan is not None, 30, what='the plan')
+        for topic in RECORDED:   # the probe hears every period from 1 ms on (stamp 0 may precede it)
+            ros.wait_for_publishers(probe, topic)
         for role in ('leader', 'follower'):
             pause = probe.create_client(SetBool, f'/{role}/sim_robot/pause')
             assert ros.call(pause, SetBool.Request(data=False)).success
@@ -82,9 +84,13 @@ def test_faults_on_every_control_topic_change_nothing_recorded():
     for fault in FAULTS:
         assert faults[fault] >= 0.5 * FAULT_FRACTION * faults['received'], (fault, faults)
     for topic in RECORDED:
-        common = sorted(set(clean[topic]) & set(lossy[topic]))
+        # from the first period of writing (stamp 1 ms) to the end of the shorter run
+        clean_stamps = [k for k in sorted(clean[topic]) if k > 0]
+        lossy_stamps = [k for k in sorted(lossy[topic]) if k > 0]
+        common = sorted(set(clean_stamps) & set(lossy_stamps))
         assert len(common) > 3000, (topic, len(common))
-        assert common == sorted(clean[topic])[:len(common)] == sorted(lossy[topic])[:len(common)]
+        assert common[0] == 1_000_000, (topic, common[0])
+        assert common == clean_stamps[:len(common)] == lossy_stamps[:len(common)], topic
         a = np.array([clean[topic][k] for k in common])
         b = np.array([lossy[topic][k] for k in common])
         assert np.array_equal(a, b), (topic, np.abs(a - b).max())
