@@ -13,6 +13,7 @@ import pytest
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_ros.nodes.motion_copy_system import compose
 from mo2mo_ros.testing import GraphWatch, LoopStalled, wait_until
+from mo2mo_ros.testing.graph import ROSOUT_QOS
 from mo2mo_ros.tools.processes import NodeProcess
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -78,10 +79,11 @@ def test_a_control_period_mismatch_stops_the_controller_and_says_why(ros):
     probe = ros.node('period_probe')
     errors = []
     probe.create_subscription(Log, '/rosout', lambda m: errors.append(m.msg) if m.level >= Log.ERROR
-                              else None, 1000)
+                              else None, ROSOUT_QOS)
     half = {'control_period': 0.0005}
     nodes = ros.add_nodes(compose(ros.context, overrides={'leader': half, 'follower': half}))
-    wait_until(lambda: any('advance by 0.5 ms but the controller period is 1 ms' in e
-                           for e in errors), 30, what='the period mismatch error')
     controller = nodes[2]
-    assert controller.mode == 'idle' and controller.estopped
+    wait_until(lambda: controller.estopped, 30, what='the controller to stop driving')
+    assert controller.mode == 'idle'
+    wait_until(lambda: any('advance by 0.5 ms but the controller period is 1 ms' in e
+                           for e in errors), 30, what='the period mismatch error on /rosout')

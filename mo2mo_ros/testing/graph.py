@@ -10,9 +10,15 @@ import time
 
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mo2mo_msgs.msg import LoopStatus
 from mo2mo_ros.nodes.common import LATCHED_QOS
+
+# what rcl's /rosout publishers offer (transient local, depth 1000): a late subscriber still
+# gets what was logged before it matched
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 STATUS_TOPIC = '/bilateral_controller/status'
 STALL_MARK = 'lockstep stalled'
@@ -29,7 +35,7 @@ class GraphWatch:
         self.status: LoopStatus | None = None
         self.stalls: list[str] = []
         node.create_subscription(LoopStatus, status_topic, self._on_status, LATCHED_QOS)
-        node.create_subscription(Log, '/rosout', self._on_log, 1000)
+        node.create_subscription(Log, '/rosout', self._on_log, ROSOUT_QOS)
 
     def _on_status(self, msg: LoopStatus) -> None:
         self.status = msg
