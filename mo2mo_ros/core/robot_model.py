@@ -10,6 +10,7 @@ from a quantised noisy linear encoder (velocity by backward difference) and a no
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -25,6 +26,13 @@ _CONTACT_IMPEDANCE = 0.9
 
 def default_model_path() -> str:
     return str(resources.files('mo2mo_ros') / 'models' / 'brush_robot.xml')
+
+
+@functools.lru_cache(maxsize=None)
+def joint_ranges(model_path: str | None = None) -> tuple[tuple[float, float], ...]:
+    """(low, high) [m] of each joint (x, y, z) as the MJCF limits it: where the tip can be."""
+    model = mujoco.MjModel.from_xml_path(model_path or default_model_path())
+    return tuple((float(low), float(high)) for low, high in model.jnt_range)
 
 
 @dataclass

@@ -11,10 +11,17 @@ Modes: idle (gravity compensation only: the robots float, zero force otherwise),
 (teleoperation), motion_copy (the ~/replay action, mo2mo_msgs/Replay: a bag's leader trajectory
 is the virtual leader). Services: ~/set_mode (mo2mo_msgs/SetMode), ~/estop (std_srvs/Trigger:
 zero force and idle until set_mode is called again).
+
+Parameters (config_parameters() and parameters() below, each described with its unit and range)
+are checked at start: a negative gain, a zero nominal mass, workspace_min not below
+workspace_max, a period <= 0, ... stop the node with a message naming the parameter. The gains,
+observers, masses, workspace and period are read-only (the law and its observers are built from
+them at start); watchdog_periods, stall_timeout, peer_timeout, sync_duration, the replay's
+ease_in_duration, ease_out_lift, trajectory_topic and limits apply at once when set within range.
 """
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 import threading
 import time
 
@@ -33,61 +40,134 @@ from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
                                     ReusedRobotState, ns_to_time, robot_command, robot_state,
                                     run_node, time_to_ns, wait_for_condition)
+from mo2mo_ros.nodes.params import Param, declare_parameters, ordered
 
 IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
 
 
-def declare_config(node: Node, defaults: ControllerConfig) -> ControllerConfig:
-    """Declare a ROS parameter for every controller setting; vectors become float arrays."""
-    values = {}
-    for f in fields(ControllerConfig):
-        default = getattr(defaults, f.name)
+_POSITIVE = dict(low=0.0, low_open=True)
+_AXES = ('x', 'y', 'z')
+# ControllerConfig's settings: (description, unit, allowed). Read-only: the observers and the law
+# are built from them at start (their state depends on them), and the replay limits copy the
+# workspace.
+_CONFIG = {
+    'period': ("control period; must equal the robots' control_period", 's',
+               dict(high=1.0, **_POSITIVE)),
+    'kp': ('position P gain (paper Table I)', '1/s^2', dict(low=0.0)),
+    'kd': ('position D gain (paper Table I)', '1/s', dict(low=0.0)),
+    'kf': ('force gain: common-mode acceleration = kf (f_l + f_f) / Mn', '1', dict(low=0.0)),
+    'common_mode_damping': ('common-mode damping per axis: keeps the force loop stable on stiff '
+                            'paper', '1/s', dict(low=0.0, length=3, elements=_AXES)),
+    'pseudo_derivative_pole': ('g_pd: pseudo-derivative velocity for the PD law', 'rad/s', _POSITIVE),
+    'force_filter_pole': ('g_f: RFOB force low-pass', 'rad/s', _POSITIVE),
+    'dob_pole': ('DOB cut-off', 'rad/s', _POSITIVE),
+    'observer_velocity_pole': ('velocity used inside DOB and RFOB', 'rad/s', _POSITIVE),
+    'nominal_mass': ('Mn per axis: moving mass of the gantry stack', 'kg',
+                     dict(length=3, elements=_AXES, **_POSITIVE)),
+    'viscous_friction': ('known viscous friction per axis, removed by the RFOB', 'N s/m',
+                         dict(low=0.0, length=3, elements=_AXES)),
+    'gravity_axis_mass': ('mass carried against gravity on z', 'kg', dict(low=0.0)),
+    'max_force': ('per-axis actuator command saturation', 'N', _POSITIVE),
+    'workspace_min': ('lower corner of the workspace: no command pushes the tip further out, '
+                      'and a replay must stay inside', 'm', dict(length=3, elements=_AXES)),
+    'workspace_max': ('upper corner of the workspace', 'm', dict(length=3, elements=_AXES)),
+}
+
+
+def config_parameters(defaults: ControllerConfig) -> list[Param]:
+    """A read-only parameter for every controller setting; vectors become float arrays."""
+    names = [f.name for f in fields(ControllerConfig)]
+    if set(names) != set(_CONFIG):
+        raise TypeError(f'controller settings without a parameter description: '
+                        f'{sorted(set(names) ^ set(_CONFIG))}')
+    params = []
+    for name in names:
+        default = getattr(defaults, name)
         default = [float(v) for v in default] if isinstance(default, np.ndarray) else float(default)
-        values[f.name] = node.declare_parameter(f.name, default).value
-    return ControllerConfig.from_dict(values)
+        description, unit, allowed = _CONFIG[name]
+        params.append(Param(name, default, description, unit, **allowed))
+    return params
+
+
+def parameters() -> list[Param]:
+    """The controller's own parameters beside ControllerConfig's."""
+    return [
+        Param('mode', BILATERAL, 'mode at start (then ~/set_mode; motion copy is the ~/replay '
+              'action)', choices=(IDLE, BILATERAL)),
+        Param('sync_mode', 'lockstep', "lockstep: answer both robots' period k together; realtime: "
+              'answer each state as it comes', choices=('lockstep', 'realtime')),
+        Param('robots', list(ROLES), 'the robots driven; [follower] replays without a leader',
+              choices=ROLES, min_length=1),
+        Param('watchdog_periods', 5000, 'no state for this many control periods of wall time -> '
+              'zero force, idle', 'periods', low=1, live=True),
+        Param('stall_timeout', 1.0, "wall time a robot's state waits for the other's before the "
+              'stall is reported', 's', live=True, **_POSITIVE),
+        Param('ready_periods', 10, '~/status says ready after this many periods answered', 'periods',
+              low=1),
+        Param('peer_timeout', 30.0, 'a replay goal waits this long for a follower state', 's',
+              live=True, **_POSITIVE),
+        Param('sync_duration', 1.0, 'robots that start bilateral apart are pulled together over '
+              'this', 's', low=0.0, live=True),
+        Param('ease_in_duration', 1.0, "replay: from the follower's pose to the trajectory start "
+              '(a goal may give its own)', 's', live=True, **_POSITIVE),
+        Param('ease_out_lift', 0.01, 'replay: lift at the end, then rest with zero force', 'm',
+              low=0.0, live=True),
+        Param('trajectory_topic', '/motion/leader', 'topic of the trajectory in a replayed bag (a '
+              'goal may name its own)', pattern=r'/\S*', live=True),
+        Param('replay_max_force', 10.0, 'a trajectory force above this on any axis is refused '
+              '(writing: 1-3 N)', 'N', live=True, **_POSITIVE),
+        Param('replay_max_speed', 1.0, 'a trajectory faster than this between samples is refused',
+              'm/s', live=True, **_POSITIVE),
+    ]
+
+
+def _robots_check(values) -> str | None:
+    robots = list(values['robots'])
+    if len(set(robots)) != len(robots):
+        return f'robots = {robots} names a robot twice: allowed leader and/or follower once each'
+    if 'follower' not in robots:
+        return f'robots = {robots} must include the follower'
+    if values['mode'] == BILATERAL and 'leader' not in robots:
+        return f"robots = {robots}: mode {BILATERAL} needs the leader"
+    return None
 
 
 class BilateralControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('bilateral_controller', **kwargs)
-        self.config = declare_config(self, ControllerConfig())
+        self.lock = threading.RLock()
+        values = declare_parameters(
+            self, config_parameters(ControllerConfig()) + parameters(),
+            cross_checks=(ordered('workspace_min', 'workspace_max', 'm'), _robots_check),
+            apply={name: name for name in ('watchdog_periods', 'stall_timeout', 'peer_timeout',
+                                           'sync_duration', 'ease_in_duration', 'ease_out_lift',
+                                           'trajectory_topic')}
+            | {name: lambda value, name=name: self.set_replay_limit(name, value)
+               for name in ('replay_max_force', 'replay_max_speed')},
+            lock=self.lock)
+        self.config = ControllerConfig.from_dict({f.name: values[f.name]
+                                                  for f in fields(ControllerConfig)})
         self.law = BilateralController(self.config)
-        initial_mode = self.declare_parameter('mode', BILATERAL).value
-        self.sync_mode = self.declare_parameter('sync_mode', 'lockstep').value
-        self.robots = tuple(self.declare_parameter('robots', list(ROLES)).value)
-        self.watchdog_periods = self.declare_parameter('watchdog_periods', 200).value
-        self.stall_timeout = self.declare_parameter('stall_timeout', 1.0).value
-        self.ready_periods = self.declare_parameter('ready_periods', 10).value
-        self.peer_timeout = self.declare_parameter('peer_timeout', 30.0).value
-        self.sync_duration = self.declare_parameter('sync_duration', 1.0).value
-        self.ease_in_duration = self.declare_parameter('ease_in_duration', 1.0).value
-        self.ease_out_lift = self.declare_parameter('ease_out_lift', 0.01).value
-        self.trajectory_topic = self.declare_parameter('trajectory_topic', '/motion/leader').value
+        initial_mode = values['mode']
+        self.sync_mode = values['sync_mode']
+        self.robots = tuple(values['robots'])
+        self.watchdog_periods = values['watchdog_periods']
+        self.stall_timeout = values['stall_timeout']
+        self.ready_periods = values['ready_periods']
+        self.peer_timeout = values['peer_timeout']
+        self.sync_duration = values['sync_duration']
+        self.ease_in_duration = values['ease_in_duration']
+        self.ease_out_lift = values['ease_out_lift']
+        self.trajectory_topic = values['trajectory_topic']
         # a replayed trajectory must stay in the workspace and under these (checked before it starts)
-        replay_max = {name: self.declare_parameter(name, default).value
-                      for name, default in (('replay_max_force', 10.0), ('replay_max_speed', 1.0))}
-        if initial_mode not in (IDLE, BILATERAL):
-            raise ValueError(f"mode must be '{IDLE}' or '{BILATERAL}', not {initial_mode!r}")
-        if self.sync_mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"sync_mode must be 'lockstep' or 'realtime', not {self.sync_mode!r}")
-        if not self.robots or set(self.robots) - set(ROLES) or len(set(self.robots)) != len(self.robots):
-            raise ValueError(f'robots must name leader and/or follower once each, not {self.robots}')
-        if 'follower' not in self.robots:
-            raise ValueError('robots must include the follower')
-        if initial_mode == BILATERAL and 'leader' not in self.robots:
-            raise ValueError('bilateral mode needs the leader in robots')
-        for name, value in replay_max.items():
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f'{name} must be a positive number, not {value}')
         self.replay_limits = TrajectoryLimits(
             workspace_min=self.config.workspace_min, workspace_max=self.config.workspace_max,
-            max_force=replay_max['replay_max_force'], max_speed=replay_max['replay_max_speed'])
+            max_force=values['replay_max_force'], max_speed=values['replay_max_speed'])
 
         # Callbacks never block (the replay action is a coroutine the control loop resolves), so
-        # one thread serves all; the lock guards the same state when hosted on a multithreaded
-        # executor (in-process tests may use one).
-        self.lock = threading.RLock()
+        # one thread serves all; the lock (above) guards the same state when hosted on a
+        # multithreaded executor (in-process tests may use one).
         self.mode = IDLE
         self.period_ns = int(round(self.config.period * 1e9))
         self.replay = None                # the running ReplayPlan
@@ -135,6 +215,10 @@ class BilateralControllerNode(Node):
             f'Kp {self.config.kp:g}, Kd {self.config.kd:g}, '
             f'Kf {self.config.kf:g}, g_pd {self.config.pseudo_derivative_pole:g} rad/s, '
             f'g_f {self.config.force_filter_pole:g} rad/s, period {self.config.period * 1e3:g} ms')
+
+    def set_replay_limit(self, name: str, value: float) -> None:
+        """A live replay_max_force / replay_max_speed: goals from now on are checked against it."""
+        self.replay_limits = replace(self.replay_limits, **{name.removeprefix('replay_'): value})
 
     @property
     def estopped(self) -> bool:

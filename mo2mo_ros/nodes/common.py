@@ -1,14 +1,18 @@
 """What every mo2mo_ros node shares: message conversions, the control-loop QoS, main()."""
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import time
+import traceback
 from typing import Callable
 
 from builtin_interfaces.msg import Time
 import numpy as np
 import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -46,6 +50,10 @@ def run_node(node_class, args=None, executor_class=None) -> None:
     Python gets to run its handler at all). rclpy's own handler ends in a KeyboardInterrupt
     wherever Python happens to be; inside rclpy's C++ message take that surfaced as
     "RuntimeError: Unable to convert call argument" and an exit status of 1.
+
+    A node that refuses to start (a parameter out of range, a missing file: an exception from
+    its constructor) is said as "[FATAL] [<program>]: cannot start: <why>" on stderr and the
+    process exits 1 (SystemExit); an unexpected exception also prints its traceback.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop_requested = []
@@ -55,20 +63,45 @@ def run_node(node_class, args=None, executor_class=None) -> None:
     if executor_class is None:
         from rclpy.experimental import EventsExecutor as executor_class
     executor = executor_class()
+    refused = None
     try:
-        made = node_class()
-        nodes = list(made) if isinstance(made, (list, tuple)) else [made]
-        for node in nodes:
-            executor.add_node(node)
-        while not stop_requested and rclpy.ok():
-            executor.spin_once(timeout_sec=STOP_POLL_S)
+        try:
+            made = node_class()
+        except ExternalShutdownException:
+            raise
+        except Exception as error:  # noqa: BLE001 - said below, then exit 1
+            refused = error
+        else:
+            nodes = list(made) if isinstance(made, (list, tuple)) else [made]
+            for node in nodes:
+                executor.add_node(node)
+            while not stop_requested and rclpy.ok():
+                executor.spin_once(timeout_sec=STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         executor.shutdown(timeout_sec=1.0)
         for node in reversed(nodes):
             node.destroy_node()
+        if refused is not None:
+            report_start_failure(refused)
         rclpy.try_shutdown()
+    if refused is not None:
+        raise SystemExit(1)
+
+
+#: Errors a node raises for what it was started with (parameters, files): their message says it
+#: all. Anything else is a bug: its traceback is printed too.
+START_REFUSALS = (ValueError, OSError, ParameterException)
+
+
+def report_start_failure(error: BaseException) -> None:
+    """Say why the node(s) did not start: its message, on stderr (whatever the log settings,
+    --disable-stdout-logs or a log level: it is the process's last word)."""
+    program = os.path.basename(sys.argv[0]) or 'node'
+    if not isinstance(error, START_REFUSALS):
+        traceback.print_exception(error)
+    print(f'[FATAL] [{program}]: cannot start: {error}', file=sys.stderr, flush=True)
 
 
 def time_to_ns(stamp: Time) -> int:

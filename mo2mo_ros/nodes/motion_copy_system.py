@@ -47,16 +47,22 @@ def compose(context=None, config_dir: Path | str = CONFIG_DIR,
     if unknown:
         raise ValueError(f'unknown components {sorted(unknown)} (have {list(NAMES)})')
     nodes = []
-    for name, node_class, params_file, namespace in COMPONENTS:
-        params = Path(config_dir) / params_file
-        if not params.is_file():
-            raise FileNotFoundError(f'parameters file {params} of {name} not found')
-        kwargs = {} if context is None else {'context': context}
-        nodes.append(node_class(
-            cli_args=['--ros-args', '--params-file', str(params), '-r', f'__ns:={namespace}',
-                      *ros_args.get(name, [])],
-            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.get(name, {}).items()],
-            **kwargs))
+    try:
+        for name, node_class, params_file, namespace in COMPONENTS:
+            params = Path(config_dir) / params_file
+            if not params.is_file():
+                raise FileNotFoundError(f'parameters file {params} of {name} not found')
+            kwargs = {} if context is None else {'context': context}
+            nodes.append(node_class(
+                cli_args=['--ros-args', '--params-file', str(params), '-r', f'__ns:={namespace}',
+                          *ros_args.get(name, [])],
+                parameter_overrides=[Parameter(k, value=v)
+                                     for k, v in overrides.get(name, {}).items()],
+                **kwargs))
+    except BaseException:
+        for node in reversed(nodes):  # one refused to start (its parameters): none is left behind
+            node.destroy_node()
+        raise
     return nodes
 
 

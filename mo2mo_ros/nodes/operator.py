@@ -11,6 +11,10 @@ from the first period after the goal; a goal sent before any leader state waits 
 peer_timeout.
 Between writings the hand holds the leader where the last writing left it (hold_between_trials)
 or lets go (zero force).
+
+Parameters are described and range-checked (parameters() below): a size <= 0 or an origin outside
+the joint ranges stops the node with a message naming it. origin, size, hold_between_trials and
+peer_timeout may be set while running (from the next writing); the files are read-only.
 """
 from __future__ import annotations
 
@@ -25,24 +29,46 @@ from rclpy.task import Future
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.core.operator_model import HandImpedance, load_characters, load_profiles, plan_writing
+from mo2mo_ros.core.robot_model import joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, run_node, time_to_ns,
                                     wait_for_condition)
+from mo2mo_ros.nodes.params import Param, declare_parameters
+
+
+def parameters() -> list[Param]:
+    (x_low, x_high), (y_low, y_high), _ = joint_ranges()
+    return [
+        Param('characters_file', '', "stroke descriptions; '' = the package's "
+              'config/characters.yaml'),
+        Param('profiles_file', '', "skill profiles; '' = the package's config/operator_profiles.yaml"),
+        Param('origin', [0.10, 0.10], 'centre x, y of the character on the paper (applies from the '
+              'next ~/write)', 'm', length=2, low=(x_low, y_low), high=(x_high, y_high),
+              elements=('x', 'y'), allowed_note='the joint ranges of brush_robot.xml', live=True),
+        Param('size', 0.08, 'side of the character box (applies from the next ~/write)', 'm',
+              low=0.0, low_open=True, high=x_high - x_low, live=True),
+        Param('hold_between_trials', True, 'hold the leader still between writings (false: let go)',
+              live=True),
+        Param('peer_timeout', 30.0, 'a write goal waits this long for a leader state', 's',
+              low=0.0, low_open=True, live=True),
+    ]
 
 
 class OperatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('operator', **kwargs)
-        characters_file = self.declare_parameter('characters_file', '').value
-        profiles_file = self.declare_parameter('profiles_file', '').value
-        self.origin = self.declare_parameter('origin', [0.10, 0.10]).value
-        self.size = self.declare_parameter('size', 0.08).value
-        self.hold_between_trials = self.declare_parameter('hold_between_trials', True).value
-        self.peer_timeout = self.declare_parameter('peer_timeout', 30.0).value
+        self.lock = threading.Lock()  # for multithreaded hosts; callbacks never block
+        values = declare_parameters(self, parameters(), apply={
+            'origin': 'origin', 'size': 'size', 'hold_between_trials': 'hold_between_trials',
+            'peer_timeout': 'peer_timeout'}, lock=self.lock)
+        characters_file, profiles_file = values['characters_file'], values['profiles_file']
+        self.origin = values['origin']
+        self.size = values['size']
+        self.hold_between_trials = values['hold_between_trials']
+        self.peer_timeout = values['peer_timeout']
         self.characters = load_characters(characters_file or None)
         self.profiles = load_profiles(profiles_file or None)
 
-        self.lock = threading.Lock()  # for multithreaded hosts; callbacks never block
         self.feedback_periods = 50
         self.writing = None   # (goal_handle, Future resolved by on_leader_state) while writing
         self.periods = 0

@@ -18,6 +18,11 @@ rosbag2 does (reliable / transient_local only if every publisher offers it), wit
 Drops are never silent: per topic it counts messages received, written, dropped by a full writer
 queue, and gaps in the publisher's sequence numbers (a lower bound of what DDS lost, counted on
 topics with a single publisher).
+
+Parameters are described and range-checked (parameters() below): queue_depth <= 0, a
+flush_period <= 0, a compression it does not know, a bad regex, ... stop the node with a message
+naming the parameter. output_dir, compression, the split limits, flush_period and max_queue may
+be set while running and apply from the next ~/start; the others are read-only.
 """
 from __future__ import annotations
 
@@ -40,10 +45,63 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 
 from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.core import bag_io
+from mo2mo_ros.nodes.common import report_start_failure
+from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
 
 DEFAULT_TOPICS = ['/leader/state', '/follower/state', '/leader/command', '/follower/command',
-                  '/leader/hand_wrench', '/motion/leader', '/motion/follower', '/clock']
+                  '/leader/hand_wrench', '/motion/leader', '/motion/follower',
+                  '/motion/virtual_leader', '/clock']
 _BAG_NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.\-]*')  # fullmatch: 'ok\n' is refused
+
+
+def _bag_name_check(value: str) -> str | None:
+    if value and not _BAG_NAME.fullmatch(value):
+        return 'allowed \'\' (demo_<date>-<time>) or letters, digits, _ . - (not starting with . or -)'
+    return None
+
+
+def _labels_check(items) -> str | None:
+    bad = [item for item in items if item and '=' not in item]
+    return f'items {bad} are not key=value' if bad else None
+
+
+def _topics_check(items) -> str | None:
+    bad = [item for item in items if item and not item.startswith('/')]
+    return (f'{bad} are not absolute topic names (recorded as the graph names them: /...)'
+            if bad else None)
+
+
+def parameters() -> list[Param]:
+    positive = dict(low=0.0, low_open=True)
+    return [
+        Param('output_dir', '~/mo2mo_bags', 'bags are <output_dir>/<bag_name>/ (applies from the '
+              'next ~/start)', live=True),
+        Param('topics', list(DEFAULT_TOPICS), "exact topic names recorded as they appear ('' "
+              'items are ignored)', check=_topics_check),
+        Param('topic_regex', '', "also record topics fully matching this ('' = none)",
+              check=valid_regex),
+        Param('exclude_regex', '', "never record topics fully matching this ('' = none)",
+              check=valid_regex),
+        Param('start_on_launch', False, 'record at once into bag_name, labels from custom_data'),
+        Param('bag_name', '', "bag of start_on_launch; '' = demo_<date>-<time>", check=_bag_name_check),
+        Param('custom_data', [''], "'key=value' labels for start_on_launch (skill, task, trial)",
+              check=_labels_check),
+        Param('compression', 'none', 'MCAP chunk compression (applies from the next ~/start)',
+              choices=tuple(sorted(bag_io.COMPRESSIONS)), live=True),
+        Param('max_bag_duration', 0.0, 'split into <name>_N.mcap files this long; 0 = never (applies '
+              'from the next ~/start)', 's', low=0.0, live=True),
+        Param('max_bag_size', 0, 'split by size; 0 = never (applies from the next ~/start)', 'bytes',
+              low=0, live=True),
+        Param('flush_period', 0.5, 'chunks reach the file this often: a SIGKILL loses about this '
+              '(applies from the next ~/start)', 's', live=True, **positive),
+        Param('queue_depth', 10000, 'subscription history depth', 'messages', low=1),
+        Param('max_queue', 1_000_000, 'writer queue; beyond it messages are counted as dropped '
+              '(applies from the next ~/start)', 'messages', low=1, live=True),
+        Param('graph_scan_period', 0.5, 'discovery of new matching topics this often', 's', **positive),
+        Param('status_period', 5.0, 'progress log this often while recording', 's', **positive),
+        Param('qos_overrides_path', '', 'YAML {topic: {reliability: ..., durability: ..., depth: ...}} '
+              "('' = none)"),
+    ]
 
 
 class _TakenByRecorderThread(CallbackGroup):
@@ -95,26 +153,28 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(kwargs.pop('node_name', 'recorder'), **kwargs)
-        p = self.declare_parameter
-        self.output_dir = Path(p('output_dir', '~/mo2mo_bags').value).expanduser()
-        self.topics = [t for t in p('topics', DEFAULT_TOPICS).value if t]
-        self.topic_regex = p('topic_regex', '').value
-        self.exclude_regex = p('exclude_regex', '').value
-        start_on_launch = p('start_on_launch', False).value
-        bag_name = p('bag_name', '').value
-        custom_data = p('custom_data', ['']).value  # 'key=value' items, as --custom-data
-        self.compression = p('compression', 'none').value
-        self.max_bag_duration = p('max_bag_duration', 0.0).value   # [s], 0 = no split
-        self.max_bag_size = p('max_bag_size', 0).value             # [bytes], 0 = no split
-        self.flush_period = p('flush_period', 0.5).value           # [s] of data a SIGKILL loses
-        self.queue_depth = p('queue_depth', 10000).value           # subscription history depth
-        self.max_queue = p('max_queue', 1_000_000).value           # writer queue [messages]
-        self.graph_scan_period = p('graph_scan_period', 0.5).value  # [s]
-        self.status_period = p('status_period', 5.0).value          # [s] log while recording
-        qos_overrides_path = p('qos_overrides_path', '').value
+        values = declare_parameters(self, parameters(), apply={
+            'output_dir': lambda value: setattr(self, 'output_dir', Path(value).expanduser()),
+            'compression': 'compression', 'max_bag_duration': 'max_bag_duration',
+            'max_bag_size': 'max_bag_size', 'flush_period': 'flush_period',
+            'max_queue': 'max_queue'})
+        self.output_dir = Path(values['output_dir']).expanduser()
+        self.topics = [t for t in values['topics'] if t]
+        self.topic_regex = values['topic_regex']
+        self.exclude_regex = values['exclude_regex']
+        start_on_launch = values['start_on_launch']
+        bag_name = values['bag_name']
+        custom_data = values['custom_data']  # 'key=value' items, as --custom-data
+        self.compression = values['compression']
+        self.max_bag_duration = values['max_bag_duration']   # [s], 0 = no split
+        self.max_bag_size = values['max_bag_size']           # [bytes], 0 = no split
+        self.flush_period = values['flush_period']           # [s] of data a SIGKILL loses
+        self.queue_depth = values['queue_depth']             # subscription history depth
+        self.max_queue = values['max_queue']                 # writer queue [messages]
+        self.graph_scan_period = values['graph_scan_period']  # [s]
+        self.status_period = values['status_period']          # [s] log while recording
+        qos_overrides_path = values['qos_overrides_path']
 
-        if self.compression not in bag_io.COMPRESSIONS:
-            raise ValueError(f'compression must be one of {sorted(bag_io.COMPRESSIONS)}')
         self._include = re.compile(self.topic_regex) if self.topic_regex else None
         self._exclude = re.compile(self.exclude_regex) if self.exclude_regex else None
         self.qos_overrides = self._load_qos_overrides(qos_overrides_path)
@@ -440,7 +500,11 @@ def main(args=None):
     rclpy.init(args=args)
     node = None
     try:
-        node = RecorderNode()
+        try:
+            node = RecorderNode()
+        except Exception as error:  # noqa: BLE001 - a refused start: said, then exit 1
+            report_start_failure(error)
+            raise SystemExit(1) from None
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -29,6 +29,12 @@ over the period, external_force from a force sensor with force_noise white noise
 seeded by sensor_seed (default 1 for the leader, 2 for the follower: runs repeat exactly, the two
 robots' noise is independent); a re-announced state repeats its period's reading. ideal_sensors
 true publishes the ground truth instead (the simulator's exact state and contact force).
+
+Parameters (parameters() below; `ros2 param describe` shows each with its unit and range) are
+checked at start: a value out of range (a negative paper stiffness, a home outside the joint
+ranges, ...) stops the node with a message naming it. All are read-only (a change needs a
+restart) except command_timeout, stall_timeout, max_hand_force and max_step_periods, which apply
+at once when set within their range.
 """
 from __future__ import annotations
 
@@ -43,64 +49,102 @@ from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
-from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig
+from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig, joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, STEADY_CLOCK, ReusedClock, ReusedRobotState,
                                     run_node, time_to_ns)
+from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
+
+
+ROLE = Param('role', 'follower', 'which robot this is: the leader takes the hand wrench, the '
+             'follower writes on the paper', choices=('leader', 'follower'))
+#: [m] brush tip at start and reset, as config/sim_*.yaml ship it
+HOME = [0.145, 0.055, 0.02]
+
+
+def parameters(role: str) -> list[Param]:
+    """The parameters of a sim_robot of this role (some defaults differ by role)."""
+    leader = role == 'leader'
+    (x_low, x_high), (y_low, y_high), (z_low, z_high) = joint_ranges()
+    positive = dict(low=0.0, low_open=True)
+    return [
+        Param('sync_mode', 'lockstep', 'lockstep: physics advances one control period when the '
+              "period's inputs arrive; realtime: a wall timer steps it",
+              choices=('lockstep', 'realtime')),
+        Param('control_period', 1e-3, "control period: a whole number of physics steps; must equal "
+              "the controller's period", 's', high=1.0, **positive),
+        Param('command_timeout', 0.05, 'an input older than this is replaced by zero force '
+              '(realtime: commands and hand; lockstep: an unsynchronised hand)', 's', live=True,
+              **positive),
+        Param('publish_clock', not leader, "publish /clock from this robot's simulation time"),
+        Param('lockstep_inputs', ['command', 'hand'] if leader else ['command'],
+              'inputs each lockstep period waits for (hand: the leader only)',
+              choices=('command', 'hand')),
+        Param('home', list(HOME), 'brush tip position x, y, z at start and at ~/reset', 'm',
+              length=3, low=(x_low, y_low, z_low), high=(x_high, y_high, z_high),
+              elements=('x', 'y', 'z'), allowed_note='the joint ranges of brush_robot.xml'),
+        Param('paper_stiffness', 1000.0, 'paper contact stiffness: brush bristles + paper + desk '
+              '(follower; modelled and tested 300..10000)', 'N/m', **positive),
+        Param('paper_damping', 10.0, 'paper contact damping (follower)', 'N s/m', low=0.0),
+        Param('paper_friction', 0.3, 'brush-on-paper sliding friction coefficient (follower)', '1',
+              low=0.0),
+        Param('republish_period', 0.02, 'lockstep: re-announce an unanswered state this often '
+              '(wall time)', 's', **positive),
+        Param('stall_timeout', 1.0, 'lockstep: warn when not advanced for this long (wall time)', 's',
+              live=True, **positive),
+        Param('start_paused', False, 'wait for ~/pause false (or ~/step) before the first period'),
+        Param('encoder_resolution', 1e-6, 'linear encoder count; 0 = no quantisation', 'm', low=0.0),
+        Param('encoder_noise', 0.2e-6, 'rms white noise added to the position before quantisation',
+              'm', low=0.0),
+        Param('force_noise', 0.02, 'rms white noise on each force sensor component', 'N', low=0.0),
+        Param('sensor_seed', 1 if leader else 2, 'sensor noise seed, so that runs repeat exactly',
+              low=0),
+        Param('ideal_sensors', False, "publish the simulator's ground truth instead of what the "
+              'sensors read'),
+        Param('max_hand_force', 50.0, 'per-axis limit of the hand force: larger ones are clamped',
+              'N', live=True, **positive),
+        Param('max_step_periods', 100000, '~/step refuses more periods than this', 'periods', low=1,
+              live=True),
+    ]
 
 
 class SimRobotNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim_robot', **kwargs)
-        self.role = self.declare_parameter('role', 'follower').value
-        self.sync_mode = self.declare_parameter('sync_mode', 'lockstep').value
-        self.control_period = self.declare_parameter('control_period', 1e-3).value
-        self.command_timeout = self.declare_parameter('command_timeout', 0.05).value
-        publish_clock = self.declare_parameter('publish_clock', self.role == 'follower').value
-        lockstep_inputs = self.declare_parameter(
-            'lockstep_inputs', ['command', 'hand'] if self.role == 'leader' else ['command']).value
-        home = self.declare_parameter('home', [0.05, 0.05, 0.02]).value
-        paper = PaperContact(
-            stiffness=self.declare_parameter('paper_stiffness', 1000.0).value,
-            damping=self.declare_parameter('paper_damping', 10.0).value,
-            friction=self.declare_parameter('paper_friction', 0.3).value)
-        self.republish_period = self.declare_parameter('republish_period', 0.02).value
-        self.stall_timeout = self.declare_parameter('stall_timeout', 1.0).value
-        start_paused = self.declare_parameter('start_paused', False).value
-        sensors = SensorConfig(
-            encoder_resolution=self.declare_parameter('encoder_resolution', 1e-6).value,
-            encoder_noise=self.declare_parameter('encoder_noise', 0.2e-6).value,
-            force_noise=self.declare_parameter('force_noise', 0.02).value,
-            seed=self.declare_parameter('sensor_seed', 1 if self.role == 'leader' else 2).value)
-        ideal_sensors = self.declare_parameter('ideal_sensors', False).value
-        self.max_hand_force = self.declare_parameter('max_hand_force', 50.0).value
-        self.max_step_periods = self.declare_parameter('max_step_periods', 100000).value
-
-        if self.role not in ('leader', 'follower'):
-            raise ValueError(f"role must be 'leader' or 'follower', not {self.role!r}")
-        if self.sync_mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"sync_mode must be 'lockstep' or 'realtime', not {self.sync_mode!r}")
-        unknown_inputs = set(lockstep_inputs) - {'command', 'hand'}
-        if unknown_inputs:
-            raise ValueError(f'lockstep_inputs may name command and hand only, not {unknown_inputs}')
-        if not (np.isfinite(self.max_hand_force) and self.max_hand_force > 0):
-            raise ValueError(f'max_hand_force must be a positive number [N], not {self.max_hand_force}')
-        if self.max_step_periods < 1:
-            raise ValueError(f'max_step_periods must be at least 1, not {self.max_step_periods}')
+        self.role = declare_parameters(self, [ROLE])['role']
+        values = declare_parameters(self, parameters(self.role), apply={
+            'command_timeout': 'command_timeout', 'stall_timeout': 'stall_timeout',
+            'max_hand_force': self.set_max_hand_force, 'max_step_periods': 'max_step_periods'})
+        self.sync_mode = values['sync_mode']
+        self.control_period = values['control_period']
+        self.command_timeout = values['command_timeout']
+        publish_clock = values['publish_clock']
+        lockstep_inputs = values['lockstep_inputs']
+        home = values['home']
+        paper = PaperContact(stiffness=values['paper_stiffness'], damping=values['paper_damping'],
+                             friction=values['paper_friction'])
+        self.republish_period = values['republish_period']
+        self.stall_timeout = values['stall_timeout']
+        start_paused = values['start_paused']
+        sensors = SensorConfig(encoder_resolution=values['encoder_resolution'],
+                               encoder_noise=values['encoder_noise'],
+                               force_noise=values['force_noise'], seed=values['sensor_seed'])
+        ideal_sensors = values['ideal_sensors']
+        self.max_step_periods = values['max_step_periods']
 
         self.robot = BrushRobot(with_paper=self.role == 'follower', paper=paper, home=home,
                                 sensors=None if ideal_sensors else sensors)
         self.substeps = int(round(self.control_period / self.robot.timestep))
         if self.substeps < 1 or abs(self.substeps * self.robot.timestep - self.control_period) > 1e-9:
-            raise ValueError(f'control_period {self.control_period} s must be a whole multiple '
-                             f'of the physics timestep {self.robot.timestep} s')
+            raise ParameterError(f'{self.get_fully_qualified_name()}: control_period = '
+                                 f'{self.control_period!r} s is refused: allowed a whole multiple '
+                                 f'of the physics timestep {self.robot.timestep:g} s')
         self.period_ns = int(round(self.control_period * 1e9))
         model = self.robot.model
         limited = model.actuator_ctrllimited.astype(bool)
         self.command_min = tuple(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf).tolist())
         self.command_max = tuple(np.where(limited, model.actuator_ctrlrange[:, 1], np.inf).tolist())
-        self.hand_min = (-float(self.max_hand_force),) * 3
-        self.hand_max = (float(self.max_hand_force),) * 3
+        self.set_max_hand_force(values['max_hand_force'])
         self.rejected_inputs = 0     # non-finite inputs replaced by zero force
         self.clamped_inputs = 0      # inputs clamped to their limit
         self.frame_id = self.role
@@ -151,6 +195,11 @@ class SimRobotNode(Node):
             + ('ideal (ground truth)' if ideal_sensors else
                f'{sensors.encoder_resolution * 1e6:g} um encoder, noise '
                f'{sensors.encoder_noise * 1e6:g} um / {sensors.force_noise:g} N, seed {sensors.seed}'))
+
+    def set_max_hand_force(self, value: float) -> None:
+        self.max_hand_force = float(value)
+        self.hand_min = (-self.max_hand_force,) * 3
+        self.hand_max = (self.max_hand_force,) * 3
 
     # --- inputs ------------------------------------------------------------------------------
     def sanitized(self, values, low, high) -> tuple[np.ndarray, str]:

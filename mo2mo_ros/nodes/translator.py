@@ -13,6 +13,11 @@ behind, so that it can be retried under the same name. A request is bounded: mot
 evaluation tables are, on both motions resampled to the model's rate, within a Sakoe-Chiba band of
 one model window (the translation keeps the input's time stamps, so it never warps further):
 O(N * window) instead of O(N^2), seconds for a 10-minute recording.
+
+Parameters are described and checked at start (parameters() below): a device other than cpu,
+cuda or cuda:<index> (or a CUDA device the machine lacks), max_duration <= 0 or threads < 1 stop
+the node with a message naming the parameter. output_dir, topic and max_duration may be set
+while running; model, device and threads are read-only.
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ from mo2mo_ros.core.gan.checkpoint import load_checkpoint
 from mo2mo_ros.core.gan.translate import Translator
 from mo2mo_ros.core.motion import AXES, Motion
 from mo2mo_ros.nodes.common import run_node
+from mo2mo_ros.nodes.params import Param, declare_parameters
 
 #: Most samples at the model's rate one request may translate (a checkpoint asking for 1 MHz).
 MAX_MODEL_SAMPLES = 2_000_000
@@ -95,22 +101,50 @@ def axis_summaries(before: Motion, after: Motion, rate_hz: float,
             for i, axis in enumerate(AXES)]
 
 
+def _device_check(device: str) -> str | None:
+    """A CUDA device must be there: a translator whose every request would fail is a broken node."""
+    if not device.startswith('cuda'):
+        return None
+    if not torch.cuda.is_available():
+        return 'CUDA is not available on this machine (use cpu)'
+    index = int(device.partition(':')[2] or 0)
+    if index >= torch.cuda.device_count():
+        return f'this machine has {torch.cuda.device_count()} CUDA device(s)'
+    return None
+
+
+def parameters() -> list[Param]:
+    return [
+        Param('model', '', "safetensors checkpoint from `train`, loaded at start; '' = requests "
+              'name one'),
+        Param('output_dir', os.environ.get('MO2MO_OUTPUT_DIR', 'output') + '/translations',
+              'translated bags are confined to this folder (MO2MO_OUTPUT_DIR sets the default)',
+              live=True),
+        Param('topic', '/motion/leader', 'leader trajectory topic read and written', pattern=r'/\S*',
+              live=True),
+        Param('device', 'cpu', 'torch device of the model', pattern=r'cpu|cuda(:[0-9]+)?',
+              allowed_note='cpu, cuda or cuda:<index>', check=_device_check),
+        Param('max_duration', 3600.0, 'longer recordings are refused before they are read', 's',
+              low=0.0, low_open=True, live=True),
+        Param('threads', 1, 'torch CPU threads (2 ran 7-9x slower on a busy 2-core machine)',
+              'threads', low=1),
+    ]
+
+
 class TranslatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('translator', **kwargs)
-        model = self.declare_parameter('model', '').value
-        output_dir = self.declare_parameter(
-            'output_dir', os.environ.get('MO2MO_OUTPUT_DIR', 'output') + '/translations').value
-        self.topic = self.declare_parameter('topic', '/motion/leader').value
-        self.device = self.declare_parameter('device', 'cpu').value
-        self.max_duration = float(self.declare_parameter('max_duration', 3600.0).value)  # [s]
-        threads = self.declare_parameter('threads', 1).value
-        if threads < 1:
-            raise ValueError(f'threads must be at least 1, not {threads}')
-        torch.set_num_threads(threads)  # more only pays on an idle machine (see train --threads)
-        self.output_dir = Path(output_dir).expanduser().resolve()
         self.lock = threading.Lock()  # one translation at a time: the model is not re-entrant
+        values = declare_parameters(self, parameters(), apply={
+            'output_dir': lambda value: setattr(self, 'output_dir', Path(value).expanduser().resolve()),
+            'topic': 'topic', 'max_duration': 'max_duration'}, lock=self.lock)
+        model = values['model']
+        self.topic = values['topic']
+        self.device = values['device']
+        self.max_duration = values['max_duration']  # [s]
+        torch.set_num_threads(values['threads'])  # more only pays on an idle machine (train --threads)
+        self.output_dir = Path(values['output_dir']).expanduser().resolve()
         self.models: dict[str, Translator] = {}
         self.default_model = None
         if model:
