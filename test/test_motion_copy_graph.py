@@ -224,3 +224,22 @@ def test_every_mode_change_keeps_the_robots_in_step_and_writing_works_after_each
                                                             seed=seed), 180, watch=watch)
         assert result.success, (name, result.message)
     assert watch.ready and not watch.stalls
+
+
+def test_an_estop_during_the_ease_in_reports_no_replayed_time(ros, graph, tmp_path):
+    probe, logs = graph
+    still = Motion(np.arange(0, 0.5, 1e-3), np.tile(HOME, (500, 1)), np.zeros((500, 3)))
+    client = ActionClient(probe, Replay, '/bilateral_controller/replay')
+    assert client.wait_for_server(timeout_sec=10)
+    goal = Replay.Goal(trajectory_bag=str(write_motion(tmp_path / 'still', still)),
+                       ease_in_duration=3.0)
+    handle = probe.watch.wait(client.send_goal_async(goal), 10, 'goal response')
+    assert handle.accepted
+    wait_until(lambda: len(logs['/follower/state'].rows) > 0, 10, what='states')
+    start = len(logs['/follower/state'].rows)
+    wait_until(lambda: len(logs['/follower/state'].rows) > start + 200, 30, what='the ease-in')
+    estop = probe.create_client(Trigger, '/bilateral_controller/estop')
+    assert ros.call(estop, Trigger.Request()).success
+    result = probe.watch.wait(handle.get_result_async(), 30, 'replay result').result
+    assert not result.success and 'interrupted' in result.message
+    assert result.duration == 0.0

@@ -494,7 +494,9 @@ class BilateralControllerNode(Node):
         rms_position, rms_force = plan.rms_errors()
         result.rms_position_error = rms_position
         result.rms_force_error = rms_force
-        result.duration = (min(plan.index, plan.trajectory_end) - plan.trajectory_start) * self.config.period
+        # the saved trajectory's part that was replayed (0 when stopped during the ease-in)
+        played = min(plan.index, plan.trajectory_end) - plan.trajectory_start
+        result.duration = max(played, 0) * self.config.period
         if outcome == 'cancelled':
             goal_handle.canceled()
             result.message = 'replay cancelled: eased out and lifted'
