@@ -143,7 +143,7 @@ class BilateralControllerNode(Node):
             apply={name: name for name in ('watchdog_periods', 'stall_timeout', 'peer_timeout',
                                            'sync_duration', 'ease_in_duration', 'ease_out_lift',
                                            'trajectory_topic')}
-            | {name: lambda value, name=name: self.set_replay_limit(name, value)
+            | {name: lambda node, value, name=name: node.set_replay_limit(name, value)
                for name in ('replay_max_force', 'replay_max_speed')},
             lock=self.lock)
         self.config = ControllerConfig.from_dict({f.name: values[f.name]

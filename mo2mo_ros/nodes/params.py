@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import re
+import weakref
 from typing import Any, Callable, Mapping, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -215,12 +216,18 @@ def _plain(value):
 
 
 def declare_parameters(node, params: Sequence[Param], cross_checks: Sequence[CrossCheck] = (),
-                       apply: Mapping[str, Callable[[Any], None] | str] | None = None,
+                       apply: Mapping[str, Callable[[Any, Any], None] | str] | None = None,
                        lock=None) -> dict[str, Any]:
     """Declare params on node and return their values, or raise ParameterError naming every
     refused one. Afterwards a live set is validated the same way (cross_checks included) and
-    applied: apply[name] is the node's setter (a callable, or the name of the node attribute
-    that holds the value), run under lock if given."""
+    applied: apply[name] is the node's setter, the name of the node attribute that holds the
+    value or a function (node, value), run under lock if given.
+
+    The callbacks hold the node weakly, and a setter must not close over it either (it gets the
+    node as its argument): a cycle node -> callback -> node keeps a destroyed node and all it
+    holds until the garbage collector runs. With such cycles the period-mismatch test of
+    test_graph_processes, run after test_motion_copy_graph, missed the controller's error on
+    /rosout every time; a gc.collect() before it, or these weak references, made it pass."""
     specs = {p.name: p for p in params}
     setters = dict(apply or {})
     live = {p.name for p in params if p.live}
@@ -255,7 +262,13 @@ def declare_parameters(node, params: Sequence[Param], cross_checks: Sequence[Cro
         raise ParameterError(f'{node.get_fully_qualified_name()}: parameter(s) refused:\n  '
                              + '\n  '.join(problems))
 
+    node_ref = weakref.ref(node)
+    del node   # from here on only through node_ref: no reference cycle node -> callback -> node
+
     def on_set(parameters) -> SetParametersResult:
+        node = node_ref()
+        if node is None:
+            return SetParametersResult(successful=True)
         changed = {}
         for parameter in parameters:
             spec = specs.get(parameter.name)
@@ -275,6 +288,9 @@ def declare_parameters(node, params: Sequence[Param], cross_checks: Sequence[Cro
         return SetParametersResult(successful=True)
 
     def after_set(parameters) -> None:
+        node = node_ref()
+        if node is None:
+            return
         for parameter in parameters:
             setter = setters.get(parameter.name)
             if setter is None:
@@ -287,8 +303,8 @@ def declare_parameters(node, params: Sequence[Param], cross_checks: Sequence[Cro
                 _call(node, setter, value)
             node.get_logger().info(f'parameter {parameter.name} set to {value!r}')
 
-    node.add_on_set_parameters_callback(on_set)
-    node.add_post_set_parameters_callback(after_set)
+    node_ref().add_on_set_parameters_callback(on_set)
+    node_ref().add_post_set_parameters_callback(after_set)
     return values
 
 
@@ -303,7 +319,7 @@ def _call(node, setter, value) -> None:
     if isinstance(setter, str):
         setattr(node, setter, value)
     else:
-        setter(value)
+        setter(node, value)
 
 
 # --- reusable checks --------------------------------------------------------------------------

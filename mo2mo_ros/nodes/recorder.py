@@ -154,7 +154,7 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__(kwargs.pop('node_name', 'recorder'), **kwargs)
         values = declare_parameters(self, parameters(), apply={
-            'output_dir': lambda value: setattr(self, 'output_dir', Path(value).expanduser()),
+            'output_dir': lambda node, value: setattr(node, 'output_dir', Path(value).expanduser()),
             'compression': 'compression', 'max_bag_duration': 'max_bag_duration',
             'max_bag_size': 'max_bag_size', 'flush_period': 'flush_period',
             'max_queue': 'max_queue'})

@@ -114,7 +114,7 @@ class SimRobotNode(Node):
         self.role = declare_parameters(self, [ROLE])['role']
         values = declare_parameters(self, parameters(self.role), apply={
             'command_timeout': 'command_timeout', 'stall_timeout': 'stall_timeout',
-            'max_hand_force': self.set_max_hand_force, 'max_step_periods': 'max_step_periods'})
+            'max_hand_force': SimRobotNode.set_max_hand_force, 'max_step_periods': 'max_step_periods'})
         self.sync_mode = values['sync_mode']
         self.control_period = values['control_period']
         self.command_timeout = values['command_timeout']

@@ -137,7 +137,8 @@ class TranslatorNode(Node):
         super().__init__('translator', **kwargs)
         self.lock = threading.Lock()  # one translation at a time: the model is not re-entrant
         values = declare_parameters(self, parameters(), apply={
-            'output_dir': lambda value: setattr(self, 'output_dir', Path(value).expanduser().resolve()),
+            'output_dir': lambda node, value: setattr(node, 'output_dir',
+                                                      Path(value).expanduser().resolve()),
             'topic': 'topic', 'max_duration': 'max_duration'}, lock=self.lock)
         model = values['model']
         self.topic = values['topic']
