@@ -283,7 +283,7 @@ class BilateralControllerNode(Node):
                 return  # a late duplicate of a period answered already
             if self.pending[role] is None or self.pending[role][0] != stamp:
                 self.pending_since[role] = now
-            self.pending[role] = (stamp, np.array(msg.position, dtype=float))
+            self.pending[role] = (stamp, msg.position)  # a fresh array per message; observers copy
             if self.sync_mode == 'realtime':
                 self.step_realtime(role)
             else:
