@@ -11,6 +11,8 @@
   <maintainer email="maintainers@mo2mo-ros.org">mo2mo_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Keys resolve against rosdep's base.yaml and python.yaml or are Jazzy packages: checked,
+       with every import of mo2mo_ros/ and test/, by test/test_rosdep_keys.py. -->
   <depend>rclpy</depend>
   <depend>mo2mo_msgs</depend>
   <depend>std_msgs</depend>
@@ -18,18 +20,26 @@
   <depend>geometry_msgs</depend>
   <depend>rosgraph_msgs</depend>
   <depend>diagnostic_msgs</depend>
+  <depend>sensor_msgs</depend>
+  <depend>builtin_interfaces</depend>
+  <depend>rcl_interfaces</depend>
 
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- Not in rosdep's base keys: install with pip (see requirements.txt). -->
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>svgpathtools-pip</exec_depend>
+  <!-- pip-only: mcap, safetensors, dtaidistance, kanjivg
+       No rosdep key exists for these: install them with pip, pinned in requirements.txt. -->
 
+  <test_depend>action_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,5 +1,11 @@
-cmake_minimum_required(VERSION 3.16)
+cmake_minimum_required(VERSION 3.19)
 project(mo2mo_msgs)
+
+# The Jazzy PyPI wheels' imported targets name include dirs of the wheels' build machine: drop
+# those at the end of configure, so colcon builds this over the wheels too (no-op on a ROS install).
+if(NOT COMMAND mo2mo_drop_missing_imported_includes)
+  include(cmake/drop_missing_imported_includes.cmake)
+endif()
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)

@@ -1,0 +1,154 @@
+"""A user's colcon workspace: this repository at src/mo2mo_ros, built with pip colcon over the wheels.
+
+The repository's files (tracked and untracked, not ignored: what a clone holds) are copied to
+<tmp>/src/mo2mo_ros and built with the one command docs/colcon.md gives, with this interpreter's
+environment (the Jazzy wheels) as the underlay, as `source .venv/bin/activate; export
+AMENT_PREFIX_PATH=$VIRTUAL_ENV` makes it. Then, with install/setup.bash sourced, both packages
+must resolve to install/ and sim_robot started from install/mo2mo_ros/lib/mo2mo_ros/ must publish
+its state with the installed config's home position and exit 0 on SIGINT.
+"""
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import os
+from pathlib import Path
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from mo2mo_msgs.msg import RobotState
+from mo2mo_ros.nodes.common import CONTROL_QOS
+from mo2mo_ros.testing import NodeHarness, wait_until
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def documented_command(path: Path) -> list[str]:
+    """The `colcon build ...` line of a file's code blocks (every one of them must be the same)."""
+    lines = {line.split('#')[0].split('&&')[0].strip() for line in path.read_text().splitlines()
+             if line.startswith('colcon build')}
+    assert len(lines) <= 1, f'{path.name} gives different colcon commands: {lines}'
+    return shlex.split(lines.pop()) if lines else []
+
+
+def sourced_environment(ws: Path, env: dict) -> dict:
+    out = subprocess.run(['bash', '-c', 'source install/setup.bash >/dev/null && env -0'], cwd=ws, env=env,
+                         check=True, capture_output=True, timeout=60).stdout
+    return dict(item.split('=', 1) for item in out.decode().split('\0') if '=' in item)
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    command = documented_command(ROOT / 'docs' / 'colcon.md')
+    assert command[:2] == ['colcon', 'build'], 'docs/colcon.md gives no `colcon build` command'
+    ws = tmp_path_factory.mktemp('colcon_ws')
+    files = subprocess.run(['git', 'ls-files', '-co', '--exclude-standard', '-z'], cwd=ROOT, check=True,
+                           capture_output=True, timeout=60).stdout.decode().split('\0')
+    for name in filter(None, files):
+        source, target = ROOT / name, ws / 'src' / 'mo2mo_ros' / name
+        if source.is_file():   # a tracked file deleted in the working tree is no file of a clone
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'PYTHONPATH', 'MAKEFLAGS')}
+    env.update(PATH=f'{BIN}{os.pathsep}{env.get("PATH", "")}', VIRTUAL_ENV=sys.prefix,
+               AMENT_PREFIX_PATH=sys.prefix, COLCON_HOME=str(ws / '.colcon'),
+               # colcon's own default adds -l<cpus>: one job at a time while other work loads the machine
+               MAKEFLAGS=f'-j{os.cpu_count()}')
+    colcon = BIN / 'colcon'
+    assert colcon.is_file(), f'no colcon in {BIN}: pip install -r requirements.txt'
+    t0 = time.monotonic()
+    result = subprocess.run([str(colcon), *command[1:]], cwd=ws, env=env, capture_output=True, text=True,
+                            timeout=900)
+    seconds = time.monotonic() - t0
+    output = result.stdout + result.stderr
+    logs = sorted((ws / 'log').glob('latest_build/*/stderr.log'))
+    assert result.returncode == 0, (f'{shlex.join(command)} exited {result.returncode} after {seconds:.0f} s:\n'
+                                    f'{output[-4000:]}\n' + ''.join(p.read_text()[-3000:] for p in logs))
+    print(f'colcon build: {seconds:.1f} s')
+    yield ws, sourced_environment(ws, env), output
+    shutil.rmtree(ws, ignore_errors=True)
+
+
+def test_readme_and_docs_give_the_tested_command():
+    docs = documented_command(ROOT / 'docs' / 'colcon.md')
+    assert docs[:2] == ['colcon', 'build'] and 'src/mo2mo_ros/msg_defs' in docs
+    readme = documented_command(ROOT / 'README.md')
+    assert readme in ([], docs), f'README.md builds with {shlex.join(readme)}, docs/colcon.md with {shlex.join(docs)}'
+
+
+def test_the_documented_build_installs_both_packages(workspace):
+    ws, env, output = workspace
+    assert 'Finished <<< mo2mo_msgs' in output and 'Finished <<< mo2mo_ros' in output, output[-2000:]
+    install = ws / 'install'
+    for package in ('mo2mo_ros', 'mo2mo_msgs'):
+        assert (install / package / 'share' / package / 'package.xml').is_file()
+        assert (install / package / 'share/ament_index/resource_index/packages' / package).is_file()
+    assert (install / 'mo2mo_ros/share/mo2mo_ros/config/sim_follower.yaml').is_file()
+    declared = {ep.name for ep in importlib.metadata.distribution('mo2mo_ros').entry_points
+                .select(group='console_scripts')}
+    installed = {p.name for p in (install / 'mo2mo_ros/lib/mo2mo_ros').iterdir() if os.access(p, os.X_OK)}
+    assert installed == declared
+    # what a process of the sourced workspace resolves: both packages from install/, not the underlay
+    probe = ('import json, sys, mo2mo_msgs, mo2mo_ros\n'
+             'from ament_index_python.packages import get_package_prefix\n'
+             'from rclpy.type_support import check_for_type_support\n'
+             'from mo2mo_msgs.msg import RobotState\n'
+             'from mo2mo_ros.tools.processes import ros2_run_path\n'
+             'check_for_type_support(RobotState)\n'
+             'ext = [m.__file__ for n, m in list(sys.modules.items()) if n.startswith("mo2mo_msgs.mo2mo_msgs_s__")]\n'
+             'ext += sorted({l.split()[-1] for l in open("/proc/self/maps") if "/libmo2mo_msgs__" in l})\n'
+             'print(json.dumps(dict(msgs=mo2mo_msgs.__file__, ros=mo2mo_ros.__file__, ext=ext,\n'
+             '    prefixes=[get_package_prefix(p) for p in ("mo2mo_ros", "mo2mo_msgs")],\n'
+             '    executable=str(ros2_run_path("mo2mo_ros", "sim_robot")))))\n')
+    result = subprocess.run([sys.executable, '-c', probe], cwd=ws, env=env, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    found = json.loads(result.stdout.splitlines()[-1])
+    paths = [found['msgs'], found['ros'], *found['ext'], *found['prefixes'], found['executable']]
+    assert len(found['ext']) >= 3 and all(Path(p).resolve().is_relative_to(install.resolve()) for p in paths), found
+
+
+def test_a_node_from_install_answers_and_stops_on_sigint(workspace, tmp_path):
+    ws, env, _ = workspace
+    share = ws / 'install/mo2mo_ros/share/mo2mo_ros'
+    node_name = '/colcon_ws/sim_robot'   # a namespace of its own: no other test's robot answers for it
+    params = yaml.safe_load((share / 'config/sim_follower.yaml').read_text())['/follower/sim_robot']
+    params_file = tmp_path / 'sim.yaml'
+    params_file.write_text(yaml.safe_dump({node_name: params}))
+    executable = ws / 'install/mo2mo_ros/lib/mo2mo_ros/sim_robot'
+    log_path = tmp_path / 'node.log'
+    states = []
+    with open(log_path, 'wb') as log:
+        node = subprocess.Popen([str(executable), '--ros-args', '-r', '__ns:=/colcon_ws',
+                                 '--params-file', str(params_file)], cwd=ws, stdout=log, stderr=subprocess.STDOUT,
+                                env=dict(env, ROS_LOG_DIR=str(tmp_path / 'ros_log')), start_new_session=True)
+        try:
+            with NodeHarness() as ros:
+                probe = ros.node('colcon_probe')
+                probe.create_subscription(RobotState, '/colcon_ws/state', states.append, CONTROL_QOS)
+                wait_until(lambda: states or node.poll() is not None, timeout=90.0,
+                           what='a RobotState from the installed sim_robot')
+            assert node.poll() is None, log_path.read_text()
+        finally:
+            if node.poll() is None:
+                node.send_signal(signal.SIGINT)
+            try:
+                returncode = node.wait(30.0)
+            except subprocess.TimeoutExpired:
+                node.kill()
+                returncode = node.wait()
+    text = log_path.read_text(errors='replace')
+    assert returncode == 0, f'sim_robot from install/ exited {returncode}:\n{text}'
+    assert 'Traceback' not in text, text
+    assert states, text
+    np.testing.assert_allclose(states[0].position, params['ros__parameters']['home'], atol=1e-4)
