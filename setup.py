@@ -17,6 +17,7 @@ executables = {
     'train': 'mo2mo_ros.tools.train:main',
     'evaluate': 'mo2mo_ros.tools.evaluate:main',
     'demo': 'mo2mo_ros.tools.demo:main',
+    'generate_urdf': 'mo2mo_ros.core.urdf:main',
 }
 
 setup(
@@ -28,6 +29,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -64,6 +64,7 @@ _mo2mo_setup() {
     cp "$MO2MO_ROOT/resource/mo2mo_ros" "$VENV/share/ament_index/resource_index/packages/mo2mo_ros"
     cp "$MO2MO_ROOT/package.xml" "$VENV/share/mo2mo_ros/package.xml"
     rm -rf "$VENV/share/mo2mo_ros/config" && ln -s "$MO2MO_ROOT/config" "$VENV/share/mo2mo_ros/config"
+    rm -rf "$VENV/share/mo2mo_ros/urdf" && ln -s "$MO2MO_ROOT/urdf" "$VENV/share/mo2mo_ros/urdf"
     # ros2 run resolves <prefix>/lib/<package>/<executable>; pip put the console scripts in bin/
     rm -f "$VENV/lib/mo2mo_ros/"*
     "$VENV/bin/python" - "$VENV" <<'PY'

@@ -40,6 +40,7 @@ from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
                                     ReusedRobotState, ns_to_time, robot_command, robot_state,
                                     run_node, time_to_ns, wait_for_condition)
+from mo2mo_ros.nodes.diagnostics import watch_controller
 from mo2mo_ros.nodes.params import Param, declare_parameters, ordered
 
 IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
@@ -195,6 +196,7 @@ class BilateralControllerNode(Node):
         self.virtual_leader_pub = self.create_publisher(RobotState, '/motion/virtual_leader',
                                                         CONTROL_QOS)
         self.status_pub = self.create_publisher(LoopStatus, '~/status', LATCHED_QOS)
+        self.diagnostics = watch_controller(self)   # /diagnostics, 1 Hz (nodes/diagnostics.py)
         self._status = None
         self.state_subs = {
             role: self.create_subscription(RobotState, f'/{role}/state',

@@ -5,6 +5,9 @@ Topics (relative names: run it in the /leader or /follower namespace, or remap):
   command     mo2mo_msgs/RobotCommand    actuator force, subscribed
   hand_wrench geometry_msgs/WrenchStamped operator's hand force (leader), subscribed
   /clock      rosgraph_msgs/Clock        published in lockstep when publish_clock is true
+  joint_states    sensor_msgs/JointState         the state as standard interfaces (below)
+  external_wrench geometry_msgs/WrenchStamped     the state's external force (below)
+  /diagnostics    diagnostic_msgs/DiagnosticArray once a second (below)
 Services: ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool), ~/step (mo2mo_msgs/StepSimulation)
 
 Lockstep: the state for period k (stamped t_k) is published, then physics advances one control
@@ -30,6 +33,22 @@ seeded by sensor_seed (default 1 for the leader, 2 for the follower: runs repeat
 robots' noise is independent); a re-announced state repeats its period's reading. ideal_sensors
 true publishes the ground truth instead (the simulator's exact state and contact force).
 
+Standard interfaces, for RViz, robot_state_publisher, Foxglove and PlotJuggler: each period's
+state is also sent once (not re-announced: tf2 refuses a repeated stamp; again after ~/reset),
+with the same stamp and values, as a JointState (joints x, y, z of the MJCF
+and of urdf/brush_robot.urdf: position and velocity as in the state, effort the actuator force
+the motors applied over the period that ended at the stamp) and a WrenchStamped of its
+external_force (torque zero: a point force at the tip) in the tool frame '<namespace>/tip' (the
+URDF's tip link, prefixed with the namespace, e.g. leader/tip, as robot_state_publisher's
+frame_prefix leader/ names it; axes those of base_link: the gantry does not rotate). Each is
+built and sent only while it has a subscriber.
+
+Diagnostics (nodes/diagnostics.py), '<namespace>/sim_robot: lockstep loop' (or 'real-time
+loop'): periods/s, real-time factor, the counts of non-finite inputs (ERROR in the second they
+happen), clamped inputs (WARN: the actuator or hand force saturated) and non-finite states
+(ERROR); WARN while the lockstep is stalled, while a real-time command has timed out or a
+real-time loop runs below 90 % of real time.
+
 Parameters (parameters() below; `ros2 param describe` shows each with its unit and range) are
 checked at start: a value out of range (a negative paper stiffness, a home outside the joint
 ranges, ...) stops the node with a message naming it. All are read-only (a change needs a
@@ -38,6 +57,7 @@ at once when set within their range.
 """
 from __future__ import annotations
 
+from array import array
 import math
 import time
 
@@ -45,13 +65,16 @@ from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
 from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig, joint_ranges
+from mo2mo_ros.core.urdf import TOOL_FRAME
 from mo2mo_ros.nodes.common import (CONTROL_QOS, STEADY_CLOCK, ReusedClock, ReusedRobotState,
                                     run_node, time_to_ns)
+from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
 
 
@@ -147,6 +170,7 @@ class SimRobotNode(Node):
         self.set_max_hand_force(values['max_hand_force'])
         self.rejected_inputs = 0     # non-finite inputs replaced by zero force
         self.clamped_inputs = 0      # inputs clamped to their limit
+        self.non_finite_states = 0   # states not published
         self.frame_id = self.role
         self.needs_command = 'command' in lockstep_inputs
         self.needs_hand = 'hand' in lockstep_inputs and self.role == 'leader'
@@ -171,6 +195,17 @@ class SimRobotNode(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if publish_clock else None
         self._state_msg = ReusedRobotState(self.frame_id)
         self._clock_msg = ReusedClock()
+        # the state as standard interfaces (RViz, robot_state_publisher, plotting tools)
+        self.joint_state_pub = self.create_publisher(JointState, 'joint_states', 10)
+        self.wrench_pub = self.create_publisher(WrenchStamped, 'external_wrench', 10)
+        self._joint_state = JointState(name=[model.joint(j).name for j in range(model.njnt)],
+                                       position=[0.0] * model.njnt, velocity=[0.0] * model.njnt,
+                                       effort=[0.0] * model.njnt)
+        self._wrench = WrenchStamped()
+        namespace = self.get_namespace().strip('/')
+        model.site(TOOL_FRAME)   # the tool frame is the model's (KeyError otherwise)
+        self._wrench.header.frame_id = f'{namespace}/{TOOL_FRAME}' if namespace else TOOL_FRAME
+        self._standard_stamp = None   # the stamp they were last sent for
         self.command_sub = self.create_subscription(RobotCommand, 'command', self.on_command,
                                                     CONTROL_QOS)
         self.hand_sub = (self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand,
@@ -187,6 +222,8 @@ class SimRobotNode(Node):
             # (late joiners, lost messages) and reports stalls, on the wall clock.
             self.create_timer(self.republish_period, self.republish_if_waiting,
                               clock=STEADY_CLOCK)
+        loop = 'lockstep loop' if self.sync_mode == 'lockstep' else 'real-time loop'
+        self.diagnostics = Diagnostics(self, loop, self.diagnose, hardware_id=self.role)
         self.publish_state()
         self.get_logger().info(
             f'{self.role} robot up: {self.sync_mode}, control period {self.control_period * 1e3:g} ms '
@@ -321,12 +358,58 @@ class SimRobotNode(Node):
                 f'state at t = {self.stamp_ns * 1e-9:.3f} s is not finite (position '
                 f'{position.tolist()}, velocity {velocity.tolist()}, external force '
                 f'{force.tolist()}): not published; call ~/reset', throttle_duration_sec=1.0)
+            self.non_finite_states += 1
             self.last_publish_wall = time.monotonic()
             return
         self.state_pub.publish(self._state_msg.fill(self.stamp_ns, position, velocity, force))
+        if self.stamp_ns != self._standard_stamp:
+            self._standard_stamp = self.stamp_ns
+            self.publish_standard(position, velocity, force)
         if self.clock_pub is not None:
             self.clock_pub.publish(self._clock_msg.fill(self.stamp_ns))
         self.last_publish_wall = time.monotonic()
+
+    def publish_standard(self, position, velocity, force) -> None:
+        """The state as JointState and WrenchStamped, each only while it has a subscriber."""
+        if self.joint_state_pub.get_subscription_count():
+            msg = self._joint_state
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self.stamp_ns, 1_000_000_000)
+            msg.position[:] = array('d', position.tolist())   # in place: cheaper than a setter
+            msg.velocity[:] = array('d', velocity.tolist())
+            msg.effort[:] = array('d', self.robot.data.qfrc_actuator.tolist())   # per joint, geared
+            self.joint_state_pub.publish(msg)
+        if self.wrench_pub.get_subscription_count():
+            msg = self._wrench
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self.stamp_ns, 1_000_000_000)
+            f = msg.wrench.force
+            f.x, f.y, f.z = force.tolist()
+            self.wrench_pub.publish(msg)
+
+    def diagnose(self, report: Report) -> None:
+        """The loop's /diagnostics status (once a second)."""
+        report.add('sim time [s]', f'{self.stamp_ns * 1e-9:.6f}')
+        rate = report.rate('periods/s', self.stamp_ns // self.period_ns)
+        report.add('real-time factor', rate * self.control_period)
+        if report.new('non-finite states', self.non_finite_states):
+            report.flag(ERROR, 'state not finite: not published (call ~/reset)')
+        if n := report.new('non-finite inputs', self.rejected_inputs):
+            report.flag(ERROR, f'{n} non-finite inputs replaced by zero force')
+        if n := report.new('clamped inputs', self.clamped_inputs):
+            report.flag(WARN, f'{n} inputs clamped to their limit (actuator force or max_hand_force)')
+        if self.paused:
+            report.flag(OK, 'paused')
+        elif self.sync_mode == 'lockstep':
+            if self.stall_reported:
+                report.flag(WARN, f'lockstep stalled at t = {self.stamp_ns * 1e-9:.3f} s: waiting '
+                            f'for {self.missing_inputs()}')
+            elif not self.advanced_once:
+                report.flag(OK, f'waiting for {self.missing_inputs()} to start')
+        else:
+            if self.timed_out and math.isfinite(self.command_wall_time):
+                report.flag(WARN, f'no command for {self.command_timeout * 1e3:g} ms: zero force')
+            if report.interval > 0 and rate < 0.9 / self.control_period:
+                report.flag(WARN, f'behind real time: {rate:.0f} periods/s of '
+                            f'{1 / self.control_period:.0f}')
 
     def republish_if_waiting(self) -> None:
         now = time.monotonic()
@@ -364,6 +447,7 @@ class SimRobotNode(Node):
     def on_reset(self, request, response):
         self.robot.reset()
         self.command[:] = 0.0
+        self._standard_stamp = None   # the same stamp, a new state: send it
         self.publish_state()
         response.success = True
         response.message = f'{self.role} reset to home {self.robot.position.round(4).tolist()}'
