@@ -127,6 +127,30 @@ def test_motion_round_trip(tmp_path):
     np.testing.assert_allclose(resampled.position, motion.position[::10], atol=1e-12)
 
 
+def test_write_motion_on_a_real_timeline_in_a_frame(tmp_path, typestore):
+    start = 1_797_000_000_123_456_789     # a recording's first log time
+    motion = make_motion(n=20, skill='expert')
+    bag = write_motion(tmp_path / 'at', motion, start_time_ns=start)
+    counts, got = read_with_rosbags(typestore, bag)
+    for i, (timestamp, msg) in enumerate(got['/motion/leader']):
+        assert timestamp == start + round(motion.t[i] * 1e9)
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == timestamp
+        assert msg.header.frame_id == 'leader'    # bag_io.robot_frame('/motion/leader')
+    info = bag_io.read_metadata(bag)
+    assert info['starting_time']['nanoseconds_since_epoch'] == start
+    back = read_motion(bag)
+    assert (back.labels['start_time_ns'], back.labels['frame_id']) == (start, 'leader')
+    np.testing.assert_allclose(back.t, motion.t, atol=1e-9)
+    # what read_motion learnt from the bag is not carried into the next bag's custom_data
+    again = write_motion(tmp_path / 'again', back, topic='/something', frame_id='tool')
+    assert read_labels(again) == {'skill': 'expert'}
+    assert read_motion(again, '/something').labels['frame_id'] == 'tool'
+    assert bag_io.robot_frame('/follower/state') == 'follower'
+    assert bag_io.robot_frame('/something') == ''
+    with pytest.raises(ValueError, match='epoch'):
+        write_motion(tmp_path / 'before', motion, start_time_ns=-1)
+
+
 def test_write_motion_readable_by_rosbags_and_mcap_ros2(tmp_path, typestore):
     motion = make_motion(n=300, skill='expert')
     bag = write_motion(tmp_path / 'demo', motion, topic='/motion/follower',

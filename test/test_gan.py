@@ -393,3 +393,55 @@ def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, confi
     # bad input: an error message and exit code 2, not a traceback
     assert train_cli.main(['--bags', str(tmp_path / 'nothing-here')]) == 2
     assert evaluate.main(['--model', str(small), '--split', str(out / 'split.json')]) == 2
+
+
+def test_progress_bar_draws_on_a_terminal_only():
+    import os
+    import pty
+    import tempfile
+    from mo2mo_ros.core.progress import progress_bar, progress_line
+    master, slave = pty.openpty()
+    with open(slave, 'w') as terminal, tempfile.TemporaryFile('w+') as log:
+        for stream in (terminal, log):
+            for _ in progress_bar(range(3), file=stream, desc='bar', mininterval=0):
+                pass
+            progress_line('epoch 1/1', file=stream)
+        log.seek(0)
+        assert log.read() == 'epoch 1/1\n'
+    drawn = b''
+    while True:   # the terminal side is closed: read to its end (EIO on Linux)
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:
+            break
+        if not chunk:
+            break
+        drawn += chunk
+    os.close(master)
+    drawn = drawn.decode()
+    assert 'bar' in drawn and '3/3' in drawn and 'epoch 1/1' in drawn
+
+
+def test_train_into_a_log_writes_a_line_per_epoch_and_no_bar(tmp_path, config):
+    import os
+    import subprocess
+    import sys
+    import yaml
+    from mo2mo_ros.core.bag_io import write_motion
+    experts, novices = demonstrations(n_expert=2, n_non_expert=2, expert_s=1.6, seed=2)
+    for motion in experts + novices:
+        write_motion(tmp_path / 'bags' / f"{motion.labels['skill']}_{motion.labels['trial']}",
+                     motion)
+    small = tmp_path / 'small.yaml'
+    small.write_text(yaml.safe_dump(config.replace(epochs=2, epochs_decay=1).to_dict()))
+    env = {**os.environ, 'AMENT_PREFIX_PATH': os.environ.get('AMENT_PREFIX_PATH') or sys.prefix}
+    run = subprocess.run([sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags',
+                          str(tmp_path / 'bags'), '--config', str(small), '--holdout', '0',
+                          '--output-dir', str(tmp_path / 'out')],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr
+    for output in (run.stdout, run.stderr):
+        assert '\r' not in output and '\x1b' not in output
+    lines = run.stdout.splitlines()
+    assert [line.split()[:2] for line in lines[:-1]] == [['epoch', f'{k}/3'] for k in (1, 2, 3)]
+    assert lines[-1].startswith('[train] 3 epochs')

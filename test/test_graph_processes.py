@@ -6,7 +6,7 @@ import re
 import time
 
 from rcl_interfaces.msg import Log
-from rclpy.action import ActionClient
+from rclpy.action import ActionClient, get_action_names_and_types
 from rclpy.task import Future
 import pytest
 
@@ -14,6 +14,7 @@ from mo2mo_msgs.action import WriteCharacter
 from mo2mo_ros.nodes.motion_copy_system import compose
 from mo2mo_ros.testing import GraphWatch, LoopStalled, wait_until
 from mo2mo_ros.testing.graph import ROSOUT_QOS
+from mo2mo_ros.testing.harness import NodeHarness
 from mo2mo_ros.tools.processes import NodeProcess
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -21,6 +22,28 @@ SEPARATE = [('sim_robot', ['-r', '__ns:=/leader', '--params-file', str(CONFIG / 
             ('sim_robot', ['-r', '__ns:=/follower', '--params-file', str(CONFIG / 'sim_follower.yaml')]),
             ('bilateral_controller', ['--params-file', str(CONFIG / 'bilateral_controller.yaml')]),
             ('operator', ['--params-file', str(CONFIG / 'operator.yaml')])]
+
+
+def test_nodes_of_a_closed_harness_leave_the_graph(ros):
+    """All tests share one domain: a node an earlier test left in the graph takes a later test's
+    requests (a goal sent to its dead /operator/write was never answered in the tests below)."""
+    probe = ros.node('leftover_probe')
+
+    def seen():
+        return (set(probe.get_node_names_and_namespaces()),
+                {name for name, _ in get_action_names_and_types(probe)})
+    old = NodeHarness()
+    try:
+        nodes = old.add_nodes(compose(old.context))   # held to the end: gc cannot hide a leftover
+        ActionClient(old.node('old_probe'), WriteCharacter, '/operator/write')
+        names = {(n.get_name(), n.get_namespace()) for n in nodes} | {('old_probe', '/')}
+        actions = {'/operator/write', '/bilateral_controller/replay'}
+        wait_until(lambda: seen()[0] >= names and seen()[1] >= actions, 30, what='the old graph')
+    finally:
+        old.close()
+    wait_until(lambda: not (seen()[0] & names or seen()[1] & actions), 10,
+               what='the closed harness to leave the graph')
+    del nodes
 
 
 @pytest.mark.parametrize('layout', ['composed', 'separate'])

@@ -49,6 +49,11 @@ METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9
 ROS_DISTRO = 'jazzy'
 ROBOT_STATE_TYPE = 'mo2mo_msgs/msg/RobotState'
+#: header.frame_id of the robot loop's RobotState messages: the robot's role, as sim_robot
+#: (/<role>/state) and bilateral_controller (/motion/<role>) stamp them
+ROBOT_FRAMES = ('leader', 'follower', 'virtual_leader')
+#: labels read_motion adds from the bag itself (not custom_data: write_motion leaves them out)
+READ_LABELS = ('bag', 'topic', 'start_stamp_ns', 'start_time_ns', 'frame_id')
 COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
                 'lz4': CompressionType.LZ4}
 #: rmw's "infinite" duration as rosbag2 serialises it (sec 9223372036, nsec 854775807).
@@ -781,12 +786,31 @@ def decode_robot_state(data: bytes) -> tuple[int, np.ndarray]:
     return sec * 1_000_000_000 + nanosec, np.asarray(values)
 
 
+def decode_frame_id(data: bytes) -> str:
+    """header.frame_id of a CDR RobotState message (of any message starting with a Header)."""
+    endian = '<' if len(data) > 1 and data[1] == 1 else '>'
+    if len(data) < 16:
+        raise BagError('message too short for a std_msgs/Header')
+    strlen = struct.unpack_from(endian + 'I', data, 12)[0]   # with its NUL
+    if 16 + strlen > len(data):
+        raise BagError(f'frame_id length {strlen} does not fit a message of {len(data)} bytes')
+    return data[16:16 + max(strlen - 1, 0)].decode(errors='replace')
+
+
+def robot_frame(topic: str) -> str:
+    """The frame the robot loop stamps on a RobotState topic ('leader' for /motion/leader and
+    /leader/state), '' where no robot of ROBOT_FRAMES is named in it."""
+    return next((part for part in topic.strip('/').split('/') if part in ROBOT_FRAMES), '')
+
+
 def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None = None) -> Motion:
     """A demonstration's motion (position, external force) on one RobotState topic of a bag.
 
     t [s] comes from the header stamps, relative to the first one (t[0] == 0); samples are put in
     stamp order and a repeated stamp keeps its first sample. labels: the bag's custom_data
-    (read_labels) plus 'bag', 'topic' and 'start_stamp_ns' (the first stamp, to align topics).
+    (read_labels) plus READ_LABELS: 'bag', 'topic', 'start_stamp_ns' (the first stamp, to align
+    topics), 'start_time_ns' (log time of the first sample: when it was recorded) and
+    'frame_id' (of the first sample).
     rate_hz: resample linearly onto a uniform grid.
     Raises BagError (a ValueError) for a missing or corrupt bag, a missing or empty topic.
     """
@@ -799,11 +823,14 @@ def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None =
     if types[topic] != ROBOT_STATE_TYPE:
         raise BagError(f'topic {topic} of bag {bag_path} is {types[topic]}, not '
                        f'{ROBOT_STATE_TYPE}')
-    stamps, rows = [], []
+    stamps, rows, log_times, first = [], [], [], None
     for _schema, _channel, message in iter_bag_messages(bag_path, [topic]):
         stamp, values = decode_robot_state(message.data)
+        if first is None or stamp < first[0]:
+            first = (stamp, message.data)
         stamps.append(stamp)
         rows.append(values)
+        log_times.append(message.log_time)
     if not stamps:
         raise BagError(f'topic {topic} of bag {bag_path} has no messages')
     stamps = np.asarray(stamps, dtype=np.int64)
@@ -813,7 +840,8 @@ def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None =
     keep = np.concatenate([[True], np.diff(stamps) > 0])
     stamps, rows = stamps[keep], rows[keep]
     t = (stamps - stamps[0]) * 1e-9
-    labels.update(bag=str(bag_path), topic=topic, start_stamp_ns=int(stamps[0]))
+    labels.update(bag=str(bag_path), topic=topic, start_stamp_ns=int(stamps[0]),
+                  start_time_ns=int(log_times[order[0]]), frame_id=decode_frame_id(first[1]))
     motion = Motion(t, rows[:, 0:3], rows[:, 6:9], labels)
     return motion.resampled(rate_hz) if rate_hz else motion
 
@@ -833,27 +861,34 @@ def encode_robot_state(stamp_ns: int, position, velocity, external_force,
 
 
 def write_motion(bag_path, motion: Motion, topic: str = '/motion/leader',
-                 custom_data: dict | None = None, compression: str = 'none') -> Path:
+                 custom_data: dict | None = None, compression: str = 'none', *,
+                 start_time_ns: int = 0, frame_id: str | None = None) -> Path:
     """Write a motion as RobotState messages (velocity by finite differences) into a new bag.
 
-    Header stamps and log times are motion.t (which must be >= 0); labels are motion.labels
-    updated with custom_data, stored as the bag's custom_data. Refuses an existing path.
+    Header stamps and log times are start_time_ns + motion.t (t must be >= 0): a translation
+    passes its source's start_time_ns label, so it sits where the recording did on a timeline
+    (0 is 1970 to Foxglove). frame_id: None for robot_frame(topic). labels are motion.labels
+    (less READ_LABELS) updated with custom_data, stored as the bag's custom_data. Refuses an
+    existing path.
     """
     if len(motion) == 0:
         raise ValueError('refusing to write an empty motion')
     if np.any(motion.t < 0) or not motion.is_finite():
         raise ValueError('motion times must be >= 0 and all values finite')
+    if start_time_ns < 0:
+        raise ValueError(f'start_time_ns {start_time_ns} is before the epoch')
     bag_path = Path(bag_path)
     _check_new_bag_path(bag_path)
-    labels = {k: v for k, v in motion.labels.items() if k not in ('bag', 'topic')}
+    labels = {k: v for k, v in motion.labels.items() if k not in READ_LABELS}
     labels.update(custom_data or {})
+    frame_id = robot_frame(topic) if frame_id is None else frame_id
     velocity = (np.gradient(motion.position, motion.t, axis=0) if len(motion) > 1
                 else np.zeros_like(motion.position))
-    stamps = np.round(motion.t * 1e9).astype(np.int64)
+    stamps = int(start_time_ns) + np.round(motion.t * 1e9).astype(np.int64)
     with BagWriter(bag_path, compression=compression, custom_data=labels) as bag:
         bag.add_topic(topic, ROBOT_STATE_TYPE, [qos_profile()])
         for stamp, p, v, f in zip(stamps, motion.position, velocity, motion.force):
-            bag.write(topic, encode_robot_state(stamp, p, v, f), int(stamp), int(stamp))
+            bag.write(topic, encode_robot_state(stamp, p, v, f, frame_id), int(stamp), int(stamp))
     return bag_path
 
 

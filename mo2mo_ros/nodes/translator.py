@@ -246,7 +246,10 @@ class TranslatorNode(Node):
                   'model_sha256': model.sha256}
         output.parent.mkdir(parents=True, exist_ok=True)
         try:
-            write_motion(output, translated, topic=self.topic, custom_data=custom)
+            # on the source's timeline, in its frame
+            write_motion(output, translated, topic=self.topic, custom_data=custom,
+                         start_time_ns=motion.labels['start_time_ns'],
+                         frame_id=motion.labels['frame_id'] or None)
         except FileExistsError:
             raise  # someone else's: never removed
         except BaseException:  # after its checks: the folder, if any, is ours, half written

@@ -50,6 +50,18 @@ def wait_until(predicate: Callable[[], bool], timeout: float = 10.0, period: flo
         time.sleep(period)
 
 
+def destroy_node(node: Node) -> None:
+    """Destroy node with its action servers and clients, which rclpy's destroy_node leaves alive:
+    each holds the node's handle, so the node (its services and topics too) stayed in the graph
+    until the garbage collector broke its reference cycles; a later test on the same domain then
+    sent its goal to a dead /operator/write and never got an answer."""
+    for waitable in list(node.waitables):
+        destroy = getattr(waitable, 'destroy', None)
+        if destroy is not None:
+            destroy()
+    node.destroy_node()
+
+
 class NodeHarness:
     """Nodes on one executor spinning in a background thread, with its own rclpy context."""
 
@@ -108,7 +120,7 @@ class NodeHarness:
         self.executor.shutdown(timeout_sec=5.0)
         self._thread.join(timeout=5.0)
         for node in reversed(self._nodes):
-            node.destroy_node()
+            destroy_node(node)
         self._nodes.clear()
         if self.context.ok():
             self.context.try_shutdown()

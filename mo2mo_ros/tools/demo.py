@@ -40,6 +40,7 @@ from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
 from std_srvs.srv import SetBool
 from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.progress import progress_bar
 from mo2mo_ros.testing import GraphWatch, LoopStalled, isolated_ros_environment
 from mo2mo_ros.tools.processes import NodeProcess
 
@@ -185,9 +186,8 @@ class Progress:
     """A one-line progress bar for action feedback (tqdm when the output is a terminal)."""
 
     def __init__(self, label: str):
-        from tqdm import tqdm
-        self.bar = tqdm(total=100, desc=label, unit='%', leave=False, file=sys.stdout,
-                        disable=not sys.stdout.isatty(), bar_format='{desc} {bar} {n:.0f}%')
+        self.bar = progress_bar(total=100, desc=label, unit='%', leave=False,
+                                bar_format='{desc} {bar} {n:.0f}%')
 
     def __call__(self, feedback_msg) -> None:
         self.bar.n = round(100 * feedback_msg.feedback.progress)

@@ -123,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='RobotState topic holding the demonstration (default: %(default)s)')
     parser.add_argument('--holdout', type=int, default=1,
                         help='last trials of each skill kept out for evaluation (default: 1)')
-    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    parser.add_argument('--no-progress', action='store_true',
+                        help='no progress output (default: a bar while stdout is a terminal, '
+                             'and a line per epoch)')
     parser.add_argument('--threads', type=int, default=1,
                         help='torch CPU threads (default: %(default)s: on 2 cores with any other '
                              'process busy, 2 threads ran 7-9x slower per batch than 1)')

@@ -1,5 +1,6 @@
-"""Training loop: paired windows -> Pix2Pix1d, with progress bar, loss history and curves,
-a checkpoint every epoch, exact resume and seeded reproducibility.
+"""Training loop: paired windows -> Pix2Pix1d, with loss history and curves, a checkpoint every
+epoch, exact resume and seeded reproducibility; progress is a bar on a terminal only (stdout)
+and one line per epoch.
 
 Output folder:
   checkpoint_last.safetensors   weights + optimiser/RNG state after the latest epoch (resume)
@@ -19,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
-from tqdm import tqdm
 
 from ..motion import Motion
+from ..progress import progress_bar, progress_line
 from .checkpoint import load_checkpoint, load_state_strict, save_checkpoint
 from .config import GanConfig
 from .dataset import PairedWindowDataset, build_paired_dataset
@@ -157,8 +158,8 @@ def train(expert: list[Motion], non_expert: list[Motion], config: GanConfig, out
             dataset.rewarp(np.random.default_rng([config.seed, epoch]))
         sums = {name: 0.0 for name in LOSS_NAMES}
         batches = 0
-        bar = tqdm(loader, desc=f'epoch {epoch + 1}/{total}', disable=not progress, leave=False,
-                   unit='batch')
+        bar = progress_bar(loader, enabled=progress, desc=f'epoch {epoch + 1}/{total}',
+                           leave=False, unit='batch')
         started = time.perf_counter()
         for batch in bar:
             model.set_input(batch)
@@ -174,12 +175,12 @@ def train(expert: list[Motion], non_expert: list[Motion], config: GanConfig, out
             history[name].append(sums[name] / max(batches, 1))
         history['lr'].append(model.optimizer_G.param_groups[0]['lr'])
         model.update_learning_rate()
-        if progress:
-            tqdm.write(f"epoch {epoch + 1}/{total}  L1 {history['G_L1'][-1]:.4f} "
-                       f"(pos {history['G_L1_position'][-1]:.4f}, "
-                       f"force {history['G_L1_force'][-1]:.4f})  "
-                       f"G_GAN {history['G_GAN'][-1]:.3f}  "
-                       f"D {history['D_real'][-1] + history['D_fake'][-1]:.3f}")
+        if progress:   # the bar on a terminal only; this line everywhere
+            progress_line(f"epoch {epoch + 1}/{total}  L1 {history['G_L1'][-1]:.4f} "
+                          f"(pos {history['G_L1_position'][-1]:.4f}, "
+                          f"force {history['G_L1_force'][-1]:.4f})  "
+                          f"G_GAN {history['G_GAN'][-1]:.3f}  "
+                          f"D {history['D_real'][-1] + history['D_fake'][-1]:.3f}")
         state = dict(config=config, normaliser=dataset.normaliser, netG=model.netG,
                      netD=model.netD,
                      optimizers={'opt_G': model.optimizer_G, 'opt_D': model.optimizer_D},
