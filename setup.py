@@ -17,6 +17,8 @@ executables = {
     'train': 'mo2mo_ros.tools.train:main',
     'evaluate': 'mo2mo_ros.tools.evaluate:main',
     'demo': 'mo2mo_ros.tools.demo:main',
+    'characters': 'mo2mo_ros.tools.characters:main',
+    'transfer': 'mo2mo_ros.tools.transfer:main',
     'generate_urdf': 'mo2mo_ros.core.urdf:main',
 }
 

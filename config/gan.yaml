@@ -37,6 +37,12 @@ alignment_smoothing_s: 0.09  # > 0: the aligned expert is interpolated along the
 #          generator can produce amplitudes the input never reached (e.g. an expert's pressure).
 position_scaling: dataset    # paper: input. 'dataset' lets G correct the proportions and the cut-short
                              # sweeps (input min/max would copy the non-expert's extent)
+position_frame: absolute     # absolute: x, y as recorded (paper); window: each window's x, y relative to the
+                             # input window's mean x-y, so G sees the local shape of a stroke, not where
+                             # on the paper (or in the training character) it lies
+shape_correction: none       # affine: before the generator, the input's x-y about its character's centre is
+                             # mapped by a 2x2 matrix + offset fitted on the training pairs (a writer's
+                             # proportions and slant, corrected for any character); none: the paper
 dataset_range_margin: 0.1    # 'dataset' bounds widened by this fraction of the span on each side
 dataset_range_quantile: 0.001  # 'dataset' bounds are these quantiles (0 = min/max): recorded force has
                              # rare spikes of hundreds of N that would crush the +-5 N of writing

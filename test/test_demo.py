@@ -39,7 +39,10 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
 
     bags = {p.name: p for p in (out / 'bags').iterdir()}
     assert set(bags) == {'expert_ju_1', 'expert_ju_2', 'non-expert_ju_1', 'non-expert_ju_2',
-                         'replay_generated_ju'}
+                         'replay_generated_ju',
+                         # the unseen character (心, from KanjiVG): one trial each, replayed
+                         'expert_u5fc3_1', 'non-expert_u5fc3_1', 'replay_generated_u5fc3'}
+    assert read_labels(bags['non-expert_u5fc3_1'])['task'] == 'u5fc3'
     for name in ('expert_ju_2', 'non-expert_ju_1'):
         counts, _ = read_with_rosbags(typestore, bags[name])   # an independent reader
         assert counts['/motion/leader'] > 3000 and counts['/follower/state'] > 3000
@@ -61,8 +64,14 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
         assert 0.005 < stats['coverage'] < 0.5, (png, stats)
     for png in ('waveforms.png', 'xy_trajectories.png'):
         assert (out / 'figures' / png).stat().st_size > 20_000
+    for png in ('unseen_u5fc3_non_expert.png', 'unseen_u5fc3_expert.png', 'unseen_u5fc3_robot.png'):
+        stats = ink_stats(out / 'figures' / png)
+        assert 0.005 < stats['coverage'] < 0.5, (png, stats)
+    unseen = json.loads((out / 'dtw_table_u5fc3.json').read_text())
+    assert np.all(np.isfinite(list(unseen['ratios']['generated'].values())))
     report = (out / 'report.md').read_text()
     assert 'Table II' in report and 'calligraphy_robot.png' in report
+    assert 'never saw' in report and 'unseen_u5fc3_robot.png' in report
     assert (out / 'gan' / 'loss_curves.png').is_file()
 
     # resumable: a second run keeps every finished step

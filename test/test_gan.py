@@ -15,7 +15,7 @@ from safetensors.torch import save_file
 from mo2mo_ros.core.gan import networks
 from mo2mo_ros.core.gan.checkpoint import load_checkpoint, load_generator, save_checkpoint
 from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.dataset import (align_onto, build_paired_dataset, pair_with_experts,
+from mo2mo_ros.core.gan.dataset import (ShapeMap, align_onto, build_paired_dataset, pair_with_experts,
                                         random_time_warp)
 from mo2mo_ros.core.gan.model import Pix2Pix1d
 from mo2mo_ros.core.gan.trainer import LAST_CHECKPOINT, train
@@ -211,6 +211,43 @@ def test_dataset_windows(config, demos):
     with pytest.raises(ValueError, match='shorter than one window'):
         build_paired_dataset(experts, [novices[0].resampled(100.0)], config.replace(window=512,
                              train_window_step=16, translate_window_step=16))
+
+
+def test_shape_map_recovers_a_writers_proportions_about_any_centre():
+    rng = np.random.default_rng(3)
+    matrix, offset = np.array([[0.93, -0.05], [0.0, 1.08]]), np.array([0.001, -0.002])
+    pairs = []
+    for centre in ((0.10, 0.10), (0.03, -0.04)):    # the same writer, two places on the paper
+        novice = np.zeros((400, 6))
+        novice[:, :2] = centre + rng.uniform(-0.04, 0.04, (400, 2))
+        novice[::4, 2] = 0.01                        # pen-up samples: not fitted, still mapped
+        master = novice.copy()
+        c = ShapeMap.centre(novice)
+        master[:, :2] = c + (novice[:, :2] - c) @ matrix.T + offset
+        pairs.append((novice, master))
+    fitted = ShapeMap.fit(pairs)
+    np.testing.assert_allclose(fitted.matrix, matrix, atol=1e-9)
+    np.testing.assert_allclose(fitted.offset, offset, atol=1e-9)
+    for novice, master in pairs:
+        np.testing.assert_allclose(fitted.apply(novice)[:, :2], master[:, :2], atol=1e-9)
+        np.testing.assert_array_equal(fitted.apply(novice)[:, 2:], novice[:, 2:])
+    again = ShapeMap.from_dict(json.loads(json.dumps(fitted.to_dict())))
+    np.testing.assert_array_equal(again.matrix, fitted.matrix)
+
+
+def test_window_frame_and_shape_correction_train_and_translate(tmp_path, config, demos):
+    experts, novices = demos
+    variant = config.replace(position_frame='window', shape_correction='affine', epochs=1,
+                             epochs_decay=0)
+    dataset = build_paired_dataset(experts, novices, variant)
+    # every input window's mean x, y sits at the middle of the unit range
+    np.testing.assert_allclose(dataset.inputs[:, :2].mean(dim=2).numpy(), 0.5, atol=1e-5)
+    result = train(experts, novices, variant, tmp_path, progress=False)
+    translator = Translator.load(result.checkpoint_path)
+    assert translator.normaliser.shape_map is not None
+    assert translator.config.position_frame == 'window'
+    out = translator.translate(novices[0])
+    assert len(out) == len(novices[0]) and out.is_finite()
 
 
 # --- training -------------------------------------------------------------------------------

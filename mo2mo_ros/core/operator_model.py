@@ -139,8 +139,26 @@ def load_profiles(path: str | os.PathLike | None = None) -> dict:
     return profiles
 
 
+def find_character(name: str, characters: dict | None = None) -> Character:
+    """The character `name` means: a key of characters.yaml ('ei'), the glyph of one ('永'), else
+    any KanjiVG kanji by glyph ('心') or hex key ('u5fc3'); the hand-written characters of
+    characters.yaml override KanjiVG's. Raises KeyError naming what was looked for."""
+    from .kanjivg import KanjiNotFound, load_kanji
+    characters = load_characters() if characters is None else characters
+    if name in characters:
+        return characters[name]
+    by_glyph = [c for c in characters.values() if c.glyph == name]
+    if by_glyph:
+        return by_glyph[0]
+    try:
+        return load_kanji(name)
+    except KanjiNotFound as error:
+        raise KeyError(f'unknown character {name!r}: not in characters.yaml '
+                       f'({sorted(characters)}) and {error.args[0]}') from None
+
+
 def _character(character) -> Character:
-    return character if isinstance(character, Character) else load_characters()[character]
+    return character if isinstance(character, Character) else find_character(character)
 
 
 def _profile(profile) -> OperatorProfile:
@@ -411,6 +429,27 @@ def systematic_shape(points: np.ndarray, shape: dict) -> np.ndarray:
     return np.column_stack([x + get('slant') * y, y]) + 0.5
 
 
+#: Trial-to-trial layout keys of a profile's `shape` section (0 = the same layout every trial).
+TRIAL_LAYOUT_DEFAULTS = {'trial_offset_m': 0.0, 'trial_aspect_cv': 0.0, 'trial_slant_sd': 0.0}
+
+
+def trial_layout(shape: dict, seed: int, character: str, profile: str):
+    """This trial's placement offset (2,) [m] and its shape section ({width_factor,
+    height_factor, slant}) for systematic_shape: a writer places, proportions and slants a
+    character a little differently every time (trial_offset_m: std of the placement per axis;
+    trial_aspect_cv: log-normal width/height ratio at constant area; trial_slant_sd: std of an
+    extra shear). Drawn from a stream of its own, so with the defaults (0) every other random
+    choice of the trial is what it was without them."""
+    get = lambda key: float(shape.get(key, TRIAL_LAYOUT_DEFAULTS[key]))  # noqa: E731
+    rng = np.random.default_rng([int(seed), zlib.crc32(character.encode()),
+                                 zlib.crc32(profile.encode()), zlib.crc32(b'layout')])
+    offset, aspect, slant = rng.standard_normal(2), rng.standard_normal(), rng.standard_normal()
+    ratio = float(np.exp(get('trial_aspect_cv') * aspect))
+    return (get('trial_offset_m') * offset,
+            {'width_factor': np.sqrt(ratio), 'height_factor': 1 / np.sqrt(ratio),
+             'slant': get('trial_slant_sd') * slant})
+
+
 def _shorten_ending(path, ending: str, shape: dict):
     """A stroke path (xy, s, corner_s) cut short where the writer ends the stroke early: a harai
     keeps harai_length_factor of its length measured from the last corner (the whole stroke when
@@ -450,6 +489,7 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
 
     # Trial-level variation.
     scale = size * (1 + prof.shape['scale_cv'] * rng.standard_normal())
+    placement, trial_shape = trial_layout(prof.shape, seed, char.name, prof.name)
     pace_factor = float(np.exp(pace['trial_pace_cv'] * rng.standard_normal()))
     level = pres['level_n'] * (1 + pres['trial_level_cv'] * rng.standard_normal())
     lo, hi = prof.hesitation['count']
@@ -458,9 +498,9 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
     strokes_m = []
     for spec in char.strokes:
         # systematic shape of the writer (same every trial), then this trial's random jitter
-        pts = systematic_shape(spec.points, prof.shape)
+        pts = systematic_shape(systematic_shape(spec.points, prof.shape), trial_shape)
         pts = pts + prof.shape['jitter'] * rng.standard_normal(spec.points.shape)
-        pts_m = origin + (pts - 0.5) * scale
+        pts_m = origin + placement + (pts - 0.5) * scale
         path = _stroke_path(pts_m, spec.corners)
         strokes_m.append(_shorten_ending(path, spec.ending, prof.shape))
         stroke_lengths.append(strokes_m[-1][1][-1])

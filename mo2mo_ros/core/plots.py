@@ -122,3 +122,69 @@ def plot_xy_trajectories(motions, path, title: str | None = None,
         fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+_ENDING_COLOURS = {'tome': (0.15, 0.3, 0.85), 'hane': (0.1, 0.6, 0.2), 'harai': (0.85, 0.1, 0.1)}
+
+
+def plot_character_preview(character, plan, path, title: str | None = None) -> Path:
+    """The planned strokes of a character: left, its control points and the spline through them
+    (box units, y up), coloured by ending, numbered in stroke order, corners marked; right, one
+    planned trial (a HandPlan) as the brush's pressure along the path (line width ~ down-force)."""
+    fig, (ax, ax_plan) = plt.subplots(1, 2, figsize=(10, 5))
+    from .operator_model import _stroke_path   # the operator's own spline, not a copy of it
+    for number, spec in enumerate(character.strokes, 1):
+        colour = _ENDING_COLOURS[spec.ending]
+        xy, _, _ = _stroke_path(spec.points, spec.corners)
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=2.5, solid_capstyle='round')
+        ax.plot(*spec.points.T, '.', color='0.4', ms=4)
+        if spec.corners:
+            ax.plot(*spec.points[list(spec.corners)].T, 'kx', ms=6)
+        ax.annotate(str(number), spec.points[0], xytext=(-9, 3), textcoords='offset points',
+                    fontsize=9)
+        ax.annotate('', xy[-1], xytext=xy[max(0, len(xy) - 40)],
+                    arrowprops={'arrowstyle': '->', 'color': colour, 'lw': 1.5})
+    for ending, colour in _ENDING_COLOURS.items():
+        ax.plot([], [], color=colour, lw=2.5, label=ending)
+    ax.plot([], [], 'kx', label='corner')
+    ax.legend(loc='lower left', fontsize=8)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_aspect('equal')
+    ax.set_title('strokes in order, by ending')
+    ax.grid(alpha=0.3)
+
+    down = plan.pen_down & (plan.press_force > 0.05)
+    xy = plan.position[:, :2] * 1e3
+    segments = np.stack([xy[:-1], xy[1:]], axis=1)[down[:-1] & down[1:]]
+    width = (0.5 * (plan.press_force[:-1] + plan.press_force[1:]))[down[:-1] & down[1:]]
+    ax_plan.add_collection(LineCollection(segments, colors='k', linewidths=1.0 + 2.5 * width))
+    ax_plan.plot(*xy[~plan.pen_down].T, ',', color=(0.15, 0.3, 0.85, 0.5))
+    ax_plan.set_aspect('equal', adjustable='datalim')
+    ax_plan.autoscale()
+    ax_plan.set_xlabel('x [mm]')
+    ax_plan.set_ylabel('y [mm]')
+    ax_plan.set_title(f'one {plan.profile} trial (seed {plan.seed}): width ~ pressure')
+    ax_plan.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_trials_overlaid(plans, path, title: str | None = None) -> Path:
+    """Several planned trials of one profile (HandPlans) on one x-y axis, the brush path drawn
+    where it is down, one colour per trial: how much a writer varies from trial to trial."""
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    for k, plan in enumerate(plans):
+        xy = plan.position[:, :2] * 1e3
+        masked = np.where(plan.pen_down[:, None], xy, np.nan)
+        ax.plot(*masked.T, lw=1.2, color=plt.cm.tab10(k % 10), label=f'seed {plan.seed}')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [mm]')
+    ax.set_ylabel('y [mm]')
+    ax.grid(alpha=0.3)
+    ax.legend(loc='lower left', fontsize=7)
+    if title:
+        ax.set_title(title)
+    return _save(fig, path)

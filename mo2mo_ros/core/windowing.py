@@ -96,6 +96,24 @@ def cut_windows(channels: np.ndarray, n: int, d: int) -> tuple[np.ndarray, list[
     return np.stack([channels[s:s + n] for s in starts]), starts
 
 
+#: Channels of a motion (Motion.channels() order) that position_frame 'window' makes relative.
+PLANAR_CHANNELS = (0, 1)
+
+
+def window_anchors(windows: np.ndarray, frame: str) -> np.ndarray:
+    """(W, 1, C) offsets to subtract from (W, n, C) normalised windows (and to add back to what
+    is generated from them). frame 'window': each window's mean x and y move to 0.5, the middle
+    of the unit range, so the windows show the local shape of the path wherever it lies;
+    'absolute': zeros (the paper)."""
+    anchors = np.zeros((len(windows), 1, windows.shape[2]))
+    if frame == 'window':
+        planar = list(PLANAR_CHANNELS)
+        anchors[:, 0, planar] = windows[:, :, planar].mean(axis=1) - 0.5
+    elif frame != 'absolute':
+        raise ValueError(f'unknown position frame {frame!r}')
+    return anchors
+
+
 def merge_windows(windows: np.ndarray, starts, length: int) -> np.ndarray:
     """Rebuild an (length, C) series from (W, n, C) overlapping windows, paper Eq. (6).
 

@@ -28,7 +28,8 @@ from rclpy.task import Future
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
-from mo2mo_ros.core.operator_model import HandImpedance, load_characters, load_profiles, plan_writing
+from mo2mo_ros.core.operator_model import (HandImpedance, find_character, load_characters,
+                                           load_profiles, plan_writing)
 from mo2mo_ros.core.robot_model import joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, run_node, time_to_ns,
                                     wait_for_condition)
@@ -125,12 +126,15 @@ class OperatorNode(Node):
 
     def on_write_goal(self, goal) -> GoalResponse:
         problem = None
-        if goal.character not in self.characters:
-            problem = f'unknown character {goal.character!r} (have {sorted(self.characters)})'
-        elif self.profile_name(goal.skill) not in self.profiles:
+        if self.profile_name(goal.skill) not in self.profiles:
             problem = f'unknown skill {goal.skill!r} (have {sorted(self.profiles)})'
         elif self.plan is not None or self.writing is not None:
             problem = 'already writing'
+        else:
+            try:
+                find_character(goal.character, self.characters)
+            except (KeyError, ValueError) as error:  # ValueError: a KanjiVG entry it cannot plan
+                problem = str(error.args[0] if error.args else error)
         if problem:
             self.get_logger().error(f'write refused: {problem}')
             return GoalResponse.REJECT
@@ -148,7 +152,7 @@ class OperatorNode(Node):
         with self.lock:
             rest = self.leader_position.copy()
         profile = self.profiles[self.profile_name(goal.skill)]
-        plan = plan_writing(self.characters[goal.character], profile,
+        plan = plan_writing(find_character(goal.character, self.characters), profile,
                             seed=goal.seed, origin=self.origin, size=self.size, rest=rest)
         hand = HandImpedance.from_profile(profile)
         finished = Future()

@@ -44,7 +44,7 @@ from mo2mo_ros.core.progress import progress_bar
 from mo2mo_ros.testing import GraphWatch, LoopStalled, isolated_ros_environment
 from mo2mo_ros.tools.processes import NodeProcess
 
-STEPS = ('record', 'train', 'translate', 'replay', 'report')
+STEPS = ('record', 'train', 'translate', 'replay', 'unseen', 'report')
 PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -56,16 +56,16 @@ def log(message: str) -> None:
 class Trial:
     skill: str      # expert | non-expert
     number: int     # 1-based
-    character: str
+    character: str  # as the operator names it; ASCII (a bag name holds it)
+    seed: int = -1  # -1: the protocol's, number (+ 100 for a non-expert: never the same)
+
+    def __post_init__(self):
+        if self.seed == -1:
+            object.__setattr__(self, 'seed', self.number + (0 if self.skill == 'expert' else 100))
 
     @property
     def bag_name(self) -> str:
         return f'{self.skill}_{self.character}_{self.number}'
-
-    @property
-    def seed(self) -> int:
-        # expert and non-expert trials never share a seed
-        return self.number + (0 if self.skill == 'expert' else 100)
 
 
 def protocol(character: str, expert_trials: int, non_expert_trials: int) -> list[Trial]:
@@ -295,7 +295,8 @@ def translate_heldout(client: DemoClient, out: Path, heldout: Trial, model: Path
     return Path(answer.output_bag)
 
 
-def replay_translation(client: DemoClient, out: Path, generated: Path, redo: bool) -> Path:
+def replay_translation(client: DemoClient, out: Path, generated: Path, redo: bool,
+                       result_file: str = 'replay_result.json') -> Path:
     name = 'replay_' + generated.name
     path = out / 'bags' / name
     if path.exists() and not redo:
@@ -317,11 +318,31 @@ def replay_translation(client: DemoClient, out: Path, generated: Path, redo: boo
     if not result.success:
         raise RuntimeError(f'replay failed: {result.message}')
     log(f'replay: {result.message}')
-    (out / 'replay_result.json').write_text(json.dumps({
+    (out / result_file).write_text(json.dumps({
         'rms_position_error_m': list(result.rms_position_error),
         'rms_force_error_n': list(result.rms_force_error), 'duration_s': result.duration},
         indent=1))
     return path
+
+
+def unseen_character(client: DemoClient, out: Path, name: str, model: Path, redo: bool) -> dict:
+    """Task from the input, skill from the model: a character the model never saw (config/
+    evaluation.yaml's seeds), written once by each skill, the non-expert's translated and replayed
+    by the follower. Returns the trials and bags for the report."""
+    from mo2mo_ros.core.operator_model import find_character
+    from mo2mo_ros.tools.characters import key
+    from mo2mo_ros.tools.transfer import load_evaluation_config
+    seeds = load_evaluation_config()['evaluation_seeds']
+    character = key(find_character(name))
+    expert = Trial('expert', 1, character, seed=seeds['expert'][0])
+    novice = Trial('non-expert', 1, character, seed=seeds['non_expert'][0])
+    if record_trials(client, [expert, novice], out / 'bags', redo):
+        redo = True
+    generated = translate_heldout(client, out, novice, model, redo)
+    replay = replay_translation(client, out, generated, redo,
+                                result_file=f'replay_result_{character}.json')
+    return {'character': character, 'glyph': find_character(name).glyph, 'expert': expert,
+            'non-expert': novice, 'generated': generated, 'replay': replay}
 
 
 def pressing_force(motion: Motion) -> Motion:
@@ -334,7 +355,7 @@ def pressing_force(motion: Motion) -> Motion:
 
 
 def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Path,
-                 model: Path, argv: list[str]) -> Path:
+                 model: Path, argv: list[str], unseen: dict | None = None) -> Path:
     from mo2mo_ros.core.calligraphy import default_extent, render_calligraphy
     from mo2mo_ros.core.gan.checkpoint import file_sha256
     from mo2mo_ros.core.plots import plot_waveforms, plot_xy_trajectories
@@ -385,6 +406,9 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         render_calligraphy(motion, file, extent=extent)
         ink[name] = file.name
 
+    unseen_lines = []
+    if unseen:
+        unseen_lines = _unseen_section(out, unseen, figures)
     replay_result = json.loads((out / 'replay_result.json').read_text())
     lines = [
         '# mo2mo_ros demo report', '',
@@ -402,6 +426,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         '## Calligraphy (follower brush, rendered from tip path and pressure)', '',
         ' | '.join(ink), ' | '.join('---' for _ in ink),
         ' | '.join(f'![{name}](figures/{file})' for name, file in ink.items()), '',
+        *unseen_lines,
         '## Motion (paper Fig. 9) and x-y trajectories (Figs. 10-12)', '',
         '![waveforms](figures/waveforms.png)', '', '![xy](figures/xy_trajectories.png)', '',
         '![loss curves](gan/loss_curves.png)', '',
@@ -416,6 +441,33 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     report = out / 'report.md'
     report.write_text('\n'.join(lines))
     return report
+
+
+def _unseen_section(out: Path, unseen: dict, figures: Path) -> list[str]:
+    """Report lines for the unseen character: its Table II and its calligraphy."""
+    from mo2mo_ros.core.calligraphy import default_extent, render_calligraphy
+    from mo2mo_ros.tools.evaluate import dtw_table, format_table
+    bags = out / 'bags'
+    character = unseen['character']
+    table = dtw_table(read_motion(bags / unseen['expert'].bag_name),
+                      {'non-expert': read_motion(bags / unseen['non-expert'].bag_name),
+                       'generated': read_motion(unseen['generated'])})
+    (out / f'dtw_table_{character}.json').write_text(json.dumps(table, indent=1))
+    paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, '/follower/state'),
+             'expert': read_motion(bags / unseen['expert'].bag_name, '/follower/state'),
+             'robot': read_motion(unseen['replay'], '/follower/state')}
+    extent = default_extent(paths['expert'])
+    files = {}
+    for name, motion in paths.items():
+        files[name] = f'unseen_{character}_{name.replace("-", "_")}.png'
+        render_calligraphy(motion, figures / files[name], extent=extent)
+    return [f'## A character the model never saw: {unseen["glyph"]} (`{character}`)', '',
+            'Task from the input, skill from the model: one non-expert trial of a character '
+            'absent from training, translated and written by the follower (one trial each: '
+            'for the mean over the held-out set, run `transfer`).', '', '```',
+            format_table(table, title=f'Table II on {character}'), '```', '',
+            ' | '.join(files), ' | '.join('---' for _ in files),
+            ' | '.join(f'![{name}](figures/{file})' for name, file in files.items()), '']
 
 
 # ----------------------------------------------------------------------------------------------
@@ -435,6 +487,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--separate-processes', action='store_true',
                         help='run each node of the robot loop in its own process instead of '
                              'composed in one motion_copy_system process')
+    parser.add_argument('--unseen', default='心',
+                        help="after the protocol, translate and replay a character absent from "
+                             "training (default: %(default)s; 'none' to skip)")
     parser.add_argument('--redo', nargs='+', choices=STEPS, default=[],
                         help='redo these steps even if their results exist')
     return parser
@@ -493,8 +548,12 @@ def main(argv: list[str] | None = None) -> int:
             t = time.monotonic()
             replay_bag = replay_translation(client, out, generated, 'replay' in redo)
             timings['replay'] = time.monotonic() - t
+            t = time.monotonic()
+            unseen = (None if args.unseen == 'none' else
+                      unseen_character(client, out, args.unseen, model, 'unseen' in redo))
+            timings['unseen'] = time.monotonic() - t
         t = time.monotonic()
-        report = write_report(out, trials, generated, replay_bag, model, argv)
+        report = write_report(out, trials, generated, replay_bag, model, argv, unseen)
         timings['report'] = time.monotonic() - t
     except KeyboardInterrupt:
         log('interrupted: finished steps are kept; run the same command to resume')

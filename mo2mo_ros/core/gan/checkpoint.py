@@ -147,6 +147,8 @@ def load_checkpoint(path, device: str | torch.device = 'cpu') -> Checkpoint:
         config_data.setdefault('alignment_smoothing_s', 0.0)
         config_data.setdefault('time_warp', 0.0)
         config_data.setdefault('upsampling', 'transpose')
+        config_data.setdefault('position_frame', 'absolute')
+        config_data.setdefault('shape_correction', 'none')
         config = config_from_dict(config_data)
         normaliser = Normaliser.from_dict(json.loads(metadata['normaliser']))
         epoch = int(metadata['epoch'])

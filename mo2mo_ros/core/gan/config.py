@@ -18,6 +18,8 @@ NORMS = ('batch', 'instance', 'none')
 PAIRINGS = ('nearest', 'all')
 UPSAMPLINGS = ('transpose', 'linear')
 POSITION_AXES = ('x', 'y', 'z')
+POSITION_FRAMES = ('absolute', 'window')
+SHAPE_CORRECTIONS = ('none', 'affine')
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,8 @@ class GanConfig:
     time_warp: float
     # normalisation
     position_scaling: str
+    position_frame: str
+    shape_correction: str
     dataset_range_margin: float
     dataset_range_quantile: float
     # networks
@@ -83,6 +87,10 @@ class GanConfig:
         for name in ('position_scaling', 'force_scaling'):
             if getattr(self, name) not in SCALINGS:
                 problems.append(f'{name} must be one of {SCALINGS}')
+        if self.position_frame not in POSITION_FRAMES:
+            problems.append(f'position_frame must be one of {POSITION_FRAMES}')
+        if self.shape_correction not in SHAPE_CORRECTIONS:
+            problems.append(f'shape_correction must be one of {SHAPE_CORRECTIONS}')
         if self.upsampling not in UPSAMPLINGS:
             problems.append(f'upsampling must be one of {UPSAMPLINGS}')
         if self.pairing not in PAIRINGS:

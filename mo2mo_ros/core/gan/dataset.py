@@ -23,8 +23,65 @@ from torch.utils.data import Dataset
 
 from .. import dtw
 from ..motion import AXES, Motion
-from ..windowing import MinMax, cut_windows
+from ..windowing import MinMax, cut_windows, window_anchors
 from .config import GanConfig
+
+
+#: A sample is on the paper (for ShapeMap) when its z is within this of the motion's lowest z [m]:
+#: the brush presses ~1 mm into the paper and hovers 8-12 mm above it.
+ON_PAPER_BAND_M = 0.003
+
+
+class ShapeMap:
+    """A learned correction of a writer's proportions, the same for any character: x-y relative
+    to the character's centre (the middle of the x-y extent of the samples on the paper) mapped
+    by a 2 x 2 matrix, plus an offset,
+
+        p' = c + M (p - c) + b,
+
+    fitted by least squares from the non-expert's samples on the paper to the aligned expert's
+    (config.shape_correction: affine). A too-wide, squat or slanted writer is corrected about the
+    centre of whatever they write, which a network seeing absolute coordinates can only learn
+    for the characters it was trained on."""
+
+    def __init__(self, matrix, offset):
+        self.matrix = np.asarray(matrix, float).reshape(2, 2)
+        self.offset = np.asarray(offset, float).reshape(2)
+
+    @staticmethod
+    def on_paper(channels: np.ndarray) -> np.ndarray:
+        z = channels[:, 2]
+        return z <= z.min() + ON_PAPER_BAND_M
+
+    @classmethod
+    def centre(cls, channels: np.ndarray) -> np.ndarray:
+        xy = channels[cls.on_paper(channels), :2]
+        return 0.5 * (xy.min(axis=0) + xy.max(axis=0))
+
+    @classmethod
+    def fit(cls, pairs) -> 'ShapeMap':
+        """From [(non-expert (N, 6), expert aligned onto it (N, 6))] channel arrays."""
+        rows, targets = [], []
+        for novice, master in pairs:
+            mask = cls.on_paper(novice) & cls.on_paper(master)
+            c = cls.centre(novice)
+            rows.append(np.column_stack([novice[mask, :2] - c, np.ones(mask.sum())]))
+            targets.append(master[mask, :2] - c)
+        solution, *_ = np.linalg.lstsq(np.vstack(rows), np.vstack(targets), rcond=None)
+        return cls(solution[:2].T, solution[2])
+
+    def apply(self, channels: np.ndarray) -> np.ndarray:
+        out = np.array(channels, dtype=float)
+        c = self.centre(out)
+        out[:, :2] = c + (out[:, :2] - c) @ self.matrix.T + self.offset
+        return out
+
+    def to_dict(self) -> dict:
+        return {'matrix': self.matrix.tolist(), 'offset': self.offset.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> 'ShapeMap':
+        return cls(data['matrix'], data['offset'])
 
 
 class Normaliser:
@@ -35,8 +92,10 @@ class Normaliser:
     model, so an amplitude can be learned instead of copied from the input.
     """
 
-    def __init__(self, modes, dataset_bounds: MinMax | None = None):
+    def __init__(self, modes, dataset_bounds: MinMax | None = None,
+                 shape_map: ShapeMap | None = None):
         self.modes = tuple(modes)
+        self.shape_map = shape_map  # applied to an input before it is normalised
         if len(self.modes) != len(AXES):
             raise ValueError(f'need one scaling mode per axis {AXES}')
         if 'dataset' in self.modes and dataset_bounds is None:
@@ -62,15 +121,23 @@ class Normaliser:
         return MinMax(np.where(use_dataset, bounds.low, own.low),
                       np.where(use_dataset, bounds.high, own.high))
 
+    def prepare_input(self, channels: np.ndarray) -> np.ndarray:
+        """(N, 6) input channels as the generator was trained to see them (shape map applied)."""
+        return channels if self.shape_map is None else self.shape_map.apply(channels)
+
     def to_dict(self) -> dict:
-        return {'modes': list(self.modes),
+        data = {'modes': list(self.modes),
                 'dataset_bounds': None if self.dataset_bounds is None
                 else self.dataset_bounds.to_dict()}
+        if self.shape_map is not None:
+            data['shape_map'] = self.shape_map.to_dict()
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> 'Normaliser':
-        bounds = data.get('dataset_bounds')
-        return cls(data['modes'], MinMax.from_dict(bounds) if bounds is not None else None)
+        bounds, shape = data.get('dataset_bounds'), data.get('shape_map')
+        return cls(data['modes'], MinMax.from_dict(bounds) if bounds is not None else None,
+                   ShapeMap.from_dict(shape) if shape is not None else None)
 
 
 @dataclass
@@ -203,6 +270,8 @@ class PairedWindowDataset(Dataset):
         for (a, b), pair in zip(sequences, self.pairs):
             windows_a, _ = cut_windows(a, self.config.window, self.config.train_window_step)
             windows_b, _ = cut_windows(b, self.config.window, self.config.train_window_step)
+            anchors = window_anchors(windows_a, self.config.position_frame)
+            windows_a, windows_b = windows_a - anchors, windows_b - anchors
             inputs.append(windows_a)
             targets.append(windows_b)
             sources += [pair.non_expert_index] * len(windows_a)
@@ -255,13 +324,19 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
 
     window = config.dtw_window_samples
     pairs = pair_with_experts(non_expert, expert, window, config.pairing)
-    sequences = []
+    physical = []
     for pair in pairs:
         novice = non_expert[pair.non_expert_index]
         master = align_onto(novice, expert[pair.expert_index], window, config.alignment_axes,
                             config.alignment_smoothing_samples)
-        sequences.append((normaliser.stats_for(novice.channels()).normalise(novice.channels()),
-                          normaliser.stats_for(master.channels()).normalise(master.channels())))
+        physical.append((novice.channels(), master.channels()))
+    if config.shape_correction == 'affine' and normaliser.shape_map is None:
+        normaliser.shape_map = ShapeMap.fit(physical)
+    sequences = []
+    for novice, master in physical:
+        novice = normaliser.prepare_input(novice)
+        sequences.append((normaliser.stats_for(novice).normalise(novice),
+                          normaliser.stats_for(master).normalise(master)))
     return PairedWindowDataset(sequences, pairs, normaliser, config)
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from ..motion import Motion
-from ..windowing import cut_windows, merge_windows
+from ..windowing import cut_windows, merge_windows, window_anchors
 from .config import GanConfig
 from .dataset import Normaliser
 
@@ -35,9 +35,11 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
             f'{config.window} samples ({config.window / config.sample_rate_hz:g} s)')
     step = window_step or config.translate_window_step
 
-    channels = at_rate.channels()
+    channels = normaliser.prepare_input(at_rate.channels())
     stats = normaliser.stats_for(channels)
     windows, starts = cut_windows(stats.normalise(channels), config.window, step)
+    anchors = window_anchors(windows, config.position_frame)
+    windows = windows - anchors
     device = next(netG.parameters()).device
     generated = []
     with torch.inference_mode():
@@ -45,7 +47,7 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
             batch = torch.as_tensor(windows[first:first + GENERATOR_BATCH].transpose(0, 2, 1),
                                     dtype=torch.float32, device=device)
             generated.append(netG(batch).cpu().numpy().transpose(0, 2, 1))
-    merged = merge_windows(np.concatenate(generated), starts, len(at_rate))
+    merged = merge_windows(np.concatenate(generated) + anchors, starts, len(at_rate))
     physical = stats.rescale(merged)
 
     labels = {**motion.labels, 'skill': 'generated',
