@@ -157,13 +157,28 @@ def test_pairing_picks_the_matching_expert_and_aligns_onto_the_novice(config, de
 
 def test_pairing_with_every_expert(config, demos):
     experts, novices = demos
-    far = Motion(experts[0].t, experts[0].position + [0.05, 0.05, 0], experts[0].force)
+    far = Motion(experts[0].t, experts[0].position + [0.05, 0.05, 0], experts[0].force,
+                 dict(experts[0].labels))   # same task
     pairs = pair_with_experts(novices, [far, experts[0]], pairing='all')
     assert [(p.non_expert_index, p.expert_index) for p in pairs] == [
         (0, 1), (0, 0), (1, 1), (1, 0), (2, 1), (2, 0)]    # nearest first
     assert len(build_paired_dataset(experts, novices, config.replace(pairing='all'))) \
         == len(experts) * len(build_paired_dataset(experts, novices,
                                                    config.replace(pairing='nearest')))
+
+
+def test_pairing_stays_within_a_task(demos):
+    experts, novices = demos
+    def labelled(motion, task):
+        return Motion(motion.t, motion.position, motion.force, {**motion.labels, 'task': task})
+    # the other character's expert is the nearer one, yet each novice keeps to its own task
+    mine, other = labelled(experts[1], 'ju'), labelled(experts[0], 'ei')
+    tasks = ['ju', 'ju', 'ei']
+    pairs = pair_with_experts([labelled(m, t) for m, t in zip(novices, tasks)], [mine, other],
+                              pairing='all')
+    assert [(p.non_expert_index, p.expert_index) for p in pairs] == [(0, 0), (1, 0), (2, 1)]
+    # unlabelled (or no expert of its task): every expert, as before
+    assert len(pair_with_experts(novices[:1], [mine, other], pairing='all')) == 2
 
 
 def test_smoothed_alignment_recovers_a_time_warp_without_steps():

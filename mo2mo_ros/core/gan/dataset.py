@@ -180,14 +180,20 @@ def trim_idle(motion: Motion, keep_s: float | None) -> Motion:
 def pair_with_experts(non_expert: list[Motion], expert: list[Motion],
                       window: int | None = None, pairing: str = 'nearest') -> list[Pair]:
     """For each non-expert motion, the expert motion at the minimum x+y DTW distance
-    (pairing='nearest', the paper), or every expert motion, nearest first (pairing='all')."""
+    (pairing='nearest', the paper), or every expert motion, nearest first (pairing='all');
+    among the experts of the same task (labels['task']) when there are any: a training set of
+    several characters never pairs one character with another's expert."""
     if not expert:
         raise ValueError('no expert demonstration to pair with')
     pairs = []
     for i, novice in enumerate(non_expert):
-        distances = [dtw.pairing_distance(novice, master, window) for master in expert]
-        order = np.argsort(distances, kind='stable')
-        pairs += [Pair(i, int(j), float(distances[j]))
+        # a demonstration is paired with experts of its own task when the labels say which
+        task = novice.labels.get('task')
+        same = [j for j, master in enumerate(expert) if master.labels.get('task') == task]
+        candidates = same if task and same else list(range(len(expert)))
+        distances = {j: dtw.pairing_distance(novice, expert[j], window) for j in candidates}
+        order = sorted(candidates, key=lambda j: distances[j])
+        pairs += [Pair(i, j, float(distances[j]))
                   for j in (order[:1] if pairing == 'nearest' else order)]
     return pairs
 
