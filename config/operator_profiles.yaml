@@ -9,8 +9,8 @@
 #
 # The two profiles differ the way the paper (and calligraphy teaching) describes experts: the expert
 # presses into strokes and varies the pressure, ends strokes with tome / hane / harai, and moves at a
-# confident, smooth pace, and writes the model's proportions the same way every trial; the
-# non-expert writes slower and unevenly, with flat pressure, weak stroke endings, tremor and
+# confident, smooth pace, and keeps the model's proportions on average, while placing, sizing and
+# slanting each trial a little differently, as people do (shape: trial_*); the non-expert writes slower and unevenly, with flat pressure, weak stroke endings, tremor and
 # hesitations, and with *systematic* shape errors (proportions and slant off, harai cut short,
 # hane a stub) on top of a larger trial-to-trial jitter. Only the systematic part of the skill gap
 # can be learned from demonstrations: random jitter is different in every trial.
@@ -26,7 +26,7 @@ profiles:
       unevenness_wavelength_m: 0.06  # its spatial scale: at stroke speed a slow (~1-2 Hz) surge, well below tremor
       ramp_fraction: 0.12            # fraction of a stroke spent accelerating from / decelerating to rest
       corner_speed_factor: 0.45      # speed at a corner (turn) relative to the steady speed
-      trial_pace_cv: 0.04            # trial-to-trial variation of the overall pace (seeded)
+      trial_pace_cv: 0.08            # trial-to-trial variation of the overall pace (seeded)
       hover_pause_s: [0.05, 0.10]    # pause above the paper before each stroke (uniform range)
       rest_hold_s: 0.2               # still at rest before starting and after returning
     pressure:
@@ -36,7 +36,7 @@ profiles:
       entry_press_n: 0.45            # kihitsu: extra press as the brush is set down, decaying into the stroke
       entry_press_s: 0.10            # time to build up the down-force after touchdown
       corner_press_n: 0.6            # re-press at a corner
-      trial_level_cv: 0.05           # trial-to-trial variation of the level (seeded)
+      trial_level_cv: 0.10           # trial-to-trial variation of the level (seeded)
       min_n: 0.3                     # down-force never drops below this while the stroke body is drawn
       max_n: 3.0                     # ... nor above this
     endings:
@@ -69,8 +69,13 @@ profiles:
       count: [0, 0]                  # per character (uniform integer range)
       duration_s: [0.3, 0.6]
     shape:
-      jitter: 0.005                  # per-trial displacement of each control point (normalised box units)
-      scale_cv: 0.01                 # per-trial size variation
+      jitter: 0.008                  # per-trial displacement of each control point (normalised box units)
+      scale_cv: 0.05                 # per-trial size variation
+      # trial-to-trial layout (operator_model.trial_layout): people never write a character the
+      # same way twice, experts included; the skill (endings, pressure shape, pace) stays
+      trial_offset_m: 0.002          # std of the placement on the paper, per axis [m]
+      trial_aspect_cv: 0.04          # width / height ratio, log-normal at constant area
+      trial_slant_sd: 0.03           # extra shear x += s * (y - 0.5) of this trial
       # systematic shape (the same in every trial; an expert writes the model's proportions):
       # (operator_model.systematic_shape; measured as repeatable offsets of stroke_endpoints())
       width_factor: 1.0              # x extent relative to the model (about the box centre)
@@ -134,7 +139,10 @@ profiles:
       duration_s: [0.25, 0.45]
     shape:
       jitter: 0.015
-      scale_cv: 0.04
+      scale_cv: 0.05
+      trial_offset_m: 0.003
+      trial_aspect_cv: 0.04
+      trial_slant_sd: 0.03
       # Systematic errors, the same in every trial (what a teacher corrects; random jitter is not):
       width_factor: 1.08             # spreads the character sideways ...
       height_factor: 0.92            # ... and squats it: proportions off

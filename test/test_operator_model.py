@@ -176,10 +176,17 @@ def test_systematic_shape_transform():
 def test_non_expert_shape_errors_are_systematic_not_only_random():
     """The skill gap in x-y must be learnable: the non-expert's stroke ends are displaced from
     the expert's the same way in every trial (short harai, stub hane, slanted, squat and wide),
-    by more than the non-expert's own trial-to-trial spread; the expert is consistent."""
+    by more than the non-expert's own trial-to-trial spread; the expert is consistent. Each
+    trial's endpoints are taken about the mean of its stroke starts (where a short ending does
+    not move them): both writers place every trial a little differently (trial_offset_m), which
+    is not shape."""
     seeds = range(6)
-    expert = np.array([stroke_endpoints(plan_writing('ei', 'expert', s)) for s in seeds])
-    novice = np.array([stroke_endpoints(plan_writing('ei', 'non_expert', s)) for s in seeds])
+
+    def centred(points):
+        return points - points[:, 0].mean(axis=0)
+    expert = np.array([centred(stroke_endpoints(plan_writing('ei', 'expert', s))) for s in seeds])
+    novice = np.array([centred(stroke_endpoints(plan_writing('ei', 'non_expert', s)))
+                       for s in seeds])
     assert expert.shape == novice.shape == (6, 5, 2, 2)
     offset = np.linalg.norm(novice.mean(0) - expert.mean(0), axis=-1)    # (5 strokes, start/end)
     spread = np.linalg.norm(novice.std(0), axis=-1)
@@ -188,7 +195,10 @@ def test_non_expert_shape_errors_are_systematic_not_only_random():
         if ending == 'harai':   # cut short: the sweep ends millimetres early
             assert offset[k, 1] > 0.003 and offset[k, 1] > 2 * spread[k, 1], (k, offset, spread)
     assert np.median(offset) > 1.5 * np.median(spread)
-    assert np.linalg.norm(expert.std(0), axis=-1).max() < 0.5 * np.median(offset)
+    # the expert varies from trial to trial as people do (operator_profiles.yaml, trial_*), by
+    # millimetres: copying one expert trial is no longer a near-perfect answer
+    expert_spread = np.linalg.norm(expert.std(0), axis=-1)
+    assert 0.001 < expert_spread.max() < 0.008
 
     def hook_length(plan):   # x-y path of the hane from its ending to the top of its lift
         span = next(s for s in plan.strokes if s.ending == 'hane')
