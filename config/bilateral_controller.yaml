@@ -23,6 +23,9 @@ bilateral_controller:
     max_force: 40.0              # [N] per-axis command saturation
     workspace_min: [-0.01, -0.01, -0.015]  # [m]
     workspace_max: [0.21, 0.21, 0.07]      # [m]
+    # Bilateral: a robot whose partner's state is older than this (wall time) gets zero force until
+    # the partner is heard again (> the sims' republish_period 0.02 s; costs nothing in lockstep).
+    hold_timeout: 0.05           # [s]
     # No state for this many periods of wall time -> zero force, idle. 200 suits a real-time robot;
     # in lockstep a stalled state stalls physics too, so only a long gap means a dead robot.
     watchdog_periods: 5000
@@ -33,6 +36,9 @@ bilateral_controller:
     # Replay
     ease_in_duration: 1.0        # [s] from the follower's pose to the trajectory start
     ease_out_lift: 0.01          # [m] lift at the end, then rest with zero force
+    # A trajectory outside these is refused before it starts; while it runs, the reference is
+    # slowed to replay_max_speed and the follower's force held within gravity +- replay_max_force.
     replay_max_force: 10.0       # [N] a trajectory force above this per axis is refused (writing: 1-3 N)
     replay_max_speed: 1.0        # [m/s] a replay faster than this between samples is refused
+    replay_max_acceleration: 30.0  # [m/s^2] over 10 ms windows (demo: writing < 5, translation < 15)
     trajectory_topic: /motion/leader

@@ -1,8 +1,10 @@
-"""The control law alone (ROS-free): gains, observers and closed-loop stability on MuJoCo robots."""
+"""The control law alone (ROS-free): gains, observers and closed-loop stability on MuJoCo robots,
+command saturation and the replay envelope."""
 import numpy as np
 import pytest
 
 from mo2mo_ros.core.control import BilateralController, ControllerConfig, GRAVITY
+from mo2mo_ros.core.replay import TrajectoryLimits
 from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
 
 HOME = [0.05, 0.05, 0.01]
@@ -155,3 +157,31 @@ def test_commands_saturate_at_the_force_and_workspace_limits():
     law.observe([0.05, 0.05, 0.02], np.zeros(3), [0.05, 0.05, 0.02], np.zeros(3))
     law.bilateral()
     assert not law.last_saturation.force and not law.last_saturation.workspace
+
+
+def test_the_replay_envelope_clamps_the_force_beyond_gravity_and_never_speeds_up_past_it():
+    config = ControllerConfig()
+    envelope = TrajectoryLimits(config.workspace_min, config.workspace_max, max_force=2.0,
+                                max_speed=0.05)
+    gravity = np.array([0.0, 0.0, config.gravity_axis_mass * GRAVITY])
+    law = BilateralController(config)
+    for _ in range(50):
+        law.step_idle('follower', [0.1, 0.1, 0.02])    # at rest, holding gravity
+    # close to the reference: exactly the unlimited command
+    sample = ([0.1002, 0.1, 0.0199], [0.01, 0.0, 0.0], [0.0, 0.0, -0.5])
+    free = law.motion_copy(*sample)
+    assert np.array_equal(law.motion_copy(*sample, envelope=envelope), free)
+    assert not law.last_saturation.envelope
+    # 5 cm behind the reference and 2 cm above it: 2 N beyond gravity at most, per axis
+    far = ([0.15, 0.1, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    assert np.abs(law.motion_copy(*far) - gravity).max() > 10.0
+    tau = law.motion_copy(*far, envelope=envelope)
+    np.testing.assert_allclose(tau, gravity + [2.0, 0.0, -2.0], atol=1e-12)
+    assert law.last_saturation.envelope and not law.last_saturation.force
+    # moving at 0.2 m/s in +x: no force that pushes it faster, braking is allowed
+    for k in range(1, 100):
+        law.follower.update([0.1 + 0.2 * k * config.period, 0.1, 0.02], gravity)
+    assert law.follower.observer_velocity[0] > 0.19
+    assert law.motion_copy(*far, envelope=envelope)[0] == 0.0
+    behind = ([0.1, 0.1, 0.02], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    assert law.motion_copy(*behind, envelope=envelope)[0] == -2.0

@@ -130,6 +130,7 @@ class Saturation:
     """What a command clamp did this period, for logging limit hits."""
     force: bool = False
     workspace: bool = False
+    envelope: bool = False     # a replay's envelope (motion_copy) limited the command
 
 
 ROLES = ('leader', 'follower')
@@ -198,11 +199,18 @@ class BilateralController:
         return self._apply(role, tau_l if role == 'leader' else tau_f)
 
     def step_motion_copy(self, follower_position, leader_position, leader_velocity,
-                         leader_force) -> np.ndarray:
-        """One replay period: the follower against a saved (virtual) leader sample."""
+                         leader_force, envelope=None) -> np.ndarray:
+        """One replay period: the follower against a saved (virtual) leader sample; envelope
+        (max_force, max_speed), e.g. a replay.TrajectoryLimits: see motion_copy()."""
         self.follower.update(follower_position, self.applied['follower'])
         return self._apply('follower', self.motion_copy(leader_position, leader_velocity,
-                                                        leader_force))
+                                                        leader_force, envelope))
+
+    def step_released(self, role: str, position) -> np.ndarray:
+        """Zero force (its partner is silent): the observer still follows the robot."""
+        self.observer(role).update(position, self.applied[role])
+        self.last_saturation = Saturation()
+        return self._apply(role, np.zeros(3))
 
     def step_idle(self, role: str, position) -> np.ndarray:
         """Gravity compensation only: the robot floats."""
@@ -256,12 +264,32 @@ class BilateralController:
                                           sat_l.workspace or sat_f.workspace)
         return tau_l, tau_f
 
-    def motion_copy(self, leader_position, leader_velocity, leader_force) -> np.ndarray:
-        """Follower actuator force with a saved leader sample as the virtual leader."""
+    def motion_copy(self, leader_position, leader_velocity, leader_force,
+                    envelope=None) -> np.ndarray:
+        """Follower actuator force with a saved leader sample as the virtual leader.
+
+        envelope (anything with max_force [N] and max_speed [m/s], e.g. a replay.TrajectoryLimits):
+        per axis, the force beyond gravity compensation is clamped to +-max_force, and none that
+        speeds the follower up is given while it moves faster than max_speed (it may brake). The
+        workspace gate and actuator saturation still come last."""
         c, f = self.config, self.follower
         xdd_diff, xdd_comm = self._references(_vec(leader_position), _vec(leader_velocity),
                                               _vec(leader_force), f.position, f.velocity,
                                               f.external_force)
         tau_f = c.nominal_mass * (xdd_comm - xdd_diff) / 2 + f.disturbance
+        limited = False
+        if envelope is not None:
+            tau_f, limited = self._envelope(tau_f, envelope.max_force, envelope.max_speed)
         tau_f, self.last_saturation = self._saturate(tau_f, f.position)
+        self.last_saturation.envelope = limited
         return tau_f
+
+    def _envelope(self, tau, max_force: float, max_speed: float) -> tuple[np.ndarray, bool]:
+        """tau within the replay envelope (motion_copy()); tau itself when it already is."""
+        net = tau - self.gravity
+        velocity = self.follower.observer_velocity
+        limited = np.minimum(np.maximum(net, -max_force), max_force)
+        limited = np.where((np.abs(velocity) > max_speed) & (limited * velocity > 0), 0.0, limited)
+        if np.array_equal(limited, net):
+            return tau, False
+        return self.gravity + limited, True

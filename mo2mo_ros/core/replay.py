@@ -6,8 +6,13 @@ it lifts the brush and ends at rest with zero force, so a replay never stops pre
 
 check_trajectory() is the gate before a replay starts: a trajectory that leaves the controller's
 workspace (which also bounds how far below the paper, z = 0, the brush may press), whose force
-exceeds a plausible writing force, or whose speed is implausible is refused with a ValueError
-naming the first offending sample, the axis and the limit, before anything moves.
+exceeds a plausible writing force, or whose speed or acceleration is implausible is refused with a
+ValueError naming the first offending sample, the axis and the limit, before anything moves.
+
+While a replay runs, ReplayPlan.limited_sample() and the controller's envelope
+(control.BilateralController.motion_copy) hold the same limits: the reference never moves faster
+than max_speed, and the follower is never pushed harder than max_force nor sped up beyond
+max_speed, whatever the plan (limits set lower while it runs, a follower pushed off its path).
 """
 from __future__ import annotations
 
@@ -21,6 +26,10 @@ from mo2mo_ros.core.motion import Motion
 AXIS_NAMES = ('x', 'y', 'z')
 #: peak speed of a minimum-jerk move over its mean speed (distance / duration)
 MINIMUM_JERK_PEAK_SPEED = 1.875
+#: [s] acceleration is the change of the mean velocity over this, between consecutive windows:
+#: the GAN's 100 Hz sample period. Per 1 ms sample it would measure the encoder's 1 um counts
+#: (1 um / (1 ms)^2 = 1 m/s^2 per count) rather than the motion.
+ACCELERATION_WINDOW = 0.01
 
 
 @dataclass(frozen=True)
@@ -30,6 +39,7 @@ class TrajectoryLimits:
     workspace_max: np.ndarray   # (3,) [m]
     max_force: float = 10.0     # [N] |force| per axis: writing is 1-3 N
     max_speed: float = 1.0      # [m/s] |velocity| per axis
+    max_acceleration: float = 30.0  # [m/s^2] per axis, over ACCELERATION_WINDOW
 
     def __post_init__(self):
         for name in ('workspace_min', 'workspace_max'):
@@ -39,19 +49,39 @@ class TrajectoryLimits:
                 and np.all(self.workspace_min < self.workspace_max)):
             raise ValueError(f'workspace_min {self.workspace_min.tolist()} must be below '
                              f'workspace_max {self.workspace_max.tolist()} on every axis')
-        for name in ('max_force', 'max_speed'):
+        for name in ('max_force', 'max_speed', 'max_acceleration'):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a positive number, not {value}')
+
+
+def acceleration(motion: Motion, window: float = ACCELERATION_WINDOW) -> np.ndarray:
+    """(N >= 1, 3) [m/s^2]: at each sample, the change of the mean velocity between the two windows
+    before it, (p(t) - 2 p(t - w) + p(t - 2 w)) / w^2 on the linearly interpolated motion. The
+    motion is at rest before its first sample and after its last, as the replay's ease-in and
+    ease-out are: the last sample also carries the stop after it."""
+    t, p = motion.t, motion.position
+    n = len(t)
+    times = np.concatenate([t, t[-1] + window * np.arange(1, 3)])
+
+    def at(when):
+        return np.stack([np.interp(when, t, p[:, a]) for a in range(3)], axis=1)
+    with np.errstate(invalid='ignore', over='ignore'):
+        a = (at(times) - 2 * at(times - window) + at(times - 2 * window)) / window**2
+    last = a[n - 1:]   # the last sample's own value, then the stop after it: the worst is kept
+    out = a[:n].copy()
+    out[-1] = last[np.argmax(np.where(np.isnan(last), -1.0, np.abs(last)), axis=0), range(3)]
+    return out
 
 
 def check_trajectory(motion: Motion, limits: TrajectoryLimits) -> None:
     """Refuse a trajectory outside the envelope: ValueError naming the first offending sample.
 
     Checked per sample and axis: finite values, position within [workspace_min, workspace_max]
-    (workspace_min z bounds the press into the paper at z = 0), |force| <= max_force, and
-    |speed| <= max_speed from the previous sample. The earliest offending sample is named (at
-    one sample, in that order), with the axis, its value and the limit."""
+    (workspace_min z bounds the press into the paper at z = 0), |force| <= max_force, |speed|
+    <= max_speed from the previous sample and |acceleration| <= max_acceleration (acceleration()).
+    The earliest offending sample is named (at one sample, in that order), with the axis, its
+    value and the limit."""
     if len(motion) < 2:
         raise ValueError('trajectory needs at least 2 samples')
     t, p, f = motion.t, motion.position, motion.force
@@ -59,6 +89,15 @@ def check_trajectory(motion: Motion, limits: TrajectoryLimits) -> None:
     v = np.zeros_like(p)
     with np.errstate(invalid='ignore', over='ignore'):
         v[1:] = np.diff(p, axis=0) / np.diff(t)[:, None]
+    acc = acceleration(motion)
+    window_ms = 2 * ACCELERATION_WINDOW * 1e3
+
+    def acc_message(i, a):
+        where = (', starting from rest' if t[i] - t[0] < 2 * ACCELERATION_WINDOW
+                 else ', coming to rest after the last sample' if i == n - 1 else '')
+        return (f'acceleration {AXIS_NAMES[a]} = {acc[i, a]:.4g} m/s^2 (over the {window_ms:g} '
+                f'ms up to it{where}) exceeds the replay acceleration limit '
+                f'{limits.max_acceleration:g} m/s^2')
     lo, hi = limits.workspace_min, limits.workspace_max
     # (violations (N, 3), message for sample i on axis a)
     checks = (
@@ -79,6 +118,7 @@ def check_trajectory(motion: Motion, limits: TrajectoryLimits) -> None:
         (np.abs(v) > limits.max_speed,
          lambda i, a: f'speed {AXIS_NAMES[a]} = {v[i, a]:.4g} m/s (from sample {i - 1}) exceeds '
                       f'the replay speed limit {limits.max_speed:g} m/s'),
+        (np.abs(acc) > limits.max_acceleration, acc_message),
     )
     first = None
     for bad, message in checks:
@@ -124,6 +164,9 @@ class ReplayPlan:
     index: int = 0
     position_error: list = field(default_factory=list)  # per trajectory sample
     force_error: list = field(default_factory=list)
+    reference: np.ndarray | None = None   # the position limited_sample() last gave
+    limited_periods: int = 0              # periods limited_sample() slowed the reference in
+    enveloped_periods: int = 0            # periods the controller's envelope limited the force in
 
     def __len__(self) -> int:
         return len(self.position)
@@ -144,6 +187,25 @@ class ReplayPlan:
     def sample(self):
         i = min(self.index, len(self) - 1)
         return self.position[i], self.velocity[i], self.force[i]
+
+    def limited_sample(self, max_speed: float, period: float):
+        """sample() as the follower is given it: the reference position moves at most
+        max_speed * period per axis from the last one given (it falls behind the plan and
+        catches up at max_speed), and its velocity is at most max_speed. Exactly sample() while
+        the plan keeps to that, as a validated plan does unless the limit was lowered since."""
+        p, v, f = self.sample()
+        previous = p if self.reference is None else self.reference
+        step = max_speed * period
+        delta = p - previous
+        slowed = np.abs(delta) > step * (1 + 1e-9)   # a validated plan sits at the limit at most
+        if not (slowed.any() or (np.abs(v) > max_speed * (1 + 1e-9)).any()):
+            self.reference = p
+            return p, v, f
+        self.limited_periods += 1
+        p = np.where(slowed, previous + np.clip(delta, -step, step), p)
+        v = np.where(slowed, np.sign(delta) * max_speed, np.clip(v, -max_speed, max_speed))
+        self.reference = p
+        return p, v, f
 
     def advance(self) -> None:
         """On to the next control period's sample."""

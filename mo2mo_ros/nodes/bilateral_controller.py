@@ -16,14 +16,22 @@ Parameters (config_parameters() and parameters() below, each described with its 
 are checked at start: a negative gain, a zero nominal mass, workspace_min not below
 workspace_max, a period <= 0, ... stop the node with a message naming the parameter. The gains,
 observers, masses, workspace and period are read-only (the law and its observers are built from
-them at start); watchdog_periods, stall_timeout, peer_timeout, sync_duration, the replay's
-ease_in_duration, ease_out_lift, trajectory_topic and limits apply at once when set within range.
+them at start); watchdog_periods, hold_timeout, stall_timeout, peer_timeout, sync_duration, the
+replay's ease_in_duration, ease_out_lift, trajectory_topic and limits apply at once when set within
+range.
+
+Safety (docs/robot_loop.md, "Safety"), every check on the steady clock: in bilateral mode a robot
+whose partner's state is older than hold_timeout (50 ms) is sent zero force until the partner is
+heard again (in lockstep the sims ignore it, as they wait anyway; nothing else changes); no state
+for watchdog_periods -> zero force, idle. A replay is validated before it starts (workspace, speed,
+acceleration, force: replay_max_*) and held to the same envelope while it runs.
 """
 from __future__ import annotations
 
 from dataclasses import fields, replace
 import threading
 import time
+import traceback
 
 import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -44,6 +52,10 @@ from mo2mo_ros.nodes.diagnostics import watch_controller
 from mo2mo_ros.nodes.params import Param, declare_parameters, ordered
 
 IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
+#: [s] steady-clock period of the hold, watchdog and stall checks
+SAFETY_TICK = 0.01
+#: [s] longest ease-in a goal or ease_in_duration may ask for (a plan is built per period)
+MAX_EASE_IN = 60.0
 
 
 _POSITIVE = dict(low=0.0, low_open=True)
@@ -101,6 +113,9 @@ def parameters() -> list[Param]:
               choices=ROLES, min_length=1),
         Param('watchdog_periods', 5000, 'no state for this many control periods of wall time -> '
               'zero force, idle', 'periods', low=1, live=True),
+        Param('hold_timeout', 0.05, "bilateral: a robot whose partner's state is older than this "
+              '(wall time) gets zero force until the partner is heard again; keep it above the '
+              "sims' republish_period", 's', high=1.0, live=True, **_POSITIVE),
         Param('stall_timeout', 1.0, "wall time a robot's state waits for the other's before the "
               'stall is reported', 's', live=True, **_POSITIVE),
         Param('ready_periods', 10, '~/status says ready after this many periods answered', 'periods',
@@ -110,7 +125,7 @@ def parameters() -> list[Param]:
         Param('sync_duration', 1.0, 'robots that start bilateral apart are pulled together over '
               'this', 's', low=0.0, live=True),
         Param('ease_in_duration', 1.0, "replay: from the follower's pose to the trajectory start "
-              '(a goal may give its own)', 's', live=True, **_POSITIVE),
+              '(a goal may give its own)', 's', high=MAX_EASE_IN, live=True, **_POSITIVE),
         Param('ease_out_lift', 0.01, 'replay: lift at the end, then rest with zero force', 'm',
               low=0.0, live=True),
         Param('trajectory_topic', '/motion/leader', 'topic of the trajectory in a replayed bag (a '
@@ -119,6 +134,9 @@ def parameters() -> list[Param]:
               '(writing: 1-3 N)', 'N', live=True, **_POSITIVE),
         Param('replay_max_speed', 1.0, 'a trajectory faster than this between samples is refused',
               'm/s', live=True, **_POSITIVE),
+        Param('replay_max_acceleration', 30.0, 'a trajectory accelerating faster than this (over '
+              '10 ms windows) is refused (writing: < 5, translations: < 15)', 'm/s^2', live=True,
+              **_POSITIVE),
     ]
 
 
@@ -141,11 +159,11 @@ class BilateralControllerNode(Node):
         values = declare_parameters(
             self, config_parameters(ControllerConfig()) + parameters(),
             cross_checks=(ordered('workspace_min', 'workspace_max', 'm'), _robots_check),
-            apply={name: name for name in ('watchdog_periods', 'stall_timeout', 'peer_timeout',
-                                           'sync_duration', 'ease_in_duration', 'ease_out_lift',
-                                           'trajectory_topic')}
+            apply={name: name for name in ('watchdog_periods', 'hold_timeout', 'stall_timeout',
+                                           'peer_timeout', 'sync_duration', 'ease_in_duration',
+                                           'ease_out_lift', 'trajectory_topic')}
             | {name: lambda node, value, name=name: node.set_replay_limit(name, value)
-               for name in ('replay_max_force', 'replay_max_speed')},
+               for name in ('replay_max_force', 'replay_max_speed', 'replay_max_acceleration')},
             lock=self.lock)
         self.config = ControllerConfig.from_dict({f.name: values[f.name]
                                                   for f in fields(ControllerConfig)})
@@ -154,6 +172,7 @@ class BilateralControllerNode(Node):
         self.sync_mode = values['sync_mode']
         self.robots = tuple(values['robots'])
         self.watchdog_periods = values['watchdog_periods']
+        self.hold_timeout = values['hold_timeout']
         self.stall_timeout = values['stall_timeout']
         self.ready_periods = values['ready_periods']
         self.peer_timeout = values['peer_timeout']
@@ -161,10 +180,12 @@ class BilateralControllerNode(Node):
         self.ease_in_duration = values['ease_in_duration']
         self.ease_out_lift = values['ease_out_lift']
         self.trajectory_topic = values['trajectory_topic']
-        # a replayed trajectory must stay in the workspace and under these (checked before it starts)
+        # a replayed trajectory must stay in the workspace and under these (checked before it
+        # starts), and the replay is held to them while it runs
         self.replay_limits = TrajectoryLimits(
             workspace_min=self.config.workspace_min, workspace_max=self.config.workspace_max,
-            max_force=values['replay_max_force'], max_speed=values['replay_max_speed'])
+            max_force=values['replay_max_force'], max_speed=values['replay_max_speed'],
+            max_acceleration=values['replay_max_acceleration'])
 
         # Callbacks never block (the replay action is a coroutine the control loop resolves), so
         # one thread serves all; the lock (above) guards the same state when hosted on a
@@ -184,6 +205,10 @@ class BilateralControllerNode(Node):
         self.stalled = ''                 # what a stalled loop waits for
         self.period_mismatch_logged = False
         self.limit_hits = 0
+        self.holding = ()                 # bilateral: the silent robots while both get zero force
+        self.hold_since = 0.0
+        self.hold_count = 0               # holds begun since start
+        self.hold_sent = set()            # the robots sent zero force in this hold
 
         self.command_pubs = {r: self.create_publisher(RobotCommand, f'/{r}/command', CONTROL_QOS)
                              for r in ROLES}
@@ -196,8 +221,8 @@ class BilateralControllerNode(Node):
         self.virtual_leader_pub = self.create_publisher(RobotState, '/motion/virtual_leader',
                                                         CONTROL_QOS)
         self.status_pub = self.create_publisher(LoopStatus, '~/status', LATCHED_QOS)
-        self.diagnostics = watch_controller(self)   # /diagnostics, 1 Hz (nodes/diagnostics.py)
         self._status = None
+        self.diagnostics = watch_controller(self)   # /diagnostics, 1 Hz (nodes/diagnostics.py)
         self.state_subs = {
             role: self.create_subscription(RobotState, f'/{role}/state',
                                            lambda msg, role=role: self.on_state(role, msg),
@@ -205,8 +230,8 @@ class BilateralControllerNode(Node):
             for role in self.robots}
         self.create_service(SetMode, '~/set_mode', self.on_set_mode)
         self.create_service(Trigger, '~/estop', self.on_estop)
-        # watchdog and stall checks on the wall clock: /clock stops when the loop does
-        self.create_timer(0.05, self.check_watchdog, clock=STEADY_CLOCK)
+        # hold, watchdog and stall checks on the wall clock: /clock stops when the loop does
+        self.create_timer(SAFETY_TICK, self.check_watchdog, clock=STEADY_CLOCK)
         self.replay_server = ActionServer(
             self, Replay, '~/replay', execute_callback=self.execute_replay,
             goal_callback=self.on_replay_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
@@ -219,7 +244,8 @@ class BilateralControllerNode(Node):
             f'g_f {self.config.force_filter_pole:g} rad/s, period {self.config.period * 1e3:g} ms')
 
     def set_replay_limit(self, name: str, value: float) -> None:
-        """A live replay_max_force / replay_max_speed: goals from now on are checked against it."""
+        """A live replay_max_*: goals from now on are checked against it, and a running replay
+        is held to it from the next period."""
         self.replay_limits = replace(self.replay_limits, **{name.removeprefix('replay_'): value})
 
     @property
@@ -287,7 +313,7 @@ class BilateralControllerNode(Node):
                 self.pending_since[role] = now
             self.pending[role] = (stamp, msg.position)  # a fresh array per message; observers copy
             if self.sync_mode == 'realtime':
-                self.step_realtime(role)
+                self.step_realtime(role, now)
             else:
                 self.step_lockstep()
 
@@ -321,10 +347,13 @@ class BilateralControllerNode(Node):
             self.stalled = ''
             self.publish_status()
 
-    def step_realtime(self, role: str) -> None:
-        """Real-time robots step on their own clocks: answer each state as it comes."""
+    def step_realtime(self, role: str, now: float) -> None:
+        """Real-time robots step on their own clocks: answer each state as it comes (in
+        bilateral mode with zero force while the partner is silent: hold_timeout)."""
         stamp, position = self.pending[role]
-        if self.mode == BILATERAL:
+        if self.mode == BILATERAL and self.silent_robots(now):
+            tau = self.law.step_released(role, position)
+        elif self.mode == BILATERAL:
             tau = self.law.step_bilateral_one(role, position)
             self.log_limits()
         elif role == 'follower':
@@ -341,10 +370,12 @@ class BilateralControllerNode(Node):
         replay = self.replay
         if self.mode != MOTION_COPY or replay is None or replay.done:
             return self.law.step_idle('follower', position)
-        p, v, f = replay.sample()
-        tau = self.law.step_motion_copy(position, p, v, f)
-        if replay.in_trajectory:
-            self.virtual_leader_pub.publish(robot_state(stamp, 'virtual_leader', p, v, f))
+        if replay.in_trajectory:   # the saved trajectory, as the plan has it
+            self.virtual_leader_pub.publish(robot_state(stamp, 'virtual_leader', *replay.sample()))
+        limits = self.replay_limits
+        p, v, f = replay.limited_sample(limits.max_speed, self.config.period)
+        tau = self.law.step_motion_copy(position, p, v, f, envelope=limits)
+        replay.enveloped_periods += self.law.last_saturation.envelope
         replay.record_error(self.law.follower.position, self.law.follower.external_force)
         replay.advance()
         self.log_limits()
@@ -375,9 +406,10 @@ class BilateralControllerNode(Node):
 
     def log_limits(self) -> None:
         sat = self.law.last_saturation
-        if sat.force or sat.workspace:
+        if sat.force or sat.workspace or sat.envelope:
             self.limit_hits += 1
-            what = ' and '.join(w for w, hit in (('force', sat.force), ('workspace', sat.workspace)) if hit)
+            what = ' and '.join(w for w, hit in (('force', sat.force), ('workspace', sat.workspace),
+                                                 ('replay envelope', sat.envelope)) if hit)
             self.get_logger().warning(f'{what} limit hit: command saturated '
                                       f'({self.limit_hits} periods so far)',
                                       throttle_duration_sec=1.0)
@@ -433,11 +465,48 @@ class BilateralControllerNode(Node):
                                   f'{self.stalled}')
         self.publish_status()
 
+    def silent_robots(self, now: float) -> list[str]:
+        """The robots heard from before whose state is older than hold_timeout (wall time)."""
+        return [r for r in self.robots if self.last_state_wall[r] is not None
+                and now - self.last_state_wall[r] > self.hold_timeout]
+
+    def check_hold(self, now: float) -> None:
+        """Bilateral: zero force to both robots as soon as one falls silent for hold_timeout,
+        as a drive does when its partner's data is stale; the law goes on when it is heard
+        again. Lockstep sims wait for the silent one anyway (nothing moves) and ignore the
+        command: it is stamped 0, which is no period of theirs once period 0 is answered (until
+        then it is not sent)."""
+        silent = tuple(self.silent_robots(now)) if self.mode == BILATERAL else ()
+        if silent and not self.holding:
+            self.hold_since = now
+            self.hold_count += 1
+            self.hold_sent = set()
+            gap = max(now - self.last_state_wall[r] for r in silent)
+            message = (f'no state from {", ".join(silent)} for {gap * 1e3:.0f} ms (hold_timeout '
+                       f'{self.hold_timeout * 1e3:g} ms): zero force until it is heard again')
+            # (one call site per severity: rclpy refuses one at two) in lockstep a busy machine
+            # looks the same and nothing moves meanwhile: a stall persisting is warned of later
+            if self.sync_mode == 'lockstep':
+                self.get_logger().info(message, throttle_duration_sec=1.0)
+            else:
+                self.get_logger().warning(message, throttle_duration_sec=1.0)
+        elif self.holding and not silent and self.mode == BILATERAL:
+            self.get_logger().info(f'{", ".join(self.holding)} heard again after '
+                                   f'{now - self.hold_since:.2f} s: bilateral control goes on',
+                                   throttle_duration_sec=1.0)
+        self.holding = silent
+        for role in self.robots if silent else ():
+            if role not in self.hold_sent and (self.sync_mode == 'realtime'
+                                               or self.last_stamp[role] > 0):
+                self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
+                self.hold_sent.add(role)
+
     def check_watchdog(self) -> None:
         with self.lock:
             now = time.monotonic()
             self.check_stall(now)
             self.publish_status()
+            self.check_hold(now)
             if self.mode == IDLE:
                 return
             needed = ('follower',) if self.mode == MOTION_COPY else self.robots
@@ -489,6 +558,13 @@ class BilateralControllerNode(Node):
             result.message = f'cannot replay {goal.trajectory_bag!r}: {error}'
             self.get_logger().error(result.message)
             return result
+        except Exception as error:  # noqa: BLE001 - last resort: the goal is answered, logged
+            goal_handle.abort()
+            result.success = False
+            result.message = (f'cannot replay {goal.trajectory_bag!r}: unexpected '
+                              f'{type(error).__name__}: {error}')
+            self.get_logger().error(f'{result.message}\n{traceback.format_exc()}')
+            return result
 
         self.get_logger().info(f'replaying {goal.trajectory_bag} ({motion.duration:.2f} s)')
         outcome = await self.replay_finished
@@ -511,15 +587,22 @@ class BilateralControllerNode(Node):
             result.message = (f'replayed {result.duration:.2f} s: rms position error '
                               f'{np.round(rms_position * 1e3, 3).tolist()} mm, rms force error '
                               f'{np.round(rms_force, 3).tolist()} N')
+            if plan.limited_periods or plan.enveloped_periods:
+                result.message += (f'; held to the replay envelope: reference slowed in '
+                                   f'{plan.limited_periods}, force limited in '
+                                   f'{plan.enveloped_periods} periods')
         self.get_logger().info(result.message)
         return result
 
     def validated_replay_plan(self, motion, start, ease_in: float):
         """The replay plan, once the trajectory and its ease-in are inside replay_limits
-        (workspace, replay_max_force, replay_max_speed); ValueError naming the first offending
-        sample otherwise, before anything moves."""
+        (workspace, replay_max_force, replay_max_speed, replay_max_acceleration); ValueError
+        naming the first offending sample otherwise, before anything moves."""
         if not np.isfinite(ease_in):
             raise ValueError(f'ease_in_duration {ease_in} s is not finite')
+        if ease_in > MAX_EASE_IN:
+            raise ValueError(f'ease_in_duration {ease_in:g} s is longer than the {MAX_EASE_IN:g} s '
+                             'allowed')
         return build_replay_plan(motion, start, self.config.period, ease_in=ease_in,
                                  lift=self.ease_out_lift, limits=self.replay_limits)
 
