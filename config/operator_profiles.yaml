@@ -70,12 +70,13 @@ profiles:
       duration_s: [0.3, 0.6]
     shape:
       jitter: 0.008                  # per-trial displacement of each control point (normalised box units)
-      scale_cv: 0.05                 # per-trial size variation
+      scale_cv: 0.03                 # per-trial size variation
       # trial-to-trial layout (operator_model.trial_layout): people never write a character the
-      # same way twice, experts included; the skill (endings, pressure shape, pace) stays
-      trial_offset_m: 0.002          # std of the placement on the paper, per axis [m]
-      trial_aspect_cv: 0.04          # width / height ratio, log-normal at constant area
-      trial_slant_sd: 0.03           # extra shear x += s * (y - 0.5) of this trial
+      # same way twice, experts included (though more consistently than a beginner: consistency
+      # is part of the skill); the skill features (endings, pressure shape, pace) stay
+      trial_offset_m: 0.0015         # std of the placement on the paper, per axis [m]
+      trial_aspect_cv: 0.03          # width / height ratio, log-normal at constant area
+      trial_slant_sd: 0.02           # extra shear x += s * (y - 0.5) of this trial
       # systematic shape (the same in every trial; an expert writes the model's proportions):
       # (operator_model.systematic_shape; measured as repeatable offsets of stroke_endpoints())
       width_factor: 1.0              # x extent relative to the model (about the box centre)

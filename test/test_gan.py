@@ -235,7 +235,7 @@ def test_shape_map_recovers_a_writers_proportions_about_any_centre():
     for centre in ((0.10, 0.10), (0.03, -0.04)):    # the same writer, two places on the paper
         novice = np.zeros((400, 6))
         novice[:, :2] = centre + rng.uniform(-0.04, 0.04, (400, 2))
-        novice[::4, 2] = 0.01                        # pen-up samples: not fitted, still mapped
+        novice[1:-1:4, 2] = 0.01                     # pen-up samples: not fitted, still mapped
         master = novice.copy()
         c = ShapeMap.centre(novice)
         master[:, :2] = c + (novice[:, :2] - c) @ matrix.T + offset

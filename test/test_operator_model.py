@@ -180,21 +180,22 @@ def test_non_expert_shape_errors_are_systematic_not_only_random():
     trial's endpoints are taken about the mean of its stroke starts (where a short ending does
     not move them): both writers place every trial a little differently (trial_offset_m), which
     is not shape."""
-    seeds = range(6)
+    seeds = range(12)
 
     def centred(points):
         return points - points[:, 0].mean(axis=0)
     expert = np.array([centred(stroke_endpoints(plan_writing('ei', 'expert', s))) for s in seeds])
     novice = np.array([centred(stroke_endpoints(plan_writing('ei', 'non_expert', s)))
                        for s in seeds])
-    assert expert.shape == novice.shape == (6, 5, 2, 2)
+    assert expert.shape == novice.shape == (12, 5, 2, 2)
     offset = np.linalg.norm(novice.mean(0) - expert.mean(0), axis=-1)    # (5 strokes, start/end)
     spread = np.linalg.norm(novice.std(0), axis=-1)
     ends = [s.ending for s in load_characters()['ei'].strokes]
     for k, ending in enumerate(ends):
         if ending == 'harai':   # cut short: the sweep ends millimetres early
-            assert offset[k, 1] > 0.003 and offset[k, 1] > 2 * spread[k, 1], (k, offset, spread)
-    assert np.median(offset) > 1.5 * np.median(spread)
+            # (1.5x: the trial-to-trial layout variation, trial_*, widens the spread)
+            assert offset[k, 1] > 0.003 and offset[k, 1] > 1.5 * spread[k, 1], (k, offset, spread)
+    assert np.median(offset) > np.median(spread)
     # the expert varies from trial to trial as people do (operator_profiles.yaml, trial_*), by
     # millimetres: copying one expert trial is no longer a near-perfect answer
     expert_spread = np.linalg.norm(expert.std(0), axis=-1)

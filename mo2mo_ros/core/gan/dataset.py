@@ -70,10 +70,22 @@ class ShapeMap:
         solution, *_ = np.linalg.lstsq(np.vstack(rows), np.vstack(targets), rcond=None)
         return cls(solution[:2].T, solution[2])
 
+    @classmethod
+    def writing_weight(cls, channels: np.ndarray, ramp: int = 30) -> np.ndarray:
+        """(N,) 1 from the first to the last sample on the paper, falling linearly to 0 over
+        `ramp` samples outside: the approach from and the return to the rest pose (where the
+        hand waits, not part of the character) keep their place."""
+        on = np.flatnonzero(cls.on_paper(channels))
+        index = np.arange(len(channels))
+        outside = np.maximum(on[0] - index, index - on[-1]).clip(min=0)
+        return np.clip(1.0 - outside / ramp, 0.0, 1.0)
+
     def apply(self, channels: np.ndarray) -> np.ndarray:
         out = np.array(channels, dtype=float)
         c = self.centre(out)
-        out[:, :2] = c + (out[:, :2] - c) @ self.matrix.T + self.offset
+        mapped = c + (out[:, :2] - c) @ self.matrix.T + self.offset
+        w = self.writing_weight(out)[:, None]
+        out[:, :2] = w * mapped + (1 - w) * out[:, :2]
         return out
 
     def to_dict(self) -> dict:
