@@ -33,7 +33,7 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>svgpathtools-pip</exec_depend>
-  <!-- pip-only: mcap, safetensors, dtaidistance, kanjivg
+  <!-- pip-only: mcap, safetensors, dtaidistance, kanjivg, foxglove-sdk
        No rosdep key exists for these: install them with pip, pinned in requirements.txt. -->
 
   <test_depend>action_msgs</test_depend>

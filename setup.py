@@ -14,6 +14,7 @@ executables = {
     'operator': 'mo2mo_ros.nodes.operator:main',
     'motion_copy_system': 'mo2mo_ros.nodes.motion_copy_system:main',
     'translator': 'mo2mo_ros.nodes.translator:main',
+    'live_view': 'mo2mo_ros.nodes.live_view:main',
     'train': 'mo2mo_ros.tools.train:main',
     'evaluate': 'mo2mo_ros.tools.evaluate:main',
     'demo': 'mo2mo_ros.tools.demo:main',

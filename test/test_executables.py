@@ -25,6 +25,8 @@ NODES = {
     'operator': (['--params-file', str(CONFIG / 'operator.yaml')], '/operator'),
     'recorder': (['--params-file', str(CONFIG / 'recorder.yaml')], '/recorder'),
     'translator': (['--params-file', str(CONFIG / 'translator.yaml')], '/translator'),
+    'live_view': (['--params-file', str(CONFIG / 'live_view.yaml'), '-p', 'port:=0'],
+                  '/live_view'),
 }
 
 

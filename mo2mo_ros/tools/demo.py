@@ -89,8 +89,10 @@ def bag_is_complete(path: Path) -> bool:
 class Graph:
     """The node processes of the motion-copying system, stopped with SIGINT on exit."""
 
-    def __init__(self, out: Path, config_dir: Path, separate: bool = False):
+    def __init__(self, out: Path, config_dir: Path, separate: bool = False,
+                 live_view: bool = False):
         self.out, self.config, self.separate = out, config_dir, separate
+        self.live_view = live_view
         self.processes: list[NodeProcess] = []
 
     def start(self, executable: str, params_file: str, *extra: str) -> None:
@@ -111,6 +113,8 @@ class Graph:
         self.start('recorder', 'recorder.yaml', '-p', f'output_dir:={self.out / "bags"}')
         self.start('translator', 'translator.yaml',
                    '-p', f'output_dir:={self.out / "translations"}')
+        if self.live_view:
+            self.start('live_view', 'live_view.yaml')
         log(f'graph up: {len(self.processes)} node processes, logs in {self.out / "logs"}')
         return self
 
@@ -487,6 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--separate-processes', action='store_true',
                         help='run each node of the robot loop in its own process instead of '
                              'composed in one motion_copy_system process')
+    parser.add_argument('--live-view', action='store_true',
+                        help='watch in Foxglove: ws://127.0.0.1:8765 (config/live_view.yaml)')
     parser.add_argument('--unseen', default='心',
                         help="after the protocol, translate and replay a character absent from "
                              "training (default: %(default)s; 'none' to skip)")
@@ -527,7 +533,8 @@ def main(argv: list[str] | None = None) -> int:
     spinner.start()
     timings = {}
     try:
-        with Graph(out, config_dir, separate=args.separate_processes) as graph:
+        with Graph(out, config_dir, separate=args.separate_processes,
+                   live_view=args.live_view) as graph:
             client.wait_ready(graph)
             t = time.monotonic()
             if record_trials(client, trials, out / 'bags', 'record' in redo):

@@ -1,0 +1,153 @@
+"""live_view: watch a demonstration live in Foxglove (the foxglove SDK's WebSocket server).
+
+    ros2 run mo2mo_ros live_view --ros-args --params-file config/live_view.yaml
+    # then in Foxglove: Open connection -> Foxglove WebSocket -> ws://127.0.0.1:8765
+
+Subscribes leader/state, follower/state and motion/virtual_leader (mo2mo_msgs/RobotState; names
+relative, so a namespace moves it with its robot pair) and serves, at `rate`:
+  /live_view/scene   foxglove.SceneUpdate: tip/<robot> (a sphere and the external force arrow),
+                     ink/<k> (the follower's ink trail, line strips as wide as the brush under its
+                     Fz), paper (the plane z = 0); frame `frame_id`
+  /live_view/<robot> JSON {t, x, y, z, fx, fy, fz} per robot, for Plot panels (/live_view/follower.fz)
+The scene is mo2mo_ros.core.live_scene's; this node only feeds it and sends what changed (all of
+it to a client that subscribes). It costs the robot loop nothing noticeable: BEST_EFFORT keep-last
+subscriptions of queue_depth (a publisher never waits for it; states beyond the depth between two
+updates are dropped, not queued), taken at each update rather than one executor callback per
+state, no callback blocks, nothing is encoded while no client subscribes. Every parameter is
+read-only.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import foxglove
+from foxglove.channels import SceneUpdateChannel
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from mo2mo_msgs.msg import RobotState
+from mo2mo_ros.core.bag_io import BagError, decode_robot_state
+from mo2mo_ros.core.live_scene import (PLOT_SCHEMA, ROBOTS, STATE_TOPICS, LiveScene,
+                                       frame_topic, to_scene_update)
+from mo2mo_ros.nodes.common import STEADY_CLOCK, run_node
+from mo2mo_ros.nodes.params import Param, declare_parameters
+
+
+def parameters() -> list[Param]:
+    positive = dict(low=0.0, low_open=True)
+    return [
+        Param('host', '127.0.0.1', "address the WebSocket server binds ('0.0.0.0': every interface)",
+              pattern=r'\S+'),
+        Param('port', 8765, 'WebSocket port (0: any free one, logged)', low=0, high=65535),
+        Param('rate', 30.0, 'scene and plot updates per second', 'Hz', high=200.0, **positive),
+        Param('queue_depth', 100, 'states kept per robot between two updates (BEST_EFFORT '
+              'keep-last; 1 kHz / rate of them arrive)', 'messages', low=1),
+        Param('frame_id', 'world', 'frame of the scene entities', pattern=r'\S+'),
+        Param('trail_spacing', 0.0005, 'one ink trail point this far from the last', 'm', low=0.0),
+        Param('max_trail_points', 20000, 'ink trail kept; beyond it the oldest goes', 'points',
+              low=200),
+        Param('arrow_scale', 0.01, 'force arrow length per newton', 'm/N', **positive),
+        Param('tip_diameter', 0.006, 'diameter of the tip spheres', 'm', **positive),
+    ]
+
+
+class _SubscribeListener(foxglove.ServerListener):
+    """A client subscribing to the scene gets all of it at the next update (server thread)."""
+
+    def __init__(self, scene_topic: str, event: threading.Event):
+        self.scene_topic, self.event = scene_topic, event
+
+    def on_subscribe(self, client, channel) -> None:
+        if channel.topic == self.scene_topic:
+            self.event.set()
+
+
+class LiveViewNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__(kwargs.pop('node_name', 'live_view'), **kwargs)
+        values = declare_parameters(self, parameters())
+        self.frame_id = values['frame_id']
+        self.arrow_scale = values['arrow_scale']
+        self.tip_diameter = values['tip_diameter']
+        self.scene = LiveScene(trail_spacing_m=values['trail_spacing'],
+                               max_trail_points=values['max_trail_points'])
+        self.updates = 0                         # scene updates sent
+        self._full = threading.Event()
+        self._foxglove = foxglove.Context()       # this node's channels only (tests run several)
+        scene_topic = frame_topic('scene')
+        self.scene_channel = SceneUpdateChannel(scene_topic, context=self._foxglove)
+        self.plot_channels = {robot: foxglove.Channel(frame_topic(robot), schema=PLOT_SCHEMA,
+                                                      context=self._foxglove) for robot in ROBOTS}
+        try:
+            self.server = foxglove.start_server(
+                name='mo2mo_ros live_view', host=values['host'], port=values['port'],
+                context=self._foxglove, server_listener=_SubscribeListener(scene_topic, self._full))
+        except Exception as error:  # noqa: BLE001 - the SDK's RuntimeError: a refused start
+            raise OSError(f'cannot serve on {values["host"]}:{values["port"]}: {error}') from None
+        self.port = self.server.port
+        # The state subscriptions live on a node no executor spins: each update takes what
+        # arrived since the last one, as raw CDR. An executor callback per state (2-3 kHz) cost a
+        # quarter of a core here. Names resolve as this node's would.
+        self._taps = Node('_live_view_taps', context=self.context, use_global_arguments=False,
+                          enable_rosout=False, start_parameter_services=False)
+        qos = QoSProfile(depth=values['queue_depth'], history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._state_subs = {
+            robot: self._taps.create_subscription(RobotState, self.resolve_topic_name(topic),
+                                                  lambda msg: None, qos)
+            for robot, topic in STATE_TOPICS.items()}
+        self.create_timer(1.0 / values['rate'], self._publish, clock=STEADY_CLOCK)
+        self.get_logger().info(
+            f'live view on ws://{values["host"]}:{self.port} ({scene_topic}, '
+            f'{frame_topic("<robot>")}); Foxglove: {self.server.app_url()}')
+
+    def _take_states(self) -> None:
+        add = self.scene.add_state
+        for robot, subscription in self._state_subs.items():
+            take = subscription.handle.take_message
+            while (taken := take(RobotState, True)) is not None:   # raw CDR: a struct unpack
+                try:
+                    stamp_ns, values = decode_robot_state(taken[0])
+                except BagError as error:
+                    self.get_logger().error(f'{robot}: {error}', throttle_duration_sec=5.0)
+                    continue
+                add(robot, stamp_ns, values[0:3], values[6:9])
+
+    def _publish(self) -> None:
+        self._take_states()
+        full = self._full.is_set()
+        if not (self.scene_channel.has_sinks()
+                or any(c.has_sinks() for c in self.plot_channels.values())):
+            return                                # nobody watches: encode nothing
+        self._full.clear()
+        frame = self.scene.update(full=full)
+        if not (frame.tips or frame.chunks or frame.deleted or full):
+            return
+        now = time.time_ns()
+        self.scene_channel.log(to_scene_update(
+            frame, now, self.frame_id, self.tip_diameter, self.arrow_scale, paper=full),
+            log_time=now)
+        self.updates += 1
+        for robot, tip in frame.tips.items():
+            self.plot_channels[robot].log(tip.plot_sample(), log_time=now)
+
+    def destroy_node(self):
+        server = getattr(self, 'server', None)
+        if server is not None:
+            server.stop()
+            self.server = None
+        taps = getattr(self, '_taps', None)
+        if taps is not None:
+            taps.destroy_node()
+            self._taps = None
+        return super().destroy_node()
+
+
+def main(args=None):
+    run_node(LiveViewNode, args)
+
+
+if __name__ == '__main__':
+    main()
