@@ -22,6 +22,9 @@ time_warp: 0.15              # beyond the paper: every epoch, each training pair
                              # pace (log pace = time_warp * N(0, 1) + a smooth wave of that std), so
                              # G does not key on a trial's pace; 0 = the recorded pace only (0.25:
                              # no better in cross-validation)
+augment_rotation_deg: 0      # > 0: every epoch each training pair is also turned on the paper by a random
+                             # angle within +-this (x-y and Fx-Fy together), so the model meets stroke
+                             # directions the training characters lack; 0 = as recorded
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's

@@ -265,6 +265,31 @@ def test_window_frame_and_shape_correction_train_and_translate(tmp_path, config,
     assert len(out) == len(novices[0]) and out.is_finite()
 
 
+def test_rotation_augmentation_turns_positions_and_lateral_forces_together(config, demos):
+    experts, novices = demos
+    variant = config.replace(augment_rotation_deg=40.0, time_warp=0.0)
+    dataset = build_paired_dataset(experts, novices, variant)
+    before = dataset.inputs.clone()
+    dataset.rewarp(np.random.default_rng(5))
+    assert dataset.inputs.shape == before.shape and not torch.equal(dataset.inputs, before)
+    # one pair by hand: lengths about the centre and the lateral force magnitude are kept
+    novice, master = dataset.physical[0]
+    a, b = dataset._rotated(novice, master, np.random.default_rng(1))
+    bounds = dataset.normaliser.stats_for(novice)
+    a, b = bounds.rescale(a), bounds.rescale(b)
+    centre = ShapeMap.centre(novice)
+    np.testing.assert_allclose(np.linalg.norm(a[:, :2] - centre, axis=1),
+                               np.linalg.norm(novice[:, :2] - centre, axis=1), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(b[:, 3:5], axis=1),
+                               np.linalg.norm(master[:, 3:5], axis=1), atol=1e-9)
+    np.testing.assert_allclose(a[:, [2, 5]], novice[:, [2, 5]], atol=1e-12)
+    # the same turn for both: the offset between expert and non-expert turns with them
+    turn_a = np.arctan2(*(a[-1, :2] - centre)[::-1]) - np.arctan2(*(novice[-1, :2] - centre)[::-1])
+    turn_b = np.arctan2(*(b[-1, :2] - centre)[::-1]) - np.arctan2(*(master[-1, :2] - centre)[::-1])
+    assert np.angle(np.exp(1j * (turn_a - turn_b))) == pytest.approx(0.0, abs=1e-9)
+    assert abs(turn_a) <= np.radians(40.0)
+
+
 # --- training -------------------------------------------------------------------------------
 
 def test_short_training_lowers_the_l1_loss(trained):

@@ -149,6 +149,7 @@ def load_checkpoint(path, device: str | torch.device = 'cpu') -> Checkpoint:
         config_data.setdefault('upsampling', 'transpose')
         config_data.setdefault('position_frame', 'absolute')
         config_data.setdefault('shape_correction', 'none')
+        config_data.setdefault('augment_rotation_deg', 0.0)
         config = config_from_dict(config_data)
         normaliser = Normaliser.from_dict(json.loads(metadata['normaliser']))
         epoch = int(metadata['epoch'])

@@ -35,6 +35,7 @@ class GanConfig:
     alignment_smoothing_s: float
     trim_idle_s: float | None
     time_warp: float
+    augment_rotation_deg: float
     # normalisation
     position_scaling: str
     position_frame: str
@@ -99,6 +100,8 @@ class GanConfig:
             problems.append("residual_generator must be true, false or 'position'")
         if self.alignment_smoothing_s < 0:
             problems.append('alignment_smoothing_s must be >= 0')
+        if not 0.0 <= self.augment_rotation_deg <= 180.0:
+            problems.append('augment_rotation_deg must be in [0, 180]')
         if not 0.0 <= self.time_warp <= 1.0:
             problems.append('time_warp must be in [0, 1]')
         if not 0.0 <= self.dataset_range_quantile < 0.5:

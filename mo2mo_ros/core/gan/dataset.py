@@ -276,8 +276,9 @@ class PairedWindowDataset(Dataset):
     """
 
     def __init__(self, sequences: list[tuple[np.ndarray, np.ndarray]], pairs: list[Pair],
-                 normaliser: Normaliser, config: GanConfig):
+                 normaliser: Normaliser, config: GanConfig, physical=None):
         self.sequences = sequences  # (non-expert, aligned expert) (N, 6) arrays, one per pair
+        self.physical = physical    # the same in physical units (for rotated copies)
         self.pairs = pairs
         self.normaliser = normaliser
         self.config = config
@@ -305,8 +306,14 @@ class PairedWindowDataset(Dataset):
         warp for a non-expert and its aligned expert, so they stay aligned. The non-expert's
         pace surges and drags differently in every trial; the warp teaches the generator
         that pace, unlike the shape, is not what tells it where in the character it is."""
+        sequences = self.sequences
+        if self.config.augment_rotation_deg > 0 and self.physical is not None:
+            sequences = [self._rotated(a, b, rng) for a, b in self.physical]
+        if self.config.time_warp <= 0:
+            self._cut(sequences)
+            return
         warped = []
-        for a, b in self.sequences:
+        for a, b in sequences:
             positions = random_time_warp(len(a), self.config.time_warp,
                                          self.config.sample_rate_hz, rng)
             if len(positions) < self.config.window:  # warped shorter than a window: as is
@@ -314,6 +321,22 @@ class PairedWindowDataset(Dataset):
             else:
                 warped.append((resample_at(a, positions), resample_at(b, positions)))
         self._cut(warped)
+
+    def _rotated(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
+        """A pair turned on the paper by one random angle (uniform within
+        config.augment_rotation_deg) about the non-expert's character centre: x-y positions and
+        the lateral forces Fx, Fy turn together (friction and the hand's push follow the
+        motion), so strokes of 永 come in directions its five strokes never had. Normalised."""
+        angle = np.radians(rng.uniform(-1, 1) * self.config.augment_rotation_deg)
+        turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        centre = ShapeMap.centre(novice)
+        out = []
+        for channels in (novice, master):
+            c = np.array(channels, dtype=float)
+            c[:, :2] = centre + (c[:, :2] - centre) @ turn.T
+            c[:, 3:5] = c[:, 3:5] @ turn.T
+            out.append(self.normaliser.stats_for(c).normalise(c))
+        return out[0], out[1]
 
     def __len__(self):
         return len(self.inputs)
@@ -350,12 +373,13 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
         physical.append((novice.channels(), master.channels()))
     if config.shape_correction == 'affine' and normaliser.shape_map is None:
         normaliser.shape_map = ShapeMap.fit(physical)
-    sequences = []
+    sequences, prepared = [], []
     for novice, master in physical:
         novice = normaliser.prepare_input(novice)
+        prepared.append((novice, master))
         sequences.append((normaliser.stats_for(novice).normalise(novice),
                           normaliser.stats_for(master).normalise(master)))
-    return PairedWindowDataset(sequences, pairs, normaliser, config)
+    return PairedWindowDataset(sequences, pairs, normaliser, config, prepared)
 
 
 def _describe(motion: Motion) -> str:
