@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     for character in [find_character(c).name for c in training] + held:
         per_character[character] = score_character(
             translators, trials(character, 'expert', seeds['expert']),
-            trials(character, 'non_expert', seeds['non_expert']), config.sample_rate_hz)
+            trials(character, 'non_expert', seeds['non_expert']), config.sample_rate_hz, config)
     print(format_report(summarise(per_character, held), training,
                         title=f'Transfer on recorded-like data ({args.seeds} seeds)'))
     return 0

@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 from mo2mo_ros.core.operator_model import plan_writing
-from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy, format_report,
+from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, GENERATED, NearestExpertCopy,
+                                      format_report,
                                       load_evaluation_config, score_character, summarise)
 from mo2mo_ros.core.gan.config import load_config
 
@@ -43,12 +44,14 @@ def test_scores_each_character_against_its_own_experts_beside_the_copied_expert(
         per_character[character] = score_character(
             {GENERATED: Identity(), COPIED: NearestExpertCopy(training_experts, config)},
             motions(character, 'expert', [11, 12]), motions(character, 'non_expert', [21, 22]),
-            100.0)
+            100.0, config)
     ju = per_character['ju']
     assert len(ju) == 2 and all(t['expert'].startswith('ju/') for t in ju)
     # the identity is the non-expert itself; copying 永 onto 十 is far worse than the non-expert
     np.testing.assert_allclose(list(ju[0]['ratios'][GENERATED].values()), 1.0)
     assert min(ju[0]['ratios'][COPIED][a] for a in ('x', 'y')) > 1.0
+    # the other expert trial of 十 is closer to the expert than the non-expert is
+    assert max(ju[0]['ratios'][ANOTHER_EXPERT][a] for a in ('x', 'y')) < 1.0
     summary = summarise(per_character, held_out=['ju'])
     assert summary['held_out'] == ['ju']
     assert summary['held_out_mean'][GENERATED]['x'] == pytest.approx(1.0)
@@ -90,7 +93,7 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
                     'non-expert_u4e00_1001']
     result = json.loads((out / 'transfer.json').read_text())
     assert result['held_out'] == ['u4e00']
-    for name in (GENERATED, COPIED):
+    for name in (GENERATED, COPIED):   # (one expert trial each: no ANOTHER_EXPERT here)
         ratios = result['characters']['u4e00'][name]['mean']
         assert len(ratios) == 6 and np.all(np.isfinite(list(ratios.values())))
     # 十's expert copied onto 一 writes the wrong character: farther than the non-expert in x-y

@@ -33,6 +33,8 @@ from .evaluate import AXIS_LABELS, BASELINE, dtw_table, mean_table
 #: Targets of the transfer issue: mean over the held-out set, and every character.
 TARGET_MEAN, TARGET_EACH = 0.70, 0.85
 GENERATED, COPIED, UPPER = 'generated', 'copied expert', 'trained on it'
+#: The floor of the metric: another expert trial of the same character, aligned onto the input.
+ANOTHER_EXPERT = 'another expert trial'
 
 
 def load_evaluation_config(path: str | Path | None = None) -> dict:
@@ -79,9 +81,11 @@ class NearestExpertCopy:
 
 
 def score_character(translators: dict, experts: list[Motion], non_experts: list[Motion],
-                    rate_hz: float) -> list[dict]:
+                    rate_hz: float, config=None) -> list[dict]:
     """Table II of each non-expert trial against the nearest expert trial of the same character,
-    with every translator's output as a candidate ({name: object with .translate})."""
+    with every translator's output as a candidate ({name: object with .translate}); with a GAN
+    config and more than one expert trial, also ANOTHER_EXPERT: the next expert trial of the
+    character aligned onto the input, the best any translation can expect while experts vary."""
     from ..core.gan.dataset import pair_with_experts
     at_rate = [m.resampled(rate_hz) for m in experts]
     tables = []
@@ -89,6 +93,10 @@ def score_character(translators: dict, experts: list[Motion], non_experts: list[
         novice = non_experts[pair.non_expert_index]
         candidates = {BASELINE: novice}
         candidates.update({name: t.translate(novice) for name, t in translators.items()})
+        others = [m for k, m in enumerate(experts) if k != pair.expert_index]
+        if others and config is not None:
+            # how close a real expert comes: the floor the expert's own variation sets
+            candidates[ANOTHER_EXPERT] = NearestExpertCopy(others, config).translate(novice)
         table = dtw_table(experts[pair.expert_index], candidates, rate_hz)
         table['expert'] = str(experts[pair.expert_index].labels.get('bag', pair.expert_index))
         table['non_expert'] = str(novice.labels.get('bag', pair.non_expert_index))
@@ -273,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
         if character in upper:
             translators[UPPER] = trained([character], f'gan_{character}')[0]
         per_character[character] = score_character(
-            translators, motions['expert'], motions['non-expert'], model.config.sample_rate_hz)
+            translators, motions['expert'], motions['non-expert'], model.config.sample_rate_hz,
+            model.config)
         log(f'{character}: ' + ', '.join(
             f'{name} ' + ' '.join(f'{v:.2f}' for v in mean_table(per_character[character])
                                   ['ratios'][name].values())
