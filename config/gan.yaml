@@ -64,10 +64,12 @@ dropout_at_inference: false  # false: deterministic translation (eval mode), tru
 upsampling: linear           # decoder: linear (x2 linear interpolation + conv, no 2-sample ripple) |
                              # transpose (pix2pix ConvTranspose1d)
 init_gain: 0.02              # weights ~ N(0, init_gain)
-residual_generator: position # beyond the paper: G outputs sigmoid(logit(input) + U-Net(input)),
-                             # i.e. learns the correction and starts as the identity; 'position':
-                             # x, y, z only, force generated outright (the expert's force is not a
-                             # small correction of the non-expert's); true: all; false: paper
+residual_generator: true     # beyond the paper: G outputs sigmoid(logit(input) + U-Net(input)),
+                             # i.e. learns the correction and starts as the identity; true: every
+                             # channel (force generated outright, 'position', invents a training
+                             # character's lateral force on a new one: Fx 1.38 -> 1.26 of the
+                             # non-expert's on unseen characters, and better on 永 too, in
+                             # bench/bench_transfer.py); 'position': x, y, z only; false: paper
 
 # --- optimisation -----------------------------------------------------------------------------
 epochs: 40                   # epochs at the initial learning rate
