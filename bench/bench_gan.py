@@ -16,7 +16,7 @@ Prints
     the held-out trials (Table II ratios); data from recorded demo bags, or synthetic: the
     operator's ideal plan motion or a recorded-like simulation of the leader (recorded_like).
     On bags, --ablation-repeats K cross-validates over K folds (every trial held out once).
-    A nearest-expert reference (NearestExpertRetrieval, no model) is scored beside them.
+    A nearest-expert reference (tools.transfer.NearestExpertCopy, no model) is scored beside them.
 Numbers depend on the machine and its load; the script prints the device and thread count.
 """
 from __future__ import annotations
@@ -43,6 +43,7 @@ from mo2mo_ros.core.gan.trainer import resolve_device  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.core.motion import AXES, Motion  # noqa: E402
 from mo2mo_ros.core.windowing import MinMax  # noqa: E402
+from mo2mo_ros.tools.transfer import NearestExpertCopy  # noqa: E402
 
 
 def timed(function, repeats: int) -> list[float]:
@@ -227,30 +228,6 @@ def protocol_motions(data: str, seed_offset: int = 0, character: str = 'ei'):
     return (experts[:-1], novices[:-1]), (experts[-1:], novices[-1:])
 
 
-class NearestExpertRetrieval:
-    """A reference point, not a model: 'translates' a non-expert motion into the training expert
-    nearest to it (the pairing distance), DTW-aligned onto the input's time axis as the
-    training targets are. What a generator could reach by reproducing its training targets
-    exactly; it cannot produce anything no expert has demonstrated."""
-
-    path = sha256 = None
-
-    def __init__(self, experts: list[Motion], config):
-        from mo2mo_ros.core.gan.dataset import to_model_rate
-        self.config = config
-        self.experts = [to_model_rate(m, config) for m in experts]
-
-    def translate(self, motion: Motion) -> Motion:
-        from mo2mo_ros.core.gan.dataset import align_onto, pair_with_experts
-        at_rate = motion.resampled(self.config.sample_rate_hz)
-        pair, = pair_with_experts([at_rate], self.experts, self.config.dtw_window_samples)
-        aligned = align_onto(at_rate, self.experts[pair.expert_index],
-                             self.config.dtw_window_samples, self.config.alignment_axes,
-                             self.config.alignment_smoothing_samples)
-        return Motion.from_channels(aligned.t, aligned.channels(),
-                                    {'skill': 'generated'}).at_times(motion.t)
-
-
 RETRIEVAL = 'nearest expert (no model)'
 
 
@@ -268,7 +245,7 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
     summary, worst = {}, {}
     tables = []
     for (e_train, n_train), (e_held, n_held) in draws:
-        tables += evaluate_motions(NearestExpertRetrieval(e_train, config), e_held,
+        tables += evaluate_motions(NearestExpertCopy(e_train, config), e_held,
                                    n_held)['trials']
     summary[RETRIEVAL] = mean_table(tables)['ratios']['generated']
     worst[RETRIEVAL] = {a: max(t['ratios']['generated'][a] for t in tables) for a in AXES}

@@ -19,6 +19,7 @@ Each step is skipped when its result exists (resumable); --redo STEP forces it a
 from __future__ import annotations
 
 import argparse
+from contextlib import contextmanager
 from dataclasses import dataclass
 import json
 import os
@@ -204,6 +205,28 @@ class Progress:
 # ----------------------------------------------------------------------------------------------
 # Steps
 # ----------------------------------------------------------------------------------------------
+
+@contextmanager
+def console(domain_id: int | None = None):
+    """rclpy up and a spinning DemoClient on the demo's DDS domain (domain_id, else
+    $ROS_DOMAIN_ID, else a random private one the node processes inherit); shut down on exit."""
+    if domain_id is not None or 'ROS_DOMAIN_ID' not in os.environ:
+        domain = isolated_ros_environment(domain_id)
+    else:
+        domain = int(os.environ['ROS_DOMAIN_ID'])
+    log(f'ROS_DOMAIN_ID={domain} (to watch: ROS_DOMAIN_ID={domain} ros2 topic list)')
+    rclpy.init()
+    client = DemoClient()
+    executor = MultiThreadedExecutor()
+    executor.add_node(client)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    try:
+        yield client
+    finally:
+        executor.shutdown()
+        client.destroy_node()
+        rclpy.try_shutdown()
+
 
 def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: bool) -> int:
     """Record every trial whose bag is missing or incomplete; returns how many were recorded."""
@@ -502,9 +525,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if '--ros-args' in argv:
-        argv = argv[:argv.index('--ros-args')]
+    from mo2mo_ros.tools.train import strip_ros_args   # (torch: not at import time)
+    argv = strip_ros_args(list(sys.argv[1:] if argv is None else argv))
     args = build_parser().parse_args(argv)
     if args.expert_trials < 2 or args.non_expert_trials < 2:
         print('demo: need at least 2 trials per skill (one is held out)', file=sys.stderr)
@@ -520,58 +542,44 @@ def main(argv: list[str] | None = None) -> int:
             break
     t_start = time.monotonic()
     config_dir = PACKAGE_ROOT / 'config'
-    if args.domain_id is not None or 'ROS_DOMAIN_ID' not in os.environ:
-        domain = isolated_ros_environment(args.domain_id)   # the node processes inherit it
-    else:
-        domain = int(os.environ['ROS_DOMAIN_ID'])
-    log(f'ROS_DOMAIN_ID={domain} (to watch: ROS_DOMAIN_ID={domain} ros2 topic list)')
-    rclpy.init()
-    client = DemoClient()
-    executor = MultiThreadedExecutor()
-    executor.add_node(client)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     timings = {}
-    try:
-        with Graph(out, config_dir, separate=args.separate_processes,
-                   live_view=args.live_view) as graph:
-            client.wait_ready(graph)
+    with console(args.domain_id) as client:
+        try:
+            with Graph(out, config_dir, separate=args.separate_processes,
+                       live_view=args.live_view) as graph:
+                client.wait_ready(graph)
+                t = time.monotonic()
+                if record_trials(client, trials, out / 'bags', 'record' in redo):
+                    redo.update(STEPS[STEPS.index('train'):])   # new data: everything after it
+                timings['record'] = time.monotonic() - t
+                t = time.monotonic()
+                client.pause_simulation(True)
+                model, trained = train_model(out, args.epochs, args.epochs_decay, args.gan_config,
+                                             'train' in redo)
+                if trained:
+                    redo.update(STEPS[STEPS.index('translate'):])
+                timings['train'] = time.monotonic() - t
+                heldout = next(t for t in reversed(trials) if t.skill == 'non-expert')
+                t = time.monotonic()
+                generated = translate_heldout(client, out, heldout, model, 'translate' in redo)
+                client.pause_simulation(False)
+                timings['translate'] = time.monotonic() - t
+                t = time.monotonic()
+                replay_bag = replay_translation(client, out, generated, 'replay' in redo)
+                timings['replay'] = time.monotonic() - t
+                t = time.monotonic()
+                unseen = (None if args.unseen == 'none' else
+                          unseen_character(client, out, args.unseen, model, 'unseen' in redo))
+                timings['unseen'] = time.monotonic() - t
             t = time.monotonic()
-            if record_trials(client, trials, out / 'bags', 'record' in redo):
-                redo.update(STEPS[STEPS.index('train'):])   # new data: everything after it
-            timings['record'] = time.monotonic() - t
-            t = time.monotonic()
-            client.pause_simulation(True)
-            model, trained = train_model(out, args.epochs, args.epochs_decay, args.gan_config,
-                                         'train' in redo)
-            if trained:
-                redo.update(STEPS[STEPS.index('translate'):])
-            timings['train'] = time.monotonic() - t
-            heldout = next(t for t in reversed(trials) if t.skill == 'non-expert')
-            t = time.monotonic()
-            generated = translate_heldout(client, out, heldout, model, 'translate' in redo)
-            client.pause_simulation(False)
-            timings['translate'] = time.monotonic() - t
-            t = time.monotonic()
-            replay_bag = replay_translation(client, out, generated, 'replay' in redo)
-            timings['replay'] = time.monotonic() - t
-            t = time.monotonic()
-            unseen = (None if args.unseen == 'none' else
-                      unseen_character(client, out, args.unseen, model, 'unseen' in redo))
-            timings['unseen'] = time.monotonic() - t
-        t = time.monotonic()
-        report = write_report(out, trials, generated, replay_bag, model, argv, unseen)
-        timings['report'] = time.monotonic() - t
-    except KeyboardInterrupt:
-        log('interrupted: finished steps are kept; run the same command to resume')
-        return 130
-    except (RuntimeError, TimeoutError, LoopStalled, subprocess.CalledProcessError, BagError) as error:
-        log(f'failed: {error}')
-        return 1
-    finally:
-        executor.shutdown()
-        client.destroy_node()
-        rclpy.try_shutdown()
+            report = write_report(out, trials, generated, replay_bag, model, argv, unseen)
+            timings['report'] = time.monotonic() - t
+        except KeyboardInterrupt:
+            log('interrupted: finished steps are kept; run the same command to resume')
+            return 130
+        except (RuntimeError, TimeoutError, LoopStalled, subprocess.CalledProcessError, BagError) as error:
+            log(f'failed: {error}')
+            return 1
     total = time.monotonic() - t_start
     timings['total'] = total
     (out / 'timings.json').write_text(json.dumps(timings, indent=1))

@@ -203,25 +203,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import os
-    import threading
-
-    import rclpy
     import torch
-    from rclpy.executors import MultiThreadedExecutor
 
     from ..core.gan.config import load_config
     from ..core.gan.translate import Translator
-    from ..testing import LoopStalled, isolated_ros_environment
-    from .characters import key
-    from .demo import PACKAGE_ROOT, DemoClient, Graph, log, record_trials
-    from .train import train_from_motions
     from ..core.operator_model import find_character
+    from ..testing import LoopStalled
+    from .characters import key
+    from .demo import PACKAGE_ROOT, Graph, console, log, record_trials
+    from .train import strip_ros_args, train_from_motions
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if '--ros-args' in argv:
-        argv = argv[:argv.index('--ros-args')]
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(strip_ros_args(list(sys.argv[1:] if argv is None else argv)))
     torch.set_num_threads(1)
     evaluation = load_evaluation_config(args.evaluation_config)
     out = Path(args.output_dir).resolve()
@@ -232,28 +224,18 @@ def main(argv: list[str] | None = None) -> int:
     train_trials = _trials(training + upper, evaluation['training_seeds'])
     eval_trials = _trials(training + evaluation['held_out_characters'],
                           evaluation['evaluation_seeds'], number_from=1001)
-    if args.domain_id is not None or 'ROS_DOMAIN_ID' not in os.environ:
-        isolated_ros_environment(args.domain_id)
     t_start = time.monotonic()
-    rclpy.init()
-    client = DemoClient()
-    executor = MultiThreadedExecutor()
-    executor.add_node(client)
-    threading.Thread(target=executor.spin, daemon=True).start()
-    try:
-        with Graph(out, PACKAGE_ROOT / 'config') as graph:
-            client.wait_ready(graph)
-            record_trials(client, train_trials + eval_trials, out / 'bags', redo=False)
-    except KeyboardInterrupt:
-        log('interrupted: recorded bags are kept; run the same command to resume')
-        return 130
-    except (RuntimeError, TimeoutError, LoopStalled) as error:
-        log(f'failed: {error}')
-        return 1
-    finally:
-        executor.shutdown()
-        client.destroy_node()
-        rclpy.try_shutdown()
+    with console(args.domain_id) as client:
+        try:
+            with Graph(out, PACKAGE_ROOT / 'config') as graph:
+                client.wait_ready(graph)
+                record_trials(client, train_trials + eval_trials, out / 'bags', redo=False)
+        except KeyboardInterrupt:
+            log('interrupted: recorded bags are kept; run the same command to resume')
+            return 130
+        except (RuntimeError, TimeoutError, LoopStalled) as error:
+            log(f'failed: {error}')
+            return 1
 
     config = load_config(args.gan_config)
     recorded_train = _motions(out / 'bags', train_trials)
