@@ -26,5 +26,6 @@ recorder:
     max_queue: 1000000                # writer queue [messages]; beyond: counted as dropped
     graph_scan_period: 0.5            # [s] discovery of new matching topics
     status_period: 5.0                # [s] progress log while recording
+    disk_warn_mb: 1024                # [MB] /diagnostics WARN below this free space in output_dir
     qos_overrides_path: ""            # YAML {topic: {reliability: ..., durability: ..., depth: ...}}
     use_sim_time: false               # true: log times in /clock time, as ros2 bag record --use-sim-time

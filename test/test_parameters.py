@@ -42,7 +42,7 @@ WRITABLE = {
                               'hold_timeout'},
     OperatorNode: {'origin', 'size', 'hold_between_trials', 'peer_timeout'},
     RecorderNode: {'output_dir', 'compression', 'max_bag_duration', 'max_bag_size', 'flush_period',
-                   'max_queue'},
+                   'max_queue', 'disk_warn_mb'},
     TranslatorNode: {'output_dir', 'topic', 'max_duration'},
 }
 

@@ -46,10 +46,12 @@ class Report:
             value = f'{value:.6g}'
         self.values.append(KeyValue(key=key, value=str(value)))
 
-    def new(self, key: str, total: int) -> int:
-        """A counter's total (shown under key): how much it grew since the previous report."""
+    def new(self, key: str, total: int, show: bool = True) -> int:
+        """A counter's total (shown under key unless not show): how much it grew since the
+        previous report."""
         self.counters[key] = total
-        self.add(key, total)
+        if show:
+            self.add(key, total)
         return total - self._previous.get(key, 0)
 
     def rate(self, key: str, total: float) -> float:

@@ -22,12 +22,21 @@ topics with a single publisher).
 Parameters are described and range-checked (parameters() below): queue_depth <= 0, a
 flush_period <= 0, a compression it does not know, a bad regex, ... stop the node with a message
 naming the parameter. output_dir, compression, the split limits, flush_period and max_queue may
-be set while running and apply from the next ~/start; the others are read-only.
+be set while running and apply from the next ~/start; disk_warn_mb at once; the others are
+read-only.
+
+/diagnostics (nodes/diagnostics.py), 'recorder: recording', once a second on the steady clock:
+recording or idle, the bag (the current one, or the last one when idle) and its messages
+received / written / dropped, the write rate, the writer queue, the free disk space of
+output_dir. WARN: new drops (a full writer queue), free space below disk_warn_mb. ERROR: the
+writer failed (a full disk, an I/O error), or a ~/start could not create the bag for such a
+reason, until the next ~/start succeeds.
 """
 from __future__ import annotations
 
 import importlib
 import re
+import shutil
 import threading
 import time
 import traceback
@@ -46,6 +55,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.core import bag_io
 from mo2mo_ros.nodes.common import report_start_failure
+from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
 
 DEFAULT_TOPICS = ['/leader/state', '/follower/state', '/leader/command', '/follower/command',
@@ -99,9 +109,15 @@ def parameters() -> list[Param]:
               '(applies from the next ~/start)', 'messages', low=1, live=True),
         Param('graph_scan_period', 0.5, 'discovery of new matching topics this often', 's', **positive),
         Param('status_period', 5.0, 'progress log this often while recording', 's', **positive),
+        Param('disk_warn_mb', 1024, '/diagnostics warns when output_dir has less free disk space '
+              'than this; 0 = never', 'MB', low=0, live=True),
         Param('qos_overrides_path', '', 'YAML {topic: {reliability: ..., durability: ..., depth: ...}} '
               "('' = none)"),
     ]
+
+
+def _total(counts: dict[str, int]) -> int:
+    return sum(dict(counts).values())  # a copy: other threads add topics meanwhile
 
 
 class _TakenByRecorderThread(CallbackGroup):
@@ -157,7 +173,7 @@ class RecorderNode(Node):
             'output_dir': lambda node, value: setattr(node, 'output_dir', Path(value).expanduser()),
             'compression': 'compression', 'max_bag_duration': 'max_bag_duration',
             'max_bag_size': 'max_bag_size', 'flush_period': 'flush_period',
-            'max_queue': 'max_queue'})
+            'max_queue': 'max_queue', 'disk_warn_mb': 'disk_warn_mb'})
         self.output_dir = Path(values['output_dir']).expanduser()
         self.topics = [t for t in values['topics'] if t]
         self.topic_regex = values['topic_regex']
@@ -173,6 +189,7 @@ class RecorderNode(Node):
         self.max_queue = values['max_queue']                 # writer queue [messages]
         self.graph_scan_period = values['graph_scan_period']  # [s]
         self.status_period = values['status_period']          # [s] log while recording
+        self.disk_warn_mb = values['disk_warn_mb']            # [MB] /diagnostics WARN below
         qos_overrides_path = values['qos_overrides_path']
 
         self._include = re.compile(self.topic_regex) if self.topic_regex else None
@@ -187,6 +204,9 @@ class RecorderNode(Node):
         self._unusable: dict[str, str] = {}    # topic -> why it is not recorded (warned once)
         self._recording: bag_io.BagRecording | None = None
         self._recording_started = 0.0
+        self._bag: bag_io.BagRecording | None = None   # the current or last recording
+        self._earlier = (0, 0)                 # (written, dropped) of the bags before _bag
+        self._start_error = ''                 # a ~/start that failed to write (until the next)
         self._running = True
         self._group = _TakenByRecorderThread()
         self._wake = GuardCondition(None, None, context=self.context)
@@ -198,6 +218,7 @@ class RecorderNode(Node):
         self.create_service(StopRecording, '~/stop', self._on_stop)
         self.create_timer(self.graph_scan_period, self._scan_graph)
         self.create_timer(self.status_period, self._log_status)
+        self.diagnostics = Diagnostics(self, 'recording', self.diagnose)
         selection = ', '.join(self.topics) + (f' + regex {self.topic_regex}'
                                               if self.topic_regex else '')
         self.get_logger().info(f'ready to record {selection} into {self.output_dir} '
@@ -305,8 +326,14 @@ class RecorderNode(Node):
                     max_bag_size_bytes=self.max_bag_size, custom_data=labels or {})
             except (OSError, ValueError) as err:
                 self.get_logger().error(str(err))
+                if isinstance(err, OSError) and not isinstance(err, FileExistsError):
+                    self._start_error = f'{type(err).__name__}: {err}'  # could not write
                 return False, str(err), str(path)
-            self._recording = recording
+            if self._bag is not None:
+                written, dropped = self._earlier
+                self._earlier = (written + _total(self._bag.written),
+                                 dropped + _total(self._bag.dropped))
+            self._recording, self._bag, self._start_error = recording, recording, ''
             self._recording_started = time.monotonic()
             self._unusable.clear()
         self._scan_graph()  # subscribe now to what exists, rather than at the next scan
@@ -478,6 +505,53 @@ class RecorderNode(Node):
                   f'{sum(recording.written.values())} written, {recording.queued} queued, '
                   f'{dropped} dropped' + (f'; writer failed: {recording.error}'
                                           if recording.error else ''))
+
+    def diagnose(self, report: Report) -> None:
+        """The /diagnostics status (once a second)."""
+        with self._lock:
+            recording, bag, start_error = self._recording, self._bag, self._start_error
+            earlier_written, earlier_dropped = self._earlier
+            topics = len(self._taps)
+        report.add('state', 'recording' if recording else 'idle')
+        report.add('bag', bag.path.name if bag else '')
+        written = _total(bag.written) if bag else 0
+        dropped = _total(bag.dropped) if bag else 0
+        report.add('messages received', _total(bag.received) if bag else 0)
+        report.add('messages written', written)
+        report.add('messages dropped', dropped)
+        report.rate('write rate [msg/s]', earlier_written + written)
+        report.add('writer queue', bag.queued if recording else 0)
+        report.add('topics recorded', topics)
+        if recording:
+            report.flag(OK, f'recording {recording.path.name} '
+                        f'({time.monotonic() - self._recording_started:.0f} s)')
+        else:
+            report.flag(OK, 'idle')
+        if n := report.new('dropped, all bags', earlier_dropped + dropped, show=False):
+            if not (bag and bag.error):
+                report.flag(WARN, f'{n} messages dropped: writer queue full (max_queue '
+                            f'{bag.max_queue if bag else self.max_queue})')
+        self._diagnose_disk(report)
+        if start_error:
+            report.flag(ERROR, f'~/start could not write the bag: {start_error}')
+        elif bag and bag.error:
+            report.flag(ERROR, f'writer failed: {bag.error} (what reached the bag is kept: once '
+                        f'the disk has room, run: bag_recover {bag.path})')
+
+    def _diagnose_disk(self, report: Report) -> None:
+        folder = self.output_dir
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent  # output_dir is made by the first ~/start
+        try:
+            free_mb = shutil.disk_usage(folder).free / 1e6
+        except OSError as err:
+            report.add('free disk [MB]', '')
+            report.flag(WARN, f'free disk space of {self.output_dir} unknown: {err}')
+            return
+        report.add('free disk [MB]', f'{free_mb:.0f}')
+        if free_mb < self.disk_warn_mb:
+            report.flag(WARN, f'low disk space: {free_mb:.0f} MB free in {self.output_dir} '
+                        f'(disk_warn_mb {self.disk_warn_mb})')
 
     def close(self) -> None:
         """Close the bag (if recording) and stop the take thread; safe to call twice."""

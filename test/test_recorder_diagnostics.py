@@ -1,0 +1,103 @@
+"""The recorder's /diagnostics (issue 12, item 4) from a real recorder over DDS: idle OK, counts
+that rise while recording, WARN below disk_warn_mb (set live above the real free space), ERROR
+from a full disk (ENOSPC from /dev/full) through the stop and from a start that cannot make its
+bag, and OK again from the next start that succeeds."""
+import os
+import shutil
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+import pytest
+from rclpy.parameter import Parameter
+
+from mo2mo_msgs.msg import RobotState
+from mo2mo_ros.testing import wait_until
+from test_recorder import recorder, start, state, stop
+from test_standard_interfaces import DiagnosticsLog, values
+
+NAME = 'recorder: recording'
+N = 100
+
+
+@pytest.mark.skipif(not os.path.exists('/dev/full'), reason='needs /dev/full')
+def test_recorder_diagnostics_idle_recording_low_disk_and_a_write_error(ros, tmp_path):
+    node = recorder(ros, tmp_path, topics=['/leader/state', '/leader/hand_wrench'],
+                    disk_warn_mb=1)
+    probe = ros.node('recorder_diagnostics_probe')
+    log = DiagnosticsLog(probe)
+    states = probe.create_publisher(RobotState, '/leader/state', 1000)
+    wait_until(lambda: '/leader/state' in dict(node.get_topic_names_and_types()),
+               what='the publisher in the recorder graph')
+
+    idle = log.wait(NAME, lambda s: True, 'a first status')
+    assert idle.level == DiagnosticStatus.OK and idle.message == 'idle', idle.message
+    assert values(idle)['state'] == 'idle' and values(idle)['messages written'] == '0'
+    free_mb = shutil.disk_usage(tmp_path).free / 1e6
+    assert abs(float(values(idle)['free disk [MB]']) - free_mb) < max(100.0, 0.05 * free_mb)
+
+    # recording: the counts rise, with a write rate
+    assert start(ros, probe, 'good').success
+    ros.wait_for_subscribers(probe, '/leader/state')
+    written = []
+    for batch in (1, 2):
+        for i in range((batch - 1) * N, batch * N):
+            states.publish(state(i))
+        status = log.wait(NAME, lambda s: values(s)['messages written'] == str(batch * N),
+                          f'{batch * N} messages written')
+        assert status.level == DiagnosticStatus.OK, status.message
+        assert status.message.startswith('recording good')
+        v = values(status)
+        assert v['state'] == 'recording' and v['bag'] == 'good' and v['topics recorded'] == '1'
+        assert v['messages received'] == str(batch * N) and v['messages dropped'] == '0'
+        written.append(float(v['write rate [msg/s]']))
+    assert all(rate > 0 for rate in written), written   # the first status that counts a batch
+
+    # less free space than disk_warn_mb (live): WARN, and OK again once it is lowered
+    high = int(free_mb * 2) + 1
+    assert node.set_parameters([Parameter('disk_warn_mb', value=high)])[0].successful
+    low = log.wait(NAME, lambda s: s.level == DiagnosticStatus.WARN, 'the low disk warning')
+    assert 'low disk space' in low.message and f'disk_warn_mb {high}' in low.message
+    assert node.set_parameters([Parameter('disk_warn_mb', value=1)])[0].successful
+    seen = len(log.of(NAME))
+    log.wait(NAME, lambda s: s.level == DiagnosticStatus.OK, 'OK again', after=seen)
+    assert stop(ros, probe).success
+    done = log.wait(NAME, lambda s: values(s)['state'] == 'idle' and values(s)['bag'] == 'good',
+                    'idle after the good bag')
+    assert done.level == DiagnosticStatus.OK and done.message == 'idle', done.message
+    assert values(done)['messages written'] == str(2 * N)
+
+    # a full disk: ERROR while recording, and after the stop until the next start
+    assert start(ros, probe, 'full').success
+    ros.wait_for_subscribers(probe, '/leader/state')
+    (tmp_path / 'full' / 'metadata.yaml.tmp').symlink_to('/dev/full')  # ENOSPC from the kernel
+    probe.create_publisher(WrenchStamped, '/leader/hand_wrench', 10)  # a topic: metadata.yaml
+    failed = log.wait(NAME, lambda s: s.level == DiagnosticStatus.ERROR, 'the write error')
+    assert values(failed)['bag'] == 'full' and values(failed)['state'] == 'recording'
+    assert 'No space left on device' in failed.message and 'bag_recover' in failed.message
+    assert not stop(ros, probe).success
+    after = log.wait(NAME, lambda s: values(s)['state'] == 'idle' and values(s)['bag'] == 'full',
+                     'idle after the full bag')
+    assert after.level == DiagnosticStatus.ERROR and 'No space left' in after.message
+
+    # a start that cannot make its bag (output_dir under a file): ERROR too
+    (tmp_path / 'a_file').write_text('')
+    assert node.set_parameters([Parameter('output_dir', value=str(tmp_path / 'a_file' / 'x'))]
+                               )[0].successful
+    assert not start(ros, probe, 'nowhere').success
+    refused = log.wait(NAME, lambda s: '~/start could not write' in s.message, 'the failed start')
+    assert refused.level == DiagnosticStatus.ERROR and 'a_file' in refused.message
+    assert node.set_parameters([Parameter('output_dir', value=str(tmp_path))])[0].successful
+
+    # the next good recording: OK from its start
+    assert start(ros, probe, 'next').success
+    ros.wait_for_subscribers(probe, '/leader/state')
+    for i in range(N):
+        states.publish(state(i))
+    again = log.wait(NAME, lambda s: values(s)['bag'] == 'next', 'a status of the next bag')
+    assert again.level == DiagnosticStatus.OK, again.message
+    log.wait(NAME, lambda s: values(s)['messages written'] == str(N) and values(s)['bag'] == 'next',
+             'the next bag written')
+    assert stop(ros, probe).success
+    last = log.wait(NAME, lambda s: values(s)['state'] == 'idle' and values(s)['bag'] == 'next',
+                    'idle after the next bag')
+    assert last.level == DiagnosticStatus.OK and last.message == 'idle', last.message
