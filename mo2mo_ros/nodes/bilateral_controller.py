@@ -5,7 +5,9 @@ period with /leader/command and /follower/command (mo2mo_msgs/RobotCommand, stam
 state they answer, which is what lockstep simulation waits for). Publishes what the
 motion-copying system saves, /motion/leader and /motion/follower (RobotState: position,
 pseudo-derivative velocity, RFOB force estimate), and during a replay /motion/virtual_leader
-(the saved trajectory sample of each period, without ease-in and ease-out).
+(the saved trajectory sample of each period, without ease-in and ease-out). The names are
+relative (nodes/common.robot_topic, motion_topic): in namespace /pair2 they are
+/pair2/leader/state, /pair2/motion/leader, ...
 
 Modes: idle (gravity compensation only: the robots float, zero force otherwise), bilateral
 (teleoperation), motion_copy (the ~/replay action, mo2mo_msgs/Replay: a bag's leader trajectory
@@ -46,8 +48,9 @@ from mo2mo_ros.core.bag_io import read_motion
 from mo2mo_ros.core.control import ROLES, BilateralController, ControllerConfig
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
-                                    ReusedRobotState, ns_to_time, robot_command, robot_state,
-                                    run_node, time_to_ns, wait_for_condition)
+                                    ReusedRobotState, motion_topic, ns_to_time, robot_command,
+                                    robot_state, robot_topic, run_node, time_to_ns,
+                                    wait_for_condition)
 from mo2mo_ros.nodes.diagnostics import watch_controller
 from mo2mo_ros.nodes.params import Param, declare_parameters, ordered
 
@@ -210,21 +213,21 @@ class BilateralControllerNode(Node):
         self.hold_count = 0               # holds begun since start
         self.hold_sent = set()            # the robots sent zero force in this hold
 
-        self.command_pubs = {r: self.create_publisher(RobotCommand, f'/{r}/command', CONTROL_QOS)
-                             for r in ROLES}
-        self.motion_pubs = {r: self.create_publisher(RobotState, f'/motion/{r}', CONTROL_QOS)
+        self.command_pubs = {r: self.create_publisher(RobotCommand, robot_topic(r, 'command'),
+                                                      CONTROL_QOS) for r in ROLES}
+        self.motion_pubs = {r: self.create_publisher(RobotState, motion_topic(r), CONTROL_QOS)
                             for r in ROLES}
         # refilled each period; each holds the answer to last_stamp, re-sent as is when asked again
         self._command_msgs = {r: ReusedRobotCommand() for r in ROLES}
         self._motion_msgs = {r: ReusedRobotState(r) for r in ROLES}
         # the saved trajectory as replayed (ease-in/out excluded): aligns a replay with its source
-        self.virtual_leader_pub = self.create_publisher(RobotState, '/motion/virtual_leader',
+        self.virtual_leader_pub = self.create_publisher(RobotState, motion_topic('virtual_leader'),
                                                         CONTROL_QOS)
         self.status_pub = self.create_publisher(LoopStatus, '~/status', LATCHED_QOS)
         self._status = None
         self.diagnostics = watch_controller(self)   # /diagnostics, 1 Hz (nodes/diagnostics.py)
         self.state_subs = {
-            role: self.create_subscription(RobotState, f'/{role}/state',
+            role: self.create_subscription(RobotState, robot_topic(role, 'state'),
                                            lambda msg, role=role: self.on_state(role, msg),
                                            CONTROL_QOS)
             for role in self.robots}

@@ -2,7 +2,8 @@
 
 Subscribes /leader/state and answers each state with /leader/hand_wrench
 (geometry_msgs/WrenchStamped, same stamp, which lockstep simulation waits for); a re-announced
-state gets the same answer again. The hand is an
+state gets the same answer again. The names are relative (nodes/common.robot_topic): in namespace
+/pair2 they are /pair2/leader/state and /pair2/leader/hand_wrench. The hand is an
 impedance to a planned path (mo2mo_ros.core.operator_model); the plan comes from a character's
 strokes (config/characters.yaml) and a skill profile (config/operator_profiles.yaml).
 
@@ -31,7 +32,7 @@ from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.core.operator_model import (HandImpedance, find_character, load_characters,
                                            load_profiles, plan_writing)
 from mo2mo_ros.core.robot_model import joint_ranges
-from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, run_node, time_to_ns,
+from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, robot_topic, run_node, time_to_ns,
                                     wait_for_condition)
 from mo2mo_ros.nodes.params import Param, declare_parameters
 
@@ -83,8 +84,9 @@ class OperatorNode(Node):
         self.wrench = WrenchStamped()
         self.wrench.header.frame_id = 'leader'
 
-        self.wrench_pub = self.create_publisher(WrenchStamped, '/leader/hand_wrench', CONTROL_QOS)
-        self.state_sub = self.create_subscription(RobotState, '/leader/state',
+        self.wrench_pub = self.create_publisher(WrenchStamped, robot_topic('leader', 'hand_wrench'),
+                                                CONTROL_QOS)
+        self.state_sub = self.create_subscription(RobotState, robot_topic('leader', 'state'),
                                                   self.on_leader_state, CONTROL_QOS)
         self.write_server = ActionServer(
             self, WriteCharacter, '~/write', execute_callback=self.execute_write,

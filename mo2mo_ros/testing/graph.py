@@ -20,7 +20,7 @@ from mo2mo_ros.nodes.common import LATCHED_QOS
 ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-STATUS_TOPIC = '/bilateral_controller/status'
+STATUS_TOPIC = '/bilateral_controller/status'   # of the pair in the root namespace
 STALL_MARK = 'lockstep stalled'
 
 
@@ -28,13 +28,21 @@ class LoopStalled(RuntimeError):
     """The lockstep loop stopped advancing; the message names what it waits for."""
 
 
-class GraphWatch:
-    """Follows the controller's status and /rosout of a graph, from one node of the caller's."""
+def status_topic(namespace: str = '/') -> str:
+    """The controller's ~/status of the robot pair in namespace (/pair2/bilateral_controller/status)."""
+    return ('/' + namespace.strip('/')).rstrip('/') + STATUS_TOPIC
 
-    def __init__(self, node: Node, status_topic: str = STATUS_TOPIC):
+
+class GraphWatch:
+    """Follows the controller's status and /rosout of a graph, from one node of the caller's.
+
+    namespace: the robot pair's (motion_copy_system --namespace); stalls are any node's."""
+
+    def __init__(self, node: Node, namespace: str = '/'):
         self.status: LoopStatus | None = None
         self.stalls: list[str] = []
-        node.create_subscription(LoopStatus, status_topic, self._on_status, LATCHED_QOS)
+        self.status_topic = status_topic(namespace)
+        node.create_subscription(LoopStatus, self.status_topic, self._on_status, LATCHED_QOS)
         node.create_subscription(Log, '/rosout', self._on_log, ROSOUT_QOS)
 
     def _on_status(self, msg: LoopStatus) -> None:
@@ -61,8 +69,8 @@ class GraphWatch:
             self.check()
             alive()
             if time.monotonic() > deadline:
-                what = (f'no {STATUS_TOPIC} (is bilateral_controller running?)' if self.status is None
-                        else self.status.message)
+                what = (f'no {self.status_topic} (is bilateral_controller running?)'
+                        if self.status is None else self.status.message)
                 raise TimeoutError(f'graph not ready after {timeout:.0f} s: {what}')
             time.sleep(0.02)
         return self.status
