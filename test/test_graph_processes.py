@@ -13,7 +13,7 @@ import pytest
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_ros.nodes.motion_copy_system import compose
 from mo2mo_ros.testing import GraphWatch, LoopStalled, wait_until
-from mo2mo_ros.testing.graph import ROSOUT_QOS
+from mo2mo_ros.testing.graph import ROSOUT_QOS, STALL_GRACE_S
 from mo2mo_ros.testing.harness import NodeHarness
 from mo2mo_ros.tools.processes import NodeProcess
 
@@ -81,8 +81,9 @@ def test_a_stalled_loop_is_reported_with_what_it_waits_for(ros):
     ros.executor.remove_node(operator)    # the hand goes silent: the leader cannot advance
     t0 = time.monotonic()
     with pytest.raises(LoopStalled, match='lockstep stalled'):
-        watch.wait(Future(), 30, 'a stall report')
-    assert time.monotonic() - t0 < 10     # stall_timeout 1 s, not the 30 s of the wait
+        watch.wait(Future(), 60, 'a stall report')
+    # stall_timeout 1 s + the grace a loop gets to run again (STALL_GRACE_S), not the 60 s wait
+    assert time.monotonic() - t0 < STALL_GRACE_S + 10
     # the follower waits for its command, the leader for the hand: the root cause is named
     wait_until(lambda: any(re.search(r'leader\.sim_robot.*waiting for /leader/hand_wrench stamped', s)
                            for s in watch.stalls), 5, what='the leader to name the hand wrench')

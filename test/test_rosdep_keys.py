@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 from dataclasses import dataclass, field
 import importlib.metadata
+import json
 from pathlib import Path
 import re
 import sys
@@ -58,12 +59,49 @@ def read_manifest(text: str) -> Manifest:
     return manifest
 
 
-def load_rules() -> tuple[dict, dict]:
+#: What the checks need of the key files, for Ubuntu Noble: every key with its Noble rule and the
+#: pip packages it names on any platform (noble_table). Used where the snapshot is not beside the
+#: repository (a clean clone elsewhere); checked equal to the snapshot where it is.
+NOBLE_TABLE = ROOT / 'test' / 'data' / 'rosdep_noble.json'
+
+
+def load_snapshot() -> tuple[dict, dict] | None:
     if not KEY_FILES.is_dir():
-        pytest.fail(f'rosdep key files not found at {KEY_FILES} (shared/reference/rosdep beside the repo)')
+        return None
     loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
     base, python = (yaml.load((KEY_FILES / f).read_text(), Loader=loader) for f in ('base.yaml', 'python.yaml'))
     return base, python
+
+
+def noble_table(rules: dict) -> dict:
+    """Each key's definition reduced to what resolve() and pip_names() read."""
+    table = {}
+    for key, entry in rules.items():
+        reduced, resolved = {}, resolve(entry)
+        if resolved:
+            installer, packages = resolved
+            reduced[OS_NAME] = packages if installer == 'apt' else {installer: {'packages': packages}}
+        if pip_names(entry):
+            reduced['any_platform'] = {'pip': {'packages': sorted(pip_names(entry))}}
+        table[key] = reduced
+    return table
+
+
+def load_rules() -> tuple[dict, dict]:
+    snapshot = load_snapshot()
+    if snapshot is not None:
+        return snapshot
+    data = json.loads(NOBLE_TABLE.read_text())
+    return data['base'], data['python']
+
+
+def test_the_noble_table_is_the_snapshot_reduced():
+    snapshot = load_snapshot()
+    if snapshot is None:
+        pytest.skip(f'no snapshot at {KEY_FILES}: the checks ran on {NOBLE_TABLE.name}')
+    data = json.loads(NOBLE_TABLE.read_text())
+    assert data['base'] == noble_table(snapshot[0]) and data['python'] == noble_table(snapshot[1]), \
+        f'regenerate {NOBLE_TABLE} from {KEY_FILES}'
 
 
 def resolve(entry) -> tuple[str, list[str]] | None:

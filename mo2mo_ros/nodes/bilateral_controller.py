@@ -347,6 +347,8 @@ class BilateralControllerNode(Node):
             self.send(role, newest, taus[role])
         self.periods_answered += 1
         if self.stalled or self.periods_answered == self.ready_periods:
+            if self.stalled:
+                self.get_logger().info('lockstep running again')   # (testing.graph.RESUME_MARK)
             self.stalled = ''
             self.publish_status()
 

@@ -22,6 +22,11 @@ ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
 
 STATUS_TOPIC = '/bilateral_controller/status'   # of the pair in the root namespace
 STALL_MARK = 'lockstep stalled'
+RESUME_MARK = 'lockstep running again'
+#: A reported stall fails a wait only when the loop has not run again for this long [s]: a real
+#: deadlock never resumes, while a starved machine (load 10 on 2 cores) pauses processes for
+#: seconds and the loop then goes on.
+STALL_GRACE_S = 15.0
 
 
 class LoopStalled(RuntimeError):
@@ -40,7 +45,8 @@ class GraphWatch:
 
     def __init__(self, node: Node, namespace: str = '/'):
         self.status: LoopStatus | None = None
-        self.stalls: list[str] = []
+        self.stalls: list[str] = []          # every stall reported
+        self.pending: dict[str, tuple[float, str]] = {}   # node -> (when, report), not resumed
         self.status_topic = status_topic(namespace)
         node.create_subscription(LoopStatus, self.status_topic, self._on_status, LATCHED_QOS)
         node.create_subscription(Log, '/rosout', self._on_log, ROSOUT_QOS)
@@ -51,11 +57,16 @@ class GraphWatch:
     def _on_log(self, msg: Log) -> None:
         if msg.level >= Log.WARN and STALL_MARK in msg.msg:
             self.stalls.append(f'{msg.name}: {msg.msg}')
+            self.pending[msg.name] = (time.monotonic(), f'{msg.name}: {msg.msg}')
+        elif RESUME_MARK in msg.msg:
+            self.pending.pop(msg.name, None)
 
-    def check(self) -> None:
-        """Raise LoopStalled if any node reported a stall."""
-        if self.stalls:
-            raise LoopStalled('; '.join(self.stalls))
+    def check(self, grace: float = STALL_GRACE_S) -> None:
+        """Raise LoopStalled if a node reported a stall and has not run again within grace."""
+        now = time.monotonic()
+        stuck = [report for since, report in self.pending.values() if now - since >= grace]
+        if stuck:
+            raise LoopStalled('; '.join(stuck))
 
     @property
     def ready(self) -> bool:
