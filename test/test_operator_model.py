@@ -212,3 +212,18 @@ def test_non_expert_shape_errors_are_systematic_not_only_random():
     novice_hooks = [hook_length(plan_writing('ei', 'non_expert', s)) for s in seeds]
     # (the novice's path length includes its tremor)
     assert np.mean(novice_hooks) < 0.7 * np.mean(expert_hooks), (novice_hooks, expert_hooks)
+
+
+def test_a_trial_that_begins_off_rest_first_returns_there_and_ends_at_rest():
+    rest = np.array([0.045, -0.045, 0.02])
+    start = rest + [0.002, 0.003, -0.004]     # where the last trial left the leader
+    plan = plan_writing('ju', 'expert', seed=1, rest=rest, start=start)
+    np.testing.assert_allclose(plan.position[0], start, atol=1e-12)
+    np.testing.assert_allclose(plan.position[-1], rest, atol=1e-6)
+    reached = int(np.argmax(np.linalg.norm(plan.position - rest, axis=1) < 1e-4))  # (tremor)
+    assert 0 < reached < 400 and not plan.pen_down[:reached].any()
+    # then the trial planned from rest: the same strokes, as long
+    same = plan_writing('ju', 'expert', seed=1, rest=rest)
+    assert [s.end_index - s.start_index for s in plan.strokes] == \
+        [s.end_index - s.start_index for s in same.strokes]
+    assert 0 < len(plan) - len(same) < 400       # the move to rest: under 0.4 s

@@ -40,7 +40,7 @@ WRITABLE = {
                               'ease_in_duration', 'ease_out_lift', 'trajectory_topic',
                               'replay_max_force', 'replay_max_speed', 'replay_max_acceleration',
                               'hold_timeout'},
-    OperatorNode: {'origin', 'size', 'hold_between_trials', 'peer_timeout'},
+    OperatorNode: {'origin', 'size', 'rest', 'hold_between_trials', 'peer_timeout'},
     RecorderNode: {'output_dir', 'compression', 'max_bag_duration', 'max_bag_size', 'flush_period',
                    'max_queue', 'disk_warn_mb'},
     TranslatorNode: {'output_dir', 'topic', 'max_duration'},

@@ -468,7 +468,7 @@ def _shorten_ending(path, ending: str, shape: dict):
 
 
 def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: float = 0.08,
-                 rest=None, rate_hz: float = 1000.0) -> HandPlan:
+                 rest=None, rate_hz: float = 1000.0, start=None) -> HandPlan:
     """Plan one trial of writing `character` with skill `profile` (names or loaded objects).
 
     The character's unit box is centred on `origin` (x0, y0) [m] and scaled to `size` [m]. The hand
@@ -477,6 +477,9 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
     position"). A trial: hold at rest, approach, then for each stroke hover pause, touchdown,
     press-in, body, stroke ending, lift, pen-up travel; finally return to rest and hold.
     `seed` varies the shape, pace, pressure, hesitations and tremor phases reproducibly.
+    `start` (x, y, z) [m]: where the hand is when the trial begins, if not at rest; the plan then
+    first brings it to rest (minimum jerk), so that trial after trial starts from the same place
+    instead of wherever the last one left the leader (a few tenths of a mm each, which add up).
     """
     char, prof = _character(character), _profile(profile)
     origin = np.asarray(origin, float)
@@ -511,7 +514,10 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
     v_stroke = pace['stroke_speed_mps'] * pace_factor
     v_travel = pace['travel_speed_mps'] * pace_factor
 
-    b = _PlanBuilder(rate_hz, rest)
+    start = rest if start is None else np.asarray(start, float)
+    b = _PlanBuilder(rate_hz, start)
+    if np.linalg.norm(start - rest) > 1e-4:
+        b.move_to(rest, max(0.3, float(np.linalg.norm(start - rest)) / (pace['travel_speed_mps'])))
     b.hold(pace['rest_hold_s'])
     spans, hesitation_log = [], []
     for i, (spec, (xy, s, corner_s)) in enumerate(zip(char.strokes, strokes_m)):

@@ -38,7 +38,7 @@ from mo2mo_ros.nodes.params import Param, declare_parameters
 
 
 def parameters() -> list[Param]:
-    (x_low, x_high), (y_low, y_high), _ = joint_ranges()
+    (x_low, x_high), (y_low, y_high), (z_low, z_high) = joint_ranges()
     return [
         Param('characters_file', '', "stroke descriptions; '' = the package's "
               'config/characters.yaml'),
@@ -48,6 +48,10 @@ def parameters() -> list[Param]:
               elements=('x', 'y'), allowed_note='the joint ranges of brush_robot.xml', live=True),
         Param('size', 0.08, 'side of the character box (applies from the next ~/write)', 'm',
               low=0.0, low_open=True, high=x_high - x_low, live=True),
+        Param('rest', [0.145, 0.055, 0.02], 'where every trial starts and ends (the hand first '
+              'brings the leader there): the same place trial after trial', 'm', length=3,
+              low=(x_low, y_low, z_low), high=(x_high, y_high, z_high), elements=('x', 'y', 'z'),
+              allowed_note='the joint ranges of brush_robot.xml', live=True),
         Param('hold_between_trials', True, 'hold the leader still between writings (false: let go)',
               live=True),
         Param('peer_timeout', 30.0, 'a write goal waits this long for a leader state', 's',
@@ -61,11 +65,13 @@ class OperatorNode(Node):
         super().__init__('operator', **kwargs)
         self.lock = threading.Lock()  # for multithreaded hosts; callbacks never block
         values = declare_parameters(self, parameters(), apply={
-            'origin': 'origin', 'size': 'size', 'hold_between_trials': 'hold_between_trials',
+            'origin': 'origin', 'size': 'size', 'rest': 'rest',
+            'hold_between_trials': 'hold_between_trials',
             'peer_timeout': 'peer_timeout'}, lock=self.lock)
         characters_file, profiles_file = values['characters_file'], values['profiles_file']
         self.origin = values['origin']
         self.size = values['size']
+        self.rest = values['rest']
         self.hold_between_trials = values['hold_between_trials']
         self.peer_timeout = values['peer_timeout']
         self.characters = load_characters(characters_file or None)
@@ -152,10 +158,11 @@ class OperatorNode(Node):
             self.get_logger().error(f'write failed: {message}')
             return WriteCharacter.Result(success=False, message=message)
         with self.lock:
-            rest = self.leader_position.copy()
+            start = self.leader_position.copy()
         profile = self.profiles[self.profile_name(goal.skill)]
         plan = plan_writing(find_character(goal.character, self.characters), profile,
-                            seed=goal.seed, origin=self.origin, size=self.size, rest=rest)
+                            seed=goal.seed, origin=self.origin, size=self.size, rest=self.rest,
+                            start=start)
         hand = HandImpedance.from_profile(profile)
         finished = Future()
         with self.lock:

@@ -241,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     recorded_train = _motions(out / 'bags', train_trials)
     recorded_eval = _motions(out / 'bags', eval_trials)
     options = dict(epochs=args.epochs, epochs_decay=args.epochs_decay, device='cpu',
-                   progress=sys.stdout.isatty())
+                   progress=True)   # a bar on a terminal, a line per epoch in a log
 
     def trained(characters, folder):
         experts = [m for c in characters for m in recorded_train[c]['expert']]
