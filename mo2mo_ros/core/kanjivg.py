@@ -159,16 +159,12 @@ def find_corners(xy: np.ndarray, turn_deg: float = CORNER_TURN_DEG,
     # heading of the segment before point i over h samples vs after it
     for i in range(h, len(xy) - h):
         turn[i] = abs(heading[min(i + h - 1, len(heading) - 1)] - heading[i - h])
+    from .operator_model import _runs
     sharp = turn > np.radians(turn_deg)
     corners = []
     for a, b in _runs(sharp):
         corners.append(int(a + np.argmax(turn[a:b])))
     return [c for c in corners if 2 <= c <= len(xy) - 3]
-
-
-def _runs(mask):
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
 def simplify(xy: np.ndarray, tolerance: float = SIMPLIFY_TOLERANCE) -> list[int]:
