@@ -219,11 +219,15 @@ def console(domain_id: int | None = None):
     client = DemoClient()
     executor = MultiThreadedExecutor()
     executor.add_node(client)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     try:
         yield client
     finally:
         executor.shutdown()
+        # no thread may still be inside rclpy when the interpreter tears down: a demo once
+        # ended 'terminate called without an active exception' (SIGABRT) after its report
+        spinner.join(timeout=10)
         client.destroy_node()
         rclpy.try_shutdown()
 
