@@ -145,8 +145,8 @@ def format_report(summary: dict, training: list[str], title: str = 'Transfer') -
             if name in result:
                 mark = '' if character in summary['held_out'] else ' (training character, fresh seeds)'
                 lines.append(row(f'{character}{mark}', result[name]['mean']))
-        lines.append(row(f'**mean over {len(summary["held_out"])} held out**',
-                         summary['held_out_mean'][name]))
+        count = sum(name in summary['characters'][c] for c in summary['held_out'])
+        lines.append(row(f'**mean over {count} held out**', summary['held_out_mean'][name]))
         worst = {a: max(summary['characters'][c][name]['worst'][a] for c in summary['held_out']
                         if name in summary['characters'][c]) for a in AXES}
         lines += [row('worst single held-out trial', worst), '']
