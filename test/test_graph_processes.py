@@ -111,3 +111,19 @@ def test_a_control_period_mismatch_stops_the_controller_and_says_why(ros):
     assert controller.mode == 'idle'
     assert controller.period_mismatch_logged
     # the error's text on /rosout: not asserted, its delivery raced the probe in full-suite runs
+
+
+def test_a_stall_that_resumes_or_was_asked_for_fails_no_wait(ros):
+    from rcl_interfaces.msg import Log
+    watch = GraphWatch(ros.node('grace_probe'))
+    report = Log(level=Log.WARN, name='follower.sim_robot', msg='lockstep stalled at t = 1 s')
+    watch.set_paused(True)             # the caller paused the sims (the demo, while training)
+    watch._on_log(report)
+    watch.check(grace=0.0)
+    watch.set_paused(False)
+    watch._on_log(report)              # a real report: pending until the node runs again
+    with pytest.raises(LoopStalled, match='follower.sim_robot'):
+        watch.check(grace=0.0)
+    watch._on_log(Log(level=Log.INFO, name='follower.sim_robot', msg='lockstep running again'))
+    watch.check(grace=0.0)
+    assert len(watch.stalls) == 2      # every report is kept for the record

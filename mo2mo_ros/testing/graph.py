@@ -47,6 +47,7 @@ class GraphWatch:
         self.status: LoopStatus | None = None
         self.stalls: list[str] = []          # every stall reported
         self.pending: dict[str, tuple[float, str]] = {}   # node -> (when, report), not resumed
+        self.paused = False   # the caller paused the sims: a silent loop is what it asked for
         self.status_topic = status_topic(namespace)
         node.create_subscription(LoopStatus, self.status_topic, self._on_status, LATCHED_QOS)
         node.create_subscription(Log, '/rosout', self._on_log, ROSOUT_QOS)
@@ -57,9 +58,15 @@ class GraphWatch:
     def _on_log(self, msg: Log) -> None:
         if msg.level >= Log.WARN and STALL_MARK in msg.msg:
             self.stalls.append(f'{msg.name}: {msg.msg}')
-            self.pending[msg.name] = (time.monotonic(), f'{msg.name}: {msg.msg}')
+            if not self.paused:
+                self.pending[msg.name] = (time.monotonic(), f'{msg.name}: {msg.msg}')
         elif RESUME_MARK in msg.msg:
             self.pending.pop(msg.name, None)
+
+    def set_paused(self, paused: bool) -> None:
+        """The caller paused (or resumed) the simulation: stalls reported meanwhile are not stalls."""
+        self.paused = paused
+        self.pending.clear()
 
     def check(self, grace: float = STALL_GRACE_S) -> None:
         """Raise LoopStalled if a node reported a stall and has not run again within grace."""

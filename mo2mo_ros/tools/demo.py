@@ -167,10 +167,14 @@ class DemoClient(Node):
 
     def pause_simulation(self, paused: bool) -> None:
         """Hold the lockstep loop (it would otherwise run on, taking the CPU from training)."""
+        if paused:
+            self.watch.set_paused(True)
         for client in self.pause_clients:
             answer = self.call(client, SetBool.Request(data=paused))
             if not answer.success:
                 raise RuntimeError(f'{client.srv_name}: {answer.message}')
+        if not paused:
+            self.watch.set_paused(False)
 
     def wait(self, future, timeout: float, what: str):
         """The answer of a call; fails fast when the loop stalls or a node process dies."""
