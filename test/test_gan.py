@@ -440,20 +440,27 @@ def test_dtw_table_ratios(demos):
     json.dumps(table)  # JSON-ready
 
 
-def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, config):
-    import sys
+def bags_and_config(tmp_path, config, trials: int, seed: int):
+    """tmp_path/bags/<skill>_<trial> of `trials` synthetic demonstrations per skill, and the
+    config written to tmp_path/small.yaml (returned)."""
     import yaml
-    # bag_io finds the RobotState definition through the ament index of this environment
-    monkeypatch.setenv('AMENT_PREFIX_PATH', __import__('os').environ.get('AMENT_PREFIX_PATH')
-                       or sys.prefix)
     from mo2mo_ros.core.bag_io import write_motion
-    from mo2mo_ros.tools import evaluate, train as train_cli
-    experts, novices = demonstrations(n_expert=3, n_non_expert=3, expert_s=1.6, seed=1)
+    experts, novices = demonstrations(n_expert=trials, n_non_expert=trials, expert_s=1.6, seed=seed)
     for motion in experts + novices:
         write_motion(tmp_path / 'bags' / f"{motion.labels['skill']}_{motion.labels['trial']}",
                      motion)
     small = tmp_path / 'small.yaml'
-    small.write_text(yaml.safe_dump(config.replace(epochs=1, epochs_decay=1).to_dict()))
+    small.write_text(yaml.safe_dump(config.to_dict()))
+    return small
+
+
+def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, config):
+    import sys
+    # bag_io finds the RobotState definition through the ament index of this environment
+    monkeypatch.setenv('AMENT_PREFIX_PATH', __import__('os').environ.get('AMENT_PREFIX_PATH')
+                       or sys.prefix)
+    from mo2mo_ros.tools import evaluate, train as train_cli
+    small = bags_and_config(tmp_path, config.replace(epochs=1, epochs_decay=1), 3, seed=1)
     out = tmp_path / 'out'
     assert train_cli.main(['--bags', str(tmp_path / 'bags'), '--config', str(small),
                            '--output-dir', str(out), '--no-progress',
@@ -503,14 +510,7 @@ def test_train_into_a_log_writes_a_line_per_epoch_and_no_bar(tmp_path, config):
     import os
     import subprocess
     import sys
-    import yaml
-    from mo2mo_ros.core.bag_io import write_motion
-    experts, novices = demonstrations(n_expert=2, n_non_expert=2, expert_s=1.6, seed=2)
-    for motion in experts + novices:
-        write_motion(tmp_path / 'bags' / f"{motion.labels['skill']}_{motion.labels['trial']}",
-                     motion)
-    small = tmp_path / 'small.yaml'
-    small.write_text(yaml.safe_dump(config.replace(epochs=2, epochs_decay=1).to_dict()))
+    small = bags_and_config(tmp_path, config.replace(epochs=2, epochs_decay=1), 2, seed=2)
     env = {**os.environ, 'AMENT_PREFIX_PATH': os.environ.get('AMENT_PREFIX_PATH') or sys.prefix}
     run = subprocess.run([sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags',
                           str(tmp_path / 'bags'), '--config', str(small), '--holdout', '0',
