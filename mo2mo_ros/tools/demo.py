@@ -391,7 +391,6 @@ def pressing_force(motion: Motion) -> Motion:
 
 def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Path,
                  model: Path, argv: list[str], unseen: dict | None = None) -> Path:
-    from mo2mo_ros.core.calligraphy import default_extent, render_calligraphy
     from mo2mo_ros.core.gan.checkpoint import file_sha256
     from mo2mo_ros.core.plots import plot_waveforms, plot_xy_trajectories
     from mo2mo_ros.tools.evaluate import dtw_table, format_table
@@ -434,12 +433,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     follower_paths = {'non-expert': read_motion(bags / novice.bag_name, '/follower/state'),
                       'expert': read_motion(bags / expert.bag_name, '/follower/state'),
                       'robot replay of the translation': read_motion(replay_bag, '/follower/state')}
-    extent = default_extent(follower_paths['expert'])
-    ink = {}
-    for name, motion in follower_paths.items():
-        file = figures / f'calligraphy_{name.split()[0].replace("-", "_")}.png'
-        render_calligraphy(motion, file, extent=extent)
-        ink[name] = file.name
+    ink = calligraphy_table(follower_paths, figures, 'calligraphy_')
 
     unseen_lines = []
     if unseen:
@@ -459,8 +453,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         f'{np.round(np.array(replay_result["rms_position_error_m"]) * 1e3, 3).tolist()} mm, '
         f'rms force error {np.round(replay_result["rms_force_error_n"], 3).tolist()} N.', '',
         '## Calligraphy (follower brush, rendered from tip path and pressure)', '',
-        ' | '.join(ink), ' | '.join('---' for _ in ink),
-        ' | '.join(f'![{name}](figures/{file})' for name, file in ink.items()), '',
+        *ink, '',
         *unseen_lines,
         '## Motion (paper Fig. 9) and x-y trajectories (Figs. 10-12)', '',
         '![waveforms](figures/waveforms.png)', '', '![xy](figures/xy_trajectories.png)', '',
@@ -478,9 +471,21 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     return report
 
 
+def calligraphy_table(paths: dict, figures: Path, prefix: str) -> list[str]:
+    """Each named follower path rendered as ink to figures/<prefix><first word>.png, all on the
+    expert's extent; the report's markdown table of them."""
+    from mo2mo_ros.core.calligraphy import default_extent, render_calligraphy
+    extent = default_extent(paths['expert'])
+    files = {}
+    for name, motion in paths.items():
+        files[name] = f'{prefix}{name.split()[0].replace("-", "_")}.png'
+        render_calligraphy(motion, figures / files[name], extent=extent)
+    return [' | '.join(files), ' | '.join('---' for _ in files),
+            ' | '.join(f'![{name}](figures/{file})' for name, file in files.items())]
+
+
 def _unseen_section(out: Path, unseen: dict, figures: Path) -> list[str]:
     """Report lines for the unseen character: its Table II and its calligraphy."""
-    from mo2mo_ros.core.calligraphy import default_extent, render_calligraphy
     from mo2mo_ros.tools.evaluate import dtw_table, format_table
     bags = out / 'bags'
     character = unseen['character']
@@ -491,18 +496,12 @@ def _unseen_section(out: Path, unseen: dict, figures: Path) -> list[str]:
     paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, '/follower/state'),
              'expert': read_motion(bags / unseen['expert'].bag_name, '/follower/state'),
              'robot': read_motion(unseen['replay'], '/follower/state')}
-    extent = default_extent(paths['expert'])
-    files = {}
-    for name, motion in paths.items():
-        files[name] = f'unseen_{character}_{name.replace("-", "_")}.png'
-        render_calligraphy(motion, figures / files[name], extent=extent)
     return [f'## A character the model never saw: {unseen["glyph"]} (`{character}`)', '',
             'Task from the input, skill from the model: one non-expert trial of a character '
             'absent from training, translated and written by the follower (one trial each: '
             'for the mean over the held-out set, run `transfer`).', '', '```',
             format_table(table, title=f'Table II on {character}'), '```', '',
-            ' | '.join(files), ' | '.join('---' for _ in files),
-            ' | '.join(f'![{name}](figures/{file})' for name, file in files.items()), '']
+            *calligraphy_table(paths, figures, f'unseen_{character}_'), '']
 
 
 # ----------------------------------------------------------------------------------------------
