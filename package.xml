@@ -23,6 +23,8 @@
   <depend>sensor_msgs</depend>
   <depend>builtin_interfaces</depend>
   <depend>rcl_interfaces</depend>
+  <depend>action_msgs</depend>
+  <depend>unique_identifier_msgs</depend>
 
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -36,7 +38,6 @@
   <!-- pip-only: mcap, safetensors, dtaidistance, kanjivg, foxglove-sdk
        No rosdep key exists for these: install them with pip, pinned in requirements.txt. -->
 
-  <test_depend>action_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>mcap-ros2-support</test_depend>

@@ -54,7 +54,7 @@ def one_run(ros_node, layout: str, folder: Path, seed: int) -> dict:
         if not client.wait_for_server(timeout_sec=60):
             raise TimeoutError('no /operator/write server after 60 s')
         goal = WriteCharacter.Goal(character='ju', skill='expert', seed=seed)
-        handle = watch.wait(client.send_goal_async(goal), 60, 'goal response', alive=alive)
+        handle = watch.send_goal(client, goal, 60, alive=alive)
         if not handle.accepted:
             raise RuntimeError('goal refused')
         result = watch.wait(handle.get_result_async(), 300, 'write result', alive=alive).result

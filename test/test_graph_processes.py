@@ -61,9 +61,8 @@ def test_graph_comes_up_ready_writes_and_stops_cleanly(ros, layout, tmp_path):
                 raise RuntimeError(f'{p.name} exited {p.process.returncode}:\n{p.log_tail()}')
     try:
         assert write.wait_for_server(timeout_sec=60)
-        handle = watch.wait(write.send_goal_async(WriteCharacter.Goal(character='ju', skill='expert',
-                                                                      seed=1)),
-                            60, 'goal response', alive=alive)
+        handle = watch.send_goal(write, WriteCharacter.Goal(character='ju', skill='expert', seed=1),
+                                 60, alive=alive)
         assert handle.accepted
         result = watch.wait(handle.get_result_async(), 300, 'write result', alive=alive).result
         assert result.success, result.message

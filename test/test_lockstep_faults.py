@@ -63,7 +63,7 @@ def write_once(fraction: float, seed: int = 1):
         wait_until(lambda: nodes['operator'].answered_stamp == 0, 30, what='stamp 0 answered')
         client = ActionClient(probe, WriteCharacter, '/operator/write')
         assert client.wait_for_server(timeout_sec=30)
-        handle = watch.wait(client.send_goal_async(GOAL), 30, 'goal response')
+        handle = watch.send_goal(client, GOAL, 30)
         assert handle.accepted
         wait_until(lambda: nodes['operator'].plan is not None, 30, what='the plan')
         for topic in RECORDED:   # the probe hears every period from 1 ms on (stamp 0 may precede it)

@@ -56,7 +56,8 @@ def run_action(ros, client, goal, timeout, watch=None):
     assert client.wait_for_server(timeout_sec=10)
     wait = watch.wait if watch else lambda future, timeout, what: (
         wait_until(future.done, timeout, what=what), future.result())[1]
-    handle = wait(client.send_goal_async(goal), 10, 'goal response')
+    handle = (watch.send_goal(client, goal, 10) if watch else
+              wait(client.send_goal_async(goal), 10, 'goal response'))
     assert handle.accepted
     return wait(handle.get_result_async(), timeout, 'action result').result
 
@@ -233,7 +234,7 @@ def test_an_estop_during_the_ease_in_reports_no_replayed_time(ros, graph, tmp_pa
     assert client.wait_for_server(timeout_sec=10)
     goal = Replay.Goal(trajectory_bag=str(write_motion(tmp_path / 'still', still)),
                        ease_in_duration=3.0)
-    handle = probe.watch.wait(client.send_goal_async(goal), 10, 'goal response')
+    handle = probe.watch.send_goal(client, goal, 10)
     assert handle.accepted
     wait_until(lambda: len(logs['/follower/state'].rows) > 0, 10, what='states')
     start = len(logs['/follower/state'].rows)

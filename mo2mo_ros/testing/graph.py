@@ -7,12 +7,16 @@ waits ("lockstep stalled: ... waiting for <topic> stamped <t>") and reach /rosou
 from __future__ import annotations
 
 import time
+import uuid
 
+from action_msgs.msg import GoalStatus
 from rcl_interfaces.msg import Log
+from rclpy.action.client import ActionClient, ClientGoalHandle
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mo2mo_msgs.msg import LoopStatus
+from unique_identifier_msgs.msg import UUID
 from mo2mo_ros.nodes.common import LATCHED_QOS
 
 # what rcl's /rosout publishers offer (transient local, depth 1000): a late subscriber still
@@ -27,6 +31,8 @@ RESUME_MARK = 'lockstep running again'
 #: deadlock never resumes, while a starved machine (load 10 on 2 cores) pauses processes for
 #: seconds and the loop then goes on.
 STALL_GRACE_S = 15.0
+#: A goal request unanswered this long is sent again, with the same goal id [s]
+GOAL_RESEND_S = 3.0
 
 
 class LoopStalled(RuntimeError):
@@ -103,3 +109,44 @@ class GraphWatch:
                 raise TimeoutError(f'no {what} after {timeout:.0f} s')
             time.sleep(0.01)
         return future.result()
+
+    def send_goal(self, client: ActionClient, goal, timeout: float, alive=lambda: None,
+                  feedback_callback=None) -> ClientGoalHandle:
+        """Send an action goal and return its handle, resending the request with the same goal
+        id every GOAL_RESEND_S until an answer comes.
+
+        wait_for_server() says the client's side has matched, not that the server's reply writer
+        has matched the client: while discovery is half done (seconds on a busy machine) the
+        server executes the goal and its answer is lost. A resend of a goal the server already
+        holds is answered "rejected"; a result request then tells that goal from a refused one.
+        """
+        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+        deadline = time.monotonic() + timeout
+        sent = 0
+        while True:
+            future = client.send_goal_async(goal, feedback_callback=feedback_callback,
+                                            goal_uuid=goal_id)
+            sent += 1
+            left = deadline - time.monotonic()
+            try:
+                response = self.wait(future, max(0.0, min(GOAL_RESEND_S, left)), what='goal response',
+                                     alive=alive)
+                break
+            except TimeoutError:
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(f'no goal response after {timeout:.0f} s '
+                                       f'({sent} requests)') from None
+        if response.accepted or sent == 1:
+            return response
+        # refused on a resend: an earlier request may have been accepted (its answer lost). The
+        # server answers a result request for a goal it does not hold at once, with "unknown";
+        # for one it holds, when the goal ends.
+        held = ClientGoalHandle(client, goal_id,
+                                client._action_type.Impl.SendGoalService.Response(accepted=True))
+        probe = held.get_result_async()
+        try:
+            unknown = self.wait(probe, GOAL_RESEND_S, 'result probe',
+                                alive=alive).status == GoalStatus.STATUS_UNKNOWN
+        except TimeoutError:
+            unknown = False      # still running: the server holds it
+        return response if unknown else held

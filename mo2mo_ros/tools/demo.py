@@ -184,8 +184,8 @@ class DemoClient(Node):
         return self.wait(client.call_async(request), timeout, client.srv_name)
 
     def run_action(self, client, goal, timeout: float, on_feedback=None):
-        handle = self.wait(client.send_goal_async(goal, feedback_callback=on_feedback), 30,
-                           'action goal')
+        handle = self.watch.send_goal(client, goal, 30, alive=self.alive,
+                                      feedback_callback=on_feedback)
         if not handle.accepted:
             raise RuntimeError(f'goal refused: {goal}')
         return self.wait(handle.get_result_async(), timeout, 'action result').result
