@@ -70,7 +70,8 @@ def bench_translation(config, model_path: Path | None, device: str, repeats: int
         # Latency does not depend on the weight values: an untrained model of the config.
         model = Pix2Pix1d(config, 'cpu')
         bounds = MinMax([-0.1, -0.1, -0.01, -2, -2, 0], [0.1, 0.1, 0.03, 2, 2, 4])
-        normaliser = Normaliser(('input',) * 3 + (config.effective_force_scaling,) * 3, bounds)
+        normaliser = Normaliser(('input',) * 3 + (config.effective_force_scaling,) * 3, bounds,
+                                force_frame=config.force_frame, rate_hz=config.sample_rate_hz)
         model_path = Path(tempfile.mkdtemp()) / 'untrained.safetensors'
         save_checkpoint(model_path, config, normaliser, model.netG)
     started = time.perf_counter()

@@ -32,8 +32,8 @@ from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.core.operator_model import find_character, plan_writing  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
-                                      format_report, load_evaluation_config, score_character,
-                                      summarise)
+                                      epochs_for, format_report, load_evaluation_config,
+                                      score_character, summarise)
 
 TUNING_SEEDS = {'expert': [7001, 7002], 'non_expert': [7101, 7102]}
 
@@ -70,8 +70,11 @@ def main(argv=None) -> int:
     experts = [m for c in training for m in trials(c, 'expert', tr_seeds['expert'])]
     novices = [m for c in training for m in trials(c, 'non_expert', tr_seeds['non_expert'])]
     started = time.perf_counter()
-    result = train(experts, novices, config, tempfile.mkdtemp(), epochs=args.epochs,
-                   epochs_decay=args.epochs_decay, device='cpu', progress=False)
+    epochs, decay = epochs_for(config, len(training))
+    result = train(experts, novices, config, tempfile.mkdtemp(),
+                   epochs=epochs if args.epochs is None else args.epochs,
+                   epochs_decay=decay if args.epochs_decay is None else args.epochs_decay,
+                   device='cpu', progress=False)
     print(f'trained on {training} with {overrides or "config/gan.yaml"}: '
           f'{time.perf_counter() - started:.0f} s, {len(result.dataset)} windows', flush=True)
     translators = {GENERATED: Translator.load(result.checkpoint_path),

@@ -46,6 +46,9 @@ position_frame: absolute     # absolute: x, y as recorded (paper); window: each 
 shape_correction: none       # affine: before the generator, the input's x-y about its character's centre is
                              # mapped by a 2x2 matrix + offset fitted on the training pairs (a writer's
                              # proportions and slant, corrected for any character); none: the paper
+force_frame: paper           # stroke: Fx, Fy as seen by the model are along and across the input's path
+                             # (its smoothed x-y velocity's direction), turned back after generating:
+                             # the force of a stroke reads the same in any direction; paper: x, y
 dataset_range_margin: 0.1    # 'dataset' bounds widened by this fraction of the span on each side
 dataset_range_quantile: 0.001  # 'dataset' bounds are these quantiles (0 = min/max): recorded force has
                              # rare spikes of hundreds of N that would crush the +-5 N of writing

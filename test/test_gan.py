@@ -15,8 +15,9 @@ from safetensors.torch import save_file
 from mo2mo_ros.core.gan import networks
 from mo2mo_ros.core.gan.checkpoint import load_checkpoint, load_generator, save_checkpoint
 from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.dataset import (ShapeMap, align_onto, build_paired_dataset, pair_with_experts,
-                                        random_time_warp)
+from mo2mo_ros.core.gan.dataset import (ShapeMap, align_onto, build_paired_dataset,
+                                        pair_with_experts, random_time_warp, stroke_heading,
+                                        turn_lateral_force)
 from mo2mo_ros.core.gan.model import Pix2Pix1d
 from mo2mo_ros.core.gan.trainer import LAST_CHECKPOINT, train
 from mo2mo_ros.core.gan.translate import Translator
@@ -263,6 +264,59 @@ def test_window_frame_and_shape_correction_train_and_translate(tmp_path, config,
     assert translator.config.position_frame == 'window'
     out = translator.translate(novices[0])
     assert len(out) == len(novices[0]) and out.is_finite()
+
+
+def test_stroke_heading_follows_the_path_and_holds_where_the_tip_stops():
+    t = np.arange(400) / 100.0
+    channels = np.zeros((400, 6))
+    # 1 s east at 50 mm/s, 1 s still, 2 s north
+    channels[:100, 0] = 0.05 * t[:100]
+    channels[100:, 0] = 0.05
+    channels[200:, 1] = 0.05 * (t[200:] - 2.0)
+    heading = stroke_heading(channels, 100.0)
+    np.testing.assert_allclose(heading[10:90], 0.0, atol=1e-9)
+    np.testing.assert_allclose(heading[110:190], 0.0, atol=1e-9)   # held while still
+    np.testing.assert_allclose(heading[215:390], np.pi / 2, atol=1e-9)
+    assert not stroke_heading(np.zeros((50, 6)), 100.0).any()
+    # a force pushing along the path and one to its left read (|F|, 0) and (0, |F|)
+    channels[:, 3:5] = np.where(t[:, None] < 2.0, [2.0, 0.0], [0.0, 2.0])
+    channels[300:, 3:5] = [-1.5, 0.0]          # to the left of a path going north
+    along = turn_lateral_force(channels, heading, -1.0)
+    np.testing.assert_allclose(along[20:80, 3:5], [[2.0, 0.0]] * 60, atol=1e-9)
+    np.testing.assert_allclose(along[220:290, 3:5], [[2.0, 0.0]] * 70, atol=1e-9)
+    np.testing.assert_allclose(along[310:390, 3:5], [[0.0, 1.5]] * 80, atol=1e-9)
+    back = turn_lateral_force(along, heading, 1.0)
+    np.testing.assert_allclose(back, channels, atol=1e-12)
+
+
+def test_stroke_force_frame_trains_translates_and_is_kept_in_the_checkpoint(tmp_path, config,
+                                                                            demos):
+    experts, novices = demos
+    variant = config.replace(force_frame='stroke', epochs=1, epochs_decay=0)
+    dataset = build_paired_dataset(experts, novices, variant)
+    # the model's pairs: input and target turned by the input's heading, back to the recording
+    pair = dataset.pairs[0]
+    novice = novices[pair.non_expert_index].resampled(variant.sample_rate_hz)
+    seen_novice, seen_master = dataset.physical[0]
+    assert len(seen_novice) == len(novice)                # these demos have no idle to trim
+    assert np.abs(seen_novice[:, 3:5] - novice.force[:, :2]).max() > 0.01
+    np.testing.assert_allclose(dataset.normaliser.restore_output(seen_novice, seen_novice),
+                               novice.channels(), atol=1e-9)
+    heading = stroke_heading(seen_novice, variant.sample_rate_hz)
+    assert np.ptp(heading) > 1.0                           # a path that turns
+    np.testing.assert_allclose(np.linalg.norm(seen_master[:, 3:5], axis=1),
+                               np.linalg.norm(turn_lateral_force(seen_master, heading, 1.0)
+                                              [:, 3:5], axis=1), atol=1e-12)
+    result = train(experts, novices, variant, tmp_path, progress=False)
+    translator = Translator.load(result.checkpoint_path)
+    assert translator.normaliser.force_frame == 'stroke'
+    assert translator.config.force_frame == 'stroke'
+    out = translator.translate(novices[0])
+    assert len(out) == len(novices[0]) and out.is_finite()
+    # the same weights read in the paper's frame give another force: the frame is applied
+    translator.normaliser.force_frame = 'paper'
+    other = translator.translate(novices[0])
+    assert np.abs(other.force[:, :2] - out.force[:, :2]).max() > 1e-3
 
 
 def test_rotation_augmentation_turns_positions_and_lateral_forces_together(config, demos):

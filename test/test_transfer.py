@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import yaml
 
+from mo2mo_ros.core.gan.config import load_config
 from mo2mo_ros.core.operator_model import plan_writing
 from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, GENERATED, NearestExpertCopy,
-                                      format_report,
-                                      load_evaluation_config, score_character, summarise)
-from mo2mo_ros.core.gan.config import load_config
+                                      epochs_for, format_report, load_evaluation_config,
+                                      score_character, summarise)
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_GAN = dict(window=128, train_window_step=16, translate_window_step=32, ngf=8, ndf=8,
@@ -68,6 +68,24 @@ def test_evaluation_config_shares_no_seed_between_training_and_evaluation(tmp_pa
     path.write_text(yaml.safe_dump(bad, allow_unicode=True), encoding='utf-8')
     with pytest.raises(ValueError, match='disjoint'):
         load_evaluation_config(path)
+
+
+@pytest.mark.parametrize('training, shared', [(['ei', '心'], '心'), (['方'], '亠'), (['口'], '口')])
+def test_held_out_characters_share_no_glyph_or_component_with_training(tmp_path, training, shared):
+    config = load_evaluation_config()
+    path = tmp_path / 'evaluation.yaml'
+    path.write_text(yaml.safe_dump(dict(config, training_characters=training),
+                                   allow_unicode=True), encoding='utf-8')
+    # 方 and 文 are both drawn from 亠; 右 from 丆 and 口
+    with pytest.raises(ValueError, match=f'shares {shared}'):
+        load_evaluation_config(path)
+
+
+def test_a_model_of_several_characters_gets_their_share_of_the_epochs():
+    config = load_config().replace(epochs=40, epochs_decay=20)
+    assert epochs_for(config, 1) == (40, 20)
+    assert epochs_for(config, 5) == (8, 4)
+    assert epochs_for(config, 100) == (1, 0)     # never no training at all
 
 
 def test_transfer_command_reduced_end_to_end(tmp_path):

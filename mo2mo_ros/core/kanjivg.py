@@ -120,6 +120,16 @@ def available() -> list[str]:
                   if re.fullmatch(r'[0-9a-f]{5}', p.stem))
 
 
+def elements(glyph: str) -> set[str]:
+    """The glyph and the components KanjiVG draws it from (kvg:element, e.g. 右: 右 丆 口);
+    {glyph} for a glyph KanjiVG lacks."""
+    try:
+        text = svg_path(glyph).read_text(encoding='utf-8')
+    except KanjiNotFound:
+        return {glyph}
+    return {glyph, *re.findall(r'kvg:element="([^"]+)"', text)}
+
+
 def stroke_ending(stroke_type: str) -> tuple[str, str]:
     """(romanised name, ending) of a KanjiVG stroke type such as '㇆a' or '㇔/㇏'."""
     for char in stroke_type:

@@ -8,7 +8,8 @@ checks it on the characters of config/evaluation.yaml, which share no glyph with
 1. record, through the node graph as `demo` does (resumable: finished bags are kept), the
    training set (training_characters x training_seeds) and the evaluation trials (every
    training and held-out character x evaluation_seeds, disjoint from the training seeds);
-2. train a model on the training set (the `train` pipeline, config/gan.yaml), or use --model;
+2. train a model on the training set (the `train` pipeline, config/gan.yaml; with C training
+   characters 1/C of its epochs, see epochs_for), or use --model;
 3. score each evaluation non-expert trial against the nearest expert trial of its own character
    (Table II, mo2mo_ros.core.dtw), beside two references on the same trials: the nearest
    training expert copied as is (no model: what replaying an expert gives), and with --upper K
@@ -50,6 +51,15 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
     for key in ('training_seeds', 'evaluation_seeds'):
         if set(data[key]) != {'expert', 'non_expert'}:
             raise ValueError(f'{path}: {key} needs expert and non_expert seed lists')
+    from ..core.kanjivg import elements
+    from ..core.operator_model import find_character
+    parts = {name: elements(find_character(name).glyph)
+             for name in data['training_characters'] + data['held_out_characters']}
+    for name in data['held_out_characters']:
+        shared = {p for c in data['training_characters'] for p in parts[c] & parts[name]}
+        if shared:
+            raise ValueError(f'{path}: held-out {name} shares {"".join(sorted(shared))} with the '
+                             'training characters')
     used = set(data['training_seeds']['expert']) | set(data['training_seeds']['non_expert'])
     if used & (set(data['evaluation_seeds']['expert']) | set(data['evaluation_seeds']['non_expert'])):
         raise ValueError(f'{path}: evaluation seeds must be disjoint from training seeds')
@@ -78,6 +88,14 @@ class NearestExpertCopy:
                              self.config.alignment_smoothing_samples)
         return Motion.from_channels(aligned.t, aligned.channels(),
                                     {'skill': 'generated'}).at_times(motion.t)
+
+
+def epochs_for(config, characters: int) -> tuple[int, int]:
+    """(epochs, epochs_decay) for a model trained on `characters` characters: config's divided
+    by their number, so it takes about as many optimisation steps (and as long) as one trained
+    on a single character with config's schedule."""
+    return (max(1, round(config.epochs / characters)),
+            max(0, round(config.epochs_decay / characters)))
 
 
 def score_character(translators: dict, experts: list[Motion], non_experts: list[Motion],
@@ -240,14 +258,17 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config(args.gan_config)
     recorded_train = _motions(out / 'bags', train_trials)
     recorded_eval = _motions(out / 'bags', eval_trials)
-    options = dict(epochs=args.epochs, epochs_decay=args.epochs_decay, device='cpu',
-                   progress=True)   # a bar on a terminal, a line per epoch in a log
-
     def trained(characters, folder):
         experts = [m for c in characters for m in recorded_train[c]['expert']]
         novices = [m for c in characters for m in recorded_train[c]['non-expert']]
-        log(f'train on {characters}: {len(experts)} expert + {len(novices)} non-expert trials')
-        result = train_from_motions(experts, novices, out / folder, config, **options)
+        epochs, decay = epochs_for(config, len(characters))
+        epochs = epochs if args.epochs is None else args.epochs
+        decay = decay if args.epochs_decay is None else args.epochs_decay
+        log(f'train on {characters}: {len(experts)} expert + {len(novices)} non-expert trials, '
+            f'{epochs} + {decay} epochs')
+        # a bar on a terminal, a line per epoch in a log
+        result = train_from_motions(experts, novices, out / folder, config, epochs=epochs,
+                                    epochs_decay=decay, device='cpu', progress=True)
         return Translator.load(result.checkpoint_path), experts
 
     train_keys = [key(find_character(c)) for c in training]

@@ -20,6 +20,7 @@ UPSAMPLINGS = ('transpose', 'linear')
 POSITION_AXES = ('x', 'y', 'z')
 POSITION_FRAMES = ('absolute', 'window')
 SHAPE_CORRECTIONS = ('none', 'affine')
+FORCE_FRAMES = ('paper', 'stroke')
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,7 @@ class GanConfig:
     position_scaling: str
     position_frame: str
     shape_correction: str
+    force_frame: str
     dataset_range_margin: float
     dataset_range_quantile: float
     # networks
@@ -92,6 +94,8 @@ class GanConfig:
             problems.append(f'position_frame must be one of {POSITION_FRAMES}')
         if self.shape_correction not in SHAPE_CORRECTIONS:
             problems.append(f'shape_correction must be one of {SHAPE_CORRECTIONS}')
+        if self.force_frame not in FORCE_FRAMES:
+            problems.append(f'force_frame must be one of {FORCE_FRAMES}')
         if self.upsampling not in UPSAMPLINGS:
             problems.append(f'upsampling must be one of {UPSAMPLINGS}')
         if self.pairing not in PAIRINGS:

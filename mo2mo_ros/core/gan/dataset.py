@@ -96,18 +96,69 @@ class ShapeMap:
         return cls(data['matrix'], data['offset'])
 
 
+#: The stroke direction is held where the brush tip moves slower than this [m/s] (at rest, in a
+#: corner, pressing in): a direction there would be noise.
+HEADING_SPEED_MPS = 0.01
+#: The x-y velocity is averaged over a Gaussian of this standard deviation before its direction is
+#: taken [s]
+HEADING_SMOOTHING_S = 0.03
+
+
+def stroke_heading(channels: np.ndarray, rate_hz: float) -> np.ndarray:
+    """(N,) direction [rad] of an (N, >=2) motion's x-y path, from its smoothed x-y velocity;
+    where the tip is slower than HEADING_SPEED_MPS, the direction of the last faster sample
+    (before the first, the first's; 0 for a motion that never moves)."""
+    xy = np.asarray(channels, dtype=float)[:, :2]
+    velocity = np.gradient(xy, axis=0) * rate_hz if len(xy) > 1 else np.zeros_like(xy)
+    sigma = HEADING_SMOOTHING_S * rate_hz
+    if sigma > 0.5:
+        half = int(np.ceil(3 * sigma))
+        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
+        kernel /= kernel.sum()
+        padded = np.pad(velocity, ((half, half), (0, 0)), mode='edge')
+        velocity = np.stack([np.convolve(padded[:, k], kernel, mode='valid') for k in range(2)], 1)
+    moving = np.hypot(velocity[:, 0], velocity[:, 1]) > HEADING_SPEED_MPS
+    if not moving.any():
+        return np.zeros(len(xy))
+    last = np.maximum.accumulate(np.where(moving, np.arange(len(xy)), -1))
+    last[last < 0] = np.flatnonzero(moving)[0]
+    return np.arctan2(velocity[last, 1], velocity[last, 0])
+
+
+def turn_lateral_force(channels: np.ndarray, heading: np.ndarray, sign: float) -> np.ndarray:
+    """Fx, Fy turned by sign * heading (per sample): sign -1 takes them from the paper's axes to
+    the stroke's (along the path, across it to the left), +1 back."""
+    out = np.array(channels, dtype=float)
+    c, s = np.cos(heading), sign * np.sin(heading)
+    fx, fy = out[:, 3].copy(), out[:, 4].copy()
+    out[:, 3], out[:, 4] = c * fx - s * fy, s * fx + c * fy
+    return out
+
+
 class Normaliser:
     """Per-channel min/max scaling with a mode per channel.
 
     'input': a motion is scaled by its own min/max (paper); translation output is rescaled
     with the input's. 'dataset': fixed bounds fitted on the training motions, stored with the
     model, so an amplitude can be learned instead of copied from the input.
+
+    force_frame 'stroke' (config.force_frame): the model sees the lateral force along and across
+    the input's path (stroke_heading) instead of along the paper's x and y, for the input and its
+    target alike, and what it generates is turned back with the input's heading. The brush's
+    friction and the hand's push follow the stroke, so the force of a stroke reads the same in
+    whatever direction a character draws it.
     """
 
     def __init__(self, modes, dataset_bounds: MinMax | None = None,
-                 shape_map: ShapeMap | None = None):
+                 shape_map: ShapeMap | None = None, force_frame: str = 'paper',
+                 rate_hz: float | None = None):
         self.modes = tuple(modes)
         self.shape_map = shape_map  # applied to an input before it is normalised
+        self.force_frame, self.rate_hz = force_frame, rate_hz
+        if force_frame not in ('paper', 'stroke'):
+            raise ValueError(f'unknown force frame {force_frame!r}')
+        if force_frame == 'stroke' and not rate_hz:
+            raise ValueError("force frame 'stroke' needs the sample rate")
         if len(self.modes) != len(AXES):
             raise ValueError(f'need one scaling mode per axis {AXES}')
         if 'dataset' in self.modes and dataset_bounds is None:
@@ -117,13 +168,15 @@ class Normaliser:
     @classmethod
     def fit(cls, motions, config: GanConfig) -> 'Normaliser':
         modes = (config.position_scaling,) * 3 + (config.effective_force_scaling,) * 3
-        everything = np.concatenate([m.channels() for m in motions])
+        frame = {'force_frame': config.force_frame, 'rate_hz': config.sample_rate_hz}
+        everything = np.concatenate([cls._turned(m.channels(), m.channels(), -1.0, **frame)
+                                     for m in motions])
         # quantiles, not min/max: one force spike of a recording (hundreds of N for a sample)
         # would otherwise squeeze the real +-5 N into a few hundredths of the unit range
         q = config.dataset_range_quantile
         low, high = np.quantile(everything, q, axis=0), np.quantile(everything, 1 - q, axis=0)
         margin = config.dataset_range_margin * (high - low)
-        return cls(modes, MinMax(low - margin, high + margin))
+        return cls(modes, MinMax(low - margin, high + margin), **frame)
 
     def stats_for(self, channels: np.ndarray) -> MinMax:
         """Bounds used to normalise this (N, 6) motion and to rescale what is generated from it."""
@@ -133,14 +186,34 @@ class Normaliser:
         return MinMax(np.where(use_dataset, bounds.low, own.low),
                       np.where(use_dataset, bounds.high, own.high))
 
+    @staticmethod
+    def _turned(channels, prepared_input, sign: float, force_frame: str, rate_hz) -> np.ndarray:
+        if force_frame == 'paper':
+            return channels
+        return turn_lateral_force(channels, stroke_heading(prepared_input, rate_hz), sign)
+
+    def _to_model_frame(self, channels: np.ndarray, prepared_input: np.ndarray) -> np.ndarray:
+        return self._turned(channels, prepared_input, -1.0, self.force_frame, self.rate_hz)
+
     def prepare_input(self, channels: np.ndarray) -> np.ndarray:
-        """(N, 6) input channels as the generator was trained to see them (shape map applied)."""
-        return channels if self.shape_map is None else self.shape_map.apply(channels)
+        """(N, 6) input channels as the generator was trained to see them (shape map applied,
+        lateral force in the force frame)."""
+        shaped = channels if self.shape_map is None else self.shape_map.apply(channels)
+        return self._to_model_frame(shaped, shaped)
+
+    def prepare_target(self, channels: np.ndarray, prepared_input: np.ndarray) -> np.ndarray:
+        """(N, 6) target (an expert aligned onto the input) in the input's force frame."""
+        return self._to_model_frame(channels, prepared_input)
+
+    def restore_output(self, channels: np.ndarray, prepared_input: np.ndarray) -> np.ndarray:
+        """(N, 6) generated channels (physical units) back in the paper's axes."""
+        return self._turned(channels, prepared_input, 1.0, self.force_frame, self.rate_hz)
 
     def to_dict(self) -> dict:
         data = {'modes': list(self.modes),
                 'dataset_bounds': None if self.dataset_bounds is None
-                else self.dataset_bounds.to_dict()}
+                else self.dataset_bounds.to_dict(),
+                'force_frame': self.force_frame, 'rate_hz': self.rate_hz}
         if self.shape_map is not None:
             data['shape_map'] = self.shape_map.to_dict()
         return data
@@ -149,7 +222,8 @@ class Normaliser:
     def from_dict(cls, data: dict) -> 'Normaliser':
         bounds, shape = data.get('dataset_bounds'), data.get('shape_map')
         return cls(data['modes'], MinMax.from_dict(bounds) if bounds is not None else None,
-                   ShapeMap.from_dict(shape) if shape is not None else None)
+                   ShapeMap.from_dict(shape) if shape is not None else None,
+                   data.get('force_frame', 'paper'), data.get('rate_hz'))
 
 
 @dataclass
@@ -334,7 +408,8 @@ class PairedWindowDataset(Dataset):
         for channels in (novice, master):
             c = np.array(channels, dtype=float)
             c[:, :2] = centre + (c[:, :2] - centre) @ turn.T
-            c[:, 3:5] = c[:, 3:5] @ turn.T
+            if self.normaliser.force_frame == 'paper':   # in the stroke's frame they stay
+                c[:, 3:5] = c[:, 3:5] @ turn.T
             out.append(self.normaliser.stats_for(c).normalise(c))
         return out[0], out[1]
 
@@ -376,6 +451,7 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
     sequences, prepared = [], []
     for novice, master in physical:
         novice = normaliser.prepare_input(novice)
+        master = normaliser.prepare_target(master, novice)
         prepared.append((novice, master))
         sequences.append((normaliser.stats_for(novice).normalise(novice),
                           normaliser.stats_for(master).normalise(master)))

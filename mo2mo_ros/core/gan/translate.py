@@ -35,9 +35,9 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
             f'{config.window} samples ({config.window / config.sample_rate_hz:g} s)')
     step = window_step or config.translate_window_step
 
-    channels = normaliser.prepare_input(at_rate.channels())
-    stats = normaliser.stats_for(channels)
-    windows, starts = cut_windows(stats.normalise(channels), config.window, step)
+    prepared = normaliser.prepare_input(at_rate.channels())
+    stats = normaliser.stats_for(prepared)
+    windows, starts = cut_windows(stats.normalise(prepared), config.window, step)
     anchors = window_anchors(windows, config.position_frame)
     windows = windows - anchors
     device = next(netG.parameters()).device
@@ -48,7 +48,7 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
                                     dtype=torch.float32, device=device)
             generated.append(netG(batch).cpu().numpy().transpose(0, 2, 1))
     merged = merge_windows(np.concatenate(generated) + anchors, starts, len(at_rate))
-    physical = stats.rescale(merged)
+    physical = normaliser.restore_output(stats.rescale(merged), prepared)
 
     labels = {**motion.labels, 'skill': 'generated',
               'source_skill': motion.labels.get('skill', '')}
