@@ -1,9 +1,13 @@
 # Transfer evaluation (mo2mo_ros.tools.transfer): does the translation hold on tasks never trained?
 # Characters are named as the operator names them: a characters.yaml key, a glyph or uXXXX
-# (KanjiVG). The held-out set shares no glyph with the training set (a test checks it), and the
-# evaluation seeds are disjoint from the training seeds, so nothing scored here was seen in
-# training or while tuning.
-training_characters: [ei]
+# (KanjiVG). The held-out set shares no glyph, nor any KanjiVG component, with the training set
+# (load_evaluation_config refuses it); the evaluation seeds are disjoint from the training seeds
+# and from bench/bench_transfer.py's tuning seeds, so no trial scored here was seen in training or
+# while tuning (the bench tunes on the same characters, with other trials).
+# 永 and four more of its basic strokes' characters; with C characters the model trains 1/C of
+# gan.yaml's epochs (transfer.epochs_for). Trained on 永 alone, the lateral force of unseen
+# characters came out worse than the non-expert's (README, "What was tried").
+training_characters: [ei, 水, 大, 日, 土]
 held_out_characters: [心, 木, 山, 右, 川, 女, 火, 力, 子, 文]
 training_seeds:
   expert: [1, 2, 3]
