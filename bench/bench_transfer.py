@@ -3,6 +3,7 @@
     python bench/bench_transfer.py                          # config/gan.yaml as it is
     python bench/bench_transfer.py --set position_frame=absolute residual_generator=position
     python bench/bench_transfer.py --characters 心 木 --epochs 10 --epochs-decay 5
+    python bench/bench_transfer.py --oracle --no-model     # what a perfect shape correction reaches
 
 The `transfer` command's protocol (config/evaluation.yaml: train on the training characters,
 score on held-out ones with the nearest training expert copied as the no-model reference), on
@@ -14,6 +15,7 @@ is judged by `transfer` on trials never looked at.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 import time
@@ -30,12 +32,19 @@ from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: 
 from mo2mo_ros.core.gan.config import load_config  # noqa: E402
 from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
-from mo2mo_ros.core.operator_model import find_character, plan_writing  # noqa: E402
+from mo2mo_ros.core.operator_model import find_character, load_profiles, plan_writing  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
                                       epochs_for, format_report, load_evaluation_config,
                                       score_character, summarise)
 
 TUNING_SEEDS = {'expert': [7001, 7002], 'non_expert': [7101, 7102]}
+#: The non-expert's shape errors that are the same in every trial (config/operator_profiles.yaml),
+#: and those of its trial-to-trial variation
+SYSTEMATIC_SHAPE = ('width_factor', 'height_factor', 'slant', 'harai_length_factor',
+                    'hane_length_factor')
+RANDOM_SHAPE = ('jitter', 'scale_cv', 'trial_offset_m', 'trial_aspect_cv', 'trial_slant_sd')
+ORACLE_SYSTEMATIC = 'oracle: systematic shape corrected'
+ORACLE_BOTH = 'oracle: ... and as consistent as the expert'
 
 
 def trials(character: str, profile: str, seeds) -> list:
@@ -49,6 +58,24 @@ def trials(character: str, profile: str, seeds) -> list:
     return motions
 
 
+class ShapeOracle:
+    """Not a translator but a bound on one: the same non-expert trial (character, seed, so the
+    same random draws) planned again with the expert's values of some shape keys. With
+    SYSTEMATIC_SHAPE it is a translation that corrects every systematic error of the shape
+    perfectly and takes the rest, this trial's own placement, size and jitter, from the input."""
+
+    def __init__(self, keys):
+        profiles = load_profiles()
+        novice, expert = profiles['non_expert'], profiles['expert']
+        self.profile = dataclasses.replace(
+            novice, shape={**novice.shape, **{k: expert.shape[k] for k in keys}})
+
+    def translate(self, motion):
+        plan = plan_writing(motion.labels['task'], self.profile, seed=int(motion.labels['trial']),
+                            origin=DEMO_ORIGIN, size=DEMO_SIZE, rest=DEMO_REST)
+        return recorded_like(plan)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
@@ -58,6 +85,9 @@ def main(argv=None) -> int:
     parser.add_argument('--seeds', choices=('tuning', 'evaluation'), default='tuning')
     parser.add_argument('--epochs', type=int)
     parser.add_argument('--epochs-decay', type=int)
+    parser.add_argument('--oracle', action='store_true',
+                        help='also score ShapeOracle: what a perfect shape correction reaches')
+    parser.add_argument('--no-model', action='store_true', help='train none (with --oracle)')
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     evaluation = load_evaluation_config()
@@ -69,16 +99,20 @@ def main(argv=None) -> int:
     tr_seeds = evaluation['training_seeds']
     experts = [m for c in training for m in trials(c, 'expert', tr_seeds['expert'])]
     novices = [m for c in training for m in trials(c, 'non_expert', tr_seeds['non_expert'])]
-    started = time.perf_counter()
-    epochs, decay = epochs_for(config, len(training))
-    result = train(experts, novices, config, tempfile.mkdtemp(),
-                   epochs=epochs if args.epochs is None else args.epochs,
-                   epochs_decay=decay if args.epochs_decay is None else args.epochs_decay,
-                   device='cpu', progress=False)
-    print(f'trained on {training} with {overrides or "config/gan.yaml"}: '
-          f'{time.perf_counter() - started:.0f} s, {len(result.dataset)} windows', flush=True)
-    translators = {GENERATED: Translator.load(result.checkpoint_path),
-                   COPIED: NearestExpertCopy(experts, config)}
+    translators = {COPIED: NearestExpertCopy(experts, config)}
+    if not args.no_model:
+        started = time.perf_counter()
+        epochs, decay = epochs_for(config, len(training))
+        result = train(experts, novices, config, tempfile.mkdtemp(),
+                       epochs=epochs if args.epochs is None else args.epochs,
+                       epochs_decay=decay if args.epochs_decay is None else args.epochs_decay,
+                       device='cpu', progress=False)
+        print(f'trained on {training} with {overrides or "config/gan.yaml"}: '
+              f'{time.perf_counter() - started:.0f} s, {len(result.dataset)} windows', flush=True)
+        translators = {GENERATED: Translator.load(result.checkpoint_path), **translators}
+    if args.oracle:
+        translators[ORACLE_SYSTEMATIC] = ShapeOracle(SYSTEMATIC_SHAPE)
+        translators[ORACLE_BOTH] = ShapeOracle(SYSTEMATIC_SHAPE + RANDOM_SHAPE)
     per_character = {}
     for character in [find_character(c).name for c in training] + held:
         per_character[character] = score_character(
