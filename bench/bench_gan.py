@@ -204,7 +204,9 @@ def protocol_draws(data: str, draws: int = 1, character: str = 'ei'):
     if data not in ('ideal', 'recorded-like'):
         from mo2mo_ros.tools.train import find_bags, load_demonstrations, split_holdout
         demos = load_demonstrations(find_bags([data]))
-        experts, novices = (split_holdout(demos[k], 0)[0] for k in ('expert', 'non-expert'))
+        # the protocol's character only (the demo's bags also hold its unseen character)
+        experts, novices = ([m for m in split_holdout(demos[k], 0)[0]
+                             if m.labels.get('task') == character] for k in ('expert', 'non-expert'))
         if draws == 1:
             return [((experts[:-1], novices[:-1]), (experts[-1:], novices[-1:]))]
         return crossval_folds(experts, novices, draws)

@@ -73,6 +73,12 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
     assert 'Table II' in report and 'calligraphy_robot.png' in report
     assert 'never saw' in report and 'unseen_u5fc3_robot.png' in report
     assert (out / 'gan' / 'loss_curves.png').is_file()
+    # the model is trained on the protocol's bags, named one by one: not on the folder, which
+    # also holds the unseen character's (a retrained model would have seen it)
+    recipe = json.loads((out / 'gan' / 'started.json').read_text())['command']
+    named = recipe[recipe.index('--bags') + 1:recipe.index('--output-dir')]
+    assert sorted(Path(b).name for b in named) == ['expert_ju_1', 'expert_ju_2', 'non-expert_ju_1',
+                                                   'non-expert_ju_2']
 
     # resumable: a second run keeps every finished step
     second = run_demo(out, gan_config)

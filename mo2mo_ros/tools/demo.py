@@ -275,13 +275,15 @@ def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: boo
     return recorded
 
 
-def train_model(out: Path, epochs: int | None, epochs_decay: int | None, gan_config: str | None,
-                redo: bool) -> tuple[Path, bool]:
-    """(checkpoint, whether it was trained now)."""
+def train_model(out: Path, trials: list[Trial], epochs: int | None, epochs_decay: int | None,
+                gan_config: str | None, redo: bool) -> tuple[Path, bool]:
+    """(checkpoint, whether it was trained now), trained on the protocol's `trials` only: the
+    bags folder also holds the unseen character's trials, which must stay unseen."""
     gan_dir = out / 'gan'
     checkpoint = gan_dir / 'checkpoint_last.safetensors'
     done_marker = gan_dir / 'trained.json'
-    command = [sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags', str(out / 'bags'),
+    command = [sys.executable, '-m', 'mo2mo_ros.tools.train',
+               '--bags', *(str(out / 'bags' / t.bag_name) for t in trials),
                '--output-dir', str(gan_dir), '--holdout', '1']
     if gan_config:
         command += ['--config', gan_config]
@@ -561,8 +563,8 @@ def main(argv: list[str] | None = None) -> int:
                 timings['record'] = time.monotonic() - t
                 t = time.monotonic()
                 client.pause_simulation(True)
-                model, trained = train_model(out, args.epochs, args.epochs_decay, args.gan_config,
-                                             'train' in redo)
+                model, trained = train_model(out, trials, args.epochs, args.epochs_decay,
+                                             args.gan_config, 'train' in redo)
                 if trained:
                     redo.update(STEPS[STEPS.index('translate'):])
                 timings['train'] = time.monotonic() - t
