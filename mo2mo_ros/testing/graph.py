@@ -122,20 +122,22 @@ class GraphWatch:
         """
         goal_id = UUID(uuid=list(uuid.uuid4().bytes))
         deadline = time.monotonic() + timeout
-        sent = 0
-        while True:
-            future = client.send_goal_async(goal, feedback_callback=feedback_callback,
-                                            goal_uuid=goal_id)
-            sent += 1
-            left = deadline - time.monotonic()
-            try:
-                response = self.wait(future, max(0.0, min(GOAL_RESEND_S, left)), what='goal response',
-                                     alive=alive)
-                break
-            except TimeoutError:
-                if time.monotonic() >= deadline:
-                    raise TimeoutError(f'no goal response after {timeout:.0f} s '
-                                       f'({sent} requests)') from None
+        futures, next_send = [], 0.0
+        while not any(f.done() for f in futures):
+            now = time.monotonic()
+            if now > deadline:
+                raise TimeoutError(f'no goal response after {timeout:.0f} s '
+                                   f'({len(futures)} requests)')
+            if now >= next_send:
+                futures.append(client.send_goal_async(goal, feedback_callback=feedback_callback,
+                                                      goal_uuid=goal_id))
+                next_send = now + GOAL_RESEND_S
+            self.check()
+            alive()
+            time.sleep(0.01)
+        answers = [f.result() for f in futures if f.done()]
+        response = next((a for a in answers if a.accepted), answers[0])
+        sent = len(futures)
         if response.accepted or sent == 1:
             return response
         # refused on a resend: an earlier request may have been accepted (its answer lost). The
