@@ -508,6 +508,29 @@ def bags_and_config(tmp_path, config, trials: int, seed: int):
     return small
 
 
+def test_evaluate_scores_each_character_against_its_own_experts(trained, demos):
+    from mo2mo_ros.tools.evaluate import evaluate_motions
+    experts, novices = demos
+    translator = Translator.load(trained.checkpoint_path)
+    # the same demonstrations as two characters, the second drawn 5 cm to the side
+    def as_task(motions, task, shift):
+        return [Motion(m.t, m.position + [shift, 0.0, 0.0], m.force, {**m.labels, 'task': task})
+                for m in motions]
+    result = evaluate_motions(translator, as_task(experts, 'a', 0.0) + as_task(experts, 'b', 0.05),
+                              as_task(novices, 'a', 0.0) + as_task(novices, 'b', 0.05))
+    assert [t['task'] for t in result['trials']] == ['a'] * 3 + ['b'] * 3
+    assert set(result['characters']) == {'a', 'b'}
+    a, b = result['characters']['a'], result['characters']['b']
+    assert a['trials'] == b['trials'] == 3
+    # a character moved as a whole scores as the original did; the mean counts each once
+    for axis in ('x', 'y', 'z', 'fx', 'fy', 'fz'):
+        assert b['distances']['non-expert'][axis] == pytest.approx(
+            a['distances']['non-expert'][axis], rel=1e-6)
+    for axis, value in result['character_mean']['generated'].items():
+        assert value == pytest.approx(0.5 * (a['ratios']['generated'][axis]
+                                             + b['ratios']['generated'][axis]))
+
+
 def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, config):
     import sys
     # bag_io finds the RobotState definition through the ament index of this environment

@@ -5,7 +5,9 @@
              --replay replay_bag --output table.json
 
 Each held-out non-expert trial is translated by the model and scored, with the non-expert
-itself, against the held-out expert trial nearest to it (the pairing distance of training).
+itself, against the held-out expert trial of its own character nearest to it (the pairing
+distance of training). Bags of several characters give a table per character and the mean over
+characters (`transfer` runs the whole held-out protocol).
 Distances follow mo2mo_ros.core.dtw.DEFINITION on motions resampled to the model's rate;
 ratios are candidate / non-expert, beside the paper's. Target of the project: every ratio of
 the generated motion <= 0.70.
@@ -121,9 +123,23 @@ def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion
         table = dtw_table(experts[pair.expert_index], candidates, rate)
         table['expert'] = str(experts[pair.expert_index].labels.get('bag', pair.expert_index))
         table['non_expert'] = str(novice.labels.get('bag', pair.non_expert_index))
+        table['task'] = str(novice.labels.get('task', ''))
         trials.append(table)
-    return {'trials': trials, 'mean': mean_table(trials),
+    return {'trials': trials, 'mean': mean_table(trials), **per_character(trials),
             'model': str(translator.path), 'model_sha256': translator.sha256}
+
+
+def per_character(trials: list[dict]) -> dict:
+    """{'characters': {task: mean_table of its trials}, 'character_mean': {candidate: {axis:
+    mean over the characters of their ratio}}}: every character counts once, however many
+    trials it has (trials are paired within their task)."""
+    tasks = list(dict.fromkeys(t['task'] for t in trials))
+    characters = {task: mean_table([t for t in trials if t['task'] == task]) for task in tasks}
+    names = list(next(iter(characters.values()))['ratios']) if characters else []
+    return {'characters': characters,
+            'character_mean': {name: {axis: float(np.mean([c['ratios'][name][axis]
+                                                           for c in characters.values()]))
+                                      for axis in AXES} for name in names}}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,6 +192,14 @@ def main(argv: list[str] | None = None) -> int:
         print()
     if len(result['trials']) > 1:
         print(format_table(result['mean'], f"mean over {len(result['trials'])} trials"))
+    if len(result['characters']) > 1:
+        for task, table in result['characters'].items():
+            print()
+            print(format_table(table, f"character {task or '(unlabelled)'}: mean over "
+                                      f"{table['trials']} trials"))
+        print(f"\nratio to {BASELINE}, mean over {len(result['characters'])} characters: "
+              + '; '.join(f'{name} ' + ' '.join(f'{AXIS_LABELS[a]} {v:.2f}' for a, v in r.items())
+                          for name, r in result['character_mean'].items()))
     output = Path(args.output) if args.output else Path(args.model).parent / 'evaluation.json'
     output.write_text(json.dumps(result, indent=1))
     print(f'[evaluate] saved {output}')
