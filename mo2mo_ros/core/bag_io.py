@@ -43,15 +43,13 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer as McapWriter
 
+from mo2mo_ros.core.control import ROBOT_FRAMES
 from mo2mo_ros.core.motion import Motion
 
 METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9
 ROS_DISTRO = 'jazzy'
 ROBOT_STATE_TYPE = 'mo2mo_msgs/msg/RobotState'
-#: header.frame_id of the robot loop's RobotState messages: the robot's role, as sim_robot
-#: (/<role>/state) and bilateral_controller (/motion/<role>) stamp them
-ROBOT_FRAMES = ('leader', 'follower', 'virtual_leader')
 #: labels read_motion adds from the bag itself (not custom_data: write_motion leaves them out)
 READ_LABELS = ('bag', 'topic', 'start_stamp_ns', 'start_time_ns', 'frame_id')
 COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,

@@ -133,7 +133,13 @@ class Saturation:
     envelope: bool = False     # a replay's envelope (motion_copy) limited the command
 
 
-ROLES = ('leader', 'follower')
+LEADER, FOLLOWER = 'leader', 'follower'
+ROLES = (LEADER, FOLLOWER)
+#: the saved motion a replay drives the follower with, recorded and shown as a robot of its own
+VIRTUAL_LEADER = 'virtual_leader'
+#: header.frame_id of the robot loop's RobotState messages: the robot's role, as sim_robot
+#: (/<role>/state) and bilateral_controller (/motion/<role>) stamp them
+ROBOT_FRAMES = (*ROLES, VIRTUAL_LEADER)
 
 
 class BilateralController:

@@ -26,9 +26,10 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from mo2mo_ros.core.calligraphy import INK_RGB, render_calligraphy
+from mo2mo_ros.core.control import ROBOT_FRAMES
 from mo2mo_ros.core.motion import Motion
 
-ROBOTS = ('leader', 'follower', 'virtual_leader')
+ROBOTS = ROBOT_FRAMES
 #: RobotState topic of each robot (names relative: a namespace moves a whole pair)
 STATE_TOPICS = {'leader': 'leader/state', 'follower': 'follower/state',
                 'virtual_leader': 'motion/virtual_leader'}

@@ -45,7 +45,8 @@ from mo2mo_msgs.action import Replay
 from mo2mo_msgs.msg import LoopStatus, RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import read_motion
-from mo2mo_ros.core.control import ROLES, BilateralController, ControllerConfig
+from mo2mo_ros.core.control import (ROLES, VIRTUAL_LEADER, BilateralController,
+                                    ControllerConfig)
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
                                     ReusedRobotState, motion_topic, ns_to_time, robot_command,
@@ -221,7 +222,7 @@ class BilateralControllerNode(Node):
         self._command_msgs = {r: ReusedRobotCommand() for r in ROLES}
         self._motion_msgs = {r: ReusedRobotState(r) for r in ROLES}
         # the saved trajectory as replayed (ease-in/out excluded): aligns a replay with its source
-        self.virtual_leader_pub = self.create_publisher(RobotState, motion_topic('virtual_leader'),
+        self.virtual_leader_pub = self.create_publisher(RobotState, motion_topic(VIRTUAL_LEADER),
                                                         CONTROL_QOS)
         self.status_pub = self.create_publisher(LoopStatus, '~/status', LATCHED_QOS)
         self._status = None
@@ -376,7 +377,7 @@ class BilateralControllerNode(Node):
         if self.mode != MOTION_COPY or replay is None or replay.done:
             return self.law.step_idle('follower', position)
         if replay.in_trajectory:   # the saved trajectory, as the plan has it
-            self.virtual_leader_pub.publish(robot_state(stamp, 'virtual_leader', *replay.sample()))
+            self.virtual_leader_pub.publish(robot_state(stamp, VIRTUAL_LEADER, *replay.sample()))
         limits = self.replay_limits
         p, v, f = replay.limited_sample(limits.max_speed, self.config.period)
         tau = self.law.step_motion_copy(position, p, v, f, envelope=limits)

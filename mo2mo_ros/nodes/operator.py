@@ -29,6 +29,7 @@ from rclpy.task import Future
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
+from mo2mo_ros.core.control import LEADER
 from mo2mo_ros.core.operator_model import (HandImpedance, find_character, load_characters,
                                            load_profiles, plan_writing)
 from mo2mo_ros.core.robot_model import joint_ranges
@@ -88,11 +89,11 @@ class OperatorNode(Node):
         self.leader_position = None
         self.answered_stamp = -1  # the last state answered; self.wrench holds its answer
         self.wrench = WrenchStamped()
-        self.wrench.header.frame_id = 'leader'
+        self.wrench.header.frame_id = LEADER
 
-        self.wrench_pub = self.create_publisher(WrenchStamped, robot_topic('leader', 'hand_wrench'),
+        self.wrench_pub = self.create_publisher(WrenchStamped, robot_topic(LEADER, 'hand_wrench'),
                                                 CONTROL_QOS)
-        self.state_sub = self.create_subscription(RobotState, robot_topic('leader', 'state'),
+        self.state_sub = self.create_subscription(RobotState, robot_topic(LEADER, 'state'),
                                                   self.on_leader_state, CONTROL_QOS)
         self.write_server = ActionServer(
             self, WriteCharacter, '~/write', execute_callback=self.execute_write,
