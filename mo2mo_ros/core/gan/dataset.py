@@ -157,8 +157,8 @@ class Normaliser:
         self.force_frame, self.rate_hz = force_frame, rate_hz
         if force_frame not in ('paper', 'stroke'):
             raise ValueError(f'unknown force frame {force_frame!r}')
-        if force_frame == 'stroke' and not rate_hz:
-            raise ValueError("force frame 'stroke' needs the sample rate")
+        if force_frame == 'stroke' and not (isinstance(rate_hz, (int, float)) and rate_hz > 0):
+            raise ValueError(f"force frame 'stroke' needs a positive sample rate, not {rate_hz!r}")
         if len(self.modes) != len(AXES):
             raise ValueError(f'need one scaling mode per axis {AXES}')
         if 'dataset' in self.modes and dataset_bounds is None:
