@@ -37,10 +37,10 @@ from bench_control_loop import cdr_stamp_ns, percentile  # noqa: E402
 def realtime_config(folder: Path, period: float) -> Path:
     config = folder / 'config'
     shutil.copytree(ROOT / 'config', config)
-    for name, key in (('sim_leader.yaml', '/leader/sim_robot'), ('sim_follower.yaml', '/follower/sim_robot'),
-                      ('bilateral_controller.yaml', 'bilateral_controller')):
+    for name in ('sim_leader.yaml', 'sim_follower.yaml', 'bilateral_controller.yaml'):
         values = yaml.safe_load((config / name).read_text())
-        params = values[key]['ros__parameters']
+        (section,) = values.values()      # one node per shipped file
+        params = section['ros__parameters']
         params['sync_mode'] = 'realtime'
         params['control_period' if 'sim' in name else 'period'] = period
         (config / name).write_text(yaml.safe_dump(values))

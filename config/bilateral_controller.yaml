@@ -1,5 +1,5 @@
 # ros2 run mo2mo_ros bilateral_controller --ros-args --params-file config/bilateral_controller.yaml
-bilateral_controller:
+/**/bilateral_controller:
   ros__parameters:
     use_sim_time: true
     mode: bilateral              # idle | bilateral at start; motion copy is the ~/replay action

@@ -1,7 +1,7 @@
 # ros2 run mo2mo_ros live_view --ros-args --params-file config/live_view.yaml
 # Foxglove: Open connection -> Foxglove WebSocket -> ws://127.0.0.1:8765; 3D panel /live_view/scene,
 # Plot panels /live_view/<robot>.x .y .z .fz (robot: leader, follower, virtual_leader)
-live_view:
+/**/live_view:
   ros__parameters:
     host: 127.0.0.1                   # WebSocket server address ("0.0.0.0": every interface)
     port: 8765                        # WebSocket port (0: any free one, logged)

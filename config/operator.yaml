@@ -1,5 +1,5 @@
 # ros2 run mo2mo_ros operator --ros-args --params-file config/operator.yaml
-operator:
+/**/operator:
   ros__parameters:
     use_sim_time: true
     characters_file: ''          # '' = the package's config/characters.yaml

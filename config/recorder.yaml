@@ -1,6 +1,6 @@
 # ros2 run mo2mo_ros recorder --ros-args --params-file config/recorder.yaml
 # Start/stop a labelled demonstration:  ~/start (mo2mo_msgs/srv/StartRecording), ~/stop
-recorder:
+/**/recorder:
   ros__parameters:
     output_dir: ~/mo2mo_bags          # bags are <output_dir>/<bag_name>/ (rosbag2 folders)
     topics:                           # exact names; recorded as they appear in the graph

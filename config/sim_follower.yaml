@@ -1,5 +1,5 @@
 # ros2 run mo2mo_ros sim_robot --ros-args -r __ns:=/follower --params-file config/sim_follower.yaml
-/follower/sim_robot:
+/**/follower/sim_robot:
   ros__parameters:
     role: follower
     sync_mode: lockstep

@@ -1,5 +1,5 @@
 # ros2 run mo2mo_ros sim_robot --ros-args -r __ns:=/leader --params-file config/sim_leader.yaml
-/leader/sim_robot:
+/**/leader/sim_robot:
   ros__parameters:
     role: leader
     sync_mode: lockstep          # lockstep | realtime

@@ -1,5 +1,5 @@
 # ros2 run mo2mo_ros translator --ros-args --params-file config/translator.yaml
-translator:
+/**/translator:
   ros__parameters:
     model: ''                    # safetensors checkpoint from `train`; '' = requests name one
     output_dir: output/translations  # translated bags are confined to this folder

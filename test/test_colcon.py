@@ -122,7 +122,7 @@ def test_a_node_from_install_answers_and_stops_on_sigint(workspace, tmp_path):
     ws, env, _ = workspace
     share = ws / 'install/mo2mo_ros/share/mo2mo_ros'
     node_name = '/colcon_ws/sim_robot'   # a namespace of its own: no other test's robot answers for it
-    params = yaml.safe_load((share / 'config/sim_follower.yaml').read_text())['/follower/sim_robot']
+    params = yaml.safe_load((share / 'config/sim_follower.yaml').read_text())['/**/follower/sim_robot']
     params_file = tmp_path / 'sim.yaml'
     params_file.write_text(yaml.safe_dump({node_name: params}))
     executable = ws / 'install/mo2mo_ros/lib/mo2mo_ros/sim_robot'

@@ -12,13 +12,14 @@ from rclpy.parameter_client import AsyncParameterClient
 import yaml
 
 from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
+from mo2mo_ros.nodes.motion_copy_system import section_node
 from mo2mo_ros.nodes.operator import OperatorNode
 from mo2mo_ros.nodes.params import ParameterError
 from mo2mo_ros.nodes.recorder import RecorderNode
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
 from mo2mo_ros.nodes.translator import TranslatorNode
 from mo2mo_ros.testing import wait_until
-from mo2mo_ros.tools.processes import ros2_run_path
+from mo2mo_ros.tools.processes import NodeProcess, ros2_run_path
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -50,7 +51,7 @@ WRITABLE = {
 def shipped_parameters(file_name: str) -> tuple[str, dict]:
     """(fully qualified node name, ros__parameters) of a parameters file in config/."""
     (name, section), = yaml.safe_load((CONFIG / file_name).read_text()).items()
-    return name, section['ros__parameters']
+    return section_node(name), section['ros__parameters']
 
 
 def plain(value):
@@ -261,3 +262,18 @@ def test_controller_and_recorder_refuse_what_they_cannot_apply_and_apply_the_res
     assert remote.set('compression', 'zstd').successful
     wait_until(lambda: recorder.compression == 'zstd', 5, what='compression to apply')
     assert recorder.flush_period == 0.2
+
+
+def test_a_shipped_file_configures_a_node_process_in_any_namespace(ros, tmp_path):
+    """`ros2 run mo2mo_ros sim_robot --ros-args -r __ns:=/pair2/leader --params-file
+    config/sim_leader.yaml`: the file's /**/leader/sim_robot section reaches a second pair's node
+    (a key of the full name, /leader/sim_robot, would leave it the code's defaults)."""
+    process = NodeProcess('sim_robot', ['-r', '__ns:=/pair2/leader', '--params-file',
+                                        str(CONFIG / 'sim_leader.yaml')], tmp_path / 'sim.log')
+    try:
+        remote = RemoteParameters(ros, ros.node('pair_probe'), '/pair2/leader/sim_robot')
+        _, shipped = shipped_parameters('sim_leader.yaml')
+        assert remote.get('role') == shipped['role'] == 'leader'     # the code's default: follower
+        assert remote.get('lockstep_inputs') == shipped['lockstep_inputs'] == ['command', 'hand']
+    finally:
+        assert process.stop(timeout=20) == 0, process.log_tail()

@@ -54,17 +54,24 @@ def pair_namespace(namespace: str, component_namespace: str) -> str:
     return (namespace.rstrip('/') + component_namespace).rstrip('/') or '/'
 
 
+def section_node(key: str) -> str:
+    """The node a parameters-file section names, without a leading '/**' (any namespace above
+    it, as the shipped files are keyed: /**/leader/sim_robot): '/leader/sim_robot'."""
+    name = '/' + key.strip('/')
+    return name[3:] if name.startswith('/**/') else name
+
+
 def file_parameters(path: Path, namespace: str) -> list[Parameter]:
     """What a parameters file sets for its component, the node in `namespace` (in the root pair):
-    its '/**' section, then its node's ('/leader/sim_robot:', 'operator:'). Read here rather than
-    by rcl, which matches a file against the node's full name, and a pair's namespace changes that
-    (/pair2/leader/sim_robot): the shipped files then configure every pair. Values as PyYAML reads
+    its '/**' section, then its node's ('/**/leader/sim_robot:', 'operator:'). rcl matches the
+    shipped files' '/**/' keys in any pair's namespace too (/pair2/leader/sim_robot); compose()
+    reads them here because it gives its nodes parameters, not files. Values as PyYAML reads
     them, as test_parameters compares them with the code's defaults (floats with a dot: 1.0e-6)."""
     try:
         sections = yaml.safe_load(path.read_text()) or {}
         keys = [key for key in sections if key == '/**'] + [
             key for key in sections if key != '/**'
-            and ('/' + key.strip('/')).rsplit('/', 1)[0] == namespace.rstrip('/')]
+            and section_node(key).rsplit('/', 1)[0] == namespace.rstrip('/')]
         if not keys:
             raise ValueError(f'no section for a node in {namespace} (have {list(sections)})')
         values = {}
