@@ -26,6 +26,7 @@ from mo2mo_ros.core.live_scene import (COLORS, INK, InkModel, LiveScene, SceneFr
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.nodes.common import CONTROL_QOS, robot_state
 from mo2mo_ros.nodes.live_view import LiveViewNode
+from mo2mo_ros.nodes.motion_copy_system import section_node
 from mo2mo_ros.nodes.params import ParameterError
 from mo2mo_ros.testing import wait_until
 from mo2mo_ros.tools.processes import NodeProcess, ros2_run_path
@@ -313,7 +314,7 @@ def test_the_docs_picture_renders_the_scene(tmp_path):
 def test_code_defaults_equal_the_shipped_yaml_and_bad_values_are_refused(ros):
     (name, section), = yaml.safe_load(CONFIG.read_text()).items()
     node = ros.add(LiveViewNode, parameter_overrides=[Parameter('port', value=0)])
-    assert name == node.get_name()
+    assert section_node(name) == node.get_fully_qualified_name()
     shipped = section['ros__parameters']
     declared = {k: node.get_parameter(k).value for k in shipped}
     assert declared == {**shipped, 'port': 0}

@@ -6,7 +6,6 @@ other's topics. A pair started in /pair2 as users start it (motion_copy_system -
 import numpy as np
 import pytest
 from rclpy.action import ActionClient, get_action_server_names_and_types_by_node
-import yaml
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
@@ -163,33 +162,20 @@ def test_two_pairs_write_at_once_each_its_own_character_without_cross_talk(ros):
         assert subscribers == {('bilateral_controller', ns), ('operator', ns)}, subscribers
 
 
-def pair2_files(folder) -> dict:
-    """The shipped parameters files with their sections renamed for /pair2 (rcl matches a file
-    against the node's full name): what one process per node needs in a namespace."""
-    files = {}
-    for component, _, file_name, namespace in COMPONENTS:
-        (key, section), = yaml.safe_load((CONFIG_DIR / file_name).read_text()).items()
-        node = pair_namespace('/pair2', namespace) + '/' + key.rsplit('/', 1)[-1]
-        files[component] = folder / file_name
-        files[component].write_text(yaml.safe_dump({node: section}))
-    return files
-
-
 @pytest.mark.parametrize('layout', ['composed', 'separate'])
 def test_a_pair_started_in_a_namespace_lives_there_whole(ros, layout, tmp_path):
     """`motion_copy_system --no-clock --ros-args -r __ns:=/pair2`, or each executable with
-    `-r __ns:=/pair2[/leader|/follower]` and its parameters for /pair2: its nodes, services and
-    loop are under /pair2, and it publishes no /clock."""
+    `-r __ns:=/pair2[/leader|/follower]` and the shipped parameters files (keyed /**/<node>: any
+    namespace): its nodes, services and loop are under /pair2, and it publishes no /clock."""
     probe = ros.node('namespace_probe')
     watch = GraphWatch(probe, '/pair2')
     if layout == 'composed':
         specs = [('motion_copy_system', ['-r', '__ns:=/pair2'], ['--no-clock'])]
     else:
-        files = pair2_files(tmp_path)
         specs = [(executable, ['-r', f'__ns:={pair_namespace("/pair2", namespace)}',
-                               '--params-file', str(files[component])]
+                               '--params-file', str(CONFIG_DIR / file_name)]
                   + (['-p', 'publish_clock:=false'] if component == 'follower' else []), [])
-                 for (component, _, _, namespace), executable in zip(
+                 for (component, _, file_name, namespace), executable in zip(
                      COMPONENTS, ('sim_robot', 'sim_robot', 'bilateral_controller', 'operator'))]
     processes = [NodeProcess(exe, ros_args, tmp_path / f'{i}_{exe}.log', args=args)
                  for i, (exe, ros_args, args) in enumerate(specs)]
