@@ -42,7 +42,6 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
 EXECUTABLES = ROOT / '.venv' / 'lib' / 'mo2mo_ros'
-HOME = '[0.145, 0.055, 0.02]'
 
 
 # --- helpers --------------------------------------------------------------------------------------
@@ -326,8 +325,9 @@ def node_command(executable: str) -> list[str]:
 
 
 def sim_args(role: str, period: float, with_operator: bool) -> list[str]:
+    from mo2mo_ros.core.robot_model import HOME
     args = ['-r', f'__ns:=/{role}', '--params-file', str(CONFIG / f'sim_{role}.yaml'),
-            '-p', f'control_period:={period!r}', '-p', f'home:={HOME}']
+            '-p', f'control_period:={period!r}', '-p', f'home:={list(HOME)}']
     if role == 'leader' and not with_operator:
         args += ['-p', 'lockstep_inputs:=[command]']
     return args

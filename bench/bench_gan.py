@@ -41,6 +41,7 @@ from mo2mo_ros.core.gan.dataset import Normaliser  # noqa: E402
 from mo2mo_ros.core.gan.model import Pix2Pix1d  # noqa: E402
 from mo2mo_ros.core.gan.trainer import resolve_device  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
+from mo2mo_ros.core.robot_model import HOME  # noqa: E402
 from mo2mo_ros.core.motion import AXES, Motion  # noqa: E402
 from mo2mo_ros.core.windowing import MinMax  # noqa: E402
 from mo2mo_ros.tools.transfer import NearestExpertCopy  # noqa: E402
@@ -142,7 +143,7 @@ ABLATION_VARIANTS = {
 #: (seeds 1-3) and non-expert trials 1-6 (seeds 101-106); the last trial of each is held out.
 PROTOCOL_SEEDS = {'expert': (1, 2, 3), 'non_expert': (101, 102, 103, 104, 105, 106)}
 #: Where the demo writes (config/operator.yaml) and the leader's rest pose at the start.
-DEMO_ORIGIN, DEMO_SIZE, DEMO_REST = (0.10, 0.10), 0.08, (0.145, 0.055, 0.02)
+DEMO_ORIGIN, DEMO_SIZE, DEMO_REST = (0.10, 0.10), 0.08, HOME
 #: Moving masses the hand accelerates under bilateral control: leader + follower, each the
 #: controller's nominal mass (config/bilateral_controller.yaml, 1.2 / 0.7 / 0.3 kg in x / y / z).
 PAIR_MASS_KG = (2.4, 1.4, 0.6)

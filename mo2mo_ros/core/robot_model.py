@@ -19,6 +19,8 @@ import mujoco
 import numpy as np
 
 AXIS_NAMES = ('x', 'y', 'z')
+#: [m] brush tip at start and reset (the sims' home, the operator's rest), as config/ ships it
+HOME = (0.145, 0.055, 0.02)
 # The paper contact's impedance is held flat at this value (solimp d0 = dwidth), so the
 # contact force is linear in penetration: F = k_acc * m_eff * r / (1 - d).
 _CONTACT_IMPEDANCE = 0.9

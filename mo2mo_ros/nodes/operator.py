@@ -32,7 +32,7 @@ from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.core.control import LEADER
 from mo2mo_ros.core.operator_model import (HandImpedance, find_character, load_characters,
                                            load_profiles, plan_writing)
-from mo2mo_ros.core.robot_model import joint_ranges
+from mo2mo_ros.core.robot_model import HOME, joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, robot_topic, run_node, time_to_ns,
                                     wait_for_condition)
 from mo2mo_ros.nodes.params import Param, declare_parameters
@@ -49,7 +49,7 @@ def parameters() -> list[Param]:
               elements=('x', 'y'), allowed_note='the joint ranges of brush_robot.xml', live=True),
         Param('size', 0.08, 'side of the character box (applies from the next ~/write)', 'm',
               low=0.0, low_open=True, high=x_high - x_low, live=True),
-        Param('rest', [0.145, 0.055, 0.02], 'where every trial starts and ends (the hand first '
+        Param('rest', list(HOME), 'where every trial starts and ends (the hand first '
               'brings the leader there): the same place trial after trial', 'm', length=3,
               low=(x_low, y_low, z_low), high=(x_high, y_high, z_high), elements=('x', 'y', 'z'),
               allowed_note='the joint ranges of brush_robot.xml', live=True),

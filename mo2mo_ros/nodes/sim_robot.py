@@ -70,7 +70,8 @@ from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
-from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig, joint_ranges
+from mo2mo_ros.core.robot_model import (HOME, BrushRobot, PaperContact, SensorConfig,
+                                        joint_ranges)
 from mo2mo_ros.core.urdf import TOOL_FRAME
 from mo2mo_ros.nodes.common import (CONTROL_QOS, STEADY_CLOCK, ReusedClock, ReusedRobotState,
                                     run_node, time_to_ns)
@@ -80,8 +81,6 @@ from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
 
 ROLE = Param('role', 'follower', 'which robot this is: the leader takes the hand wrench, the '
              'follower writes on the paper', choices=('leader', 'follower'))
-#: [m] brush tip at start and reset, as config/sim_*.yaml ship it
-HOME = [0.145, 0.055, 0.02]
 
 
 def parameters(role: str) -> list[Param]:
