@@ -112,19 +112,9 @@ def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion
 
     extra: {name: Motion} more candidates added to every trial's table (e.g. a replay).
     """
-    from ..core.gan.dataset import pair_with_experts
-    rate = translator.config.sample_rate_hz
-    at_rate = [m.resampled(rate) for m in experts]
-    trials = []
-    for pair in pair_with_experts([m.resampled(rate) for m in non_experts], at_rate):
-        novice = non_experts[pair.non_expert_index]
-        candidates = {BASELINE: novice, 'generated': translator.translate(novice),
-                      **(extra or {})}
-        table = dtw_table(experts[pair.expert_index], candidates, rate)
-        table['expert'] = str(experts[pair.expert_index].labels.get('bag', pair.expert_index))
-        table['non_expert'] = str(novice.labels.get('bag', pair.non_expert_index))
-        table['task'] = str(novice.labels.get('task', ''))
-        trials.append(table)
+    from .transfer import score_character
+    trials = score_character({'generated': translator}, experts, non_experts,
+                             translator.config.sample_rate_hz, extra=extra)
     return {'trials': trials, 'mean': mean_table(trials), **per_character(trials),
             'model': str(translator.path), 'model_sha256': translator.sha256}
 
@@ -135,11 +125,16 @@ def per_character(trials: list[dict]) -> dict:
     trials it has (trials are paired within their task)."""
     tasks = list(dict.fromkeys(t['task'] for t in trials))
     characters = {task: mean_table([t for t in trials if t['task'] == task]) for task in tasks}
-    names = list(next(iter(characters.values()))['ratios']) if characters else []
-    return {'characters': characters,
-            'character_mean': {name: {axis: float(np.mean([c['ratios'][name][axis]
-                                                           for c in characters.values()]))
-                                      for axis in AXES} for name in names}}
+    return {'characters': characters, 'character_mean': mean_over_characters(characters)}
+
+
+def mean_over_characters(means: dict) -> dict:
+    """{candidate: {axis: mean ratio}} over {character: mean_table}, each character counting once
+    (a candidate over the characters that have it)."""
+    names = list(dict.fromkeys(n for table in means.values() for n in table['ratios']))
+    return {name: {axis: float(np.mean([t['ratios'][name][axis] for t in means.values()
+                                        if name in t['ratios']])) for axis in AXES}
+            for name in names}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -25,11 +25,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from ..core.motion import AXES, Motion
-from .evaluate import AXIS_LABELS, BASELINE, dtw_table, mean_table
+from .evaluate import AXIS_LABELS, BASELINE, dtw_table, mean_over_characters, mean_table
 
 #: Targets of the transfer issue: mean over the held-out set, and every character.
 TARGET_MEAN, TARGET_EACH = 0.70, 0.85
@@ -99,10 +98,11 @@ def epochs_for(config, characters: int) -> tuple[int, int]:
 
 
 def score_character(translators: dict, experts: list[Motion], non_experts: list[Motion],
-                    rate_hz: float, config=None) -> list[dict]:
-    """Table II of each non-expert trial against the nearest expert trial of the same character,
-    with every translator's output as a candidate ({name: object with .translate}); with a GAN
-    config and more than one expert trial, also ANOTHER_EXPERT: the next expert trial of the
+                    rate_hz: float, config=None, extra: dict | None = None) -> list[dict]:
+    """Table II of each non-expert trial against the nearest expert trial of the same character
+    (of its own, with trials of several: pairing stays within a task), with every translator's
+    output as a candidate ({name: object with .translate}) and the Motions of `extra`; with a
+    GAN config and more than one expert trial, also ANOTHER_EXPERT: the next expert trial of the
     character aligned onto the input, the best any translation can expect while experts vary."""
     from ..core.gan.dataset import pair_with_experts
     at_rate = [m.resampled(rate_hz) for m in experts]
@@ -111,6 +111,7 @@ def score_character(translators: dict, experts: list[Motion], non_experts: list[
         novice = non_experts[pair.non_expert_index]
         candidates = {BASELINE: novice}
         candidates.update({name: t.translate(novice) for name, t in translators.items()})
+        candidates.update(extra or {})
         others = [m for k, m in enumerate(experts) if k != pair.expert_index]
         if others and config is not None:
             # how close a real expert comes: the floor the expert's own variation sets
@@ -118,6 +119,7 @@ def score_character(translators: dict, experts: list[Motion], non_experts: list[
         table = dtw_table(experts[pair.expert_index], candidates, rate_hz)
         table['expert'] = str(experts[pair.expert_index].labels.get('bag', pair.expert_index))
         table['non_expert'] = str(novice.labels.get('bag', pair.non_expert_index))
+        table['task'] = str(novice.labels.get('task', ''))
         tables.append(table)
     return tables
 
@@ -125,9 +127,9 @@ def score_character(translators: dict, experts: list[Motion], non_experts: list[
 def summarise(per_character: dict, held_out: list[str]) -> dict:
     """{'characters': {c: {candidate: {'mean': ratios, 'worst': ratios}}}, 'held_out_mean':
     {candidate: ratios (mean over held-out characters of their ratio)}, 'verdict': ...}."""
-    characters = {}
+    characters, means = {}, {}
     for character, tables in per_character.items():
-        mean = mean_table(tables)
+        mean = means[character] = mean_table(tables)
         characters[character] = {
             name: {'mean': mean['ratios'][name],
                    'worst': {a: max(t['ratios'][name][a] for t in tables) for a in AXES},
@@ -135,10 +137,7 @@ def summarise(per_character: dict, held_out: list[str]) -> dict:
             for name in mean['ratios']}
         characters[character]['distances'] = mean['distances']
     held = [c for c in held_out if c in characters]
-    names = [n for n in characters[held[0]] if n != 'distances'] if held else []
-    held_mean = {name: {a: float(np.mean([characters[c][name]['mean'][a] for c in held
-                                          if name in characters[c]])) for a in AXES}
-                 for name in names}
+    held_mean = mean_over_characters({c: means[c] for c in held})
     verdict = {}
     if GENERATED in held_mean:
         worst_char = {a: max(characters[c][GENERATED]['mean'][a] for c in held) for a in AXES}
