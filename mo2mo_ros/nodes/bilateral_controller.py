@@ -402,9 +402,11 @@ class BilateralControllerNode(Node):
         if last < 0 or stamp - last == self.period_ns or self.period_mismatch_logged:
             return
         self.period_mismatch_logged = True
-        self.law.enabled = False   # the observers and gains assume the period: do not drive
         self.interrupt_replay()
         self.set_mode(IDLE)
+        # the observers and gains assume the period: do not drive. Last, so that whoever sees the
+        # controller stopped (estopped, from another thread) sees it idle as well
+        self.law.enabled = False
         self.get_logger().error(
             f'state stamps advance by {(stamp - last) * 1e-6:g} ms but the controller period is '
             f'{self.config.period * 1e3:g} ms: zero force, idle. Set the robots\' control_period '
