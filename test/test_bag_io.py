@@ -553,3 +553,22 @@ def test_recover_with_unreadable_metadata_keeps_the_labels(tmp_path, typestore):
     counts, got = read_with_rosbags(typestore, path)
     assert counts['/leader/state'] >= 100 and len(got['/leader/state']) == counts['/leader/state']
 
+
+
+def test_max_duration_is_judged_on_the_data_read_not_the_metadata(tmp_path):
+    """A bag whose metadata.yaml claims 1 s but holds 5 s is refused by read_motion(max_duration=2)
+    from its stamps; so is a flood of messages whose stamps never advance; within the bound it
+    reads as before."""
+    bag = write_motion(tmp_path / 'long', make_motion(n=5000))
+    metadata = bag / 'metadata.yaml'
+    info = yaml.safe_load(metadata.read_text())
+    info['rosbag2_bagfile_information']['duration']['nanoseconds'] = 1_000_000_000
+    metadata.write_text(yaml.safe_dump(info))
+    with pytest.raises(BagError, match='max_duration'):
+        read_motion(bag, max_duration=2.0)
+    assert read_motion(bag, max_duration=6.0).duration == pytest.approx(4.999)
+    frozen = make_motion(n=2000)
+    frozen.t[:] = 0.0
+    flood = write_motion(tmp_path / 'flood', frozen)
+    with pytest.raises(BagError, match='more than max_duration'):
+        read_motion(flood, max_duration=1e-3)    # 21 messages at most

@@ -801,7 +801,13 @@ def robot_frame(topic: str) -> str:
     return next((part for part in topic.strip('/').split('/') if part in ROBOT_FRAMES), '')
 
 
-def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None = None) -> Motion:
+#: [Hz] read_motion(max_duration=) also refuses more messages than max_duration at this rate
+#: (twice the paper's 10 kHz): stamps that never advance cannot fill the memory either
+MAX_RATE_HZ = 20_000.0
+
+
+def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None = None, *,
+                max_duration: float | None = None) -> Motion:
     """A demonstration's motion (position, external force) on one RobotState topic of a bag.
 
     t [s] comes from the header stamps, relative to the first one (t[0] == 0); samples are put in
@@ -810,7 +816,11 @@ def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None =
     topics), 'start_time_ns' (log time of the first sample: when it was recorded) and
     'frame_id' (of the first sample).
     rate_hz: resample linearly onto a uniform grid.
-    Raises BagError (a ValueError) for a missing or corrupt bag, a missing or empty topic.
+    max_duration [s]: refuse a motion whose stamps span more than this, judged on the messages as
+    they are read (not on metadata.yaml's claim), so the read stops there: its time and memory are
+    bounded by what max_duration of samples costs, whatever the bag holds.
+    Raises BagError (a ValueError) for a missing or corrupt bag, a missing or empty topic, or a
+    motion longer than max_duration.
     """
     bag_path = Path(bag_path)
     labels = read_labels(bag_path)
@@ -822,10 +832,18 @@ def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None =
         raise BagError(f'topic {topic} of bag {bag_path} is {types[topic]}, not '
                        f'{ROBOT_STATE_TYPE}')
     stamps, rows, log_times, first = [], [], [], None
+    span_ns = None if max_duration is None else int(max_duration * 1e9)
+    newest = None
     for _schema, _channel, message in iter_bag_messages(bag_path, [topic]):
         stamp, values = decode_robot_state(message.data)
         if first is None or stamp < first[0]:
             first = (stamp, message.data)
+        newest = stamp if newest is None else max(newest, stamp)
+        if span_ns is not None and (newest - first[0] > span_ns
+                                    or len(stamps) > max_duration * MAX_RATE_HZ + 1):
+            raise BagError(f'topic {topic} of bag {bag_path} holds more than max_duration '
+                           f'({max_duration:g} s at up to {MAX_RATE_HZ:g} Hz; refused after '
+                           f'reading {len(stamps) + 1} messages): cut it, or raise the limit')
         stamps.append(stamp)
         rows.append(values)
         log_times.append(message.log_time)
