@@ -572,3 +572,51 @@ def test_max_duration_is_judged_on_the_data_read_not_the_metadata(tmp_path):
     flood = write_motion(tmp_path / 'flood', frozen)
     with pytest.raises(BagError, match='more than max_duration'):
         read_motion(flood, max_duration=1e-3)    # 21 messages at most
+
+
+def _write_motion_in_a_process(path: Path, n: int, env: dict, file_size_limit: int | None = None):
+    """write_motion(path, a motion of n samples) in a fresh Python, with env and optionally
+    RLIMIT_FSIZE (a full disk, as the kernel caps a file); returns the CompletedProcess."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def limited():
+        if file_size_limit is not None:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the cap fails: EFBIG
+            resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
+    code = ('import sys, numpy as np\n'
+            'from mo2mo_ros.core.bag_io import write_motion\n'
+            'from mo2mo_ros.core.motion import Motion\n'
+            f't = np.arange({n}) / 1000.0\n'
+            'write_motion(sys.argv[1], Motion(t, np.c_[t, t, t], np.c_[t, t, t]))\n')
+    return subprocess.run([sys.executable, '-c', code, str(path)], env=env, preexec_fn=limited,
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize('failure', ['no ROS environment', 'full disk'])
+def test_a_write_that_fails_part_way_leaves_nothing_it_made(tmp_path, failure):
+    """Issue 19 item 7: write_motion failing part-way (without the ROS environment its message
+    definitions are not found; a full disk) left an empty or partial bag folder, which a later
+    "skip if it exists" (the demo's resumable steps) took as done. It removes the bag folder and
+    the parent folders it created, and never what was there before."""
+    existing = tmp_path / 'existing'
+    existing.mkdir()
+    (existing / 'keep.txt').write_text('mine')
+    target = existing / 'new' / 'deeper' / 'bag'
+    env = dict(os.environ)
+    if failure == 'no ROS environment':
+        env.pop('AMENT_PREFIX_PATH', None)
+        result = _write_motion_in_a_process(target, 100, env)
+        assert 'AMENT_PREFIX_PATH' in result.stderr, result.stderr
+    else:
+        result = _write_motion_in_a_process(target, 20_000, env, file_size_limit=256 * 1024)
+        assert 'File too large' in result.stderr, result.stderr
+    assert result.returncode != 0
+    assert not (existing / 'new').exists()                  # nothing of what it made
+    assert sorted(p.name for p in existing.iterdir()) == ['keep.txt']
+    assert (existing / 'keep.txt').read_text() == 'mine'    # what was there stays
+    # the name is free again, and a bag written there now is whole
+    bag = write_motion(target, make_motion(n=100))
+    assert len(read_motion(bag)) == 100

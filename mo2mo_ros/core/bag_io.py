@@ -885,7 +885,9 @@ def write_motion(bag_path, motion: Motion, topic: str = '/motion/leader',
     passes its source's start_time_ns label, so it sits where the recording did on a timeline
     (0 is 1970 to Foxglove). frame_id: None for robot_frame(topic). labels are motion.labels
     (less READ_LABELS) updated with custom_data, stored as the bag's custom_data. Refuses an
-    existing path.
+    existing path. A write that fails part-way (a full disk, no message definitions without the
+    ROS environment) removes what it made, the bag folder and any parent folder it created,
+    never anything that was there before, so that "skip if it exists" never takes it as done.
     """
     if len(motion) == 0:
         raise ValueError('refusing to write an empty motion')
@@ -901,10 +903,25 @@ def write_motion(bag_path, motion: Motion, topic: str = '/motion/leader',
     velocity = (np.gradient(motion.position, motion.t, axis=0) if len(motion) > 1
                 else np.zeros_like(motion.position))
     stamps = int(start_time_ns) + np.round(motion.t * 1e9).astype(np.int64)
-    with BagWriter(bag_path, compression=compression, custom_data=labels) as bag:
-        bag.add_topic(topic, ROBOT_STATE_TYPE, [qos_profile()])
-        for stamp, p, v, f in zip(stamps, motion.position, velocity, motion.force):
-            bag.write(topic, encode_robot_state(stamp, p, v, f, frame_id), int(stamp), int(stamp))
+    absolute = bag_path.expanduser().absolute()
+    new_parents = [folder for folder in absolute.parents if not folder.exists()]  # deepest first
+    writer = None
+    try:
+        writer = BagWriter(bag_path, compression=compression, custom_data=labels)
+        with writer as bag:
+            bag.add_topic(topic, ROBOT_STATE_TYPE, [qos_profile()])
+            for stamp, p, v, f in zip(stamps, motion.position, velocity, motion.force):
+                bag.write(topic, encode_robot_state(stamp, p, v, f, frame_id), int(stamp),
+                          int(stamp))
+    except BaseException:
+        if writer is not None:  # BagWriter made the folder (it refuses an existing one): ours
+            shutil.rmtree(absolute, ignore_errors=True)
+        for folder in new_parents:
+            try:
+                folder.rmdir()  # only while empty: another writer's files there stay
+            except OSError:
+                break
+        raise
     return bag_path
 
 
