@@ -149,16 +149,25 @@ def rosout_log(probe):
 
 
 def safe(values, limit):
-    """What the sim must apply for an input: zero force if any part is not finite, else clamped."""
+    """What the sim must apply for a command: zero force if any part is not finite, else clamped."""
     values = np.asarray(values, dtype=float)
     return np.zeros(3) if not np.isfinite(values).all() else np.clip(values, -limit, limit)
 
 
+def sensed(values, sensor_range):
+    """What the sim must apply for a hand force reading: zero force if any part is not finite or
+    beyond the sensor's range (a fault), else the reading."""
+    values = np.asarray(values, dtype=float)
+    faulty = not np.isfinite(values).all() or np.abs(values).max() > sensor_range
+    return np.zeros(3) if faulty else values
+
+
 def test_non_finite_and_huge_inputs_are_made_safe_and_the_lockstep_goes_on(ros):
     """A NaN or infinite command or hand wrench stamped for the period is that period's input
-    replaced by zero force (the loop advances, no stall), a huge one is clamped (the command to the
-    actuator limit, the hand to max_hand_force): the leader moves exactly as a MuJoCo model given
-    the safe inputs, every published state is finite, and each kind of bad input is logged."""
+    replaced by zero force (the loop advances, no stall), a huge command is clamped to the actuator
+    limit and a hand force beyond the sensor's range (max_hand_force) is a fault, zero force as a
+    NaN is: the leader moves exactly as a MuJoCo model given the safe inputs, every published
+    state is finite, and each kind of bad input is logged."""
     ros.add(SimRobotNode, namespace='leader', parameter_overrides=[
         Parameter(k, value=v) for k, v in dict(role='leader', home=HOME, ideal_sensors=True,
                                                lockstep_inputs=['command', 'hand']).items()])
@@ -204,7 +213,7 @@ def test_non_finite_and_huge_inputs_are_made_safe_and_the_lockstep_goes_on(ros):
         hand.publish(w)
         # the loop never stalls on a bad input: the next period comes at once
         wait_until(lambda: (k + 1) * 1_000_000 in by_stamp, 5, what=f'period {k + 1}')
-        truth.step(safe(force, ACTUATOR_LIMIT), safe(hand_force, MAX_HAND_FORCE), substeps)
+        truth.step(safe(force, ACTUATOR_LIMIT), sensed(hand_force, MAX_HAND_FORCE), substeps)
         expected.append(np.concatenate([truth.position, truth.velocity, truth.external_force]))
 
     rows = np.array([np.concatenate([by_stamp[j * 1_000_000].position, by_stamp[j * 1_000_000].velocity,
@@ -215,12 +224,49 @@ def test_non_finite_and_huge_inputs_are_made_safe_and_the_lockstep_goes_on(ros):
     # no jump (a NaN hand wrench used to reset MuJoCo to (0, 0, 0), 15 cm away)
     assert np.abs(np.diff(rows[:, :3], axis=0)).max() < 1e-3
     assert np.abs(rows[:, :3] - HOME).max() < 5e-3
-    # the clamped hand force is what the force sensor reads at period 12: 50 N, not 1e9 N
-    np.testing.assert_allclose(rows[12, 6:8], [MAX_HAND_FORCE, -MAX_HAND_FORCE])
+    # the 1e9 N reading was a fault: no hand force acted at period 11 (was clamped to 50 N)
+    np.testing.assert_allclose(rows[12, 6:8], [0.0, 0.0], atol=1e-9)
     wanted = ('non-finite command', 'non-finite hand force', 'beyond the actuator limit',
-              'beyond max_hand_force')
+              'beyond the sensor range max_hand_force')
     wait_until(lambda: all(any(w in m.msg and m.level == Log.WARN for m in logs) for w in wanted), 10,
                what=f'a warning for each of {wanted}')
+
+
+def test_a_hand_force_beyond_the_sensor_range_is_a_fault_and_the_leader_stays(ros):
+    """Issue 19 item 7: a 1e9 N hand wrench held for 300 periods was clamped to max_hand_force
+    (50 N) and applied, and the leader ran into its end stop at ~2 m/s. A reading beyond the
+    sensor's range is a fault: zero hand force, as for a NaN; the leader stays where gravity
+    compensation holds it, and the fault is logged and counted."""
+    node = ros.add(SimRobotNode, namespace='leader', parameter_overrides=[
+        Parameter(k, value=v) for k, v in dict(role='leader', home=HOME, ideal_sensors=True,
+                                               lockstep_inputs=['command', 'hand']).items()])
+    probe = ros.node('range_probe')
+    logs = rosout_log(probe)
+    by_stamp = {}
+    probe.create_subscription(RobotState, '/leader/state',
+                              lambda m: by_stamp.setdefault(stamp_ns(m), m), 1000)
+    command = probe.create_publisher(RobotCommand, '/leader/command', 100)
+    hand = probe.create_publisher(WrenchStamped, '/leader/hand_wrench', 100)
+    ros.wait_for_subscribers(probe, '/leader/command')
+    ros.wait_for_subscribers(probe, '/leader/hand_wrench')
+    wait_until(lambda: 0 in by_stamp, 10, what='the first state')
+    n = 300
+    for k in range(n):
+        c = RobotCommand()
+        c.header.stamp.sec, c.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+        c.force = [0.0, 0.0, GRAVITY_Z]
+        w = WrenchStamped()
+        w.header.stamp = c.header.stamp
+        w.wrench.force.x, w.wrench.force.z = 1e9, -1e9 if k % 2 else 51.0
+        command.publish(c)
+        hand.publish(w)
+        wait_until(lambda: (k + 1) * 1_000_000 in by_stamp, 5, what=f'period {k + 1}')
+    last = by_stamp[n * 1_000_000]
+    assert np.abs(np.asarray(last.position) - HOME).max() < 1e-3, list(last.position)
+    assert np.abs(np.asarray(last.velocity)).max() < 1e-2, list(last.velocity)
+    assert node.out_of_range_inputs == n and node.clamped_inputs == 0
+    wait_until(lambda: any('beyond the sensor range' in m.msg and 'a fault' in m.msg
+                           and m.level == Log.WARN for m in logs), 10, what='the fault warning')
 
 
 def test_a_state_that_is_not_finite_is_never_published(ros):

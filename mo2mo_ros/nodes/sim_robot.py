@@ -21,7 +21,10 @@ older than command_timeout are replaced by zero force, as a drive's watchdog wou
 Inputs are not trusted, as a drive would not: a command or hand wrench with a NaN or infinite
 component is that period's input replaced by zero force (in lockstep it still counts as the
 period's input, so the loop never stalls on it), with a throttled warning; the command is clamped
-to the actuators' limit (the model's ctrlrange) and the hand force to max_hand_force per axis.
+to the actuators' limit (the model's ctrlrange). The hand wrench is a force sensor's reading, and
+max_hand_force is that sensor's range per axis: a reading beyond it is a fault, not a force to act
+on, and is treated as a NaN is (zero force instead, counted, a throttled warning). Clamping it
+instead applied max_hand_force: a 1e9 N reading drove the leader into its end stop at 2 m/s.
 A state that is not finite is never published (an error is logged instead). ~/step refuses more
 than max_step_periods periods, so the node never blocks for minutes.
 
@@ -45,9 +48,9 @@ built and sent only while it has a subscriber.
 
 Diagnostics (nodes/diagnostics.py), '<namespace>/sim_robot: lockstep loop' (or 'real-time
 loop'): periods/s, real-time factor, the counts of non-finite inputs (ERROR in the second they
-happen), clamped inputs (WARN: the actuator or hand force saturated) and non-finite states
-(ERROR); WARN while the lockstep is stalled, while a real-time command has timed out or a
-real-time loop runs below 90 % of real time.
+happen), hand forces beyond the sensor's range (ERROR, likewise), clamped commands (WARN: the
+actuator force saturated) and non-finite states (ERROR); WARN while the lockstep is stalled,
+while a real-time command has timed out or a real-time loop runs below 90 % of real time.
 
 Parameters (parameters() below; `ros2 param describe` shows each with its unit and range) are
 checked at start: a value out of range (a negative paper stiffness, a home outside the joint
@@ -122,8 +125,9 @@ def parameters(role: str) -> list[Param]:
               low=0),
         Param('ideal_sensors', False, "publish the simulator's ground truth instead of what the "
               'sensors read'),
-        Param('max_hand_force', 50.0, 'per-axis limit of the hand force: larger ones are clamped',
-              'N', live=True, **positive),
+        Param('max_hand_force', 50.0, "per-axis range of the hand force sensor: a reading beyond it "
+              'is a fault and that period gets zero hand force instead (as a NaN does)', 'N',
+              live=True, **positive),
         Param('max_step_periods', 100000, '~/step refuses more periods than this', 'periods', low=1,
               live=True),
     ]
@@ -168,7 +172,8 @@ class SimRobotNode(Node):
         self.command_max = tuple(np.where(limited, model.actuator_ctrlrange[:, 1], np.inf).tolist())
         self.set_max_hand_force(values['max_hand_force'])
         self.rejected_inputs = 0     # non-finite inputs replaced by zero force
-        self.clamped_inputs = 0      # inputs clamped to their limit
+        self.out_of_range_inputs = 0  # hand forces beyond the sensor's range: zero force instead
+        self.clamped_inputs = 0      # commands clamped to the actuator limit
         self.non_finite_states = 0   # states not published
         self.frame_id = self.role
         self.needs_command = 'command' in lockstep_inputs
@@ -252,6 +257,19 @@ class SimRobotNode(Node):
         self.clamped_inputs += 1
         return np.array((min(max(x, lx), hx), min(max(y, ly), hy), min(max(z, lz), hz))), 'clamped'
 
+    def sensed_hand(self, values) -> tuple[np.ndarray, str]:
+        """The hand force read by its sensor, and what was done to it: '' nothing, else
+        'not finite' or 'beyond range' (each a fault: zero force instead)."""
+        x, y, z = values
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            self.rejected_inputs += 1
+            return np.zeros(3), 'not finite'
+        limit = self.max_hand_force
+        if abs(x) > limit or abs(y) > limit or abs(z) > limit:
+            self.out_of_range_inputs += 1
+            return np.zeros(3), 'beyond range'
+        return np.array((x, y, z)), ''
+
     def warn_input(self, problem: str, what: str, topic: str, values, stamp: int) -> None:
         """A throttled warning per kind of bad input (one call site each: rclpy throttles per
         call site, so a clamp does not hide a NaN)."""
@@ -265,15 +283,16 @@ class SimRobotNode(Node):
             self.get_logger().warning(
                 f'non-finite {what} {values} {where}: zero force instead '
                 f'({self.rejected_inputs} non-finite inputs so far)', throttle_duration_sec=1.0)
-        elif what == 'command':
+        elif problem == 'beyond range':
+            self.get_logger().warning(
+                f'{what} {values} {where} beyond the sensor range max_hand_force '
+                f'{self.max_hand_force:g} N: a fault, zero force instead '
+                f'({self.out_of_range_inputs} such readings so far)', throttle_duration_sec=1.0)
+        else:
             self.get_logger().warning(
                 f'command {values} {where} beyond the actuator limit '
                 f'[{min(self.command_min):g}, {max(self.command_max):g}] N: clamped '
                 f'({self.clamped_inputs} inputs clamped so far)', throttle_duration_sec=1.0)
-        else:
-            self.get_logger().warning(
-                f'{what} {values} {where} beyond max_hand_force {self.max_hand_force:g} N: '
-                f'clamped ({self.clamped_inputs} inputs clamped so far)', throttle_duration_sec=1.0)
 
     def on_command(self, msg: RobotCommand) -> None:
         stamp = time_to_ns(msg.header.stamp)
@@ -296,7 +315,7 @@ class SimRobotNode(Node):
             return
         f = msg.wrench.force
         raw = (f.x, f.y, f.z)
-        self.hand, problem = self.sanitized(raw, self.hand_min, self.hand_max)
+        self.hand, problem = self.sensed_hand(raw)
         if problem:
             self.warn_input(problem, 'hand force', self.hand_sub.topic_name, raw, stamp)
         self.hand_stamp_ns = stamp
@@ -393,8 +412,10 @@ class SimRobotNode(Node):
             report.flag(ERROR, 'state not finite: not published (call ~/reset)')
         if n := report.new('non-finite inputs', self.rejected_inputs):
             report.flag(ERROR, f'{n} non-finite inputs replaced by zero force')
+        if n := report.new('hand force beyond sensor range', self.out_of_range_inputs):
+            report.flag(ERROR, f'{n} hand force readings beyond max_hand_force replaced by zero force')
         if n := report.new('clamped inputs', self.clamped_inputs):
-            report.flag(WARN, f'{n} inputs clamped to their limit (actuator force or max_hand_force)')
+            report.flag(WARN, f'{n} commands clamped to the actuator limit')
         if self.paused:
             report.flag(OK, 'paused')
         elif self.sync_mode == 'lockstep':
