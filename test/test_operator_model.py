@@ -1,12 +1,15 @@
 """Synthetic operator: plans are reproducible, stay in the workspace, and the two skill profiles
-differ in the measured features the way operator_profiles.yaml documents (ROS-free, fast)."""
+differ in the measured features the way operator_profiles.yaml documents, and a non-expert
+trial's counterpart is the expert writing its task (ROS-free, fast)."""
+import copy
+
 import numpy as np
 import pytest
 
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.operator_model import (
     SHAPE_DEFAULTS, HandImpedance, HandPlan, load_characters, load_profiles, measure_features,
-    plan_writing, stroke_endpoints, systematic_shape)
+    plan_counterpart, plan_writing, stroke_endpoints, systematic_shape, trial_task)
 
 SEEDS = (0, 1, 2)
 
@@ -227,3 +230,108 @@ def test_a_trial_that_begins_off_rest_first_returns_there_and_ends_at_rest():
     assert [s.end_index - s.start_index for s in plan.strokes] == \
         [s.end_index - s.start_index for s in same.strokes]
     assert 0 < len(plan) - len(same) < 400       # the move to rest: under 0.4 s
+
+
+# ----------------------------------------------------------------------------------------------
+# The counterpart: the expert writing a non-expert trial's task
+# ----------------------------------------------------------------------------------------------
+
+#: Ordinary trials as planned before counterparts existed (computed on commit b8381dd): samples,
+#: sum of x [m] and of the down-force [N]. Any change of an ordinary trial's random streams
+#: changes these; recorded results depend on them.
+ORDINARY_TRIALS = {
+    ('ei', 'non_expert', 9101): (12859, -29.18795048215425, 6975.013528642576),
+    ('ei', 'expert', 9001): (7266, 34.84330063439522, 5519.365395039203),
+    ('ju', 'expert', 3): (4977, 26.735037588166243, 4351.015345693917),
+    ('dai', 'non_expert', 7): (9537, 24.05898045417907, 5525.675499238036),
+}
+
+
+@pytest.mark.parametrize('trial', sorted(ORDINARY_TRIALS))
+def test_ordinary_trials_are_what_they_were_before_counterparts(trial):
+    samples, x_sum, press_sum = ORDINARY_TRIALS[trial]
+    plan = plan_writing(*trial)
+    assert len(plan) == samples and plan.counterpart_of is None
+    assert float(plan.position[:, 0].sum()) == pytest.approx(x_sum, rel=1e-12, abs=0)
+    assert float(plan.press_force.sum()) == pytest.approx(press_sum, rel=1e-12, abs=0)
+
+
+def test_trial_task_is_the_trials_own_scale_and_placement():
+    """trial_task gives the draws plan_writing used: planning the trial with its own task as a
+    counterpart's task changes neither the strokes' place nor their size (but the jitter: it is
+    the counterpart's stream then)."""
+    task = trial_task('ei', 'non_expert', 9101)
+    shape = load_profiles()['non_expert'].shape
+    assert task.character == 'ei' and task.profile == 'non_expert' and task.seed == 9101
+    assert abs(task.scale_m / 0.08 - 1) < 4 * shape['scale_cv'] and task.scale_m != 0.08
+    assert 0 < np.linalg.norm(task.placement_m) < 4 * np.sqrt(2) * shape['trial_offset_m']
+    assert trial_task('ei', 'non_expert', 9102) != task          # every trial its own draws
+    assert trial_task('ei', 'non_expert', 9101, size=0.04).scale_m == pytest.approx(
+        task.scale_m / 2, rel=1e-12)
+
+
+def _still_profile(name):
+    """The profile with no trial-to-trial variation of the shape and no tremor: a stroke then
+    touches down exactly where its task puts the character's control point."""
+    profile = copy.deepcopy(load_profiles()[name])
+    profile.shape.update(jitter=0.0, trial_aspect_cv=0.0, trial_slant_sd=0.0)
+    profile.tremor.update(amplitude_m=0.0)
+    return profile
+
+
+def test_a_counterpart_writes_its_trials_placement_and_size():
+    origin = np.array([0.01, -0.02])
+    task = trial_task('ei', 'non_expert', 9101)
+    plan = plan_writing('ei', _still_profile('expert'), 5, origin=origin, task=task)
+    own = plan_writing('ei', _still_profile('expert'), 5, origin=origin)
+    starts = np.array([plan.position[s.start_index, :2] for s in plan.strokes])
+    points = np.array([systematic_shape(spec.points, SHAPE_DEFAULTS)[0]
+                       for spec in load_characters()['ei'].strokes])
+    expected = origin + np.asarray(task.placement_m) + (points - 0.5) * task.scale_m
+    np.testing.assert_allclose(starts, expected, atol=1e-9)
+    # an ordinary trial of the same profile and seed is placed and sized by its own draws
+    own_task = trial_task('ei', 'expert', 5)
+    own_starts = np.array([own.position[s.start_index, :2] for s in own.strokes])
+    np.testing.assert_allclose(own_starts, origin + np.asarray(own_task.placement_m)
+                               + (points - 0.5) * own_task.scale_m, atol=1e-9)
+    assert np.abs(own_starts - starts).max() > 1e-3
+    assert plan.counterpart_of == task and plan.profile == 'expert' and plan.seed == 5
+    labels = plan.as_ideal_motion().labels
+    assert labels['skill'] == 'counterpart' and labels['task_skill'] == 'non_expert'
+    assert labels['task_seed'] == 9101 and labels['profile'] == 'expert'
+
+
+def test_a_counterpart_has_the_experts_skill_and_a_jitter_of_its_own():
+    trials = [9101, 9102, 9103]
+    novices = [plan_writing('ei', 'non_expert', s) for s in trials]
+    first = [plan_counterpart('ei', 'non_expert', s, 1) for s in trials]
+    second = [plan_counterpart('ei', 'non_expert', s, 2) for s in trials]
+    features = [measure_features(p) for p in first + second]
+    assert all(f['hesitation_count'] == 0 and f['stroke_count'] == 5 for f in features)
+    assert all(6.0 <= f['total_duration_s'] <= 8.5 for f in features)   # the expert's pace
+    novice_features = [measure_features(p) for p in novices]
+    assert mean(features, 'harai_end_force_ratio') < 0.5 < mean(novice_features,
+                                                                'harai_end_force_ratio')
+    assert mean(features, 'tome_end_press_ratio') > 1.35 > mean(novice_features,
+                                                                'tome_end_press_ratio')
+    # reproducible by (trial, jitter seed); another jitter seed, another trial of the expert
+    again = plan_counterpart('ei', 'non_expert', 9101, 1)
+    np.testing.assert_array_equal(again.position, first[0].position)
+    for a, b in zip(first, second):
+        assert len(a) != len(b) or np.abs(a.position - b.position).max() > 1e-4
+    # a stream of its own: not the expert's ordinary trial of that seed, nor the counterpart of
+    # another trial with the same jitter seed moved to this trial's place
+    ordinary = plan_writing('ei', 'expert', 1)
+    assert len(ordinary) != len(first[0]) or not np.allclose(ordinary.position, first[0].position)
+    assert first[0].duration != first[1].duration
+    # the expert's shape: stroke ends of two counterparts of a trial lie within the expert's
+    # own spread (mm), those of the non-expert trial several mm away (its short harai)
+    ends = [stroke_endpoints(p)[:, 1] for p in (novices[0], first[0], second[0])]
+    floor = np.linalg.norm(ends[1] - ends[2], axis=1).max()
+    assert floor < 0.006, floor
+    assert np.linalg.norm(ends[0] - ends[1], axis=1).max() > 1.5 * floor
+
+
+def test_a_counterpart_is_of_its_trials_character():
+    with pytest.raises(ValueError, match="trial's character"):
+        plan_writing('ju', 'expert', 1, task=trial_task('ei', 'non_expert', 9101))

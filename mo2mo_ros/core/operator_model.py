@@ -228,8 +228,9 @@ class HandPlan:
     hesitations: list = field(default_factory=list)  # [(start_index, duration_s)] mid-stroke stops
     character: str = ''
     profile: str = ''
-    seed: int = 0
+    seed: int = 0               # the trial's seed; a counterpart's jitter seed
     rate_hz: float = 1000.0
+    counterpart_of: TrialTask | None = None   # the task a counterpart writes (None: its own)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -261,9 +262,13 @@ class HandPlan:
             vxy = self.velocity[:, :2]
             speed = np.linalg.norm(vxy, axis=1, keepdims=True)
             force[:, :2] = -drag_coefficient * fz[:, None] * vxy / np.maximum(speed, 1e-3)
-        return Motion(self.t.copy(), self.position.copy(), force,
-                      {'skill': self.profile, 'task': self.character, 'trial': self.seed,
-                       'source': 'operator_plan'})
+        labels = {'skill': self.profile, 'task': self.character, 'trial': self.seed,
+                  'source': 'operator_plan'}
+        if self.counterpart_of is not None:
+            labels.update(skill='counterpart', profile=self.profile,
+                          task_skill=self.counterpart_of.profile,
+                          task_seed=self.counterpart_of.seed)
+        return Motion(self.t.copy(), self.position.copy(), force, labels)
 
 
 def _min_jerk(n: int) -> np.ndarray:
@@ -433,16 +438,17 @@ def systematic_shape(points: np.ndarray, shape: dict) -> np.ndarray:
 TRIAL_LAYOUT_DEFAULTS = {'trial_offset_m': 0.0, 'trial_aspect_cv': 0.0, 'trial_slant_sd': 0.0}
 
 
-def trial_layout(shape: dict, seed: int, character: str, profile: str):
+def trial_layout(shape: dict, seed: int, character: str, profile: str, stream: tuple = ()):
     """This trial's placement offset (2,) [m] and its shape section ({width_factor,
     height_factor, slant}) for systematic_shape: a writer places, proportions and slants a
     character a little differently every time (trial_offset_m: std of the placement per axis;
     trial_aspect_cv: log-normal width/height ratio at constant area; trial_slant_sd: std of an
     extra shear). Drawn from a stream of its own, so with the defaults (0) every other random
-    choice of the trial is what it was without them."""
+    choice of the trial is what it was without them. `stream`: more entropy words, () for an
+    ordinary trial (a counterpart's, _counterpart_stream, gives it streams of its own)."""
     get = lambda key: float(shape.get(key, TRIAL_LAYOUT_DEFAULTS[key]))  # noqa: E731
     rng = np.random.default_rng([int(seed), zlib.crc32(character.encode()),
-                                 zlib.crc32(profile.encode()), zlib.crc32(b'layout')])
+                                 zlib.crc32(profile.encode()), zlib.crc32(b'layout'), *stream])
     offset, aspect, slant = rng.standard_normal(2), rng.standard_normal(), rng.standard_normal()
     ratio = float(np.exp(get('trial_aspect_cv') * aspect))
     return (get('trial_offset_m') * offset,
@@ -467,8 +473,64 @@ def _shorten_ending(path, ending: str, shape: dict):
     return xy[:n].copy(), s[:n].copy(), corner_s
 
 
+@dataclass(frozen=True)
+class TrialTask:
+    """What a trial was asked to write, apart from how it was written: its task draws.
+
+    The line between task and skill, as a counterpart (plan_writing's `task`) draws it:
+    - task (taken from the trial): the character, where it lies on the paper (the plan's
+      `origin`, `rest` and `size`, and this trial's placement offset, trial_layout's first draw)
+      and how big it is written (its scale, size * (1 + scale_cv * N(0, 1)), the first draw of
+      the trial's stream). No translation may change these: they come with the input.
+    - skill (the writer's own): everything else. The systematic shape of the profile
+      (proportions, slant, harai / hane lengths), its trial-to-trial aspect and slant
+      (trial_aspect_cv, trial_slant_sd: how consistently it proportions a character is part of
+      the skill), the control points' jitter, pace and its unevenness, pressure level and
+      shape, endings, hesitations, hover pauses and tremor.
+    """
+    character: str              # the character's name (Character.name)
+    profile: str                # the profile that wrote the trial
+    seed: int                   # the trial's seed
+    scale_m: float              # [m] side of the character box as written in this trial
+    placement_m: tuple          # (dx, dy) [m] offset of the box centre from the plan's origin
+
+
+def _trial_rng(seed: int, character: str, profile: str, stream: tuple = ()):
+    """The main random stream of a trial (the same seed gives a different but fixed trial for
+    another character or profile); `stream` as in trial_layout."""
+    return np.random.default_rng([int(seed), zlib.crc32(character.encode()),
+                                  zlib.crc32(profile.encode()), *stream])
+
+
+def _counterpart_stream(task: TrialTask) -> tuple:
+    """Entropy words that give a counterpart of `task`'s trial streams of its own: never an
+    ordinary trial's, and another for every trial it is the counterpart of. (Ends in a crc,
+    never 0: SeedSequence treats trailing zero words as absent.)"""
+    return (int(task.seed) & 0xFFFFFFFF, zlib.crc32(task.profile.encode()),
+            zlib.crc32(b'counterpart'))
+
+
+def _draw_trial(rng, char: Character, prof: OperatorProfile, seed: int, size: float,
+                stream: tuple = ()):
+    """(TrialTask, trial shape section) of a trial: its scale is the first draw of its main
+    stream `rng`, its placement and trial shape come from trial_layout."""
+    scale = size * (1 + prof.shape['scale_cv'] * rng.standard_normal())
+    placement, trial_shape = trial_layout(prof.shape, seed, char.name, prof.name, stream)
+    task = TrialTask(char.name, prof.name, int(seed), float(scale),
+                     (float(placement[0]), float(placement[1])))
+    return task, trial_shape
+
+
+def trial_task(character, profile, seed: int, size: float = 0.08) -> TrialTask:
+    """The task draws of trial `seed` of `profile` writing `character` at nominal `size` [m]
+    (the values plan_writing gives that trial), without planning it."""
+    char, prof = _character(character), _profile(profile)
+    return _draw_trial(_trial_rng(seed, char.name, prof.name), char, prof, seed, size)[0]
+
+
 def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: float = 0.08,
-                 rest=None, rate_hz: float = 1000.0, start=None) -> HandPlan:
+                 rest=None, rate_hz: float = 1000.0, start=None,
+                 task: TrialTask | None = None) -> HandPlan:
     """Plan one trial of writing `character` with skill `profile` (names or loaded objects).
 
     The character's unit box is centred on `origin` (x0, y0) [m] and scaled to `size` [m]. The hand
@@ -480,19 +542,30 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
     `start` (x, y, z) [m]: where the hand is when the trial begins, if not at rest; the plan then
     first brings it to rest (minimum jerk), so that trial after trial starts from the same place
     instead of wherever the last one left the leader (a few tenths of a mm each, which add up).
+
+    `task` (trial_task of another trial of the same character, usually a non-expert's): plan its
+    *counterpart*, `profile` writing that trial's task (TrialTask says what is task: its
+    placement and scale, which replace this plan's own draws; `size` then only places the
+    default rest) with the profile's own skill, every other draw from streams of the
+    counterpart's own keyed by `seed` (its jitter seed) and the task's trial. Two counterparts
+    with other seeds differ as two trials of the profile do. None (an ordinary trial): the
+    trial's own draws, the same as before counterparts existed.
     """
     char, prof = _character(character), _profile(profile)
+    if task is not None and task.character != char.name:
+        raise ValueError(f'a counterpart writes its trial\'s character: {task.character!r}, '
+                         f'not {char.name!r}')
     origin = np.asarray(origin, float)
     rest = (np.array([origin[0] + 0.5 * size + 0.005, origin[1] - 0.5 * size - 0.005, 0.02])
             if rest is None else np.asarray(rest, float))
-    # The same seed gives a different (but fixed) trial for another character or profile.
-    rng = np.random.default_rng([int(seed), zlib.crc32(char.name.encode()),
-                                 zlib.crc32(prof.name.encode())])
+    stream = () if task is None else _counterpart_stream(task)
+    rng = _trial_rng(seed, char.name, prof.name, stream)
     pace, pres, end, lift = prof.pace, prof.pressure, prof.endings, prof.lift
 
-    # Trial-level variation.
-    scale = size * (1 + prof.shape['scale_cv'] * rng.standard_normal())
-    placement, trial_shape = trial_layout(prof.shape, seed, char.name, prof.name)
+    # Trial-level variation: the task draws first (the trial's own, or the task's), then skill.
+    own_task, trial_shape = _draw_trial(rng, char, prof, seed, size, stream)
+    task_drawn = own_task if task is None else task
+    scale, placement = task_drawn.scale_m, np.asarray(task_drawn.placement_m, float)
     pace_factor = float(np.exp(pace['trial_pace_cv'] * rng.standard_normal()))
     level = pres['level_n'] * (1 + pres['trial_level_cv'] * rng.standard_normal())
     lo, hi = prof.hesitation['count']
@@ -655,7 +728,16 @@ def plan_writing(character, profile, seed: int = 0, origin=(0.0, 0.0), size: flo
     position = np.column_stack([xy, z])
     velocity = np.gradient(position, 1.0 / rate_hz, axis=0)
     return HandPlan(t, position, velocity, press, z <= 0.0, spans, hesitation_log, char.name,
-                    prof.name, int(seed), float(rate_hz))
+                    prof.name, int(seed), float(rate_hz), task)
+
+
+def plan_counterpart(character, trial_profile, trial_seed: int, jitter_seed: int,
+                     profile='expert', size: float = 0.08, **kwargs) -> HandPlan:
+    """The counterpart of trial `trial_seed` of `trial_profile`: `profile` (the expert) writing
+    that trial's task with its own skill and jitter seed `jitter_seed` (plan_writing's `task`);
+    kwargs (origin, rest, rate_hz, start) as plan_writing's, the same as the trial's."""
+    return plan_writing(character, profile, jitter_seed, size=size,
+                        task=trial_task(character, trial_profile, trial_seed, size), **kwargs)
 
 
 # ----------------------------------------------------------------------------------------------
