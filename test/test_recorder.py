@@ -182,6 +182,43 @@ def test_refusals_keep_the_node_serving(ros, tmp_path):
         assert list(reader.messages()) == []
 
 
+def test_labels_that_are_request_fields_and_a_bag_inside_a_bag_are_refused(ros, tmp_path):
+    """Issue 19 item 7: a custom label `skill` silently replaced the request's skill, and an
+    output_dir inside an existing bag wrote the new bag into that bag's folder. Both are refused,
+    as are repeated label keys, 'baseline/sub' and a newline as bag names; the node keeps
+    serving."""
+    node = recorder(ros, tmp_path, topics=['/leader/state'])
+    probe = ros.node('probe')
+    for labels, complaint in (([KeyValue(key='skill', value='expert')], "['skill'] are fields"),
+                              ([KeyValue(key='trial', value='3'), KeyValue(key='task', value='x')],
+                               "['task', 'trial'] are fields"),
+                              ([KeyValue(key='operator', value='A'),
+                                KeyValue(key='operator', value='B')], 'more than once')):
+        response = start(ros, probe, 'labelled', skill='non-expert', labels=labels)
+        assert not response.success and complaint in response.message, response.message
+    assert not (tmp_path / 'labelled').exists()
+
+    assert start(ros, probe, 'baseline', skill='expert').success
+    assert stop(ros, probe).success
+    for name in ('baseline/sub', 'sub\n', 'sub\nname'):
+        response = start(ros, probe, name)
+        assert not response.success and 'invalid bag_name' in response.message, name
+    assert node.set_parameters([Parameter('output_dir', value=str(tmp_path / 'baseline'))])[
+        0].successful
+    response = start(ros, probe, 'sub')
+    assert not response.success and 'inside the bag' in response.message, response.message
+    assert str(tmp_path / 'baseline') in response.message
+    assert sorted(p.name for p in (tmp_path / 'baseline').iterdir()) == [
+        'baseline_0.mcap', 'metadata.yaml']           # the baseline bag untouched
+    assert node.set_parameters([Parameter('output_dir', value=str(tmp_path / 'next'))])[
+        0].successful
+    response = start(ros, probe, 'labelled', skill='non-expert',
+                     labels=[KeyValue(key='operator', value='A')])
+    assert response.success, response.message
+    assert stop(ros, probe).success
+    assert read_labels(tmp_path / 'next' / 'labelled') == {'skill': 'non-expert', 'operator': 'A'}
+
+
 def _recorder_process(tmp_path, bag_name, *extra):
     env = dict(os.environ)
     return subprocess.Popen(

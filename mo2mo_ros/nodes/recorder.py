@@ -19,6 +19,11 @@ Drops are never silent: per topic it counts messages received, written, dropped 
 queue, and gaps in the publisher's sequence numbers (a lower bound of what DDS lost, counted on
 topics with a single publisher).
 
+~/start refuses, saying why: a recording already running, a bag that exists, a bag_name that
+is not one plain folder name (letters, digits, _ . -: no '/', no newline), an output_dir inside
+another bag's folder (a bag in a bag), and custom labels that are the request's own fields
+(skill, task, trial: set those fields) or given twice.
+
 Parameters are described and range-checked (parameters() below): queue_depth <= 0, a
 flush_period <= 0, a compression it does not know, a bad regex, ... stop the node with a message
 naming the parameter. output_dir, compression, the split limits, flush_period and max_queue may
@@ -67,6 +72,33 @@ _BAG_NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.\-]*')  # fullmatch: 'ok\n' is 
 def _bag_name_check(value: str) -> str | None:
     if value and not _BAG_NAME.fullmatch(value):
         return 'allowed \'\' (demo_<date>-<time>) or letters, digits, _ . - (not starting with . or -)'
+    return None
+
+
+#: StartRecording's own label fields: a custom label of the same name would silently replace
+#: the request's (a custom `skill` turned an expert recording into whatever it said)
+REQUEST_LABELS = ('skill', 'task', 'trial')
+
+
+def _custom_labels_problem(labels) -> str | None:
+    """Why a ~/start request's custom labels (KeyValue[]) are refused, or None."""
+    keys = [kv.key for kv in labels]
+    taken = sorted({key for key in keys if key in REQUEST_LABELS})
+    if taken:
+        return (f'custom label(s) {taken} are fields of the request: set '
+                f'{", ".join(taken)} of StartRecording itself, not in labels')
+    twice = sorted({key for key in keys if keys.count(key) > 1})
+    if twice:
+        return f'custom label(s) {twice} given more than once'
+    return None
+
+
+def _bag_above(path: Path) -> Path | None:
+    """The nearest existing folder at or above path that is a bag (holds metadata.yaml), if any:
+    a new bag there would be written inside another bag's folder."""
+    for folder in (path, *path.parents):
+        if (folder / bag_io.METADATA_FILE).is_file():
+            return folder
     return None
 
 
@@ -272,6 +304,11 @@ class RecorderNode(Node):
         if request.trial >= 0:
             labels['trial'] = str(request.trial)
         labels = {k: v for k, v in labels.items() if v != ''}
+        problem = _custom_labels_problem(request.labels)
+        if problem:
+            response.success, response.message = False, problem
+            self.get_logger().error(f'~/start refused: {problem}')
+            return response
         labels.update({kv.key: kv.value for kv in request.labels})
         try:
             response.success, response.message, response.bag_path = self.start_recording(
@@ -319,6 +356,11 @@ class RecorderNode(Node):
                 return False, (f'invalid bag_name {bag_name!r}: letters, digits, _ . - only '
                                '(a folder name under output_dir)'), ''
             path = self.output_dir / bag_name
+            inside = _bag_above(self.output_dir.absolute())
+            if inside is not None:
+                return False, (f'output_dir {self.output_dir} is inside the bag {inside}: a new '
+                               'bag there would be written into that bag\'s folder (set '
+                               'output_dir to a folder that is not a bag)'), ''
             try:
                 recording = bag_io.BagRecording(
                     path, flush_period_s=self.flush_period, max_queue=self.max_queue,
