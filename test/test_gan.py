@@ -3,6 +3,7 @@
 Small windows (64 samples), thin networks and a few epochs keep the file at seconds on one core.
 """
 import json
+import os
 import pickle
 import struct
 from pathlib import Path
@@ -425,6 +426,36 @@ def test_malicious_and_corrupt_checkpoints_are_refused(tmp_path, trained):
     assert not marker.exists()
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / 'missing.safetensors')
+
+
+def test_a_zero_span_normaliser_and_files_that_are_not_files_are_refused(tmp_path, trained):
+    """Issue 19 item 7: a checkpoint whose normaliser's dataset bounds span nothing on a channel
+    was accepted (every input then scaled by 1 / MIN_SPAN = 1e9, the output channel constant);
+    /dev/zero read as 'no checkpoint file' (and a named pipe would block an open). Each is
+    refused with a ValueError saying what it is."""
+    from safetensors import safe_open
+    with safe_open(str(trained.checkpoint_path), framework='pt') as reader:
+        metadata = dict(reader.metadata())
+        tensors = {name: reader.get_tensor(name) for name in reader.keys()}
+    normaliser = json.loads(metadata['normaliser'])
+    channel = normaliser['modes'].index('dataset')
+    bounds = normaliser['dataset_bounds']
+    bounds['high'][channel] = bounds['low'][channel]
+    metadata['normaliser'] = json.dumps(normaliser)
+    flat = tmp_path / 'flat.safetensors'
+    save_file(tensors, str(flat), metadata=metadata)
+    axis = ('x', 'y', 'z', 'fx', 'fy', 'fz')[channel]
+    with pytest.raises(ValueError, match=f'damaged checkpoint metadata.*span nothing on {axis} '):
+        load_checkpoint(flat)
+    with pytest.raises(ValueError, match='span nothing'):
+        Translator.load(flat)
+    pipe = tmp_path / 'pipe.safetensors'
+    os.mkfifo(pipe)
+    for path, kind in (('/dev/zero', 'a character device'), (pipe, 'a named pipe'),
+                       (tmp_path, 'a folder')):
+        with pytest.raises(ValueError, match=f'is {kind}, not a checkpoint file'):
+            load_checkpoint(path)
+    assert load_checkpoint(trained.checkpoint_path).normaliser.dataset_bounds is not None
 
 
 # --- translation ----------------------------------------------------------------------------

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -117,12 +118,31 @@ def save_checkpoint(path, config: GanConfig, normaliser: Normaliser, netG: torch
     return path
 
 
+def not_a_regular_file(path) -> str | None:
+    """What path is when it exists but is not a regular file ('a folder', 'a character device'
+    ...), else None. Checked before opening: /dev/zero reads forever, a named pipe blocks."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    for test, kind in ((stat.S_ISREG, None), (stat.S_ISDIR, 'a folder'),
+                       (stat.S_ISCHR, 'a character device'), (stat.S_ISBLK, 'a block device'),
+                       (stat.S_ISFIFO, 'a named pipe'), (stat.S_ISSOCK, 'a socket')):
+        if test(mode):
+            return kind
+    return 'not a regular file'
+
+
 def load_checkpoint(path, device: str | torch.device = 'cpu') -> Checkpoint:
     """Read a checkpoint written by save_checkpoint.
 
-    Raises FileNotFoundError if there is no file, ValueError if it is not such a checkpoint.
+    Raises FileNotFoundError if there is no file, ValueError if it is not such a checkpoint
+    (anything but a regular file included: a device, a pipe, a folder).
     """
     path = Path(path)
+    kind = not_a_regular_file(path)
+    if kind is not None:
+        raise ValueError(f'{path} is {kind}, not a checkpoint file')
     if not path.is_file():
         raise FileNotFoundError(f'no checkpoint file at {path}')
     try:

@@ -23,7 +23,7 @@ from torch.utils.data import Dataset
 
 from .. import dtw
 from ..motion import AXES, Motion
-from ..windowing import MinMax, cut_windows, window_anchors
+from ..windowing import MIN_SPAN, MinMax, cut_windows, window_anchors
 from .config import GanConfig
 
 
@@ -165,6 +165,19 @@ class Normaliser:
             raise ValueError("'dataset' scaling needs bounds fitted on training data")
         self.dataset_bounds = dataset_bounds
 
+    def check_spans(self) -> None:
+        """Refuse 'dataset' bounds that span nothing on a channel (high == low, within
+        MIN_SPAN): normalising divides by the span, so every input would be scaled by 1e9 and
+        the generated channel squashed to a constant. A checkpoint holding them is damaged."""
+        if self.dataset_bounds is None:
+            return
+        spans = self.dataset_bounds.high - self.dataset_bounds.low
+        flat = [f'{AXES[i]} ({self.dataset_bounds.low[i]:g} to {self.dataset_bounds.high[i]:g})'
+                for i, mode in enumerate(self.modes) if mode == 'dataset' and spans[i] < MIN_SPAN]
+        if flat:
+            raise ValueError(f"normaliser's dataset bounds span nothing on {', '.join(flat)}: "
+                             'no motion can be scaled into them')
+
     @classmethod
     def fit(cls, motions, config: GanConfig) -> 'Normaliser':
         modes = (config.position_scaling,) * 3 + (config.effective_force_scaling,) * 3
@@ -221,9 +234,11 @@ class Normaliser:
     @classmethod
     def from_dict(cls, data: dict) -> 'Normaliser':
         bounds, shape = data.get('dataset_bounds'), data.get('shape_map')
-        return cls(data['modes'], MinMax.from_dict(bounds) if bounds is not None else None,
-                   ShapeMap.from_dict(shape) if shape is not None else None,
-                   data.get('force_frame', 'paper'), data.get('rate_hz'))
+        normaliser = cls(data['modes'], MinMax.from_dict(bounds) if bounds is not None else None,
+                         ShapeMap.from_dict(shape) if shape is not None else None,
+                         data.get('force_frame', 'paper'), data.get('rate_hz'))
+        normaliser.check_spans()  # what a checkpoint holds: never scale by 1 / 0
+        return normaliser
 
 
 @dataclass
