@@ -172,7 +172,9 @@ def segment_contacts(motion: Motion, params: SegmentationParams | None = None):
     contact_off_n, and never while h > height_gate_m (the leader's force carries the hand's push on
     both robots' masses: +-1.7 N spikes at every touchdown and lift, 0.6 N bumps during pen-up
     travel, all with the tip in the air); breaks shorter than min_gap_s are bridged, then contacts
-    shorter than min_contact_s dropped. The motion must be uniform (see uniform())."""
+    shorter than min_contact_s dropped. The motion must be uniform (see uniform()).
+    Not seen: a lift that stays under height_gate_m while the hand's push on the masses keeps the
+    leader's force above contact_off_n (a 1 mm, 150 ms lift does; a 2 mm one is seen)."""
     params = params or SegmentationParams()
     t = motion.t
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1e-3
@@ -439,11 +441,12 @@ def _jerk(writing: Writing) -> np.ndarray:
 JERK_SIGMA_S = 0.01
 #: Blots: a down-force peak at least BLOT_EXCESS_N above the stroke's local level (a running
 #: median over BLOT_BASELINE_S), more than BLOT_END_FRACTION of the stroke's length from either
-#: end and BLOT_CORNER_M from a corner (a turn of more than BLOT_CORNER_DEG of the path).
+#: end and BLOT_CORNER_M from a corner (a turn of more than BLOT_CORNER_DEG of the path over
+#: 3 mm chords, corner_near).
 BLOT_EXCESS_N = 0.4
 BLOT_BASELINE_S = 0.3
 BLOT_END_FRACTION = 0.12
-BLOT_CORNER_M = 0.004
+BLOT_CORNER_M = 0.005
 BLOT_CORNER_DEG = 45.0
 #: Pressure shape: each stroke's down-force resampled at this many points of its length.
 PROFILE_POINTS = 50
@@ -537,6 +540,15 @@ def _hesitations(writing, stroke, context):
     return float(len(hesitation_runs(writing, stroke)))
 
 
+def corner_near(xy: np.ndarray, s: np.ndarray, k: int, window_m: float,
+                reach_m: float = 0.003) -> float:
+    """The sharpest turn [deg] of the path (turn_at with reach_m chords) within window_m of arc
+    either side of sample k, sampled every 0.5 mm: a corner's re-press peaks a few mm off the
+    corner itself."""
+    at = np.searchsorted(s, s[k] + np.arange(-window_m, window_m + 1e-12, 0.0005))
+    return max(turn_at(xy, s, int(j), reach_m) for j in np.clip(at, 0, len(s) - 1))
+
+
 def blot_peaks(writing: Writing, stroke: Stroke) -> list:
     """Sample indices (in the motion) of the stroke's blots, the law of the 'blots' metric."""
     from scipy.ndimage import median_filter
@@ -553,7 +565,7 @@ def blot_peaks(writing: Writing, stroke: Stroke) -> list:
         return []
     return [a + int(k) for k in peaks
             if BLOT_END_FRACTION < s[k] / s[-1] < 1 - BLOT_END_FRACTION
-            and turn_at(xy, s, int(k), BLOT_CORNER_M) <= BLOT_CORNER_DEG]
+            and corner_near(xy, s, int(k), BLOT_CORNER_M) <= BLOT_CORNER_DEG]
 
 
 @metric('blots', 'blots / trial', '', 'stroke', 'per_trial', versus='difference')
@@ -613,12 +625,23 @@ def _jerk_rms(writing, context):
 
 @metric('tremor_mm', 'tremor', 'mm', 'writing', 'mean', versus='ratio', fmt='{:.3f}')
 def _tremor(writing, context):
-    """rms over the contact samples of the x-y path band-passed to 6-12 Hz [mm] (_band):
-    physiological tremor, 0.03 mm planned for the expert, 0.2 mm for the non-expert."""
-    mask = writing.contact
+    """rms over the moving contact samples (smoothed speed > 0.01 m/s) of the x-y path
+    band-passed to 6-12 Hz (_band) and projected across the path's direction (Gaussian sigma
+    0.05 s) [mm]: physiological tremor, planned 0.03 mm for the expert and 0.2 mm for the
+    non-expert at the hand. Across the path only, since a quick stroke's own speed changes along
+    it fall in the band too; corners still leave a floor (~0.07 mm on a planned expert 永). The
+    robot filters the hand (its mass on the hand's stiffness: a ~2 Hz low-pass), so recorded
+    motions read ~10x less than their plans."""
+    band = _band(writing)
+    sigma = 0.05 / writing.dt
+    vel = np.gradient(writing.motion.position[:, :2], writing.dt, axis=0)
+    v = np.column_stack([_gaussian(vel[:, 0], sigma), _gaussian(vel[:, 1], sigma)])
+    speed = np.linalg.norm(v, axis=1)
+    normal = np.column_stack([-v[:, 1], v[:, 0]]) / np.maximum(speed, 1e-9)[:, None]
+    mask = writing.contact & (speed > 0.01)
     if not mask.any():
         return float('nan')
-    return float(np.sqrt(np.mean(np.sum(_band(writing)[mask] ** 2, axis=1))) * 1e3)
+    return float(np.sqrt(np.mean(np.sum(band[mask] * normal[mask], axis=1) ** 2)) * 1e3)
 
 
 @metric('pace_cv', 'pace unevenness', 'cv', 'writing', 'mean', versus='ratio')
@@ -943,26 +966,35 @@ def _find_bags(paths) -> list[Path]:
     return list(dict.fromkeys(p.resolve() for p in bags))
 
 
+#: Bags the demo writes when the follower replays a translation (controller ~/replay): their
+#: 'skill' label is the translation's, so they are told apart by name and read on REPLAY_TOPIC.
+REPLAY_PREFIX = 'replay_'
+REPLAY_TOPIC = '/motion/follower'
+
+
 def load_labelled(bags, topic: str = '/motion/leader', label_key: str = 'skill',
-                  character: str | None = None) -> dict:
+                  character: str | None = None, replay_topic: str = REPLAY_TOPIC) -> dict:
     """{task: {label: [Motion]}} from bags (folders searched), grouped by the bag's `task` and
-    its label_key label ('skill': expert / non-expert / generated ...); bags of another character
-    than `character` (when given) and bags without `topic` are skipped with a note on stderr."""
+    its label_key label ('skill': expert / non-expert / generated; a translation bag is
+    labelled 'generated'); a replay bag (named replay_*) is read on replay_topic (the follower
+    writing the translation) and labelled '<its label> replay'. Bags of another character than
+    `character` (when given) and bags without the topic are skipped with a note on stderr."""
     from .bag_io import BagError, read_labels, read_motion
     grouped = {}
+    wanted = find_character(character).name if character else None
     for bag in _find_bags(bags):
         labels = read_labels(bag)
         task = labels.get('task') or labels.get('character') or ''
-        if character is not None and task and task != character \
-                and find_character(task).name != find_character(character).name:
+        if wanted is not None and task and find_character(task).name != wanted:
             continue
+        replay = bag.name.startswith(REPLAY_PREFIX)
         try:
-            motion = read_motion(bag, topic)
+            motion = read_motion(bag, replay_topic if replay else topic)
         except BagError as error:
             print(f'skill_card: skipped {bag.name}: {error}', file=sys.stderr)
             continue
         motion.labels['bag'] = bag.name
-        label = str(labels.get(label_key) or 'unlabelled')
+        label = str(labels.get(label_key) or 'unlabelled') + (' replay' if replay else '')
         grouped.setdefault(character or task, {}).setdefault(label, []).append(motion)
     return grouped
 
@@ -976,10 +1008,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--label-key', default='skill', help='bag label to group by (default: '
                         '%(default)s)')
     parser.add_argument('--topic', default='/motion/leader', help='default: %(default)s')
+    parser.add_argument('--replay-topic', default=REPLAY_TOPIC,
+                        help='topic of replay_* bags (default: %(default)s)')
     parser.add_argument('--trials', type=int, default=2, help='rows of the figure (default: 2)')
     parser.add_argument('--out', required=True, type=Path, help='folder for the card')
     args = parser.parse_args(argv)
-    grouped = load_labelled(args.bags, args.topic, args.label_key, args.character)
+    grouped = load_labelled(args.bags, args.topic, args.label_key, args.character,
+                            args.replay_topic)
     if not grouped:
         print('skill_card: no motion read', file=sys.stderr)
         return 1
