@@ -927,7 +927,7 @@ def plot_card(card: SkillCard, path, trials: int = 2, title: str | None = None) 
                 if s.spec_index is not None:
                     right = s.ending == card.character.strokes[s.spec_index].ending
                     ax.plot(*end, marker='$\\checkmark$' if right else 'X', ms=11,
-                            color=(0.1, 0.55, 0.1) if right else (0.85, 0.0, 0.0))
+                            color='k' if right else (0.85, 0.0, 0.0))
                 ax.annotate(str((s.spec_index if s.spec_index is not None else n) + 1),
                             xy[s.start], xytext=(-8, 4), textcoords='offset points', fontsize=8)
             ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -939,14 +939,15 @@ def plot_card(card: SkillCard, path, trials: int = 2, title: str | None = None) 
                          f'right, {len(w.strokes)} strokes found', fontsize=9)
     for ending, colour in ENDING_COLOURS.items():
         axes[0, 0].plot([], [], color=colour, lw=3, label=f'recognised {ending}')
+    axes[0, 0].plot([], [], marker='$\\checkmark$', ls='', color='k', label='right ending')
     axes[0, 0].plot([], [], 'X', color=(0.85, 0, 0), label='wrong ending')
     axes[0, 0].plot([], [], 'o', mfc='none', mec='k', label='lift mid-stroke')
     fig.legend(*axes[0, 0].get_legend_handles_labels(), loc='lower center',
-               ncol=7, fontsize=8, frameon=False)
+               ncol=8, fontsize=8, frameon=False)
     expected = ', '.join(f'{k + 1} {s.ending}' for k, s in enumerate(card.character.strokes))
     fig.suptitle(title or f'{card.character.name}: strokes by the ending recognised '
                  f'(character: {expected})', fontsize=10)
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    fig.tight_layout(rect=(0, 0.04, 1, 1 - 0.35 / (4.2 * rows + 0.6)))
     return _save(fig, path)
 
 
