@@ -9,7 +9,9 @@ strokes (config/characters.yaml) and a skill profile (config/operator_profiles.y
 
 Action ~/write (mo2mo_msgs/WriteCharacter): write one character with a skill and a trial seed,
 from the first period after the goal; a goal sent before any leader state waits for one up to
-peer_timeout.
+peer_timeout. With task_skill set, the goal is a counterpart: the skill writing the task
+(placement, size: operator_model.TrialTask) of the trial (character, task_skill, task_seed) as
+this node would plan it (same origin and size), with `seed` as its jitter seed.
 Between writings the hand holds the leader where the last writing left it (hold_between_trials)
 or lets go (zero force).
 
@@ -31,7 +33,7 @@ from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.core.control import LEADER
 from mo2mo_ros.core.operator_model import (HandImpedance, find_character, load_characters,
-                                           load_profiles, plan_writing)
+                                           load_profiles, plan_writing, trial_task)
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, robot_topic, run_node, time_to_ns,
                                     wait_for_condition)
@@ -137,6 +139,9 @@ class OperatorNode(Node):
         problem = None
         if self.profile_name(goal.skill) not in self.profiles:
             problem = f'unknown skill {goal.skill!r} (have {sorted(self.profiles)})'
+        elif goal.task_skill and self.profile_name(goal.task_skill) not in self.profiles:
+            problem = (f'unknown task_skill {goal.task_skill!r} of a counterpart '
+                       f'(have {sorted(self.profiles)})')
         elif self.plan is not None or self.writing is not None:
             problem = 'already writing'
         else:
@@ -161,17 +166,21 @@ class OperatorNode(Node):
         with self.lock:
             start = self.leader_position.copy()
         profile = self.profiles[self.profile_name(goal.skill)]
-        plan = plan_writing(find_character(goal.character, self.characters), profile,
-                            seed=goal.seed, origin=self.origin, size=self.size, rest=self.rest,
-                            start=start)
+        character = find_character(goal.character, self.characters)
+        task = (trial_task(character, self.profiles[self.profile_name(goal.task_skill)],
+                           goal.task_seed, self.size) if goal.task_skill else None)
+        plan = plan_writing(character, profile, seed=goal.seed, origin=self.origin,
+                            size=self.size, rest=self.rest, start=start, task=task)
         hand = HandImpedance.from_profile(profile)
         finished = Future()
         with self.lock:
             self.plan, self.hand, self.plan_start_ns, self.plan_time = plan, hand, None, 0.0
             self.periods = 0
             self.writing = (goal_handle, finished)
-        self.get_logger().info(f'writing {goal.character!r} as {goal.skill}, seed {goal.seed}: '
-                               f'{plan.duration:.2f} s planned')
+        what = (f', the counterpart of {goal.task_skill} trial {goal.task_seed}'
+                if goal.task_skill else '')
+        self.get_logger().info(f'writing {goal.character!r} as {goal.skill}, seed {goal.seed}'
+                               f'{what}: {plan.duration:.2f} s planned')
         outcome = await finished
         elapsed = plan.duration if outcome == 'done' else self.plan_time
         result = WriteCharacter.Result()
