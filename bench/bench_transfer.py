@@ -6,11 +6,13 @@
     python bench/bench_transfer.py --oracle --no-model     # what a perfect shape correction reaches
 
 The `transfer` command's protocol (config/evaluation.yaml: train on the training characters,
-score on held-out ones with the nearest training expert copied as the no-model reference), on
-the recorded-like stand-in of bench_gan.recorded_like instead of the node graph: seconds per
-trial instead of ~10 s, for comparing variants. --seeds tuning (default) uses seeds of its own,
-neither the training nor the evaluation seeds of config/evaluation.yaml, so what is tuned here
-is judged by `transfer` on trials never looked at.
+score on characters never trained with the nearest training expert copied as the no-model
+reference), on the recorded-like stand-in of bench_gan.recorded_like instead of the node graph:
+seconds per trial instead of ~10 s, for comparing variants. It scores evaluation.yaml's
+tuning_characters by default, never its held-out ones (those judge the targets, in `transfer`).
+--seeds tuning (default) uses seeds of its own, neither the training nor the evaluation seeds of
+config/evaluation.yaml, so what is tuned here is judged by `transfer` on characters and trials
+never looked at.
 """
 from __future__ import annotations
 
@@ -80,7 +82,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
                         help='GAN config overrides (YAML values)')
-    parser.add_argument('--characters', nargs='*', help='held-out characters (default: config)')
+    parser.add_argument('--characters', nargs='*',
+                        help="characters never trained (default: evaluation.yaml's "
+                             'tuning_characters; its held-out ones are for transfer only)')
     parser.add_argument('--train-characters', nargs='*', help='default: config')
     parser.add_argument('--seeds', choices=('tuning', 'evaluation'), default='tuning')
     parser.add_argument('--epochs', type=int)
@@ -94,7 +98,7 @@ def main(argv=None) -> int:
     overrides = {k: yaml.safe_load(v) for k, v in (item.split('=', 1) for item in args.set)}
     config = load_config(overrides=overrides)
     training = args.train_characters or evaluation['training_characters']
-    held = [find_character(c).name for c in (args.characters or evaluation['held_out_characters'])]
+    held = [find_character(c).name for c in (args.characters or evaluation['tuning_characters'])]
     seeds = TUNING_SEEDS if args.seeds == 'tuning' else evaluation['evaluation_seeds']
     tr_seeds = evaluation['training_seeds']
     experts = [m for c in training for m in trials(c, 'expert', tr_seeds['expert'])]

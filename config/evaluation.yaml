@@ -3,7 +3,10 @@
 # (KanjiVG). The held-out set shares no glyph, nor any KanjiVG component, with the training set
 # (load_evaluation_config refuses it); the evaluation seeds are disjoint from the training seeds
 # and from bench/bench_transfer.py's tuning seeds, so no trial scored here was seen in training or
-# while tuning (the bench tunes on the same characters, with other trials).
+# while tuning. Targets are judged on characters never tuned on either (issue 18): the bench
+# tunes on tuning_characters by default (until 2026-12-17 it tuned on the held-out ones, with
+# other seeds), none of them in the training or held-out set and none sharing a component with
+# the held-out set (load_evaluation_config checks).
 # 永 and four more of its basic strokes' characters; with C characters the model trains 1/C of
 # gan.yaml's epochs (transfer.epochs_for). Trained on 永 alone, the lateral force of unseen
 # characters came out worse than the non-expert's (README, "What was tried").
@@ -15,3 +18,6 @@ training_seeds:
 evaluation_seeds:                   # per character
   expert: [9001, 9002]
   non_expert: [9101, 9102]
+counterpart_seeds: [1, 2]           # jitter seeds of each evaluation non-expert trial's
+                                    # counterparts: the first the reference, the second the floor
+tuning_characters: [手, 人, 目, 月, 王, 小]

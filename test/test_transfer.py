@@ -11,10 +11,13 @@ import pytest
 import yaml
 
 from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.operator_model import plan_writing
-from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, GENERATED, NearestExpertCopy,
-                                      epochs_for, format_report, load_evaluation_config,
-                                      score_character, summarise)
+from mo2mo_ros.core.operator_model import plan_counterpart, plan_writing
+from mo2mo_ros.tools.evaluate import BASELINE
+from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, FLOOR, FLOOR_AS_WRITTEN, GENERATED,
+                                      NearestExpertCopy, epochs_for, format_paired_report,
+                                      format_report, gap_closed, load_evaluation_config,
+                                      score_character, score_trials, summarise,
+                                      summarise_paired)
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_GAN = dict(window=128, train_window_step=16, translate_window_step=32, ngf=8, ndf=8,
@@ -106,9 +109,12 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert 'graph stopped cleanly' in run.stdout, run.stdout[-2000:]
     bags = sorted(p.name for p in (out / 'bags').iterdir())
-    assert bags == ['expert_ju_1', 'expert_ju_1001', 'expert_ju_2', 'expert_u4e00_1001',
+    assert bags == ['counterpart_non-expert_ju_1001_1', 'counterpart_non-expert_ju_1001_2',
+                    'counterpart_non-expert_u4e00_1001_1', 'counterpart_non-expert_u4e00_1001_2',
+                    'expert_ju_1', 'expert_ju_1001', 'expert_ju_2', 'expert_u4e00_1001',
                     'non-expert_ju_1', 'non-expert_ju_1001', 'non-expert_ju_2',
                     'non-expert_u4e00_1001']
+    check_recorded_counterparts(out / 'bags', 'u4e00', 'non-expert_u4e00_1001', 9101)
     result = json.loads((out / 'transfer.json').read_text())
     assert result['held_out'] == ['u4e00']
     for name in (GENERATED, COPIED):   # (one expert trial each: no ANOTHER_EXPERT here)
@@ -116,4 +122,142 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
         assert len(ratios) == 6 and np.all(np.isfinite(list(ratios.values())))
     # 十's expert copied onto 一 writes the wrong character: farther than the non-expert in x-y
     assert max(result['characters']['u4e00'][COPIED]['mean'][a] for a in ('x', 'y')) > 1.0
-    assert '## generated' in (out / 'transfer_report.md').read_text(encoding='utf-8')
+    # the paired reference: against the counterpart, the floor the second one (as a
+    # candidate aligned onto the input and as written), the gap closed
+    paired = result['paired']
+    assert paired['held_out'] == ['u4e00'] and len(paired['trials']['u4e00']) == 1
+    trial, = paired['trials']['u4e00']
+    assert trial['counterpart'] == 'counterpart_non-expert_u4e00_1001_1'
+    for name in (GENERATED, COPIED, FLOOR, FLOOR_AS_WRITTEN):
+        assert np.all(np.isfinite(list(trial['ratios'][name].values()))), name
+    assert max(trial['ratios'][FLOOR][a] for a in ('x', 'y')) < 1.0   # an expert of this task
+    assert set(paired['held_out_gap'][GENERATED]) == {'x', 'y', 'z', 'fx', 'fy', 'fz'}
+    report = (out / 'transfer_report.md').read_text(encoding='utf-8')
+    assert '## Paired reference' in report and '**gap closed, generated**' in report
+    assert '## Paper metric' in report and '### generated' in report
+    # evaluate, given the held-out bags with their counterparts, scores the same pairs
+    from mo2mo_ros.tools import evaluate
+    held = ['expert_u4e00_1001', 'non-expert_u4e00_1001', 'counterpart_non-expert_u4e00_1001_1',
+            'counterpart_non-expert_u4e00_1001_2']
+    assert evaluate.main(['--model', result['model'], '--output', str(tmp_path / 'ev.json'),
+                          '--bags', *(str(out / 'bags' / b) for b in held)]) == 0
+    evaluated = json.loads((tmp_path / 'ev.json').read_text())
+    again, = evaluated['paired']['trials']
+    assert again['counterpart'] == trial['counterpart'] and again['non_expert'] == held[1]
+    for name in (BASELINE, GENERATED, FLOOR, FLOOR_AS_WRITTEN):
+        for axis, value in trial['distances'][name].items():
+            assert again['distances'][name][axis] == pytest.approx(value, rel=1e-6), (name, axis)
+
+
+def check_recorded_counterparts(bags, character, trial_bag, trial_seed):
+    """Recorded through the graph, each counterpart is labelled as the counterpart of its trial
+    and written where its plan puts it (the trial's placement and size): the follower's
+    strokes lie along its plan's, not along an ordinary expert trial's of that seed."""
+    from mo2mo_ros.core.bag_io import read_labels, read_motion
+    operator = yaml.safe_load((ROOT / 'config' / 'operator.yaml').read_text())
+    operator = next(iter(operator.values()))['ros__parameters']
+    where = {k: operator[k] for k in ('origin', 'size', 'rest')}
+
+    def apart(written, plan):   # mean distance [m] of the written strokes to the planned ones
+        planned = plan.position[plan.pen_down, :2][::5]
+        return float(np.mean([np.linalg.norm(planned - p, axis=1).min() for p in written]))
+    ordinary = plan_writing(character, 'expert', 1, **where)
+    for k in (1, 2):
+        bag = bags / f'counterpart_{trial_bag}_{k}'
+        assert read_labels(bag) == {
+            'skill': 'counterpart', 'task': character, 'trial': k, 'profile': 'expert',
+            'counterpart_of': trial_bag, 'task_skill': 'non-expert',
+            'task_seed': str(trial_seed), 'seed': str(k)}
+        follower = read_motion(bag, '/follower/state')
+        written = follower.position[follower.position[:, 2] < 0.0, :2][::5]
+        plan = plan_counterpart(character, 'non_expert', trial_seed, k, **where)
+        assert follower.duration == pytest.approx(plan.duration, abs=1.0)
+        own, other = apart(written, plan), apart(written, ordinary)
+        assert own < 0.001 and own < 0.5 * other, (own, other)
+
+
+# ----------------------------------------------------------------------------------------------
+# The paired reference: every candidate against the counterpart of its trial
+# ----------------------------------------------------------------------------------------------
+
+def counterpart_motions(character, trial_seed, jitter_seeds, bag):
+    out = []
+    for k, seed in enumerate(jitter_seeds, 1):
+        motion = plan_counterpart(character, 'non_expert', trial_seed, seed).as_ideal_motion(
+            0.3).resampled(100.0)
+        motion.labels['bag'] = f'counterpart_{bag}_{k}'
+        out.append(motion)
+    return out
+
+
+class CopyOf:
+    """Translates every trial into the given motion of its bag, aligned onto the input (as the
+    floor is): what a translation that wrote exactly that would score."""
+
+    def __init__(self, motions: dict, config):
+        self.copies = {bag: NearestExpertCopy([m], config) for bag, m in motions.items()}
+
+    def translate(self, motion):
+        return self.copies[motion.labels['bag']].translate(motion)
+
+
+def test_paired_scores_against_the_counterpart_with_the_second_as_floor():
+    config = load_config()
+    per_character, floors = {}, {}
+    for character in ('ei', 'ju'):
+        novices = motions(character, 'non_expert', [9101, 9102])
+        counterparts = {m.labels['bag']: counterpart_motions(character, int(m.labels['trial']),
+                                                            [1, 2], m.labels['bag'])
+                        for m in novices}
+        floors.update({bag: c[1] for bag, c in counterparts.items()})
+        scored = score_trials(
+            {GENERATED: Identity(), 'the floor copied': CopyOf(floors, config),
+             COPIED: NearestExpertCopy(motions('ei', 'expert', [1, 2]), config)},
+            motions(character, 'expert', [11, 12]), novices, 100.0, config,
+            counterparts=counterparts)
+        assert len(scored['paper']) == len(scored['paired']) == 2
+        # the paper's rows are score_character's, against the nearest expert trial
+        paper = score_character({GENERATED: Identity()}, motions(character, 'expert', [11, 12]),
+                                novices, 100.0, config)
+        assert [t['expert'] for t in paper] == [t['expert'] for t in scored['paper']]
+        per_character[character] = scored['paired']
+    ju = per_character['ju']
+    assert {t['counterpart'] for t in ju} == {'counterpart_ju/non_expert#9101_1',
+                                              'counterpart_ju/non_expert#9102_1'}
+    for table in ju:
+        np.testing.assert_allclose(list(table['ratios'][GENERATED].values()), 1.0)
+        # the floor: another jitter of the same task is much closer than the non-expert in x-y
+        assert max(table['ratios'][FLOOR][a] for a in ('x', 'y')) < 0.8, table['ratios'][FLOOR]
+        assert table['distances'][FLOOR_AS_WRITTEN]['x'] > 0
+        np.testing.assert_allclose(list(table['ratios']['the floor copied'].values()),
+                                   list(table['ratios'][FLOOR].values()))
+    summary = summarise_paired(per_character, held_out=['ju'])
+    # the non-expert closes none of the gap, a copy of the floor all of it
+    np.testing.assert_allclose(list(summary['held_out_gap'][GENERATED].values()), 0.0, atol=1e-12)
+    np.testing.assert_allclose(list(summary['held_out_gap']['the floor copied'].values()), 1.0)
+    assert not summary['verdict']['mean_ok'] and not summary['verdict']['each_ok']
+    worst = summary['verdict']['worst']['x']
+    assert worst['character'] == 'ju' and worst['trial'].startswith('ju/non_expert#')
+    assert summary['training_closer_than_copy']['of'] == 6     # 永 as the training character
+    report = format_paired_report(summary)
+    assert '**gap closed, generated** | 0.00 |' in report and 'r, second counterpart (floor)' in report
+    assert 'no held-out character below 0.3: not met' in report
+
+
+def test_gap_closed():
+    assert gap_closed(1.0, 0.5) == 0.0 and gap_closed(0.5, 0.5) == 1.0
+    assert gap_closed(0.75, 0.5) == pytest.approx(0.5) and gap_closed(1.5, 0.5) == -1.0
+    assert np.isnan(gap_closed(0.5, 1.0))     # the floor no closer than the non-expert: no gap
+
+
+@pytest.mark.parametrize('tuning, complaint', [(['心'], 'is one of the held_out_characters'),
+                                               (['ei'], 'is one of the training_characters'),
+                                               (['中'], 'shares 口 with the held-out')])
+def test_tuning_characters_are_kept_apart_from_the_judged_ones(tmp_path, tuning, complaint):
+    config = load_evaluation_config()
+    assert config['tuning_characters'] and config['counterpart_seeds'] == [1, 2]
+    path = tmp_path / 'evaluation.yaml'
+    path.write_text(yaml.safe_dump(dict(config, tuning_characters=tuning), allow_unicode=True),
+                    encoding='utf-8')
+    with pytest.raises(ValueError, match=complaint):
+        load_evaluation_config(path)

@@ -36,6 +36,7 @@ from rclpy.action import ActionClient
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
+from diagnostic_msgs.msg import KeyValue
 from mo2mo_msgs.action import Replay, WriteCharacter
 from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
 from std_srvs.srv import SetBool
@@ -53,20 +54,57 @@ def log(message: str) -> None:
     print(f'[demo {time.strftime("%H:%M:%S")}] {message}', flush=True)
 
 
+#: The skill label of a counterpart's bag: never read as an expert trial (train and evaluate
+#: take bags labelled expert / non-expert), its writer's profile is its `profile` label.
+COUNTERPART = 'counterpart'
+
+
 @dataclass(frozen=True)
 class Trial:
-    skill: str      # expert | non-expert
-    number: int     # 1-based
+    skill: str      # expert | non-expert (the profile writing)
+    number: int     # 1-based (a counterpart's: 1 the reference, 2 the floor)
     character: str  # as the operator names it; ASCII (a bag name holds it)
-    seed: int = -1  # -1: the protocol's, number (+ 100 for a non-expert: never the same)
+    seed: int = -1  # -1: the protocol's, number (+ 100 for a non-expert: never the same);
+    #                 a counterpart's: its jitter seed
+    counterpart_of: 'Trial | None' = None   # a counterpart: `skill` writing this trial's task
 
     def __post_init__(self):
         if self.seed == -1:
             object.__setattr__(self, 'seed', self.number + (0 if self.skill == 'expert' else 100))
+        if self.counterpart_of is not None and self.counterpart_of.character != self.character:
+            raise ValueError(f'the counterpart of {self.counterpart_of.bag_name} writes its '
+                             'character')
 
     @property
     def bag_name(self) -> str:
+        if self.counterpart_of is not None:
+            return f'{COUNTERPART}_{self.counterpart_of.bag_name}_{self.number}'
         return f'{self.skill}_{self.character}_{self.number}'
+
+    def labels(self) -> dict:
+        """The bag's custom_data besides task and trial: skill, and a counterpart's profile,
+        the bag of its trial (counterpart_of), that trial's skill and seed, its jitter seed."""
+        if self.counterpart_of is None:
+            return {'skill': self.skill}
+        return {'skill': COUNTERPART, 'profile': self.skill,
+                'counterpart_of': self.counterpart_of.bag_name,
+                'task_skill': self.counterpart_of.skill,
+                'task_seed': str(self.counterpart_of.seed), 'seed': str(self.seed)}
+
+    def goal(self) -> WriteCharacter.Goal:
+        """The operator's ~/write goal that writes this trial."""
+        goal = WriteCharacter.Goal(character=self.character, skill=self.skill, seed=self.seed)
+        if self.counterpart_of is not None:
+            goal.task_skill = self.counterpart_of.skill
+            goal.task_seed = self.counterpart_of.seed
+        return goal
+
+
+def counterparts(trial: Trial, seeds, skill: str = 'expert') -> list[Trial]:
+    """The counterparts of `trial` with these jitter seeds (numbered 1, 2, ...): `skill` writing
+    its task (operator_model.TrialTask)."""
+    return [Trial(skill, k, trial.character, seed=seed, counterpart_of=trial)
+            for k, seed in enumerate(seeds, 1)]
 
 
 def protocol(character: str, expert_trials: int, non_expert_trials: int) -> list[Trial]:
@@ -134,8 +172,8 @@ class Graph:
 class DemoClient(Node):
     """The operator's console: service and action calls into the graph."""
 
-    def __init__(self):
-        super().__init__('mo2mo_demo')
+    def __init__(self, **kwargs):   # kwargs: Node's (a context, in a test's NodeHarness)
+        super().__init__('mo2mo_demo', **kwargs)
         self.set_mode = self.create_client(SetMode, '/bilateral_controller/set_mode')
         self.start_recording = self.create_client(StartRecording, '/recorder/start')
         self.stop_recording = self.create_client(StopRecording, '/recorder/stop')
@@ -249,18 +287,18 @@ def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: boo
             continue
         if path.exists():
             shutil.rmtree(path)  # incomplete (interrupted) or --redo: record it again
-        request = StartRecording.Request(bag_name=trial.bag_name, skill=trial.skill,
-                                         task=trial.character, trial=trial.number)
+        labels = trial.labels()
+        request = StartRecording.Request(
+            bag_name=trial.bag_name, skill=labels.pop('skill'), task=trial.character,
+            trial=trial.number, labels=[KeyValue(key=k, value=v) for k, v in labels.items()])
         started = client.call(client.start_recording, request)
         if not started.success:
             raise RuntimeError(f'recorder refused {trial.bag_name}: {started.message}')
         t0 = time.monotonic()
         progress = Progress(f'[{index}/{len(trials)}] {trial.bag_name}')
         try:
-            result = client.run_action(
-                client.write, WriteCharacter.Goal(character=trial.character, skill=trial.skill,
-                                                  seed=trial.seed), timeout=600,
-                on_feedback=progress)
+            result = client.run_action(client.write, trial.goal(), timeout=600,
+                                       on_feedback=progress)
         finally:
             progress.close()
             stopped = client.call(client.stop_recording, StopRecording.Request())

@@ -12,6 +12,12 @@ Distances follow mo2mo_ros.core.dtw.DEFINITION on motions resampled to the model
 ratios are candidate / non-expert, beside the paper's. Target of the project: every ratio of
 the generated motion <= 0.70.
 
+Where the bags hold counterparts of the non-expert trials (skill label `counterpart`, recorded
+by `transfer`: the expert writing that trial's task), every candidate is also scored against
+its trial's counterpart (the paired reference, transfer.score_trials): r = d(candidate,
+counterpart) / d(non-expert, counterpart) per axis, the floor = the second counterpart, and the
+share of the gap closed (1 - r) / (1 - floor).
+
 From Python: dtw_table(expert_motion, {'non-expert': m1, 'generated': m2}).
 """
 from __future__ import annotations
@@ -107,16 +113,38 @@ def format_table(table: dict, title: str = '') -> str:
 
 
 def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion],
-                     extra: dict | None = None) -> dict:
+                     extra: dict | None = None, counterparts: dict | None = None) -> dict:
     """Tables for each held-out non-expert trial against its nearest held-out expert.
 
     extra: {name: Motion} more candidates added to every trial's table (e.g. a replay).
+    counterparts: {non-expert bag label: [its counterparts, the reference first]}: also
+    'paired', the tables against the counterpart with their summary (transfer.summarise_paired).
     """
-    from .transfer import score_character
-    trials = score_character({'generated': translator}, experts, non_experts,
-                             translator.config.sample_rate_hz, extra=extra)
-    return {'trials': trials, 'mean': mean_table(trials), **per_character(trials),
-            'model': str(translator.path), 'model_sha256': translator.sha256}
+    from .transfer import score_trials, summarise_paired
+    scored = score_trials({'generated': translator}, experts, non_experts,
+                          translator.config.sample_rate_hz, translator.config, extra=extra,
+                          counterparts=counterparts)
+    trials = scored['paper']
+    result = {'trials': trials, 'mean': mean_table(trials), **per_character(trials),
+              'model': str(translator.path), 'model_sha256': translator.sha256}
+    if scored['paired']:
+        by_task = {}
+        for table in scored['paired']:
+            by_task.setdefault(table['task'], []).append(table)
+        result['paired'] = {'trials': scored['paired'],
+                            **summarise_paired(by_task, held_out=list(by_task))}
+    return result
+
+
+def counterparts_of(motions: list[Motion]) -> dict:
+    """{the bag name of a trial: [its counterparts by trial number]} among motions read from
+    bags (labels: skill counterpart, counterpart_of)."""
+    found = {}
+    for motion in motions:
+        if str(motion.labels.get('skill', '')) == 'counterpart':
+            found.setdefault(str(motion.labels.get('counterpart_of', '')), []).append(motion)
+    return {bag: sorted(own, key=lambda m: int(m.labels.get('trial', 0)))
+            for bag, own in found.items()}
 
 
 def per_character(trials: list[dict]) -> dict:
@@ -165,7 +193,10 @@ def main(argv: list[str] | None = None) -> int:
             bags += find_bags(args.bags)
         if not bags:
             raise ValueError('give held-out bags with --bags or --split')
-        motions = [read_motion(bag, topic=args.topic) for bag in dict.fromkeys(bags)]
+        motions = []
+        for bag in dict.fromkeys(bags):
+            motions.append(read_motion(bag, topic=args.topic))
+            motions[-1].labels['bag'] = Path(bag).name   # what a counterpart names its trial by
         experts = [m for m in motions if skill_of(m) == 'expert']
         novices = [m for m in motions if skill_of(m) == 'non-expert']
         if not experts or not novices:
@@ -177,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError('--replay needs exactly one held-out non-expert trial')
             extra['replay'] = read_motion(args.replay, topic=args.replay_topic)
         translator = Translator.load(args.model, args.device)
-        result = evaluate_motions(translator, experts, novices, extra)
+        result = evaluate_motions(translator, experts, novices, extra, counterparts_of(motions))
     except (OSError, ValueError, KeyError) as error:
         print(f'[evaluate] error: {error}', file=sys.stderr)
         return 2
@@ -195,6 +226,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nratio to {BASELINE}, mean over {len(result['characters'])} characters: "
               + '; '.join(f'{name} ' + ' '.join(f'{AXIS_LABELS[a]} {v:.2f}' for a, v in r.items())
                           for name, r in result['character_mean'].items()))
+    if 'paired' in result:
+        from .transfer import format_paired_report
+        print('\n' + format_paired_report(result['paired']))
     output = Path(args.output) if args.output else Path(args.model).parent / 'evaluation.json'
     output.write_text(json.dumps(result, indent=1))
     print(f'[evaluate] saved {output}')

@@ -10,12 +10,19 @@ checks it on the characters of config/evaluation.yaml, which share no glyph with
    training and held-out character x evaluation_seeds, disjoint from the training seeds);
 2. train a model on the training set (the `train` pipeline, config/gan.yaml; with C training
    characters 1/C of its epochs, see epochs_for), or use --model;
-3. score each evaluation non-expert trial against the nearest expert trial of its own character
-   (Table II, mo2mo_ros.core.dtw), beside two references on the same trials: the nearest
-   training expert copied as is (no model: what replaying an expert gives), and with --upper K
-   a model trained on that character itself (for the first K held-out characters);
-4. write transfer_report.md and transfer.json: per character the ratio of the mean distances
-   to the non-expert's, its worst trial, the mean over the held-out set and the targets.
+3. score each evaluation non-expert trial against its *counterpart* (the paired reference: the
+   expert writing this very trial's task, operator_model.TrialTask, recorded through the graph
+   with counterpart_seeds; the ratio r = d(candidate, counterpart) / d(non-expert,
+   counterpart) per axis, mo2mo_ros.core.dtw), with the floor = the second counterpart (another
+   jitter seed) scored the same way and the share of the gap closed (1 - r) / (1 - floor);
+   and, as the paper-comparison row, against the nearest expert trial of its own character
+   (Table II). Beside the model, on the same trials: the nearest training expert copied as is
+   (no model: what replaying an expert gives), and with --upper K a model trained on that
+   character itself (for the first K held-out characters);
+4. write transfer_report.md and transfer.json: per character the ratios of the mean distances
+   to the non-expert's, its worst trial, the gap closed, the mean over the held-out set, and the
+   targets of issue 18 (paired: gap closed >= 0.6 on every axis on the held-out mean, no
+   held-out character below 0.3).
 """
 from __future__ import annotations
 
@@ -25,16 +32,26 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from ..core.motion import AXES, Motion
 from .evaluate import AXIS_LABELS, BASELINE, dtw_table, mean_over_characters, mean_table
 
-#: Targets of the transfer issue: mean over the held-out set, and every character.
+#: The former target of the paper metric (mean over the held-out set, and every character);
+#: withdrawn by issue 18 (most of that distance is the trial's own task), still reported.
 TARGET_MEAN, TARGET_EACH = 0.70, 0.85
+#: Targets of the paired reference (issue 18): share of the gap closed, held-out mean / every
+#: held-out character, on every axis.
+TARGET_GAP_MEAN, TARGET_GAP_EACH = 0.6, 0.3
 GENERATED, COPIED, UPPER = 'generated', 'copied expert', 'trained on it'
 #: The floor of the metric: another expert trial of the same character, aligned onto the input.
 ANOTHER_EXPERT = 'another expert trial'
+#: The floor of the paired metric: the second counterpart (another jitter seed) aligned onto the
+#: input's timeline as the translations are (a translation that keeps the input's timeline
+#: and wrote what an expert writes of this task could reach it), and as it was written.
+FLOOR = 'second counterpart'
+FLOOR_AS_WRITTEN = 'second counterpart, as written'
 
 
 def load_evaluation_config(path: str | Path | None = None) -> dict:
@@ -62,6 +79,24 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
     used = set(data['training_seeds']['expert']) | set(data['training_seeds']['non_expert'])
     if used & (set(data['evaluation_seeds']['expert']) | set(data['evaluation_seeds']['non_expert'])):
         raise ValueError(f'{path}: evaluation seeds must be disjoint from training seeds')
+    seeds = data.setdefault('counterpart_seeds', [1, 2])
+    if len(seeds) < 1 or len(set(seeds)) != len(seeds):
+        raise ValueError(f'{path}: counterpart_seeds needs distinct jitter seeds (the first the '
+                         'reference, the second the floor)')
+    # the characters tuned on (bench/bench_transfer.py) are never judged: no glyph of them in
+    # the training or held-out set, no component shared with the held-out set
+    tuning = data.setdefault('tuning_characters', [])
+    glyphs = {name: find_character(name).glyph for name in
+              data['training_characters'] + data['held_out_characters'] + tuning}
+    for name in tuning:
+        for role in ('training_characters', 'held_out_characters'):
+            if glyphs[name] in {glyphs[c] for c in data[role]}:
+                raise ValueError(f'{path}: tuning character {name} is one of the {role}')
+        shared = {p for c in data['held_out_characters']
+                  for p in elements(glyphs[name]) & parts[c]}
+        if shared:
+            raise ValueError(f'{path}: tuning character {name} shares {"".join(sorted(shared))} '
+                             'with the held-out characters')
     return data
 
 
@@ -104,24 +139,117 @@ def score_character(translators: dict, experts: list[Motion], non_experts: list[
     output as a candidate ({name: object with .translate}) and the Motions of `extra`; with a
     GAN config and more than one expert trial, also ANOTHER_EXPERT: the next expert trial of the
     character aligned onto the input, the best any translation can expect while experts vary."""
+    return score_trials(translators, experts, non_experts, rate_hz, config, extra)['paper']
+
+
+def score_trials(translators: dict, experts: list[Motion], non_experts: list[Motion],
+                 rate_hz: float, config=None, extra: dict | None = None,
+                 counterparts: dict | None = None) -> dict:
+    """{'paper': score_character's tables, 'paired': tables}: each non-expert trial translated
+    once and scored both ways. `counterparts` {non-expert bag label: [counterpart Motions,
+    the reference first]}: a paired table per non-expert trial that has one, every candidate
+    against the first counterpart (dtw_table: ratio to the non-expert's distance), with FLOOR
+    (given a GAN config) and FLOOR_AS_WRITTEN from the second. `experts` may be empty: then
+    only the paired tables."""
     from ..core.gan.dataset import pair_with_experts
     at_rate = [m.resampled(rate_hz) for m in experts]
-    tables = []
-    for pair in pair_with_experts([m.resampled(rate_hz) for m in non_experts], at_rate):
-        novice = non_experts[pair.non_expert_index]
+    novices = [m.resampled(rate_hz) for m in non_experts]
+    pairs = ([(pair.non_expert_index, pair.expert_index)
+              for pair in pair_with_experts(novices, at_rate)] if experts else
+             [(k, None) for k in range(len(non_experts))])
+    paper, paired = [], []
+    for novice_index, expert_index in pairs:
+        novice = non_experts[novice_index]
+        bag = str(novice.labels.get('bag', novice_index))
         candidates = {BASELINE: novice}
         candidates.update({name: t.translate(novice) for name, t in translators.items()})
         candidates.update(extra or {})
-        others = [m for k, m in enumerate(experts) if k != pair.expert_index]
-        if others and config is not None:
-            # how close a real expert comes: the floor the expert's own variation sets
-            candidates[ANOTHER_EXPERT] = NearestExpertCopy(others, config).translate(novice)
-        table = dtw_table(experts[pair.expert_index], candidates, rate_hz)
-        table['expert'] = str(experts[pair.expert_index].labels.get('bag', pair.expert_index))
-        table['non_expert'] = str(novice.labels.get('bag', pair.non_expert_index))
-        table['task'] = str(novice.labels.get('task', ''))
-        tables.append(table)
-    return tables
+        if experts:
+            others = [m for k, m in enumerate(experts) if k != expert_index]
+            floor = {}
+            if others and config is not None:
+                # how close a real expert comes: the floor the expert's own variation sets
+                floor[ANOTHER_EXPERT] = NearestExpertCopy(others, config).translate(novice)
+            table = dtw_table(experts[expert_index], {**candidates, **floor}, rate_hz)
+            table['expert'] = str(experts[expert_index].labels.get('bag', expert_index))
+            table['non_expert'] = bag
+            table['task'] = str(novice.labels.get('task', ''))
+            paper.append(table)
+        own = (counterparts or {}).get(bag) or []
+        if own:
+            floor = {}
+            if len(own) > 1:
+                if config is not None:
+                    floor[FLOOR] = NearestExpertCopy([own[1]], config).translate(novice)
+                floor[FLOOR_AS_WRITTEN] = own[1]
+            table = dtw_table(own[0], {**candidates, **floor}, rate_hz)
+            table['counterpart'] = str(own[0].labels.get('bag', 0))
+            table['non_expert'] = bag
+            table['task'] = str(novice.labels.get('task', ''))
+            paired.append(table)
+    return {'paper': paper, 'paired': paired}
+
+
+def gap_closed(ratio: float, floor: float) -> float:
+    """Share of the gap between the non-expert (ratio 1) and the floor that a ratio closes,
+    (1 - ratio) / (1 - floor): 1 at the floor, 0 at the non-expert, < 0 farther than it; NaN
+    where the floor is not below 1 (no gap to close)."""
+    return (1 - ratio) / (1 - floor) if floor < 1 else float('nan')
+
+
+def summarise_paired(per_character: dict, held_out: list[str]) -> dict:
+    """summarise() of the paired tables, with 'gap_closed': {character: {candidate: {axis:
+    share}}} from each character's mean ratios and FLOOR's, and 'held_out_gap' from the
+    held-out means; verdict against TARGET_GAP_MEAN / TARGET_GAP_EACH, worst character and
+    trial per axis."""
+    summary = summarise({c: t for c, t in per_character.items() if t}, held_out)
+    summary.pop('verdict')
+    summary['targets'] = {'gap_mean': TARGET_GAP_MEAN, 'gap_each': TARGET_GAP_EACH}
+
+    def gaps(ratios: dict) -> dict:
+        if FLOOR not in ratios:
+            return {}
+        return {name: {a: gap_closed(r[a], ratios[FLOOR][a]) for a in AXES}
+                for name, r in ratios.items() if name not in (FLOOR, FLOOR_AS_WRITTEN)}
+    summary['gap_closed'] = {c: gaps({n: v['mean'] for n, v in r.items() if n != 'distances'})
+                             for c, r in summary['characters'].items()}
+    held = summary['held_out']
+    # each candidate's mean gap: its mean ratio and the floor's over the characters it has
+    summary['held_out_gap'] = {}
+    for name in summary['held_out_mean']:
+        having = [c for c in held if name in summary['characters'][c]
+                  and FLOOR in summary['characters'][c]]
+        if name in (FLOOR, FLOOR_AS_WRITTEN) or not having:
+            continue
+        summary['held_out_gap'][name] = {a: gap_closed(
+            np.mean([summary['characters'][c][name]['mean'][a] for c in having]),
+            np.mean([summary['characters'][c][FLOOR]['mean'][a] for c in having])) for a in AXES}
+    training = [c for c in summary['characters'] if c not in held]
+    if training and all(n in summary['characters'][c] for c in training
+                        for n in (GENERATED, COPIED)):
+        closer = sum(summary['characters'][c][GENERATED]['mean'][a]
+                     < summary['characters'][c][COPIED]['mean'][a] for c in training for a in AXES)
+        summary['training_closer_than_copy'] = {'closer': int(closer),
+                                                'of': len(training) * len(AXES)}
+    verdict = {}
+    if GENERATED in summary['held_out_gap'] and held:
+        worst = {}
+        def share(c, a):   # a character with no gap to close on an axis is not the worst
+            value = summary['gap_closed'][c][GENERATED][a]
+            return float('inf') if np.isnan(value) else value
+        for a in AXES:
+            character = min(held, key=lambda c: share(c, a))
+            trial = max((t for c in held for t in per_character[c]),
+                        key=lambda t: t['ratios'][GENERATED][a])
+            worst[a] = {'character': character,
+                        'gap_closed': summary['gap_closed'][character][GENERATED][a],
+                        'trial': trial['non_expert'], 'ratio': trial['ratios'][GENERATED][a]}
+        mean = summary['held_out_gap'][GENERATED]
+        verdict = {'mean_ok': all(v >= TARGET_GAP_MEAN for v in mean.values()),
+                   'each_ok': all(w['gap_closed'] >= TARGET_GAP_EACH for w in worst.values()),
+                   'worst': worst}
+    summary['verdict'] = verdict
+    return summary
 
 
 def summarise(per_character: dict, held_out: list[str]) -> dict:
@@ -177,30 +305,99 @@ def format_report(summary: dict, training: list[str], title: str = 'Transfer') -
     return '\n'.join(lines) + '\n'
 
 
+def format_paired_report(summary: dict) -> str:
+    """The paired section of the report (summarise_paired's summary)."""
+    def cell(value):
+        return '-' if value is None or np.isnan(value) else f'{value:.2f}'
+
+    def row(label, values):
+        return f'| {label} | ' + ' | '.join(cell(values[a]) for a in AXES) + ' |'
+    axes = ' | '.join(AXIS_LABELS[a] for a in AXES)
+    held, characters = summary['held_out'], summary['characters']
+    count = len(held)
+    lines = ['## Paired reference: every candidate against the counterpart', '',
+             'The counterpart is the expert writing this very trial\'s task (its placement and '
+             'size, operator_model.TrialTask) with its own skill and jitter. r = d(candidate, '
+             'counterpart) / d(non-expert, counterpart) per axis (ratio of the mean distances '
+             'per character, then the mean over characters); the floor is the second '
+             'counterpart (another jitter seed) on the input\'s timeline, as translations are; '
+             'gap closed = (1 - r) / (1 - floor).', '',
+             f'### Mean over {count} held-out characters', '', f'| | {axes} |',
+             '|---|' + '---|' * len(AXES)]
+    for name, ratios in summary['held_out_mean'].items():
+        having = sum(name in characters[c] for c in held)
+        label = (f'r, {name}' + (' (floor)' if name == FLOOR else '')
+                 + (f' ({having} of {count})' if having != count else ''))
+        lines.append(row(label, ratios))
+    for name, gaps in summary['held_out_gap'].items():
+        lines.append(row(f'**gap closed, {name}**' if name == GENERATED
+                         else f'gap closed, {name}', gaps))
+    verdict = summary.get('verdict') or {}
+    if verdict:
+        worst = verdict['worst']
+        lines.append('| worst held-out character (gap closed, generated) | ' + ' | '.join(
+            f"{cell(worst[a]['gap_closed'])} {worst[a]['character']}" for a in AXES) + ' |')
+        lines.append('| worst held-out trial (r, generated) | ' + ' | '.join(
+            f"{cell(worst[a]['ratio'])} `{worst[a]['trial']}`" for a in AXES) + ' |')
+    lines += ['', '### Generated, per character: r | gap closed', '',
+              f'| character | {axes} | gap: {axes} |', '|---|' + '---|' * (2 * len(AXES))]
+    for character, result in characters.items():
+        if GENERATED not in result:
+            continue
+        mark = '' if character in held else ' (training character, fresh seeds)'
+        gap = summary['gap_closed'].get(character, {}).get(GENERATED) or dict.fromkeys(AXES)
+        lines.append(row(f'{character}{mark}', result[GENERATED]['mean'])
+                     + ' ' + ' | '.join(cell(gap[a]) for a in AXES) + ' |')
+    lines.append('')
+    if verdict:
+        lines.append(f"Targets (generated, paired): gap closed >= {TARGET_GAP_MEAN} on every "
+                     f"axis of the held-out mean: {'met' if verdict['mean_ok'] else 'not met'}; "
+                     f"no held-out character below {TARGET_GAP_EACH}: "
+                     f"{'met' if verdict['each_ok'] else 'not met'}.")
+    closer = summary.get('training_closer_than_copy')
+    if closer:
+        lines.append(f"Training characters, fresh seeds: the model closer to the counterpart "
+                     f"than the copied training expert on {closer['closer']} of {closer['of']} "
+                     f"character-axes (target: all).")
+    return '\n'.join(lines) + '\n'
+
+
 # ----------------------------------------------------------------------------------------------
 # The command: record through the graph, train, score
 # ----------------------------------------------------------------------------------------------
 
-def _trials(characters, seeds: dict, number_from: int = 1):
+def _trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=()):
+    """The trials of `characters` with these seeds; with counterpart_seeds, each non-expert
+    trial followed by its counterparts."""
     from .characters import key
-    from .demo import Trial
+    from .demo import Trial, counterparts
     from ..core.operator_model import find_character
     out = []
     for name in characters:
         character = key(find_character(name))
         for skill, profile in (('expert', 'expert'), ('non-expert', 'non_expert')):
-            out += [Trial(skill, number_from + k, character, seed=s)
-                    for k, s in enumerate(seeds[profile])]
+            for k, seed in enumerate(seeds[profile]):
+                trial = Trial(skill, number_from + k, character, seed=seed)
+                out.append(trial)
+                if skill == 'non-expert':
+                    out += counterparts(trial, counterpart_seeds)
     return out
 
 
 def _motions(bags: Path, trials) -> dict:
+    """{character: {'expert': [...], 'non-expert': [...], 'counterparts': {non-expert bag:
+    [its counterparts in order]}}} of the recorded trials (leader motions)."""
     from ..core.bag_io import read_motion
     found = {}
     for trial in trials:
         motion = read_motion(bags / trial.bag_name, '/motion/leader')
         motion.labels['bag'] = trial.bag_name
-        found.setdefault(trial.character, {'expert': [], 'non-expert': []})[trial.skill].append(motion)
+        own = found.setdefault(trial.character,
+                               {'expert': [], 'non-expert': [], 'counterparts': {}})
+        if trial.counterpart_of is not None:
+            own['counterparts'].setdefault(trial.counterpart_of.bag_name, []).append(motion)
+        else:
+            own[trial.skill].append(motion)
     return found
 
 
@@ -240,7 +437,8 @@ def main(argv: list[str] | None = None) -> int:
     upper = held_out[:args.upper]
     train_trials = _trials(training + upper, evaluation['training_seeds'])
     eval_trials = _trials(training + evaluation['held_out_characters'],
-                          evaluation['evaluation_seeds'], number_from=1001)
+                          evaluation['evaluation_seeds'], number_from=1001,
+                          counterpart_seeds=evaluation['counterpart_seeds'])
     t_start = time.monotonic()
     with console(args.domain_id) as client:
         try:
@@ -277,23 +475,32 @@ def main(argv: list[str] | None = None) -> int:
     else:
         model, experts = trained(train_keys, 'gan')
     references = {GENERATED: model, COPIED: NearestExpertCopy(experts, model.config)}
-    per_character = {}
+    per_character, paired = {}, {}
     for character, motions in recorded_eval.items():
         translators = dict(references)
         if character in upper:
             translators[UPPER] = trained([character], f'gan_{character}')[0]
-        per_character[character] = score_character(
-            translators, motions['expert'], motions['non-expert'], model.config.sample_rate_hz,
-            model.config)
-        log(f'{character}: ' + ', '.join(
-            f'{name} ' + ' '.join(f'{v:.2f}' for v in mean_table(per_character[character])
-                                  ['ratios'][name].values())
-            for name in translators))
+        scored = score_trials(translators, motions['expert'], motions['non-expert'],
+                              model.config.sample_rate_hz, model.config,
+                              counterparts=motions['counterparts'])
+        per_character[character], paired[character] = scored['paper'], scored['paired']
+        for what, tables in (('paired', paired[character]), ('paper', per_character[character])):
+            if tables:
+                log(f'{character} {what}: ' + ', '.join(
+                    f'{name} ' + ' '.join(f'{v:.2f}' for v in ratios.values())
+                    for name, ratios in mean_table(tables)['ratios'].items()))
     summary = summarise(per_character, held_out)
     summary['model'] = str(model.path)
-    (out / 'transfer.json').write_text(json.dumps({**summary, 'trials': per_character},
-                                                  indent=1, default=float))
+    paired_summary = summarise_paired(paired, held_out)
+    (out / 'transfer.json').write_text(json.dumps(
+        {**summary, 'trials': per_character,
+         'paired': {**paired_summary, 'trials': paired}}, indent=1, default=float))
     report = format_report(summary, train_keys)
+    if paired_summary['characters']:
+        title, paper = report.split('\n', 1)
+        report = (f'{title}\n\n' + format_paired_report(paired_summary)
+                  + '\n## Paper metric: against the nearest expert trial of the character\n'
+                  + paper.replace('\n## ', '\n### '))
     (out / 'transfer_report.md').write_text(report, encoding='utf-8')
     print(report)
     log(f'done in {(time.monotonic() - t_start) / 60:.1f} min: {out / "transfer_report.md"}')
