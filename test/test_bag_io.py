@@ -620,3 +620,12 @@ def test_a_write_that_fails_part_way_leaves_nothing_it_made(tmp_path, failure):
     # the name is free again, and a bag written there now is whole
     bag = write_motion(target, make_motion(n=100))
     assert len(read_motion(bag)) == 100
+
+
+def test_max_messages_refuses_while_reading(tmp_path):
+    """read_motion(max_messages=) stops reading at the bound (the translator's memory bound)."""
+    bag = write_motion(tmp_path / 'many', make_motion(n=3000))
+    with pytest.raises(BagError, match=r'more than max_messages \(1,000; refused after reading '
+                                       r'1,001 messages\)'):
+        read_motion(bag, max_messages=1000)
+    assert len(read_motion(bag, max_messages=3000)) == 3000

@@ -44,7 +44,7 @@ WRITABLE = {
     OperatorNode: {'origin', 'size', 'rest', 'hold_between_trials', 'peer_timeout'},
     RecorderNode: {'output_dir', 'compression', 'max_bag_duration', 'max_bag_size', 'flush_period',
                    'max_queue', 'disk_warn_mb'},
-    TranslatorNode: {'output_dir', 'topic', 'max_duration'},
+    TranslatorNode: {'output_dir', 'topic', 'max_duration', 'max_messages', 'max_input_size'},
 }
 
 
@@ -131,7 +131,9 @@ START_REFUSALS = [
     (RecorderNode, dict(compression='rar'), ["compression = 'rar'", "'lz4', 'none', 'zstd'"]),
     (RecorderNode, dict(topic_regex='(unclosed'), ['topic_regex', 'not a regular expression']),
     (TranslatorNode, dict(device='bogus'), ["device = 'bogus'", 'cpu, cuda or cuda:<index>']),
-    (TranslatorNode, dict(max_duration=0.0), ['max_duration = 0.0', '> 0 s']),
+    (TranslatorNode, dict(max_duration=0.0), ['max_duration = 0.0', 'in (0, 1800] s']),
+    (TranslatorNode, dict(max_duration=3600.0), ['max_duration = 3600.0', 'in (0, 1800] s']),
+    (TranslatorNode, dict(max_messages=10**9), ['max_messages = 1000000000', 'in [1, 2000000]']),
     (OperatorNode, dict(size=-1.0), ['size = -1.0', 'in (0, 0.24] m']),
     (OperatorNode, dict(origin=[0.1, 1.0]), ['origin', '(y = 1.0)']),
 ]

@@ -4,6 +4,7 @@ A small model is trained here (seconds) on synthetic demonstrations, as `train` 
 """
 import json
 import pickle
+import re
 import resource
 import signal
 import subprocess
@@ -19,6 +20,9 @@ from safetensors.torch import save_file
 import torch
 import yaml
 
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
 from mo2mo_msgs.srv import Translate
 from mo2mo_ros.core.bag_io import (ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile,
                                    read_labels, read_motion, write_motion)
@@ -26,7 +30,9 @@ from mo2mo_ros.core.gan.checkpoint import file_sha256
 from mo2mo_ros.core.gan.config import load_config
 from mo2mo_ros.core.gan.trainer import train
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.nodes.translator import TranslatorNode
+from mo2mo_ros.nodes.translator import (MAX_DURATION_CEILING, MAX_INPUT_SIZE_CEILING,
+                                        MAX_MESSAGES_CEILING, TranslatorNode)
+from mo2mo_ros.testing import wait_until
 
 from synthetic_strokes import demonstrations
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
@@ -64,7 +70,10 @@ def workspace(tmp_path_factory):
     models = {'EVIL': evil, 'FOLDER': root / 'gan',
               'HUGE': _with_config(result.checkpoint_path, root / 'huge.safetensors', ngf=10**6),
               'FAST': _with_config(result.checkpoint_path, root / 'fast.safetensors',
-                                   sample_rate_hz=1e7)}
+                                   sample_rate_hz=1e7),
+              'FLAT': _with_flat_normaliser(result.checkpoint_path, root / 'flat.safetensors'),
+              'ZERO': '/dev/zero'}
+    write_motion(root / 'out' / 'baseline', novice)  # an existing bag in the output folder
     return {'root': root, 'bags': bags, 'model': result.checkpoint_path, 'novice': novice,
             'models': models, 'out': root / 'out'}
 
@@ -94,6 +103,19 @@ def _hostile_bags(bags, novice):
             at = chunk.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len('lz4')
             data[at:at + 8] = (2**62).to_bytes(8, 'little')
         mcap_file.write_bytes(bytes(data))
+
+
+def _with_flat_normaliser(checkpoint, path):
+    """A copy of a checkpoint whose normaliser's dataset bounds span nothing on one channel."""
+    with safe_open(str(checkpoint), framework='pt') as reader:
+        metadata = dict(reader.metadata())
+        tensors = {name: reader.get_tensor(name) for name in reader.keys()}
+    normaliser = json.loads(metadata['normaliser'])
+    channel = normaliser['modes'].index('dataset')
+    normaliser['dataset_bounds']['high'][channel] = normaliser['dataset_bounds']['low'][channel]
+    metadata['normaliser'] = json.dumps(normaliser)
+    save_file(tensors, str(path), metadata=metadata)
+    return path
 
 
 def _with_config(checkpoint, path, **changes):
@@ -158,6 +180,11 @@ def test_translates_a_bag_into_a_replayable_bag(translator, workspace, typestore
     (dict(input_bag='novice', output_bag='l', model='FOLDER'), 'is a folder'),
     (dict(input_bag='novice', output_bag='m', model='HUGE'), 'before allocating'),
     (dict(input_bag='novice', output_bag='n', model='FAST'), 'samples'),
+    # issue 19 item 7
+    (dict(input_bag='novice', output_bag='baseline/sub'), 'inside the bag'),
+    (dict(input_bag='novice', output_bag='line\nbreak'), 'control character'),
+    (dict(input_bag='novice', output_bag='o', model='ZERO'), 'is a character device'),
+    (dict(input_bag='novice', output_bag='p', model='FLAT'), 'span nothing'),
 ])
 def test_bad_requests_are_refused_and_the_node_keeps_serving(translator, workspace, fields,
                                                               complaint):
@@ -171,7 +198,7 @@ def test_bad_requests_are_refused_and_the_node_keeps_serving(translator, workspa
     assert not (workspace['out'] / fields['output_bag'].lstrip('/')).exists() or \
         fields['output_bag'] == ''
     # still serving, and refuses to overwrite what a good request wrote
-    name = f'ok_{fields["output_bag"].strip("./").replace("/", "_") or "empty"}'
+    name = f'ok_{re.sub(r"[^A-Za-z0-9]", "_", fields["output_bag"].strip("./")) or "empty"}'
     good = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag=name)
     assert good.success, good.message
     again = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag=name)
@@ -217,6 +244,109 @@ def test_motions_longer_than_max_duration_are_refused_before_reading(ros, worksp
     good = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
                                               output_bag='capped_ok'), timeout=60)
     assert good.success, good.message
+
+
+def _translator(ros, workspace, **params):
+    values = dict(model=str(workspace['model']), output_dir=str(workspace['out']), **params)
+    node = ros.add(TranslatorNode, parameter_overrides=[Parameter(k, value=v)
+                                                         for k, v in values.items()])
+    client = ros.node('translator_client').create_client(Translate, '/translator/translate')
+    return node, client
+
+
+def _motion(seconds, rate):
+    t = np.arange(int(round(seconds * rate))) / rate
+    return Motion(t, np.c_[0.05 * np.sin(t), 0.05 * np.cos(1.3 * t), 0.01 * np.sin(5 * t)],
+                  np.c_[np.sin(t), np.cos(t), 1.0 + np.sin(3 * t)])
+
+
+def test_inputs_beyond_the_bounds_are_refused_from_what_is_read(ros, workspace):
+    """Issue 19 item 5: a metadata.yaml claiming 1 s got a bag past the duration check and the
+    whole bag was read. The translator now refuses while reading, at the first message beyond
+    max_duration (stamps) or max_messages (count), and a bag larger on disk than max_input_size
+    before reading it; each bound has a ceiling a live set cannot exceed. The bounds are lowered
+    here through their parameters, so a few-second bag stands for an hour."""
+    node, client = _translator(ros, workspace, max_duration=2.0)
+    liar = write_motion(workspace['bags'] / 'liar', _motion(5.0, 1000.0))
+    metadata = liar / 'metadata.yaml'
+    info = yaml.safe_load(metadata.read_text())
+    info['rosbag2_bagfile_information']['duration']['nanoseconds'] = 1_000_000_000
+    metadata.write_text(yaml.safe_dump(info))
+    answer = ros.call(client, Translate.Request(input_bag=str(liar), output_bag='liar'), 60)
+    assert not answer.success
+    # stopped at the message 2 s in, not after reading all 5000
+    assert re.search(r'more than max_duration \(2 s .*refused after reading 200\d messages',
+                     answer.message), answer.message
+    assert not (workspace['out'] / 'liar').exists()
+
+    dense = write_motion(workspace['bags'] / 'dense', _motion(1.0, 10_000.0))  # 10 000 messages
+    assert node.set_parameters([Parameter('max_messages', value=4000)])[0].successful
+    answer = ros.call(client, Translate.Request(input_bag=str(dense), output_bag='dense'), 60)
+    assert not answer.success
+    assert 'more than max_messages (4,000; refused after reading 4,001' in answer.message, \
+        answer.message
+
+    assert node.set_parameters([Parameter('max_input_size', value=0.01)])[0].successful  # 10 kB
+    answer = ros.call(client, Translate.Request(input_bag=str(dense), output_bag='big'), 60)
+    assert not answer.success and 'more than max_input_size (0.01 MB)' in answer.message, \
+        answer.message
+    assert 'refused before reading' in answer.message
+
+    for name, value in (('max_duration', MAX_DURATION_CEILING * 1.001),
+                        ('max_messages', MAX_MESSAGES_CEILING + 1),
+                        ('max_input_size', MAX_INPUT_SIZE_CEILING * 1.001)):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, name
+        assert 'hard ceiling' in node.describe_parameter(name).description, name
+    assert node.max_duration == 2.0 and node.max_messages == 4000
+
+    for name, value in (('max_messages', 1_200_000), ('max_input_size', 1000.0),
+                        ('max_duration', 600.0)):
+        assert node.set_parameters([Parameter(name, value=value)])[0].successful
+    answer = ros.call(client, Translate.Request(input_bag=str(dense), output_bag='dense_ok'), 60)
+    assert answer.success, answer.message  # within the bounds as before
+
+
+@pytest.fixture(scope='module')
+def one_minute(workspace):
+    """A 1-minute recording at 1 kHz: a request that takes seconds."""
+    return write_motion(workspace['bags'] / 'one_minute', _motion(60.0, 1000.0))
+
+
+def test_a_second_request_is_refused_busy_at_once_and_the_node_answers_meanwhile(ros, workspace,
+                                                                                 one_minute):
+    """Issue 19 item 5: a long translation held the node's only thread, every other request
+    waiting for minutes. It now runs in a worker thread: a second ~/translate meanwhile is
+    refused at once with 'busy', a parameter service is answered, and the first then answers."""
+    node, client = _translator(ros, workspace)
+    probe = ros.node('busy_probe')
+    set_parameters = probe.create_client(SetParameters, '/translator/set_parameters')
+    assert client.wait_for_service(timeout_sec=30) and set_parameters.wait_for_service(timeout_sec=30)
+    started = time.monotonic()
+    # one client: the two requests arrive in order, the first is taken first
+    first = client.call_async(Translate.Request(input_bag=str(one_minute), output_bag='busy_1'))
+    second = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+                                                output_bag='busy_2'), 60)
+    answered_second = time.monotonic()
+    assert not first.done(), 'the second request was answered only after the first finished'
+    assert not second.success and second.message.startswith('busy: translating'), second.message
+    assert str(one_minute) in second.message
+    assert not (workspace['out'] / 'busy_2').exists()
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=300.0)
+    result = ros.call(set_parameters, SetParameters.Request(
+        parameters=[ParameterMsg(name='max_duration', value=value)]), 60)
+    assert result.results[0].successful
+    assert not first.done(), 'the first finished before the parameter answer: not a test'
+    wait_until(first.done, 120, what='the first translation')
+    finished = time.monotonic()
+    assert first.result().success, first.result().message
+    assert first.result().num_samples == 60_000
+    # the refusal took a small part of what the translation took (it used to wait for all of it)
+    assert answered_second - started < 0.5 * (finished - started)
+    assert node.max_duration == 300.0  # applied, from the next request
+    again = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+                                               output_bag='busy_2'), 60)
+    assert again.success, again.message
 
 
 def test_a_failed_write_leaves_no_output_and_the_name_can_be_retried(ros, workspace):

@@ -807,7 +807,7 @@ MAX_RATE_HZ = 20_000.0
 
 
 def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None = None, *,
-                max_duration: float | None = None) -> Motion:
+                max_duration: float | None = None, max_messages: int | None = None) -> Motion:
     """A demonstration's motion (position, external force) on one RobotState topic of a bag.
 
     t [s] comes from the header stamps, relative to the first one (t[0] == 0); samples are put in
@@ -819,8 +819,10 @@ def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None =
     max_duration [s]: refuse a motion whose stamps span more than this, judged on the messages as
     they are read (not on metadata.yaml's claim), so the read stops there: its time and memory are
     bounded by what max_duration of samples costs, whatever the bag holds.
+    max_messages: likewise refuse more messages on the topic than this, as they are read (a
+    bound on the memory the read takes: ~0.6 kB a message).
     Raises BagError (a ValueError) for a missing or corrupt bag, a missing or empty topic, or a
-    motion longer than max_duration.
+    motion longer than max_duration or max_messages.
     """
     bag_path = Path(bag_path)
     labels = read_labels(bag_path)
@@ -844,6 +846,10 @@ def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None =
             raise BagError(f'topic {topic} of bag {bag_path} holds more than max_duration '
                            f'({max_duration:g} s at up to {MAX_RATE_HZ:g} Hz; refused after '
                            f'reading {len(stamps) + 1} messages): cut it, or raise the limit')
+        if max_messages is not None and len(stamps) >= max_messages:
+            raise BagError(f'topic {topic} of bag {bag_path} holds more than max_messages '
+                           f'({max_messages:,}; refused after reading {len(stamps) + 1:,} '
+                           'messages): cut it, or raise the limit')
         stamps.append(stamp)
         rows.append(values)
         log_times.append(message.log_time)

@@ -7,45 +7,77 @@ The output bag's custom metadata names the source bag and the model's SHA-256.
 
 Every bad request is answered with success=false and a message saying what was wrong; the node
 keeps serving (a last-resort catch logs the traceback of anything unforeseen). Output bags are
-confined to output_dir: a path that escapes it is refused, and a failed request leaves no output
-behind, so that it can be retried under the same name. A request is bounded: motions longer than
-`max_duration` [s] are refused, and the per-axis DTW summary (dtw_to_input) is computed as the
-evaluation tables are, on both motions resampled to the model's rate, within a Sakoe-Chiba band of
-one model window (the translation keeps the input's time stamps, so it never warps further):
-O(N * window) instead of O(N^2), seconds for a 10-minute recording.
+confined to output_dir: a path that escapes it, a name with a control character (a newline) and
+a path inside an existing bag's folder are refused, and a failed request leaves no output behind,
+so that it can be retried under the same name. A model that is not a regular file (/dev/zero, a
+pipe) is said to be what it is, and a checkpoint whose normaliser spans nothing is refused.
+
+A request is bounded in time and memory by what is read, never by what metadata.yaml claims:
+a bag whose files on disk exceed `max_input_size` [MB] is refused before it is read; while it is
+read, a motion whose stamps span more than `max_duration` [s] or with more than `max_messages`
+messages on the topic is refused at that message (bag_io.read_motion streams and stops there).
+Each limit has a hard ceiling in its descriptor (MAX_DURATION_CEILING, MAX_MESSAGES_CEILING,
+MAX_INPUT_SIZE_CEILING below): a live set beyond it is refused. The per-axis DTW summary
+(dtw_to_input) is computed as the evaluation tables are, on both motions resampled to the model's
+rate, within a Sakoe-Chiba band of one model window (the translation keeps the input's time
+stamps, so it never warps further): O(N * window) instead of O(N^2), seconds for a 10-minute
+recording.
+
+One translation at a time, in a worker thread: the service callback is a coroutine that awaits
+it, so the node's executor goes on answering meanwhile (parameter services, and a second
+~/translate, which is refused at once with 'busy: ...' rather than queued behind the first for
+minutes). The limits are those set when the request arrived. The node runs on rclpy's
+SingleThreadedExecutor (as in the tests' harness): the EventsExecutor of the other nodes sends a
+service callback's return value as it is, so it cannot await a coroutine (rclpy 7.1: TypeError in
+send_response, the request never answered).
 
 Parameters are described and checked at start (parameters() below): a device other than cpu,
-cuda or cuda:<index> (or a CUDA device the machine lacks), max_duration <= 0 or threads < 1 stop
-the node with a message naming the parameter. output_dir, topic and max_duration may be set
-while running; model, device and threads are read-only.
+cuda or cuda:<index> (or a CUDA device the machine lacks), a limit out of its range or threads
+< 1 stop the node with a message naming the parameter. output_dir, topic and the three limits
+may be set while running; model, device and threads are read-only.
 """
 from __future__ import annotations
 
 import math
 import os
 from pathlib import Path
-import shutil
 import threading
+import time
 import traceback
+import unicodedata
 
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 import torch
 
 from mo2mo_msgs.msg import AxisSummary
 from mo2mo_msgs.srv import Translate
-from mo2mo_ros.core.bag_io import read_labels, read_metadata, read_motion, write_motion
+from mo2mo_ros.core.bag_io import (METADATA_FILE, read_labels, read_metadata, read_motion,
+                                   write_motion)
 from mo2mo_ros.core.dtw import axis_distance
 from mo2mo_ros.core.gan import networks
-from mo2mo_ros.core.gan.checkpoint import load_checkpoint
+from mo2mo_ros.core.gan.checkpoint import load_checkpoint, not_a_regular_file
 from mo2mo_ros.core.gan.translate import Translator
 from mo2mo_ros.core.motion import AXES, Motion
-from mo2mo_ros.nodes.common import run_node
+from mo2mo_ros.nodes.common import run_node, wait_for_condition
 from mo2mo_ros.nodes.params import Param, declare_parameters
 
 #: Most samples at the model's rate one request may translate (a checkpoint asking for 1 MHz).
 MAX_MODEL_SAMPLES = 2_000_000
 #: Most values in the generator's input windows of one request (800 MB as float64).
 MAX_WINDOW_VALUES = 100_000_000
+#: [s] ceiling of max_duration: 30 minutes, three times the longest lesson the tests translate
+#: (10 minutes at 1 kHz: ~15 s and ~0.4 GB here); a 1-hour bag took 328 s and 2.7 GB.
+MAX_DURATION_CEILING = 1800.0
+#: ceiling of max_messages: reading costs ~0.6 kB and ~30-60 us a message on this 2-core machine,
+#: so 2 million is ~1.2 GB and 1-2 minutes, whatever the stamps say (a flood of equal stamps).
+MAX_MESSAGES_CEILING = 2_000_000
+#: [MB] ceiling of max_input_size: every topic of a bag is read to find the motion's messages
+#: (~0.05 s per MB of other topics here), so 4000 MB is a few minutes at most.
+MAX_INPUT_SIZE_CEILING = 4000.0
+#: [s] how often the awaiting service callback looks whether the worker is done.
+WORKER_POLL_S = 0.02
 
 
 class TranslationRequestError(ValueError):
@@ -53,9 +85,15 @@ class TranslationRequestError(ValueError):
 
 
 def confined_output_path(output_dir: Path, requested: str) -> Path:
-    """Resolve `requested` under output_dir; refuse empty names, escapes and existing paths."""
+    """Resolve `requested` under output_dir; refuse empty names, control characters (a newline),
+    escapes, existing paths and paths inside an existing bag's folder."""
     if not requested:
         raise TranslationRequestError('output_bag is empty')
+    control = [c for c in requested if unicodedata.category(c).startswith('C')]
+    if control:
+        raise TranslationRequestError(
+            f'output_bag {requested!r} holds the control character(s) {"".join(control)!r}: '
+            'name a folder with printable characters')
     root = output_dir.resolve()
     candidate = Path(requested)
     path = (candidate if candidate.is_absolute() else root / candidate).resolve()
@@ -64,7 +102,27 @@ def confined_output_path(output_dir: Path, requested: str) -> Path:
             f'output_bag {requested!r} is outside the allowed directory {root}')
     if path.exists():
         raise TranslationRequestError(f'output_bag {path} exists already: refusing to overwrite')
+    bag = next((folder for folder in path.parents if (folder / METADATA_FILE).is_file()), None)
+    if bag is not None:
+        raise TranslationRequestError(
+            f'output_bag {requested!r} is inside the bag {bag}: a bag is never written into '
+            "another bag's folder")
     return path
+
+
+def input_size_mb(bag_path) -> float:
+    """[MB] the files of a bag folder as they are on disk (not as metadata.yaml lists them)."""
+    folder = Path(bag_path)
+    if not folder.is_dir():
+        return 0.0  # read_metadata says what it is
+    total = 0
+    for entry in os.scandir(folder):
+        try:
+            if entry.is_file():
+                total += entry.stat().st_size
+        except OSError:
+            continue
+    return total / 1e6
 
 
 def check_generator_fits(path) -> None:
@@ -124,8 +182,21 @@ def parameters() -> list[Param]:
               live=True),
         Param('device', 'cpu', 'torch device of the model', pattern=r'cpu|cuda(:[0-9]+)?',
               allowed_note='cpu, cuda or cuda:<index>', check=_device_check),
-        Param('max_duration', 3600.0, 'longer recordings are refused before they are read', 's',
-              low=0.0, low_open=True, live=True),
+        Param('max_duration', 600.0, 'a recording whose stamps span longer is refused as it is '
+              "read (judged on the stamps read, not metadata.yaml's claim); hard ceiling "
+              f'{MAX_DURATION_CEILING:g} s', 's', low=0.0, low_open=True,
+              high=MAX_DURATION_CEILING, live=True,
+              allowed_note='the ceiling bounds one request: 30 min at 1 kHz is ~1 GB and minutes '
+              'here'),
+        Param('max_messages', 1_200_000, 'a recording with more messages on topic is refused as '
+              'it is read: bounds the memory of a request (~0.6 kB a message); hard ceiling '
+              f'{MAX_MESSAGES_CEILING:,}', 'messages', low=1, high=MAX_MESSAGES_CEILING, live=True,
+              allowed_note='10 min at 2 kHz by default; the ceiling is ~1.2 GB'),
+        Param('max_input_size', 1000.0, 'a bag whose files on disk are larger is refused before '
+              'it is read: bounds the time of a request (every topic of a bag is read); hard '
+              f'ceiling {MAX_INPUT_SIZE_CEILING:g} MB', 'MB', low=0.0, low_open=True,
+              high=MAX_INPUT_SIZE_CEILING, live=True,
+              allowed_note='a 10-minute recording of every topic at 1 kHz is ~0.5 GB'),
         Param('threads', 1, 'torch CPU threads (2 ran 7-9x slower on a busy 2-core machine)',
               'threads', low=1),
     ]
@@ -135,15 +206,24 @@ class TranslatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('translator', **kwargs)
-        self.lock = threading.Lock()  # one translation at a time: the model is not re-entrant
+        self.lock = threading.Lock()  # the live parameters, read once per request
         values = declare_parameters(self, parameters(), apply={
             'output_dir': lambda node, value: setattr(node, 'output_dir',
                                                       Path(value).expanduser().resolve()),
-            'topic': 'topic', 'max_duration': 'max_duration'}, lock=self.lock)
+            'topic': 'topic', 'max_duration': 'max_duration', 'max_messages': 'max_messages',
+            'max_input_size': 'max_input_size'}, lock=self.lock)
         model = values['model']
         self.topic = values['topic']
         self.device = values['device']
-        self.max_duration = values['max_duration']  # [s]
+        self.max_duration = values['max_duration']      # [s]
+        self.max_messages = values['max_messages']      # on topic
+        self.max_input_size = values['max_input_size']  # [MB] on disk
+        # one translation at a time (the model is not re-entrant), in self.worker, which holds
+        # self.busy from its start to its end
+        self.busy = threading.Lock()
+        self.worker: threading.Thread | None = None
+        self.working_on = ('', 0.0)  # (input bag, time.monotonic() at its start)
+        self.closing = threading.Event()
         torch.set_num_threads(values['threads'])  # more only pays on an idle machine (train --threads)
         self.output_dir = Path(values['output_dir']).expanduser().resolve()
         self.models: dict[str, Translator] = {}
@@ -155,7 +235,11 @@ class TranslatorNode(Node):
                                    f'window {self.default_model.config.window} samples')
         else:
             self.get_logger().warning('no model parameter: every request must name a model')
-        self.create_service(Translate, '~/translate', self.on_translate)
+        # reentrant: while a request awaits its worker, the default (mutually exclusive) group
+        # stays free for the poll timer and the parameter services, and a second request is
+        # taken (and refused busy) at once; the SingleThreadedExecutor honours groups
+        self.create_service(Translate, '~/translate', self.on_translate,
+                            callback_group=ReentrantCallbackGroup())
         self.get_logger().info(f'translator ready; outputs under {self.output_dir}')
 
     def load_model(self, path: str) -> Translator:
@@ -164,6 +248,9 @@ class TranslatorNode(Node):
         if key not in self.models:
             if given.is_dir():
                 raise TranslationRequestError(f'model {path!r} is a folder, not a checkpoint file')
+            kind = not_a_regular_file(given)  # /dev/zero reads forever, a pipe blocks an open
+            if kind is not None:
+                raise TranslationRequestError(f'model {path!r} is {kind}, not a checkpoint file')
             if not given.exists():
                 raise TranslationRequestError(f'model {path!r} does not exist')
             try:
@@ -176,19 +263,61 @@ class TranslatorNode(Node):
                     f'model {path!r} is not usable: {str(error) or type(error).__name__}') from None
         return self.models[key]
 
-    def on_translate(self, request, response):
-        with self.lock:
+    async def on_translate(self, request, response):
+        """Run the request in a worker thread and await it, the executor free meanwhile; a
+        request while one runs is refused at once."""
+        if not self.busy.acquire(blocking=False):
+            bag, since = self.working_on
+            self.refuse(response, f'busy: translating {bag} (for {time.monotonic() - since:.1f} s); '
+                                  'one translation at a time: call again once it has answered')
+            self.get_logger().warning(f'translate refused: {response.message}')
+            return response
+        done = threading.Event()
+
+        def work():
             try:
-                self.translate(request, response)
-                response.success = True
-            except (TranslationRequestError, ValueError, OSError) as error:
-                self.refuse(response, str(error))
-                self.get_logger().error(f'translate refused: {error}')
-            except Exception as error:  # noqa: BLE001 - last resort: no request kills the node
-                self.refuse(response, f'translate failed: {type(error).__name__}: '
-                                      f'{str(error) or "no details"} (a bug: please report it)')
-                self.get_logger().error(f'{response.message}\n{traceback.format_exc()}')
+                self.serve(request, response, limits)
+            finally:
+                done.set()
+                self.busy.release()
+        try:
+            with self.lock:  # the limits as they are now: a live set applies from the next one
+                limits = dict(output_dir=self.output_dir, topic=self.topic,
+                              max_duration=self.max_duration, max_messages=self.max_messages,
+                              max_input_size=self.max_input_size)
+            self.working_on = (request.input_bag, time.monotonic())
+            self.worker = threading.Thread(target=work, name='translator-worker', daemon=True)
+            self.worker.start()
+        except BaseException:
+            self.busy.release()  # no worker: nothing runs
+            raise
+        await wait_for_condition(self, done.is_set, math.inf, WORKER_POLL_S)
         return response
+
+    def serve(self, request, response, limits: dict) -> None:
+        """One request, in the worker thread: response filled, success or a refusal."""
+        try:
+            self.translate(request, response, **limits)
+            response.success = True
+        except (TranslationRequestError, ValueError, OSError) as error:
+            self.refuse(response, str(error))
+            self.get_logger().error(f'translate refused: {error}')
+        except Exception as error:  # noqa: BLE001 - last resort: no request kills the node
+            self.refuse(response, f'translate failed: {type(error).__name__}: '
+                                  f'{str(error) or "no details"} (a bug: please report it)')
+            self.get_logger().error(f'{response.message}\n{traceback.format_exc()}')
+
+    def check_open(self) -> None:
+        """Between the steps of a request: stop if the node is being destroyed."""
+        if self.closing.is_set():
+            raise TranslationRequestError('the translator is shutting down: nothing written')
+
+    def destroy_node(self):
+        self.closing.set()
+        worker = self.worker
+        if worker is not None and worker.is_alive():
+            worker.join(timeout=10.0)  # its read is bounded; it stops at the next step
+        return super().destroy_node()
 
     @staticmethod
     def refuse(response, message: str) -> None:
@@ -198,29 +327,35 @@ class TranslatorNode(Node):
         response.num_samples = 0
         response.summary = []
 
-    def translate(self, request, response) -> None:
+    def translate(self, request, response, *, output_dir: Path, topic: str, max_duration: float,
+                  max_messages: int, max_input_size: float) -> None:
         model = self.load_model(request.model) if request.model else self.default_model
         if model is None:
             raise TranslationRequestError('no model: set the model parameter or name one in the request')
-        output = confined_output_path(self.output_dir, request.output_bag)
+        output = confined_output_path(output_dir, request.output_bag)
         recorded = read_metadata(request.input_bag).get('duration')  # BagError says what is wrong
         recorded_ns = recorded.get('nanoseconds') if isinstance(recorded, dict) else None
-        if isinstance(recorded_ns, int) and recorded_ns > self.max_duration * 1e9:
-            raise TranslationRequestError(  # before reading it all
+        if isinstance(recorded_ns, int) and recorded_ns > max_duration * 1e9:
+            raise TranslationRequestError(  # before reading it all, when metadata.yaml says so
                 f'bag of {recorded_ns * 1e-9:.1f} s is longer than max_duration '
-                f'({self.max_duration:g} s): cut it, or raise the parameter')
-        motion = read_motion(request.input_bag, topic=self.topic)
+                f'({max_duration:g} s): cut it, or raise the parameter')
+        size = input_size_mb(request.input_bag)
+        if size > max_input_size:
+            raise TranslationRequestError(
+                f'bag {request.input_bag} is {size:,.1f} MB on disk, more than max_input_size '
+                f'({max_input_size:g} MB): refused before reading it; cut it, or raise the '
+                'parameter')
+        # streamed and refused at the first message beyond a bound, whatever metadata.yaml says
+        motion = read_motion(request.input_bag, topic=topic, max_duration=max_duration,
+                             max_messages=max_messages)
+        self.check_open()
         source_labels = read_labels(request.input_bag)
         if not motion.is_finite():
-            raise TranslationRequestError(f'{request.input_bag} holds NaN or inf samples on {self.topic}')
+            raise TranslationRequestError(f'{request.input_bag} holds NaN or inf samples on {topic}')
         if motion.duration < model.min_duration_s:
             raise TranslationRequestError(
                 f'motion of {motion.duration:.2f} s is shorter than one model window '
                 f'({model.min_duration_s:.2f} s)')
-        if motion.duration > self.max_duration:
-            raise TranslationRequestError(
-                f'motion of {motion.duration:.1f} s is longer than max_duration '
-                f'({self.max_duration:g} s): cut it, or raise the parameter')
         rate = model.config.sample_rate_hz
         if motion.duration * rate > MAX_MODEL_SAMPLES:
             raise TranslationRequestError(
@@ -234,6 +369,7 @@ class TranslatorNode(Node):
                 f'{window} samples (model translate_window_step {step}): more than '
                 f'{MAX_WINDOW_VALUES:,} values')
         translated = model.translate(motion)
+        self.check_open()
         if not translated.is_finite():
             raise TranslationRequestError(f'model {model.path.name} produced NaN or inf samples '
                                           f'from {request.input_bag}: nothing written')
@@ -244,17 +380,12 @@ class TranslatorNode(Node):
                   'source_skill': str(source_labels.get('skill', '')),
                   'model': str(model.path),
                   'model_sha256': model.sha256}
-        output.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            # on the source's timeline, in its frame
-            write_motion(output, translated, topic=self.topic, custom_data=custom,
-                         start_time_ns=motion.labels['start_time_ns'],
-                         frame_id=motion.labels['frame_id'] or None)
-        except FileExistsError:
-            raise  # someone else's: never removed
-        except BaseException:  # after its checks: the folder, if any, is ours, half written
-            shutil.rmtree(output, ignore_errors=True)  # (a full disk): a retry may use the name
-            raise
+        self.check_open()
+        # on the source's timeline, in its frame; a failed write (a full disk) removes what it
+        # made, the folders above the bag included, so that a retry may use the name
+        write_motion(output, translated, topic=topic, custom_data=custom,
+                     start_time_ns=motion.labels['start_time_ns'],
+                     frame_id=motion.labels['frame_id'] or None)
 
         response.summary = summary
         response.output_bag = str(output)
@@ -265,7 +396,8 @@ class TranslatorNode(Node):
 
 
 def main(args=None):
-    run_node(TranslatorNode, args)
+    # coroutine service callbacks: the SingleThreadedExecutor runs them, the EventsExecutor not
+    run_node(TranslatorNode, args, executor_class=SingleThreadedExecutor)
 
 
 if __name__ == '__main__':
