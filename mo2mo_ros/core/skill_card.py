@@ -443,7 +443,8 @@ JERK_SIGMA_S = 0.01
 #: median over BLOT_BASELINE_S), more than BLOT_END_FRACTION of the stroke's length from either
 #: end and BLOT_CORNER_M from a corner (a turn of more than BLOT_CORNER_DEG of the path over
 #: 3 mm chords, corner_near).
-BLOT_EXCESS_N = 0.4
+BLOT_EXCESS_N = 0.6   # = 0.9 mm of extra ink width (calligraphy.py); an expert's leader force
+                      # bumps 0.40-0.61 N as a long stroke reaches its pace (tuning characters)
 BLOT_BASELINE_S = 0.3
 BLOT_END_FRACTION = 0.12
 BLOT_CORNER_M = 0.005
