@@ -21,9 +21,9 @@ Pipeline, each step a function of its own with its law in its docstring:
   5. the metrics (METRICS): each one a function registered with @metric, summarised over trials
      by skill_card(), written as markdown by format_card() and drawn by plot_card().
 
-Conventions: SI units (m, s, N) in every computed value unless the key says otherwise (`_mm`,
-`_pct`); the paper surface at z = 0, z up; motions are resampled onto a uniform grid at their
-own median sample rate before anything is differentiated. ROS-free.
+Conventions: SI units (m, s, N) in every computed value unless the key or the metric's unit says
+otherwise (`tremor_mm`, rates in %); the paper surface at z = 0, z up; motions are resampled onto a
+uniform grid at their own median sample rate before anything is differentiated. ROS-free.
 """
 from __future__ import annotations
 
