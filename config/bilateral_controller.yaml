@@ -35,10 +35,11 @@
     sync_duration: 1.0           # [s] robots that start apart are pulled together over this
     # Replay
     ease_in_duration: 1.0        # [s] from the follower's pose to the trajectory start
-    ease_out_lift: 0.01          # [m] lift at the end, then rest with zero force
+    ease_out_lift: 0.01          # [m] lift at the end (and on a cancel), then rest with zero force
     # A trajectory outside these is refused before it starts; while it runs, the reference is
     # slowed to replay_max_speed and the follower's force held within gravity +- replay_max_force.
     replay_max_force: 10.0       # [N] a trajectory force above this per axis is refused (writing: 1-3 N)
     replay_max_speed: 1.0        # [m/s] a replay faster than this between samples is refused
     replay_max_acceleration: 30.0  # [m/s^2] over 10 ms windows (demo: writing < 5, translation < 15)
+    replay_max_duration: 600.0   # [s] a longer trajectory is refused as its bag is read
     trajectory_topic: /motion/leader

@@ -40,7 +40,7 @@ WRITABLE = {
     BilateralControllerNode: {'watchdog_periods', 'stall_timeout', 'peer_timeout', 'sync_duration',
                               'ease_in_duration', 'ease_out_lift', 'trajectory_topic',
                               'replay_max_force', 'replay_max_speed', 'replay_max_acceleration',
-                              'hold_timeout'},
+                              'replay_max_duration', 'hold_timeout'},
     OperatorNode: {'origin', 'size', 'rest', 'hold_between_trials', 'peer_timeout'},
     RecorderNode: {'output_dir', 'compression', 'max_bag_duration', 'max_bag_size', 'flush_period',
                    'max_queue', 'disk_warn_mb'},
@@ -123,7 +123,7 @@ START_REFUSALS = [
     (BilateralControllerNode, dict(nominal_mass=[0.0, 0.0, 0.0]), ['nominal_mass', 'each > 0 kg']),
     (BilateralControllerNode, dict(nominal_mass=[1.2, 0.0, 0.3]), ['(y = 0.0)', 'each > 0 kg']),
     (BilateralControllerNode, dict(period=0.0), ['period = 0.0', 'in (0, 1] s']),   # was ZeroDivisionError
-    (BilateralControllerNode, dict(stall_timeout=0.0), ['stall_timeout = 0.0', '> 0 s']),
+    (BilateralControllerNode, dict(stall_timeout=0.0), ['stall_timeout = 0.0', 'in [0.1, 60] s']),
     (BilateralControllerNode, dict(kp=math.inf), ['kp = inf', 'not finite']),
     (BilateralControllerNode, dict(robots=['leader']), ['must include the follower']),
     (RecorderNode, dict(queue_depth=-5), ['queue_depth = -5', 'allowed >= 1 messages']),
@@ -249,7 +249,7 @@ def test_controller_and_recorder_refuse_what_they_cannot_apply_and_apply_the_res
                         ('max_force', -5.0), ('period', 0.0), ('mode', 'bilateral')):
         assert_refused(remote, name, value, ['read-only'])
     assert_refused(remote, 'watchdog_periods', 0)
-    assert_refused(remote, 'replay_max_force', 0.0, ['replay_max_force = 0.0', '> 0 N'])
+    assert_refused(remote, 'replay_max_force', 0.0, ['replay_max_force = 0.0', 'in (0, 20] N'])
     assert_refused(remote, 'trajectory_topic', 'relative', ['trajectory_topic'])
     assert remote.set('replay_max_force', 5.0).successful
     assert remote.set('watchdog_periods', 300).successful

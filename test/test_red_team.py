@@ -57,7 +57,9 @@ import time
 from mcap.reader import make_reader
 import numpy as np
 import pytest
+from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 import yaml
 
@@ -67,11 +69,14 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile, \
     write_motion
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.nodes.common import STEADY_CLOCK
 from mo2mo_ros.nodes.motion_copy_system import CONFIG_DIR, compose
 from mo2mo_ros.testing import GraphWatch, NodeHarness, wait_until
 from mo2mo_ros.tools.processes import NodeProcess
 
-from test_safety import HOME, send, shipped, stroke
+from test_safety import CONFIG, HOME, send, shipped, stroke
+
+CONFIG_TOP = CONFIG.workspace_max[2]
 
 #: the issue's bound: zero force to the leader within this of the follower stalling [s]
 ZERO_FORCE_WITHIN = {'lockstep': 0.1,
@@ -338,3 +343,155 @@ def test_hostile_replay_goals_are_refused_and_the_controller_keeps_serving(ros, 
     status, result = send(probe, client, Replay.Goal(trajectory_bag=good, ease_in_duration=0.5), 60)
     assert result.success, result.message
     assert files_on_disk(tmp_path) == before
+
+
+# --- issue 19: no request freezes the safety timers; every limit has a ceiling ----------------
+def long_bag(root: Path, seconds: float, claimed: float | None = None) -> Path:
+    """A slow circle at HOME's height, 1 kHz, `seconds` long; metadata.yaml claims `claimed` s."""
+    t = np.arange(int(seconds * 1000)) * 1e-3
+    position = np.c_[HOME[0] + 0.005 * np.sin(0.5 * t), HOME[1] + 0.005 * (np.cos(0.5 * t) - 1),
+                     HOME[2] + 0 * t]
+    bag = write_motion(root / f'long_{seconds:g}s', Motion(t, position, 0 * position))
+    if claimed is not None:
+        metadata = bag / 'metadata.yaml'
+        info = yaml.safe_load(metadata.read_text())
+        info['rosbag2_bagfile_information']['duration']['nanoseconds'] = int(claimed * 1e9)
+        metadata.write_text(yaml.safe_dump(info))
+    return bag
+
+
+def test_a_long_replay_bag_is_read_off_the_executor_and_goals_stay_atomic(ros, tmp_path):
+    """Issue 19, 1 and 2. While a long bag is read for a replay goal the executor keeps running
+    (a 10 ms steady timer of a node on the same executor never waits as long as the read takes),
+    a second goal is rejected at once instead of left unanswered and run later (the ghost), an
+    e-stop is answered at once and the prepared replay never starts; a cancel before the start
+    moves nothing either. Then replay_max_duration, judged on the messages read, refuses a bag
+    whose metadata.yaml claims 1 s."""
+    shipped(ros, 'follower', home=HOME)
+    controller = shipped(ros, 'controller', robots=['follower'], mode='idle')
+    probe = ros.node('red_team_long_probe')
+    ticks, virtual_leader = [], []
+    probe.create_timer(0.01, lambda: ticks.append(time.monotonic()), clock=STEADY_CLOCK)
+    probe.create_subscription(RobotState, '/motion/virtual_leader', virtual_leader.append, 100)
+    client = ActionClient(probe, Replay, '/bilateral_controller/replay')
+    other = ActionClient(probe, Replay, '/bilateral_controller/replay')
+    estop = probe.create_client(Trigger, '/bilateral_controller/estop')
+    set_mode = probe.create_client(SetMode, '/bilateral_controller/set_mode')
+    wait_until(lambda: controller.law.follower.position is not None, 30, what='a follower state')
+    assert client.wait_for_server(timeout_sec=10) and other.wait_for_server(timeout_sec=10)
+    bag = long_bag(tmp_path, 40.0, claimed=1.0)
+
+    def accepted(action_client, goal, timeout=10):
+        future = action_client.send_goal_async(goal)
+        wait_until(future.done, timeout, what='goal response')
+        return future.result()
+
+    # -- e-stop during the read: answered at once, and the replay never starts
+    start = time.monotonic()
+    first = accepted(client, Replay.Goal(trajectory_bag=str(bag)))
+    assert first.accepted
+    result = first.get_result_async()
+    ghost_sent = time.monotonic()
+    ghost = accepted(other, Replay.Goal(trajectory_bag=str(bag)))
+    ghost_answer = time.monotonic() - ghost_sent
+    assert not ghost.accepted, 'a second goal while the first one is prepared'
+    estop_sent = time.monotonic()
+    assert ros.call(estop, Trigger.Request()).success
+    estop_answer = time.monotonic() - estop_sent
+    reading = controller.replay is None and not result.done()   # still reading the bag
+    wait_until(result.done, 300, what='the first goal to end')
+    prepared = time.monotonic() - start
+    outcome = result.result()
+    assert outcome.status == GoalStatus.STATUS_ABORTED, outcome.result.message
+    assert 'e-stop engaged while the trajectory was read' in outcome.result.message
+    assert reading, 'the read ended before the ghost and the e-stop: make the bag longer'
+    during = np.array([t for t in ticks if start <= t <= start + prepared])
+    gaps = np.diff(during)
+    gap = gaps.max()
+    print('gaps > 50 ms at', [(round(during[i] - start, 2), round(g, 3))
+                              for i, g in enumerate(gaps) if g > 0.05])
+    print(f'read and prepared in {prepared:.2f} s; longest timer gap {gap * 1e3:.0f} ms; ghost '
+          f'rejected in {ghost_answer * 1e3:.0f} ms, e-stop answered in {estop_answer * 1e3:.0f} ms')
+    # blocked, the timer would wait the whole read; a busy machine may delay it by a slice
+    assert gap < prepared / 3, (gap, prepared)
+    assert ghost_answer < prepared / 3 and estop_answer < prepared / 3
+    assert not virtual_leader and controller.replay is None and controller.mode == 'idle'
+
+    # -- a cancel during the read: cancelled, nothing moved; the ghost never ran
+    assert ros.call(set_mode, SetMode.Request(mode='idle')).success
+    handle = accepted(client, Replay.Goal(trajectory_bag=str(bag)))
+    assert handle.accepted
+    result = handle.get_result_async()
+    cancel = handle.cancel_goal_async()
+    wait_until(cancel.done, 10, what='cancel response')
+    wait_until(result.done, 300, what='the cancelled goal to end')
+    assert result.result().status == GoalStatus.STATUS_CANCELED, result.result().result.message
+    assert not virtual_leader and controller.replay is None
+
+    # -- replay_max_duration on the data read: the metadata's 1 s claim does not get it through
+    assert controller.set_parameters([Parameter('replay_max_duration', value=5.0)])[0].successful
+    status, answer = send(probe, client, Replay.Goal(trajectory_bag=str(bag)), 60)
+    assert status == GoalStatus.STATUS_ABORTED and 'more than max_duration (5 s' in answer.message
+    assert not virtual_leader
+    good = write_motion(tmp_path / 'good', stroke())
+    status, answer = send(probe, client, Replay.Goal(trajectory_bag=str(good),
+                                                     ease_in_duration=0.5), 60)
+    assert status == GoalStatus.STATUS_SUCCEEDED, answer.message
+
+
+def test_a_cancelled_replay_lifts_inside_the_workspace(ros, tmp_path):
+    """Issue 19, 3: the cancel's ease-out is clipped at the workspace top as the normal end is.
+    A stroke 4 cm up, ease_out_lift at its 5 cm ceiling: cancelled, the follower rises to the
+    0.07 m top, not to 0.09 m."""
+    top = float(CONFIG_TOP)
+    shipped(ros, 'follower', home=HOME)
+    controller = shipped(ros, 'controller', robots=['follower'], mode='idle')
+    probe = ros.node('red_team_cancel_probe')
+    heights = []
+    probe.create_subscription(RobotState, '/follower/state',
+                              lambda m: heights.append(m.position[2]), 100000)
+    client = ActionClient(probe, Replay, '/bilateral_controller/replay')
+    assert controller.set_parameters([Parameter('ease_out_lift', value=0.05)])[0].successful
+    high = stroke(z=0.04, fz=0.0, n=3000, speed=0.01)
+    bag = write_motion(tmp_path / 'high', high)
+    assert client.wait_for_server(timeout_sec=10)
+    future = client.send_goal_async(Replay.Goal(trajectory_bag=str(bag), ease_in_duration=0.5))
+    wait_until(future.done, 10, what='goal response')
+    handle = future.result()
+    assert handle.accepted
+    result = handle.get_result_async()
+    wait_until(lambda: (controller.replay is not None and controller.replay.in_trajectory)
+               or result.done(), 60, what='the trajectory to start')
+    handle.cancel_goal_async()
+    wait_until(result.done, 60, what='the cancelled replay to end')
+    assert result.result().status == GoalStatus.STATUS_CANCELED, result.result().result.message
+    count = len(heights)
+    wait_until(lambda: len(heights) > count + 300, 30, what='the follower to settle')
+    assert max(heights) <= top + 1e-3, max(heights)
+    assert max(heights) > top - 2e-3       # it did lift, up to the top
+
+
+#: Issue 19, 4: the live sets the red team made, each beyond its ceiling or under its floor.
+BEYOND_CEILINGS = {'replay_max_force': 1e9, 'replay_max_speed': 1e9,
+                   'replay_max_acceleration': 1e12, 'replay_max_duration': 1e9,
+                   'ease_out_lift': 100.0, 'ease_in_duration': 1e-9, 'watchdog_periods': 1,
+                   'stall_timeout': 1e-9, 'hold_timeout': 1e-9, 'peer_timeout': 1e9,
+                   'sync_duration': 1e9}
+
+
+def test_no_safety_limit_can_be_raised_beyond_its_ceiling_while_running(ros):
+    """Issue 19, 4: each refused with the allowed range named, the value unchanged; a replay
+    goal asking for an ease-in under the floor is refused too (test_safety)."""
+    controller = shipped(ros, 'controller', robots=['follower'], mode='idle')
+    for name, value in BEYOND_CEILINGS.items():
+        before = controller.get_parameter(name).value
+        result = controller.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, name
+        # (rclpy's own range check words it 'out of range Min: .., Max: ..')
+        assert name in result.reason and ('allowed' in result.reason
+                                          or 'out of range' in result.reason), result.reason
+        assert controller.get_parameter(name).value == before, name
+        descriptor = controller.describe_parameter(name)
+        assert 'allowed: ' in descriptor.additional_constraints, name
+    assert controller.replay_limits.max_force == 10.0 and controller.ease_out_lift == 0.01
+    assert controller.watchdog_periods == 5000

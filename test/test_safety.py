@@ -24,7 +24,7 @@ from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.replay import (TrajectoryLimits, acceleration, build_replay_plan,
                                    check_trajectory)
 from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
-from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
+from mo2mo_ros.nodes.bilateral_controller import MIN_EASE_IN, BilateralControllerNode
 from mo2mo_ros.nodes.motion_copy_system import COMPONENTS, CONFIG_DIR
 from mo2mo_ros.testing import wait_until
 
@@ -261,6 +261,8 @@ def test_replay_refuses_what_would_hurt_the_robot_nothing_moves_and_it_keeps_ser
     rest = states[-1]
 
     for name, motion, ease_in, words in bad_cases():
+        if 0 < ease_in < MIN_EASE_IN:   # the node refuses it before any plan (issue 19)
+            words = [f'ease_in_duration {ease_in:g} s is shorter than the {MIN_EASE_IN:g} s']
         bag = write_motion(tmp_path / name.replace(' ', '_'), motion)
         status, result = send(probe, client, Replay.Goal(trajectory_bag=str(bag),
                                                          ease_in_duration=ease_in), 30)

@@ -16,7 +16,7 @@ max_speed, whatever the plan (limits set lower while it runs, a follower pushed 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -228,9 +228,22 @@ class ReplayPlan:
         return (np.sqrt(np.mean(np.square(self.position_error), axis=0)),
                 np.sqrt(np.mean(np.square(self.force_error), axis=0)))
 
-    def abort_from(self, position, period: float, lift: float, settle: float) -> None:
-        """Cancel: replace what is left by an ease-out from `position`."""
+    def abort_from(self, position, period: float, lift: float, settle: float,
+                   limits: TrajectoryLimits | None = None) -> None:
+        """Cancel: replace what is left by an ease-out from `position`. With limits it is held
+        to them as every move the controller makes itself is (check_generated): it starts from
+        `position` brought inside the workspace, lifts at most to the workspace top, and if it
+        still breaks the envelope (limits lowered live) the reference holds where it is."""
+        if limits is not None:
+            position = np.clip(np.asarray(position, float), limits.workspace_min,
+                               limits.workspace_max)
+            lift = float(np.clip(lift, 0.0, limits.workspace_max[2] - position[2]))
         tail = _ease_out(position, period, lift, settle)
+        if limits is not None:
+            try:
+                check_generated(tail[0], period, limits, 'the cancel ease-out')
+            except ValueError:
+                tail = _ease_out(position, period, 0.0, settle)
         keep = self.index
         self.position = np.concatenate([self.position[:keep], tail[0]])
         self.velocity = np.concatenate([self.velocity[:keep], tail[1]])
@@ -248,24 +261,55 @@ def _ease_out(position, period, lift, settle):
     return pos, vel, np.zeros_like(pos)
 
 
-def build_replay_plan(motion: Motion, start_position, period: float, ease_in: float = 1.0,
-                      lift: float = 0.01, settle: float = 0.3,
-                      limits: TrajectoryLimits | None = None) -> ReplayPlan:
-    """The plan of a replay; with limits, the trajectory and its ease-in are checked first
-    (check_trajectory, check_ease_in) and the ease-out lift stops at the workspace top."""
+def check_generated(position, period: float, limits: TrajectoryLimits, what: str) -> None:
+    """A move the controller makes itself (ease-in, ease-out, cancel lift), sampled every period,
+    is held to the envelope a replayed trajectory is: workspace, speed and acceleration
+    (check_trajectory; it applies no force). ValueError naming `what` and the first offending
+    sample."""
+    position = np.asarray(position, float)
+    t = np.arange(len(position)) * period
+    try:
+        check_trajectory(Motion(t, position, np.zeros_like(position)), limits)
+    except ValueError as error:
+        raise ValueError(f'{what}: {error}') from None
+
+
+def prepare_trajectory(motion: Motion, period: float,
+                       limits: TrajectoryLimits | None = None) -> Motion:
+    """The saved trajectory as a replay plays it: checked against limits (check_trajectory),
+    resampled to one sample per control period. The costly part of a plan (it is linear in the
+    trajectory's length): the controller runs it off its executor."""
     if limits is not None:
         check_trajectory(motion, limits)
     if len(motion) < 2 or not motion.is_finite():
         raise ValueError('trajectory needs at least 2 finite samples')
+    return motion.resampled(1.0 / period)
+
+
+def build_replay_plan(motion: Motion, start_position, period: float, ease_in: float = 1.0,
+                      lift: float = 0.01, settle: float = 0.3,
+                      limits: TrajectoryLimits | None = None, *,
+                      prepared: bool = False) -> ReplayPlan:
+    """The plan of a replay; with limits, the trajectory is checked first (check_trajectory),
+    the ease-out lift stops at the workspace top, and the ease-in and ease-out the plan adds are
+    held to the same envelope (check_ease_in, check_generated; the ease-in may start outside the
+    workspace, where the follower is, and only moves inwards). prepared: `motion` is
+    prepare_trajectory()'s result already."""
+    saved = motion if prepared else prepare_trajectory(motion, period, limits)
     n_in = max(int(round(ease_in / period)), 2)
-    if limits is not None:
-        check_ease_in(start_position, motion.position[0], ease_in, limits, period)
-        lift = float(np.clip(lift, 0.0, max(limits.workspace_max[2] - motion.position[-1, 2], 0.0)))
-    saved = motion.resampled(1.0 / period)
     ease_pos = minimum_jerk(start_position, saved.position[0], n_in)
+    if limits is not None:
+        check_ease_in(start_position, saved.position[0], ease_in, limits, period)
+        start = np.asarray(start_position, float)
+        check_generated(ease_pos, period, replace(
+            limits, workspace_min=np.minimum(limits.workspace_min, start),
+            workspace_max=np.maximum(limits.workspace_max, start)), 'the ease-in')
+        lift = float(np.clip(lift, 0.0, max(limits.workspace_max[2] - saved.position[-1, 2], 0.0)))
     ease_vel = np.gradient(ease_pos, period, axis=0)
     traj_vel = np.gradient(saved.position, period, axis=0)
     out_pos, out_vel, out_force = _ease_out(saved.position[-1], period, lift, settle)
+    if limits is not None:
+        check_generated(out_pos, period, limits, 'the ease-out')
     return ReplayPlan(
         position=np.concatenate([ease_pos, saved.position, out_pos]),
         velocity=np.concatenate([ease_vel, traj_vel, out_vel]),

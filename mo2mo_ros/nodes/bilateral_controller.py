@@ -47,11 +47,11 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import read_motion
 from mo2mo_ros.core.control import (ROLES, VIRTUAL_LEADER, BilateralController,
                                     ControllerConfig)
-from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan
+from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
                                     ReusedRobotState, motion_topic, ns_to_time, robot_command,
-                                    robot_state, robot_topic, run_node, time_to_ns,
-                                    wait_for_condition)
+                                    robot_state, robot_topic, run_in_thread, run_node,
+                                    time_to_ns, wait_for_condition)
 from mo2mo_ros.nodes.diagnostics import watch_controller
 from mo2mo_ros.nodes.params import Param, declare_parameters, ordered
 
@@ -60,6 +60,10 @@ IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
 SAFETY_TICK = 0.01
 #: [s] longest ease-in a goal or ease_in_duration may ask for (a plan is built per period)
 MAX_EASE_IN = 60.0
+#: [s] shortest: a replay never starts with a jerk (a goal asking for less is refused)
+MIN_EASE_IN = 0.1
+#: [s] the watchdog (watchdog_periods x period) is kept within these, whatever the period
+WATCHDOG_RANGE = (0.1, 60.0)
 
 
 _POSITIVE = dict(low=0.0, low_open=True)
@@ -116,31 +120,36 @@ def parameters() -> list[Param]:
         Param('robots', list(ROLES), 'the robots driven; [follower] replays without a leader',
               choices=ROLES, min_length=1),
         Param('watchdog_periods', 5000, 'no state for this many control periods of wall time -> '
-              'zero force, idle', 'periods', low=1, live=True),
+              f'zero force, idle; the time it makes with the period must be within '
+              f'[{WATCHDOG_RANGE[0]:g}, {WATCHDOG_RANGE[1]:g}] s', 'periods', low=1, live=True),
         Param('hold_timeout', 0.05, "bilateral: a robot whose partner's state is older than this "
               '(wall time) gets zero force until the partner is heard again; keep it above the '
-              "sims' republish_period", 's', high=1.0, live=True, **_POSITIVE),
+              "sims' republish_period", 's', low=0.0005, high=1.0, live=True),
         Param('stall_timeout', 1.0, "wall time a robot's state waits for the other's before the "
-              'stall is reported', 's', live=True, **_POSITIVE),
+              'stall is reported', 's', low=0.1, high=60.0, live=True),
         Param('ready_periods', 10, '~/status says ready after this many periods answered', 'periods',
               low=1),
         Param('peer_timeout', 30.0, 'a replay goal waits this long for a follower state', 's',
-              live=True, **_POSITIVE),
+              high=600.0, live=True, **_POSITIVE),
         Param('sync_duration', 1.0, 'robots that start bilateral apart are pulled together over '
-              'this', 's', low=0.0, live=True),
+              'this', 's', low=0.0, high=10.0, live=True),
         Param('ease_in_duration', 1.0, "replay: from the follower's pose to the trajectory start "
-              '(a goal may give its own)', 's', high=MAX_EASE_IN, live=True, **_POSITIVE),
-        Param('ease_out_lift', 0.01, 'replay: lift at the end, then rest with zero force', 'm',
-              low=0.0, live=True),
+              '(a goal may give its own, within the same range)', 's', low=MIN_EASE_IN,
+              high=MAX_EASE_IN, live=True),
+        Param('ease_out_lift', 0.01, 'replay: lift at the end (and on a cancel), then rest with '
+              'zero force; never above the workspace top', 'm', low=0.0, high=0.05, live=True),
+        Param('replay_max_duration', 600.0, 'a replayed trajectory longer than this is refused '
+              'while its bag is read (judged on the messages read, not the metadata)', 's',
+              high=3600.0, live=True, **_POSITIVE),
         Param('trajectory_topic', '/motion/leader', 'topic of the trajectory in a replayed bag (a '
               'goal may name its own)', pattern=r'/\S*', live=True),
         Param('replay_max_force', 10.0, 'a trajectory force above this on any axis is refused '
-              '(writing: 1-3 N)', 'N', live=True, **_POSITIVE),
+              '(writing: 1-3 N)', 'N', high=20.0, live=True, **_POSITIVE),
         Param('replay_max_speed', 1.0, 'a trajectory faster than this between samples is refused',
-              'm/s', live=True, **_POSITIVE),
+              'm/s', high=2.0, live=True, **_POSITIVE),
         Param('replay_max_acceleration', 30.0, 'a trajectory accelerating faster than this (over '
-              '10 ms windows) is refused (writing: < 5, translations: < 15)', 'm/s^2', live=True,
-              **_POSITIVE),
+              '10 ms windows) is refused (writing: < 5, translations: < 15)', 'm/s^2', high=60.0,
+              live=True, **_POSITIVE),
     ]
 
 
@@ -155,6 +164,16 @@ def _robots_check(values) -> str | None:
     return None
 
 
+def _watchdog_check(values) -> str | None:
+    watchdog = values['watchdog_periods'] * values['period']
+    low, high = WATCHDOG_RANGE
+    if not low <= watchdog <= high:
+        return (f"watchdog_periods = {values['watchdog_periods']} with period "
+                f"{values['period']:g} s is a watchdog of {watchdog:g} s: allowed "
+                f'{low:g}-{high:g} s')
+    return None
+
+
 class BilateralControllerNode(Node):
 
     def __init__(self, **kwargs):
@@ -162,10 +181,12 @@ class BilateralControllerNode(Node):
         self.lock = threading.RLock()
         values = declare_parameters(
             self, config_parameters(ControllerConfig()) + parameters(),
-            cross_checks=(ordered('workspace_min', 'workspace_max', 'm'), _robots_check),
+            cross_checks=(ordered('workspace_min', 'workspace_max', 'm'), _robots_check,
+                          _watchdog_check),
             apply={name: name for name in ('watchdog_periods', 'hold_timeout', 'stall_timeout',
                                            'peer_timeout', 'sync_duration', 'ease_in_duration',
-                                           'ease_out_lift', 'trajectory_topic')}
+                                           'ease_out_lift', 'trajectory_topic',
+                                           'replay_max_duration')}
             | {name: lambda node, value, name=name: node.set_replay_limit(name, value)
                for name in ('replay_max_force', 'replay_max_speed', 'replay_max_acceleration')},
             lock=self.lock)
@@ -184,6 +205,7 @@ class BilateralControllerNode(Node):
         self.ease_in_duration = values['ease_in_duration']
         self.ease_out_lift = values['ease_out_lift']
         self.trajectory_topic = values['trajectory_topic']
+        self.replay_max_duration = values['replay_max_duration']
         # a replayed trajectory must stay in the workspace and under these (checked before it
         # starts), and the replay is held to them while it runs
         self.replay_limits = TrajectoryLimits(
@@ -200,6 +222,7 @@ class BilateralControllerNode(Node):
         self.replay_goal = None           # its goal handle
         self.replay_cancelled = False
         self.replay_finished = None       # Future resolved by the control loop
+        self.replay_reserved = False      # a replay goal is accepted: no other until it ends
         self.feedback_periods = max(1, int(round(0.05 / self.config.period)))  # 20 Hz feedback
         self.pending = {role: None for role in ROLES}     # newest unanswered (stamp, position)
         self.pending_since = {role: None for role in ROLES}
@@ -295,6 +318,19 @@ class BilateralControllerNode(Node):
             self.law.enabled = False
             self.interrupt_replay()
             self.set_mode(IDLE)
+            # a re-announced state gets its period's answer again: from now on that is zero force
+            for role in ROLES:
+                if self.last_stamp[role] >= 0:
+                    self._command_msgs[role].fill(self.last_stamp[role], np.zeros(3))
+            # a robot whose state waits for its partner's (lockstep) is answered now, with zero
+            # force: lockstep sims ignore the stamp-0 command below, they apply their period's
+            for role in self.robots:
+                if self.pending[role] is not None:
+                    stamp = self.pending[role][0]
+                    self.command_pubs[role].publish(self._command_msgs[role].fill(stamp,
+                                                                                  np.zeros(3)))
+                    self.pending[role] = None
+                    self.last_stamp[role] = stamp
             self.publish_zero_force()
         self.get_logger().error('E-STOP: zero force, idle; call ~/set_mode to resume')
         response.success = True
@@ -533,33 +569,63 @@ class BilateralControllerNode(Node):
 
     # --- replay action -----------------------------------------------------------------------
     def on_replay_goal(self, goal) -> GoalResponse:
+        """Accepting a goal reserves the replay at once (atomically, under the lock): a second
+        goal is rejected from this moment on, while the first one's bag is still being read,
+        until the first has ended in any way."""
         with self.lock:
-            if self.estopped or self.replay is not None:
-                self.get_logger().warning('replay refused: ' + ('e-stop engaged' if self.estopped
-                                                                else 'a replay is already running'))
+            if self.estopped or self.replay_reserved:
+                self.get_logger().warning('replay refused: ' + (
+                    'e-stop engaged' if self.estopped else 'a replay is already running'
+                    if self.replay is not None else 'another replay goal is being prepared'))
                 return GoalResponse.REJECT
+            self.replay_reserved = True
         return GoalResponse.ACCEPT
 
     async def execute_replay(self, goal_handle):
         """Set the plan up, then wait (without blocking the executor) for the control loop,
-        which steps the plan, publishes feedback and resolves replay_finished."""
+        which steps the plan, publishes feedback and resolves replay_finished. The reservation
+        taken when the goal was accepted is released however this ends."""
+        try:
+            return await self._execute_replay(goal_handle)
+        finally:
+            with self.lock:
+                self.replay_reserved = False
+
+    async def _execute_replay(self, goal_handle):
         goal = goal_handle.request
         result = Replay.Result()
         try:
-            motion = read_motion(goal.trajectory_bag, topic=goal.topic or self.trajectory_topic)
+            ease = goal.ease_in_duration if goal.ease_in_duration > 0 else self.ease_in_duration
+            self.check_ease_in_duration(ease)
+            topic = goal.topic or self.trajectory_topic
+            limits, max_duration = self.replay_limits, self.replay_max_duration
+            # reading and checking a bag takes time in proportion to its length: a worker thread
+            # does it, so that the hold, watchdog, e-stop and status keep their period meanwhile
+            prepared = await run_in_thread(self, lambda: prepare_trajectory(
+                read_motion(goal.trajectory_bag, topic=topic, max_duration=max_duration),
+                self.config.period, limits))
             if not await wait_for_condition(self, lambda: self.law.follower.position is not None,
                                             self.peer_timeout):
                 raise ValueError(f'no follower state on {self.state_subs["follower"].topic_name} '
                                  f'within {self.peer_timeout:g} s: is the follower sim_robot running?')
             with self.lock:
-                start = self.law.follower.position
-                ease = goal.ease_in_duration if goal.ease_in_duration > 0 else self.ease_in_duration
-                plan = self.validated_replay_plan(motion, start, ease)
+                if goal_handle.is_cancel_requested:
+                    goal_handle.canceled()
+                    result.message = 'replay cancelled before it started: nothing moved'
+                    self.get_logger().info(result.message)
+                    return result
+                if self.estopped:
+                    raise ValueError('e-stop engaged while the trajectory was read: nothing moved')
+                if limits != self.replay_limits:   # lowered (or raised) while it was read
+                    prepared = prepare_trajectory(prepared, self.config.period, self.replay_limits)
+                plan = self.validated_replay_plan(prepared, self.law.follower.position, ease,
+                                                  prepared=True)
                 self.replay = plan
                 self.replay_goal = goal_handle
                 self.replay_cancelled = False
                 self.replay_finished = Future()
                 self.set_mode(MOTION_COPY)
+            motion = prepared
         except (ValueError, OSError) as error:
             goal_handle.abort()
             result.success = False
@@ -602,17 +668,26 @@ class BilateralControllerNode(Node):
         self.get_logger().info(result.message)
         return result
 
-    def validated_replay_plan(self, motion, start, ease_in: float):
-        """The replay plan, once the trajectory and its ease-in are inside replay_limits
-        (workspace, replay_max_force, replay_max_speed, replay_max_acceleration); ValueError
-        naming the first offending sample otherwise, before anything moves."""
+    @staticmethod
+    def check_ease_in_duration(ease_in: float) -> None:
         if not np.isfinite(ease_in):
             raise ValueError(f'ease_in_duration {ease_in} s is not finite')
         if ease_in > MAX_EASE_IN:
             raise ValueError(f'ease_in_duration {ease_in:g} s is longer than the {MAX_EASE_IN:g} s '
                              'allowed')
+        if ease_in < MIN_EASE_IN:
+            raise ValueError(f'ease_in_duration {ease_in:g} s is shorter than the '
+                             f'{MIN_EASE_IN:g} s allowed')
+
+    def validated_replay_plan(self, motion, start, ease_in: float, prepared: bool = False):
+        """The replay plan, once the trajectory (unless `prepared` by prepare_trajectory with
+        the same limits already) and its ease-in and ease-out are inside replay_limits
+        (workspace, replay_max_force, replay_max_speed, replay_max_acceleration); ValueError
+        naming the first offending sample otherwise, before anything moves."""
+        self.check_ease_in_duration(ease_in)
         return build_replay_plan(motion, start, self.config.period, ease_in=ease_in,
-                                 lift=self.ease_out_lift, limits=self.replay_limits)
+                                 lift=self.ease_out_lift, limits=self.replay_limits,
+                                 prepared=prepared)
 
     def interrupt_replay(self) -> None:
         replay = self.replay
@@ -627,7 +702,7 @@ class BilateralControllerNode(Node):
             if goal_handle.is_cancel_requested and not self.replay_cancelled:
                 self.replay_cancelled = True
                 replay.abort_from(self.law.follower.position, self.config.period,
-                                  self.ease_out_lift, 0.3)
+                                  self.ease_out_lift, 0.3, limits=self.replay_limits)
             feedback = Replay.Feedback()
             feedback.progress = replay.progress
             if replay.position_error:

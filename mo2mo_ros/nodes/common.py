@@ -1,12 +1,15 @@
 """What every mo2mo_ros node shares: message conversions, the control-loop QoS, main()."""
 from __future__ import annotations
 
+import gc
+import math
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
-from typing import Callable
+from typing import Any, Callable
 
 from builtin_interfaces.msg import Time
 import numpy as np
@@ -89,6 +92,10 @@ def run_node(node_class, args=None, executor_class=None) -> None:
             nodes = list(made) if isinstance(made, (list, tuple)) else [made]
             for node in nodes:
                 executor.add_node(node)
+            # what start-up made (modules, nodes, the simulator) lives as long as the process: out
+            # of the collector's sight, a full collection (which stops every thread, the
+            # executor's too) only scans what came after: tens of ms instead of hundreds
+            gc.freeze()
             while not stop_requested and rclpy.ok():
                 executor.spin_once(timeout_sec=STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -189,6 +196,27 @@ class ReusedClock:
     def fill(self, stamp_ns: int) -> Clock:
         self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         return self.msg
+
+
+async def run_in_thread(node, work: Callable[[], Any], period: float = 0.01):
+    """In a coroutine callback: run work() in a worker thread and return its result (or raise
+    its exception) without blocking the executor, whose timers and services go on meanwhile.
+    The executor's own thread sees the outcome (polled every period s, as wait_for_condition
+    does), so this works on any executor."""
+    outcome = []
+
+    def run():
+        try:
+            outcome.append((True, work()))
+        except BaseException as error:  # noqa: BLE001 - handed to the awaiting coroutine
+            outcome.append((False, error))
+    worker = threading.Thread(target=run, name=f'{node.get_name()}-worker', daemon=True)
+    worker.start()
+    await wait_for_condition(node, lambda: bool(outcome), math.inf, period)
+    ok, value = outcome[0]
+    if not ok:
+        raise value
+    return value
 
 
 async def wait_for_condition(node, condition: Callable[[], bool], timeout: float,

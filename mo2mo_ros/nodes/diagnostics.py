@@ -102,6 +102,11 @@ class Diagnostics:
         self.last = status
 
 
+#: the stamp of the last period the controller answered [s]: how far the loop has run (sim time
+#: in lockstep), which is what a wait on the loop's work scales with (testing.graph.GraphWatch)
+LOOP_TIME_KEY = 'loop time [s]'
+
+
 def watch_controller(node) -> Diagnostics:
     """bilateral_controller's diagnostics, from the status it keeps (its hook: one line)."""
 
@@ -114,6 +119,7 @@ def watch_controller(node) -> Diagnostics:
         report.add('ready', node.ready)
         report.rate('periods/s', node.periods_answered)
         report.new('periods answered', node.periods_answered)
+        report.add(LOOP_TIME_KEY, max(node.last_stamp['follower'], 0) * 1e-9)
         if node.period_mismatch_logged:
             report.flag(ERROR, "period mismatch: the robots' control_period is not the controller's")
         if node.estopped:
