@@ -224,6 +224,7 @@ class TranslatorNode(Node):
         self.worker: threading.Thread | None = None
         self.working_on = ('', 0.0)  # (input bag, time.monotonic() at its start)
         self.closing = threading.Event()
+        self.writing = threading.Event()  # the worker is writing the output bag
         torch.set_num_threads(values['threads'])  # more only pays on an idle machine (train --threads)
         self.output_dir = Path(values['output_dir']).expanduser().resolve()
         self.models: dict[str, Translator] = {}
@@ -313,10 +314,14 @@ class TranslatorNode(Node):
             raise TranslationRequestError('the translator is shutting down: nothing written')
 
     def destroy_node(self):
+        """Stop a running request at its next step (it writes nothing then); one that is
+        writing its output is waited for, so that no half-written bag is left by the exit."""
         self.closing.set()
         worker = self.worker
         if worker is not None and worker.is_alive():
-            worker.join(timeout=10.0)  # its read is bounded; it stops at the next step
+            worker.join(timeout=10.0)  # reading is bounded by the limits; then it stops
+            if self.writing.is_set():
+                worker.join()  # bounded too: as many samples as were read
         return super().destroy_node()
 
     @staticmethod
@@ -380,12 +385,16 @@ class TranslatorNode(Node):
                   'source_skill': str(source_labels.get('skill', '')),
                   'model': str(model.path),
                   'model_sha256': model.sha256}
-        self.check_open()
-        # on the source's timeline, in its frame; a failed write (a full disk) removes what it
-        # made, the folders above the bag included, so that a retry may use the name
-        write_motion(output, translated, topic=topic, custom_data=custom,
-                     start_time_ns=motion.labels['start_time_ns'],
-                     frame_id=motion.labels['frame_id'] or None)
+        self.writing.set()
+        try:
+            self.check_open()
+            # on the source's timeline, in its frame; a failed write (a full disk) removes what
+            # it made, the folders above the bag included, so that a retry may use the name
+            write_motion(output, translated, topic=topic, custom_data=custom,
+                         start_time_ns=motion.labels['start_time_ns'],
+                         frame_id=motion.labels['frame_id'] or None)
+        finally:
+            self.writing.clear()
 
         response.summary = summary
         response.output_bag = str(output)
