@@ -1,3 +1,4 @@
+import gc
 import os
 import tempfile
 
@@ -7,6 +8,10 @@ import torch
 
 # torch's intra-op threads thrash on a busy 2-core machine (7-9x slower per batch than one)
 torch.set_num_threads(1)
+# what the imports made (torch, rclpy, mujoco: millions of objects) is kept out of the collector's
+# sight: a full collection, which stops the in-process graph's executor too, then scans only what
+# the tests made (as nodes.common.run_node does for a node's process)
+gc.freeze()
 
 # One private localhost DDS domain for the whole test run (subprocesses inherit it).
 DOMAIN_ID = isolated_ros_environment(int(os.environ['MO2MO_TEST_DOMAIN_ID'])

@@ -64,7 +64,8 @@ def test_graph_comes_up_ready_writes_and_stops_cleanly(ros, layout, tmp_path):
         handle = watch.send_goal(write, WriteCharacter.Goal(character='ju', skill='expert', seed=1),
                                  60, alive=alive)
         assert handle.accepted
-        result = watch.wait(handle.get_result_async(), 300, 'write result', alive=alive).result
+        result = watch.wait(handle.get_result_async(), 60, 'write result (loop time)',
+                            alive=alive).result
         assert result.success, result.message
         assert watch.ready, watch.status
     finally:

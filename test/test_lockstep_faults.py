@@ -71,7 +71,9 @@ def write_once(fraction: float, seed: int = 1):
         for role in ('leader', 'follower'):
             pause = probe.create_client(SetBool, f'/{role}/sim_robot/pause')
             assert ros.call(pause, SetBool.Request(data=False)).success
-        result = watch.wait(handle.get_result_async(), 600, 'write result').result
+        # 8.1 s of writing: the timeout counts the loop's own time (GraphWatch.wait), so a loaded
+        # machine that runs the loop slowly gets the wall time it needs
+        result = watch.wait(handle.get_result_async(), 60, 'write result').result
         assert result.success, result.message
         faults = sum((relay.total() for relay in relays), Counter())
         return ({t: dict(s) for t, s in samples.items()}, faults, nodes['controller'].periods_answered)

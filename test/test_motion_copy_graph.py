@@ -28,20 +28,27 @@ def params(**values):
 
 
 class StateLog:
-    """Collects RobotState messages of one topic as arrays."""
+    """Collects RobotState messages of one topic as arrays, one row per stamp: a state
+    re-announced while its answer is awaited (often, on a loaded machine) repeats its period's
+    sample and is kept once."""
 
     def __init__(self, node, topic):
-        self.rows = []
+        self.by_stamp = {}
         self.active = True
         node.create_subscription(RobotState, topic, self._on_msg, 1000)
 
     def _on_msg(self, msg):
         if self.active:
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            self.rows.append(np.concatenate([[stamp], msg.position, msg.external_force]))
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            self.by_stamp.setdefault(stamp, np.concatenate([[stamp * 1e-9], msg.position,
+                                                            msg.external_force]))
+
+    @property
+    def rows(self):
+        return [self.by_stamp[k] for k in sorted(self.by_stamp)]
 
     def clear(self):
-        self.rows = []
+        self.by_stamp = {}
 
     def array(self):
         return np.array(self.rows)
@@ -70,7 +77,8 @@ def graph(ros):
     probe = ros.node('graph_probe')
     watch = GraphWatch(probe)
     logs = {topic: StateLog(probe, topic)
-            for topic in ('/leader/state', '/follower/state', '/motion/leader')}
+            for topic in ('/leader/state', '/follower/state', '/motion/leader',
+                          '/motion/virtual_leader')}
     watch.wait_ready(60)
     wait_until(lambda: len(logs['/follower/state'].rows) > 50, 30, what='lockstep to run')
     probe.watch = watch
@@ -107,8 +115,9 @@ def test_bilateral_writing_is_transparent_then_motion_copy_reproduces_it(ros, gr
 
     saved = logs['/motion/leader'].motion()
     bag = write_motion(tmp_path / 'demo', saved)
-    logs['/follower/state'].clear()
-    logs['/follower/state'].active = True
+    for topic in ('/follower/state', '/motion/virtual_leader'):
+        logs[topic].clear()
+        logs[topic].active = True
     replay = run_action(ros, ActionClient(probe, Replay, '/bilateral_controller/replay'),
                         Replay.Goal(trajectory_bag=str(bag)), timeout=120, watch=probe.watch)
     assert replay.success, replay.message
@@ -121,11 +130,12 @@ def test_bilateral_writing_is_transparent_then_motion_copy_reproduces_it(ros, gr
     assert replay.rms_force_error[2] < 0.6, replay.rms_force_error
     assert max(replay.rms_force_error) < 3.0, replay.rms_force_error
 
-    # The follower's replay, aligned to the bilateral recording by its ease-in offset.
+    # The follower's replay, aligned to the bilateral recording from the first period of the
+    # saved trajectory (the first virtual leader sample), then one saved sample per period
     logs['/follower/state'].active = False
     replayed = logs['/follower/state'].array()
-    ease_in = 1000  # 1 s ease-in at 1 kHz, then one saved sample per period
-    replayed = replayed[ease_in:ease_in + n]
+    first = logs['/motion/virtual_leader'].array()[0, 0]
+    replayed = replayed[replayed[:, 0] >= first - 1e-6][:n]
     m = min(len(replayed), n)
     position_rms = np.sqrt(np.mean((replayed[:m, 1:4] - follower[:m, 1:4]) ** 2, axis=0))
     fz_rms = np.sqrt(np.mean((replayed[:m, 6] - follower[:m, 6]) ** 2))

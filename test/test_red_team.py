@@ -86,8 +86,9 @@ ZERO_FORCE_WITHIN = {'lockstep': 0.1,
                      # 1.09 s once beside a full test suite and a training run, load ~10)
                      'realtime': 3.0}
 #: an e-stop call to zero force on both robots [s] (held before the red team: 64 ms; measured
-#: here 2-85 ms in lockstep: the service round trip under load)
-ESTOP_WITHIN = {'lockstep': 0.25, 'realtime': 3.0}
+#: here 2-85 ms in lockstep: the service round trip under load; issue 19: 187 and 572 ms at load
+#: 7-11, then 212 driving commands, which the stream check below now refuses)
+ESTOP_WITHIN = {'lockstep': 0.1, 'realtime': 3.0}
 
 
 # --- 1. a stalled follower ------------------------------------------------------------------
@@ -99,9 +100,11 @@ def processes(sync_mode: str, log_dir: Path) -> dict:
                                       str(CONFIG_DIR / 'sim_leader.yaml'), *mode]),
              'follower': ('sim_robot', ['-r', '__ns:=/follower', '--params-file',
                                         str(CONFIG_DIR / 'sim_follower.yaml'), *mode]),
+             # (the 5 s watchdog would end bilateral mode when a loaded machine delays this
+             # test's checks of a SIGSTOPped follower by seconds; the hold is what is tested)
              'controller': ('bilateral_controller', ['--params-file',
                                                      str(CONFIG_DIR / 'bilateral_controller.yaml'),
-                                                     *mode])}
+                                                     *mode, '-p', 'watchdog_periods:=30000'])}
     if sync_mode == 'lockstep':
         specs['operator'] = ('operator', ['--params-file', str(CONFIG_DIR / 'operator.yaml')])
     return {name: NodeProcess(exe, args, log_dir / f'{name}.log')
@@ -162,10 +165,11 @@ def test_a_stalled_follower_gets_the_leader_zero_force_within_100_ms(ros, tmp_pa
         assert watch.status.mode == 'bilateral'
         if sync_mode == 'realtime':   # every leader state is answered with zero force
             bound = t_stop + ZERO_FORCE_WITHIN[sync_mode]
-            wait_until(lambda: any(t > bound + 0.2 for t, _ in commands['leader']), 10,
-                       what='0.2 s of leader commands held')
+            # (counted, not timed: a loaded machine runs the realtime leader at a few 100 Hz)
+            wait_until(lambda: len([t for t, _ in commands['leader'] if t > bound]) > 50, 30,
+                       what='50 leader commands held')
             late = [f for t, f in commands['leader'] if t > bound]
-            assert len(late) > 50 and all(f == (0.0, 0.0, 0.0) for f in late)
+            assert all(f == (0.0, 0.0, 0.0) for f in late)
 
         t_resume = time.time()
         os.killpg(follower, signal.SIGCONT)
@@ -180,12 +184,22 @@ def test_a_stalled_follower_gets_the_leader_zero_force_within_100_ms(ros, tmp_pa
         assert estop.wait_for_service(timeout_sec=10)
         t_estop = time.time()
         answer = ros.call(estop, Trigger.Request())
+        t_answered = time.time()     # the controller disabled the law before it answered
         assert answer.success and 'zero force' in answer.message
         for role in commands:
             wait_until(lambda role=role: zero_after(role, t_estop), 5, what=f'{role} zero force')
             latency = zero_after(role, t_estop)[0] - t_estop
             print(f'{sync_mode}: {role} zero force {latency * 1e3:.0f} ms after the e-stop call')
             assert latency < ESTOP_WITHIN[sync_mode], f'{role}: {latency * 1e3:.0f} ms'
+        # the stream, not only the reply: once the e-stop is answered nothing drives the robots
+        # until set_mode (a re-announced state got its cached, driving answer again). (The
+        # first zero force after the call may be a hold's, sent before the e-stop arrived.)
+        time.sleep(0.5)
+        t_resume = time.time()
+        for role in commands:
+            driving = [f for t, f in commands[role] if t_answered <= t < t_resume
+                       and f != (0.0, 0.0, 0.0)]
+            assert not driving, f'{role}: {len(driving)} driving commands after the e-stop'
         resume = ros.call(probe.create_client(SetMode, '/bilateral_controller/set_mode'),
                           SetMode.Request(mode='bilateral'))
         assert resume.success and resume.mode == 'bilateral'

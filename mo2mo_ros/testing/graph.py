@@ -10,6 +10,7 @@ import time
 import uuid
 
 from action_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Log
 from rclpy.action.client import ActionClient, ClientGoalHandle
 from rclpy.node import Node
@@ -18,6 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from mo2mo_msgs.msg import LoopStatus
 from unique_identifier_msgs.msg import UUID
 from mo2mo_ros.nodes.common import LATCHED_QOS
+from mo2mo_ros.nodes.diagnostics import LOOP_TIME_KEY, TOPIC as DIAGNOSTICS_TOPIC
 
 # what rcl's /rosout publishers offer (transient local, depth 1000): a late subscriber still
 # gets what was logged before it matched
@@ -33,6 +35,11 @@ RESUME_MARK = 'lockstep running again'
 STALL_GRACE_S = 15.0
 #: A goal request unanswered this long is sent again, with the same goal id [s]
 GOAL_RESEND_S = 3.0
+#: wait()'s timeout counts the loop's own time (the controller's answered stamps, from its
+#: /diagnostics) when it reports one: a loaded machine that runs the loop at a tenth of real time
+#: gets ten times the wall time. It fails all the same when the loop has not advanced for
+#: `timeout` of wall time, or after this many timeouts of wall time.
+WALL_BACKSTOP = 30.0
 
 
 class LoopStalled(RuntimeError):
@@ -55,8 +62,22 @@ class GraphWatch:
         self.pending: dict[str, tuple[float, str]] = {}   # node -> (when, report), not resumed
         self.paused = False   # the caller paused the sims: a silent loop is what it asked for
         self.status_topic = status_topic(namespace)
+        # the controller's diagnostics status (nodes/diagnostics.py names it by the node)
+        self.loop_status = f'{self.status_topic.rsplit("/", 1)[0].lstrip("/")}: control loop'
+        self.loop_time: float | None = None      # [s] of the last period answered
+        self.loop_advanced = 0.0                 # wall time it last grew
         node.create_subscription(LoopStatus, self.status_topic, self._on_status, LATCHED_QOS)
         node.create_subscription(Log, '/rosout', self._on_log, ROSOUT_QOS)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == self.loop_status:
+                value = next((v.value for v in status.values if v.key == LOOP_TIME_KEY), None)
+                if value is not None:
+                    if self.loop_time is None or float(value) > self.loop_time:
+                        self.loop_advanced = time.monotonic()
+                    self.loop_time = float(value)
 
     def _on_status(self, msg: LoopStatus) -> None:
         self.status = msg
@@ -100,13 +121,30 @@ class GraphWatch:
         return self.status
 
     def wait(self, future, timeout: float, what: str, alive=lambda: None):
-        """Block until an rclpy future is done; fails fast on a stall or a dead process."""
-        deadline = time.monotonic() + timeout
+        """Block until an rclpy future is done; fails fast on a stall or a dead process.
+
+        timeout [s] is of the loop's time while the controller reports it (WALL_BACKSTOP), of
+        wall time otherwise or while the loop does not advance."""
+        start = time.monotonic()
+        loop_start = self.loop_time
         while not future.done():
             self.check()
             alive()
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'no {what} after {timeout:.0f} s')
+            now = time.monotonic()
+            if loop_start is None:
+                loop_start = self.loop_time
+            if loop_start is None:
+                if now - start > timeout:
+                    raise TimeoutError(f'no {what} after {timeout:.0f} s')
+            elif self.loop_time - loop_start > timeout:
+                raise TimeoutError(f'no {what} after {timeout:.0f} s of loop time '
+                                   f'({now - start:.0f} s of wall time)')
+            elif now - start > WALL_BACKSTOP * timeout:
+                raise TimeoutError(f'no {what} after {now - start:.0f} s of wall time, in which '
+                                   f'the loop ran {self.loop_time - loop_start:.1f} s')
+            elif now - max(self.loop_advanced, start) > timeout and not self.paused:
+                raise TimeoutError(f'no {what}: the loop has not advanced for '
+                                   f'{now - max(self.loop_advanced, start):.0f} s')
             time.sleep(0.01)
         return future.result()
 
