@@ -10,7 +10,7 @@
     republish_period: 0.02
     stall_timeout: 1.0
     start_paused: false
-    max_hand_force: 50.0         # [N] per axis: hand force sensor range; a reading beyond it is a fault (zero force, warned)
+    max_hand_force: 50.0         # [N] per axis: hand force sensor range (ceiling 100); a reading beyond it is a fault (zero force, warned)
     max_step_periods: 100000     # ~/step refuses more periods than this
     home: [0.145, 0.055, 0.02]
     paper_stiffness: 1000.0      # [N/m] brush bristles + paper; modelled and tested 300..10000

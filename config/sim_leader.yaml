@@ -10,7 +10,7 @@
     republish_period: 0.02       # [s] lockstep: re-announce an unanswered state this often
     stall_timeout: 1.0           # [s] lockstep: warn when not advanced for this long
     start_paused: false          # true: wait for ~/pause false (or ~/step) before the first period
-    max_hand_force: 50.0         # [N] per axis: hand force sensor range; a reading beyond it is a fault (zero force, warned)
+    max_hand_force: 50.0         # [N] per axis: hand force sensor range (ceiling 100); a reading beyond it is a fault (zero force, warned)
     max_step_periods: 100000     # ~/step refuses more periods than this
     home: [0.145, 0.055, 0.02]   # [m] x, y, z of the brush tip at reset
     # Sensors as on hardware: the published state is what encoders and force sensor read

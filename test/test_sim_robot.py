@@ -267,6 +267,10 @@ def test_a_hand_force_beyond_the_sensor_range_is_a_fault_and_the_leader_stays(ro
     assert node.out_of_range_inputs == n and node.clamped_inputs == 0
     wait_until(lambda: any('beyond the sensor range' in m.msg and 'a fault' in m.msg
                            and m.level == Log.WARN for m in logs), 10, what='the fault warning')
+    # and no live set makes such a reading a force to act on again: the range has a ceiling
+    result = node.set_parameters([Parameter('max_hand_force', value=1e9)])[0]
+    assert not result.successful and 'max_hand_force' in result.reason
+    assert node.max_hand_force == MAX_HAND_FORCE
 
 
 def test_a_state_that_is_not_finite_is_never_published(ros):
@@ -317,7 +321,8 @@ def test_step_and_hand_limits_are_parameters_and_impossible_values_are_refused(r
     assert ros.call(pause, SetBool.Request(data=True)).success
     assert not ros.call(step, StepSimulation.Request(periods=51)).success
     assert ros.call(step, StepSimulation.Request(periods=50)).success
-    for name, value in (('max_step_periods', 0), ('max_hand_force', -1.0), ('max_hand_force', 0.0)):
+    for name, value in (('max_step_periods', 0), ('max_hand_force', -1.0), ('max_hand_force', 0.0),
+                        ('max_hand_force', 1e9)):
         with pytest.raises(ValueError, match=name):
             SimRobotNode(context=ros.context, namespace='refused',
                          parameter_overrides=[Parameter('role', value='leader'),

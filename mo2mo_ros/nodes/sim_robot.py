@@ -82,6 +82,10 @@ from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
 
 
+#: [N] ceiling of max_hand_force (the hand force sensor's range): a human hand on a brush robot
+#: pushes a few N, and the actuators' own limit is 60 N
+MAX_HAND_FORCE_CEILING = 100.0
+
 ROLE = Param('role', 'follower', 'which robot this is: the leader takes the hand wrench, the '
              'follower writes on the paper', choices=('leader', 'follower'))
 
@@ -126,8 +130,10 @@ def parameters(role: str) -> list[Param]:
         Param('ideal_sensors', False, "publish the simulator's ground truth instead of what the "
               'sensors read'),
         Param('max_hand_force', 50.0, "per-axis range of the hand force sensor: a reading beyond it "
-              'is a fault and that period gets zero hand force instead (as a NaN does)', 'N',
-              live=True, **positive),
+              'is a fault and that period gets zero hand force instead (as a NaN does); hard '
+              f'ceiling {MAX_HAND_FORCE_CEILING:g} N', 'N', live=True, high=MAX_HAND_FORCE_CEILING,
+              allowed_note='a writing hand pushes 1-5 N: a live set cannot make a 1e9 N reading '
+              'a force to act on again', **positive),
         Param('max_step_periods', 100000, '~/step refuses more periods than this', 'periods', low=1,
               live=True),
     ]
