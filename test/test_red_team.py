@@ -20,7 +20,7 @@ names the test of each (file::test):
    checkpoint asking for ngf = 1e6.
    - test_translator.py::test_bad_requests_are_refused_and_the_node_keeps_serving
 4. Long motions blocked the translator for hours.
-   - test_translator.py::test_a_ten_minute_recording_answers_in_well_under_a_minute,
+   - test_translator.py::test_a_ten_minute_recording_answers_in_a_few_times_its_reading_time,
      ::test_motions_longer_than_max_duration_are_refused_before_reading,
      ::test_a_failed_write_leaves_no_output_and_the_name_can_be_retried
 5. The recorder died inside ~/stop (a severity change; a full disk).
@@ -47,6 +47,27 @@ What held then and is kept: the translator's path, checkpoint (pickle) and NaN c
 (test_translator.py), recorder name checks and SIGKILL loss (test_recorder.py::test_killed_recorder),
 e-stop zero force on both robots (here, in the case 1 test), parameter type errors
 (test_parameters.py).
+
+Issue 19 (third pass), each case to its test:
+1, 2. A long replay bag froze the executor; a goal sent meanwhile was left unanswered and run
+   later: here test_a_long_replay_bag_is_read_off_the_executor_and_goals_stay_atomic (also an
+   e-stop and a cancel during the read, and replay_max_duration against a metadata claim).
+3. A cancel lifted out of the workspace: here test_a_cancelled_replay_lifts_inside_the_workspace;
+   the ease-in and ease-out are envelope-checked (test_safety.py bad_cases).
+4. Limits raised without bound live: here
+   test_no_safety_limit_can_be_raised_beyond_its_ceiling_while_running (BEYOND_CEILINGS).
+5. The translator unbounded on real-size input:
+   test_translator.py::test_inputs_beyond_the_bounds_are_refused_from_what_is_read,
+   ::test_a_second_request_is_refused_busy_at_once_and_the_node_answers_meanwhile;
+   test_bag_io.py::test_max_duration_is_judged_on_the_data_read_not_the_metadata.
+6. E-stop under load: the case 1 test asserts the command stream after the answer (nothing
+   drives a robot) and zero force within 100 ms in lockstep.
+7. test_recorder.py::test_labels_that_are_request_fields_and_a_bag_inside_a_bag_are_refused;
+   test_translator.py::test_bad_requests_are_refused_and_the_node_keeps_serving (output names,
+   a model that is no regular file); test_gan.py::test_a_zero_span_normaliser_and_files_that_are_not_files_are_refused;
+   test_bag_io.py::test_a_write_that_fails_part_way_leaves_nothing_it_made;
+   test_sim_robot.py::test_a_hand_force_beyond_the_sensor_range_is_a_fault_and_the_leader_stays;
+   the bag a full disk leaves: README (Bags), bag_recover.
 """
 import hashlib
 import os
