@@ -40,8 +40,12 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
     bags = {p.name: p for p in (out / 'bags').iterdir()}
     assert set(bags) == {'expert_ju_1', 'expert_ju_2', 'non-expert_ju_1', 'non-expert_ju_2',
                          'replay_generated_ju',
-                         # the unseen character (心, from KanjiVG): one trial each, replayed
-                         'expert_u5fc3_1', 'non-expert_u5fc3_1', 'replay_generated_u5fc3'}
+                         # the unseen character (心, from KanjiVG): one trial each, replayed,
+                         # and the two counterparts of its non-expert trial
+                         'expert_u5fc3_1', 'non-expert_u5fc3_1', 'replay_generated_u5fc3',
+                         'counterpart_non-expert_u5fc3_1_1', 'counterpart_non-expert_u5fc3_1_2'}
+    assert read_labels(bags['counterpart_non-expert_u5fc3_1_2'])['counterpart_of'] == \
+        'non-expert_u5fc3_1'
     assert read_labels(bags['non-expert_u5fc3_1'])['task'] == 'u5fc3'
     for name in ('expert_ju_2', 'non-expert_ju_1'):
         counts, _ = read_with_rosbags(typestore, bags[name])   # an independent reader
@@ -69,9 +73,14 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
         assert 0.005 < stats['coverage'] < 0.5, (png, stats)
     unseen = json.loads((out / 'dtw_table_u5fc3.json').read_text())
     assert np.all(np.isfinite(list(unseen['ratios']['generated'].values())))
+    paired = json.loads((out / 'dtw_table_paired_u5fc3.json').read_text())
+    assert paired['counterpart'] == 'counterpart_non-expert_u5fc3_1_1'
+    for name in ('generated', 'second counterpart', 'second counterpart, as written'):
+        assert np.all(np.isfinite(list(paired['ratios'][name].values()))), name
     report = (out / 'report.md').read_text()
     assert 'Table II' in report and 'calligraphy_robot.png' in report
     assert 'never saw' in report and 'unseen_u5fc3_robot.png' in report
+    assert '**gap closed, generated**' in report
     assert (out / 'gan' / 'loss_curves.png').is_file()
     # the model is trained on the protocol's bags, named one by one: not on the folder, which
     # also holds the unseen character's (a retrained model would have seen it)

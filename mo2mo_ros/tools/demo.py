@@ -403,21 +403,26 @@ def replay_translation(client: DemoClient, out: Path, generated: Path, redo: boo
 def unseen_character(client: DemoClient, out: Path, name: str, model: Path, redo: bool) -> dict:
     """Task from the input, skill from the model: a character the model never saw (config/
     evaluation.yaml's seeds), written once by each skill, the non-expert's translated and replayed
-    by the follower. Returns the trials and bags for the report."""
+    by the follower, and the non-expert trial's counterparts (the expert writing its task,
+    counterpart_seeds) for the paired reference. Returns the trials and bags for the report."""
     from mo2mo_ros.core.operator_model import find_character
     from mo2mo_ros.tools.characters import key
     from mo2mo_ros.tools.transfer import load_evaluation_config
-    seeds = load_evaluation_config()['evaluation_seeds']
+    evaluation = load_evaluation_config()
+    seeds = evaluation['evaluation_seeds']
     character = key(find_character(name))
     expert = Trial('expert', 1, character, seed=seeds['expert'][0])
     novice = Trial('non-expert', 1, character, seed=seeds['non_expert'][0])
+    paired = counterparts(novice, evaluation['counterpart_seeds'][:2])
     if record_trials(client, [expert, novice], out / 'bags', redo):
         redo = True
+    record_trials(client, paired, out / 'bags', redo)   # they change no translation
     generated = translate_heldout(client, out, novice, model, redo)
     replay = replay_translation(client, out, generated, redo,
                                 result_file=f'replay_result_{character}.json')
     return {'character': character, 'glyph': find_character(name).glyph, 'expert': expert,
-            'non-expert': novice, 'generated': generated, 'replay': replay}
+            'non-expert': novice, 'generated': generated, 'replay': replay,
+            'counterparts': paired}
 
 
 def pressing_force(motion: Motion) -> Motion:
@@ -477,7 +482,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
 
     unseen_lines = []
     if unseen:
-        unseen_lines = _unseen_section(out, unseen, figures)
+        unseen_lines = _unseen_section(out, unseen, figures, model)
     replay_result = json.loads((out / 'replay_result.json').read_text())
     lines = [
         '# mo2mo_ros demo report', '',
@@ -524,8 +529,9 @@ def calligraphy_table(paths: dict, figures: Path, prefix: str) -> list[str]:
             ' | '.join(f'![{name}](figures/{file})' for name, file in files.items())]
 
 
-def _unseen_section(out: Path, unseen: dict, figures: Path) -> list[str]:
-    """Report lines for the unseen character: its Table II and its calligraphy."""
+def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list[str]:
+    """Report lines for the unseen character: its Table II, the paired reference and its
+    calligraphy."""
     from mo2mo_ros.tools.evaluate import dtw_table, format_table
     bags = out / 'bags'
     character = unseen['character']
@@ -533,6 +539,7 @@ def _unseen_section(out: Path, unseen: dict, figures: Path) -> list[str]:
                       {'non-expert': read_motion(bags / unseen['non-expert'].bag_name),
                        'generated': read_motion(unseen['generated'])})
     (out / f'dtw_table_{character}.json').write_text(json.dumps(table, indent=1))
+    paired_lines = _paired_unseen(out, unseen, model)
     paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, '/follower/state'),
              'expert': read_motion(bags / unseen['expert'].bag_name, '/follower/state'),
              'robot': read_motion(unseen['replay'], '/follower/state')}
@@ -541,7 +548,47 @@ def _unseen_section(out: Path, unseen: dict, figures: Path) -> list[str]:
             'absent from training, translated and written by the follower (one trial each: '
             'for the mean over the held-out set, run `transfer`).', '', '```',
             format_table(table, title=f'Table II on {character}'), '```', '',
+            *paired_lines,
             *calligraphy_table(paths, figures, f'unseen_{character}_'), '']
+
+
+def _paired_unseen(out: Path, unseen: dict, model: Path) -> list[str]:
+    """The unseen character's translation against the counterpart of its non-expert trial
+    (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
+    counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
+    from mo2mo_ros.core.gan.translate import Translator
+    from mo2mo_ros.tools.evaluate import AXIS_LABELS
+    from mo2mo_ros.tools.transfer import FLOOR, FLOOR_AS_WRITTEN, gap_closed, score_trials
+    if not unseen.get('counterparts'):
+        return []
+    bags = out / 'bags'
+    novice = read_motion(bags / unseen['non-expert'].bag_name)
+    novice.labels['bag'] = unseen['non-expert'].bag_name
+    own = [read_motion(bags / t.bag_name) for t in unseen['counterparts']]
+    for trial, motion in zip(unseen['counterparts'], own):
+        motion.labels['bag'] = trial.bag_name
+    table, = score_trials({}, [], [novice], 100.0, Translator.load(model).config,
+                          extra={'generated': read_motion(unseen['generated'])},
+                          counterparts={novice.labels['bag']: own})['paired']
+    (out / f'dtw_table_paired_{unseen["character"]}.json').write_text(json.dumps(table, indent=1))
+    axes = list(AXIS_LABELS)
+    ratios = table['ratios']
+
+    def row(label, values):
+        return f'| {label} | ' + ' | '.join(f'{values[a]:.2f}' for a in axes) + ' |'
+    lines = ['Against the counterpart of this non-expert trial (the expert writing its very '
+             'task: placement and size), r = d(candidate, counterpart) / d(non-expert, '
+             'counterpart); the floor is a second counterpart (another jitter seed), gap closed '
+             '= (1 - r) / (1 - floor):', '',
+             '| | ' + ' | '.join(AXIS_LABELS[a] for a in axes) + ' |', '|---|' + '---|' * len(axes),
+             row('r, generated', ratios['generated'])]
+    if FLOOR in ratios:
+        lines += [row('r, second counterpart (floor, on the input\'s timeline)', ratios[FLOOR]),
+                  row('r, second counterpart as written', ratios[FLOOR_AS_WRITTEN]),
+                  row('**gap closed, generated**', {a: gap_closed(ratios['generated'][a],
+                                                                  ratios[FLOOR][a])
+                                                    for a in axes})]
+    return lines + ['']
 
 
 # ----------------------------------------------------------------------------------------------
