@@ -232,6 +232,18 @@ def test_a_stalled_follower_gets_the_leader_zero_force_within_100_ms(ros, tmp_pa
     assert set(codes.values()) == {0}, {n: nodes[n].log_tail() for n, c in codes.items() if c}
 
 
+def wait_for_progress(count, total: int, what: str, stall: float = 60.0) -> None:
+    """Wait until count() reaches total; TimeoutError only when it stops growing for `stall` s."""
+    last, since = count(), time.monotonic()
+    while last < total:
+        time.sleep(0.05)
+        now = count()
+        if now > last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since > stall:
+            raise TimeoutError(f'{what}: stuck at {last} of {total} for {stall:g} s')
+
+
 def pull_together(hold_timeout: float, periods: int = 800):
     """Both robots from stamp 0 (started paused, 2 cm apart, pulled together in bilateral mode):
     their states by stamp for `periods` periods, and the zero-force commands of holds heard."""
@@ -259,9 +271,9 @@ def pull_together(hold_timeout: float, periods: int = 800):
         for role in states:
             pause = probe.create_client(SetBool, f'/{role}/sim_robot/pause')
             assert ros.call(pause, SetBool.Request(data=False)).success
-        last = periods * 1_000_000
-        wait_until(lambda: all(last in log for log in states.values()), 60,
-                   what=f'{periods} periods')
+        # as long as the loop gets on (a loaded machine runs it at a few periods per second)
+        wait_for_progress(lambda: min((max(log, default=0) for log in states.values())) // 1_000_000,
+                          periods, f'{periods} periods')
         return ({role: [log[k * 1_000_000] for k in range(1, periods + 1)]
                  for role, log in states.items()}, len(held))
 

@@ -104,7 +104,8 @@ def test_two_pairs_write_at_once_each_its_own_character_without_cross_talk(ros):
     assert probe.count_publishers('/clock') == 1
     assert [i.node_namespace for i in probe.get_publishers_info_by_topic('/clock')] == ['/follower']
 
-    # both write at once
+    # both write at once (each result waited for on its pair's loop time: GraphWatch.wait)
+    watches = {ns: GraphWatch(probe, namespace=ns) for ns in PAIRS}
     handles = {ns: writers[ns].send_goal_async(WriteCharacter.Goal(character=c, skill='expert',
                                                                    seed=seed))
                for ns, (c, seed) in PAIRS.items()}
@@ -114,7 +115,7 @@ def test_two_pairs_write_at_once_each_its_own_character_without_cross_talk(ros):
     wait_until(lambda: all(o.plan is not None for o in operators.values()), 30,
                what='both operators writing at once')
     plans = {ns: o.plan for ns, o in operators.items()}   # what each pair's operator planned
-    results = {ns: result_of(h.get_result_async(), 180, f'{ns} write result').result
+    results = {ns: watches[ns].wait(h.get_result_async(), 180, f'{ns} write result').result
                for ns, h in handles.items()}
     for ns, result in results.items():
         assert result.success, (ns, result.message)
