@@ -135,6 +135,11 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     report = (out / 'transfer_report.md').read_text(encoding='utf-8')
     assert '## Paired reference' in report and '**gap closed, generated**' in report
     assert '## Paper metric' in report and '### generated' in report
+    # the skill card of the held-out character, measured from the motions, and its figure
+    assert '## Skill card of the held-out characters' in report and '| generated |' in report
+    card = json.loads((out / 'transfer.json').read_text())['skill_cards']
+    assert set(card) == {'u4e00', 'mean'} and 'ending_right' in card['mean']['counterpart']
+    assert (out / 'skill_card_u4e00.png').stat().st_size > 10_000
     # evaluate, given the held-out bags with their counterparts, scores the same pairs
     from mo2mo_ros.tools import evaluate
     held = ['expert_u4e00_1001', 'non-expert_u4e00_1001', 'counterpart_non-expert_u4e00_1001_1',

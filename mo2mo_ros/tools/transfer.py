@@ -401,6 +401,61 @@ def _motions(bags: Path, trials) -> dict:
     return found
 
 
+#: The skill card's columns the transfer report averages over the held-out characters
+CARD_KEYS = ('ending_right', 'one_contact', 'hesitations', 'blots', 'pressure_r', 'duration_s',
+             'jerk_rms', 'tremor_mm', 'pace_cv')
+
+
+def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, dict]:
+    """The skill card (core/skill_card) of each of `characters` that has counterparts: its
+    non-expert trials, their translations by `model` and their first counterparts, scored against
+    the counterpart, with a figure each (figures/skill_card_<character>.png); then the mean over
+    those characters of each label's CARD_KEYS (and of the ratios to the counterpart). Markdown
+    and {character: card data, 'mean': ...}."""
+    import numpy as np
+
+    from ..core.skill_card import METRICS, format_card, plot_card, skill_card
+    sections, data, rows = [], {}, {}
+    for character in characters:
+        motions = recorded.get(character)
+        if not motions or not motions['counterparts']:
+            continue
+        novices = [m for m in motions['non-expert'] if motions['counterparts'].get(m.labels['bag'])]
+        card = skill_card({'non-expert': novices,
+                           'generated': [model.translate(m) for m in novices],
+                           'counterpart': [motions['counterparts'][m.labels['bag']][0]
+                                           for m in novices]},
+                          character, reference_label='counterpart')
+        plot_card(card, figures / f'skill_card_{character}.png', title=character)
+        sections.append(f'### {character}\n\n{format_card(card)}')
+        data[character] = card.as_dict()
+        for label, entry in card.labels.items():
+            row = rows.setdefault(label, {})
+            for key in CARD_KEYS:
+                row.setdefault(key, []).append(entry.summary.get(key, np.nan))
+                if key in entry.versus:
+                    row.setdefault(f'{key} / counterpart', []).append(entry.versus[key])
+    if not rows:
+        return '', data
+    def mean_of(values):
+        finite = [v for v in values if np.isfinite(v)]
+        return float(np.mean(finite)) if finite else float('nan')
+    mean = {label: {k: mean_of(v) for k, v in row.items()} for label, row in rows.items()}
+    data['mean'] = mean
+    columns = [k for k in mean['counterpart'] if k in CARD_KEYS] + [
+        k for k in mean['generated'] if k not in CARD_KEYS]
+    head = [METRICS[k].title if k in METRICS else
+            f'{METRICS[k.split(" / ")[0]].title} / counterpart' for k in columns]
+    lines = [f'Skill card, mean over {len(data) - 1} held-out characters (core/skill_card; '
+             'measured from the motions alone, the counterpart as reference):', '',
+             '| label | ' + ' | '.join(head) + ' |', '|---' * (len(columns) + 1) + '|']
+    for label, values in mean.items():
+        lines.append(f'| {label} | ' + ' | '.join(
+            '' if k not in values or not np.isfinite(values[k]) else f'{values[k]:.3g}'
+            for k in columns) + ' |')
+    return '\n'.join(lines) + '\n\n' + '\n'.join(sections), data
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='transfer', description=__doc__.split('\n\n')[0])
     parser.add_argument('--output-dir', default='output/transfer', help='default: %(default)s')
@@ -492,15 +547,19 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(per_character, held_out)
     summary['model'] = str(model.path)
     paired_summary = summarise_paired(paired, held_out)
+    cards, card_data = skill_cards(recorded_eval, model, held_out, out)
     (out / 'transfer.json').write_text(json.dumps(
         {**summary, 'trials': per_character,
-         'paired': {**paired_summary, 'trials': paired}}, indent=1, default=float))
+         'paired': {**paired_summary, 'trials': paired}, 'skill_cards': card_data},
+        indent=1, default=float))
     report = format_report(summary, train_keys)
     if paired_summary['characters']:
         title, paper = report.split('\n', 1)
         report = (f'{title}\n\n' + format_paired_report(paired_summary)
                   + '\n## Paper metric: against the nearest expert trial of the character\n'
                   + paper.replace('\n## ', '\n### '))
+    if cards:
+        report += '\n## Skill card of the held-out characters\n\n' + cards + '\n'
     (out / 'transfer_report.md').write_text(report, encoding='utf-8')
     print(report)
     log(f'done in {(time.monotonic() - t_start) / 60:.1f} min: {out / "transfer_report.md"}')
