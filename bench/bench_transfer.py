@@ -34,10 +34,12 @@ from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: 
 from mo2mo_ros.core.gan.config import load_config  # noqa: E402
 from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
-from mo2mo_ros.core.operator_model import find_character, load_profiles, plan_writing  # noqa: E402
+from mo2mo_ros.core.operator_model import (find_character, load_profiles,  # noqa: E402
+                                            plan_counterpart, plan_writing)
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
-                                      epochs_for, format_report, load_evaluation_config,
-                                      score_character, summarise)
+                                      epochs_for, floor_for, format_paired_report, format_report,
+                                      load_evaluation_config, score_trials, skill_cards,
+                                      summarise, summarise_paired)
 
 TUNING_SEEDS = {'expert': [7001, 7002], 'non_expert': [7101, 7102]}
 #: The non-expert's shape errors that are the same in every trial (config/operator_profiles.yaml),
@@ -58,6 +60,21 @@ def trials(character: str, profile: str, seeds) -> list:
         motion.labels['bag'] = f'{character}/{profile}#{seed}'
         motions.append(motion)
     return motions
+
+
+def counterparts(character: str, seeds, jitter_seeds=(1, 2)) -> dict:
+    """{bag label of each non-expert trial: [its counterparts]} (operator_model.plan_counterpart,
+    recorded-like)."""
+    out = {}
+    for seed in seeds:
+        motions = []
+        for jitter in jitter_seeds:
+            plan = plan_counterpart(character, 'non_expert', seed, jitter, size=DEMO_SIZE,
+                                    origin=DEMO_ORIGIN, rest=DEMO_REST)
+            motions.append(recorded_like(plan))
+            motions[-1].labels['bag'] = f'{character}/counterpart#{seed}.{jitter}'
+        out[f'{character}/non_expert#{seed}'] = motions
+    return out
 
 
 class ShapeOracle:
@@ -117,13 +134,21 @@ def main(argv=None) -> int:
     if args.oracle:
         translators[ORACLE_SYSTEMATIC] = ShapeOracle(SYSTEMATIC_SHAPE)
         translators[ORACLE_BOTH] = ShapeOracle(SYSTEMATIC_SHAPE + RANDOM_SHAPE)
-    per_character = {}
+    per_character, paired, recorded = {}, {}, {}
     for character in [find_character(c).name for c in training] + held:
-        per_character[character] = score_character(
-            translators, trials(character, 'expert', seeds['expert']),
-            trials(character, 'non_expert', seeds['non_expert']), config.sample_rate_hz, config)
+        novices = trials(character, 'non_expert', seeds['non_expert'])
+        own = counterparts(character, seeds['non_expert'])
+        scored = score_trials(translators, trials(character, 'expert', seeds['expert']),
+                              novices, config.sample_rate_hz, config, counterparts=own)
+        per_character[character], paired[character] = scored['paper'], scored['paired']
+        recorded[character] = {'non-expert': novices, 'counterparts': own}
     print(format_report(summarise(per_character, held), training,
                         title=f'Transfer on recorded-like data ({args.seeds} seeds)'))
+    print(format_paired_report(summarise_paired(paired, held, floor_for(config))))
+    if GENERATED in translators:
+        cards, _ = skill_cards(recorded, translators[GENERATED], held,
+                               Path(tempfile.mkdtemp()))
+        print(cards.split('\n### ')[0])   # the mean over the characters, not each card
     return 0
 
 

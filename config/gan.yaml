@@ -25,6 +25,12 @@ time_warp: 0.15              # beyond the paper: every epoch, each training pair
 augment_rotation_deg: 0      # > 0: every epoch each training pair is also turned on the paper by a random
                              # angle within +-this (x-y and Fx-Fy together), so the model meets stroke
                              # directions the training characters lack; 0 = as recorded
+timeline: input              # input: the translation keeps the input's clock (paper: sample i of the output is
+                             # sample i of the input); expert: G also generates the expert's pace (the rate of
+                             # the expert's clock along the DTW pairing path) and the output is replayed on
+                             # that clock, so it drops the hesitations and lasts as long as an expert's
+lateral_force: generated     # generated: Fx, Fy as G generates them; dynamics: from the output's own motion,
+                             # F = m a + b v + mu |Fz| v/|v| fitted on the training experts (core/gan/dynamics)
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's

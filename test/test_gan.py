@@ -16,12 +16,12 @@ from safetensors.torch import save_file
 from mo2mo_ros.core.gan import networks
 from mo2mo_ros.core.gan.checkpoint import load_checkpoint, load_generator, save_checkpoint
 from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.dataset import (ShapeMap, align_onto, build_paired_dataset,
-                                        pair_with_experts, random_time_warp, stroke_heading,
-                                        turn_lateral_force)
+from mo2mo_ros.core.gan.dataset import (PACE_SCALE, ShapeMap, align_onto, alignment_map,
+                                        build_paired_dataset, pace_of, pair_with_experts,
+                                        random_time_warp, stroke_heading, turn_lateral_force)
 from mo2mo_ros.core.gan.model import Pix2Pix1d
 from mo2mo_ros.core.gan.trainer import LAST_CHECKPOINT, train
-from mo2mo_ros.core.gan.translate import Translator
+from mo2mo_ros.core.gan.translate import Translator, retime
 from mo2mo_ros.core.motion import Motion
 
 from synthetic_strokes import demonstrations
@@ -214,6 +214,86 @@ def test_time_warp_keeps_pairs_aligned_and_is_reproducible(config, demos):
     assert torch.equal(first, dataset.inputs)
     dataset.rewarp(np.random.default_rng(8))
     assert first.shape != dataset.inputs.shape or not torch.equal(first, dataset.inputs)
+
+
+def test_pace_is_the_experts_clock_along_the_input_and_retime_replays_it():
+    # `slow` is `fast` played at 1/1.7 of its speed, with a 1 s stop in the middle: along slow,
+    # the expert (fast) advances 1/1.7 samples per sample, and none while slow stops
+    rate = 100.0
+    t_fast = np.arange(0, 4, 0.01)
+    shape = lambda t: np.stack([np.sin(t), np.cos(0.7 * t), 0.01 * np.sin(2 * t)], 1) * 0.05
+    fast = Motion(t_fast, shape(t_fast), shape(t_fast) * 40)
+    clock = np.concatenate([np.linspace(0, 2, int(1.7 * 200), endpoint=False),
+                            np.full(100, 2.0), np.linspace(2, 4, int(1.7 * 200))])
+    slow = Motion(np.arange(len(clock)) / rate, shape(clock), shape(clock) * 40)
+    *_, index = alignment_map(slow, fast, smoothing=9)
+    pace = pace_of(index, rate)
+    moving = np.r_[50:290, 490:730]
+    assert abs(np.median(pace[moving]) - 1 / 1.7) < 0.05
+    assert np.median(pace[350:430]) < 0.05                      # the stop: the expert went on
+    assert 0 <= pace.min() and pace.max() <= PACE_SCALE
+    # replayed on the expert's clock, the slow motion is the fast one again, stop dropped
+    retimed = retime(slow.channels(), pace, rate)
+    assert abs(len(retimed) - len(fast)) < 0.03 * len(fast)
+    fast_again = Motion.from_channels(np.arange(len(retimed)) / rate, retimed)
+    error = np.sqrt(np.mean((fast_again.at_times(t_fast).position - fast.position) ** 2))
+    assert error < 0.002                                           # 2 mm rms on a 5 cm path
+    # pace 0.5 everywhere: half as long; pace 0 is still a clock that runs forward
+    assert abs(len(retime(slow.channels(), np.full(len(slow), 0.5), rate)) - len(slow) / 2) <= 1
+    assert len(retime(slow.channels(), np.zeros(len(slow)), rate)) >= 2
+
+
+def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(tmp_path, config,
+                                                                               demos):
+    experts, novices = demos   # non-experts 1.3x slower
+    timed = config.replace(timeline='expert')
+    dataset = build_paired_dataset(experts, novices, timed)
+    assert dataset.inputs.shape[1] == dataset.targets.shape[1] == 7
+    assert torch.allclose(dataset.inputs[:, 6], torch.tensor(1 / PACE_SCALE))   # identity pace
+    assert 0.6 < float(dataset.targets[:, 6].mean()) * PACE_SCALE < 0.95  # expert 1.3x faster
+    dataset.rewarp(np.random.default_rng(3))                                      # warped too
+    assert dataset.inputs.shape[1] == 7
+    result = train(experts, novices, timed.replace(epochs=12, epochs_decay=2), tmp_path,
+                   progress=False)
+    model = Translator.load(result.checkpoint_path)
+    assert model.config.timeline == 'expert'
+    novice = novices[-1]
+    out = model.translate(novice)
+    assert out.labels['timeline'] == 'expert' and out.t[0] == novice.t[0]
+    assert np.allclose(np.diff(out.t), np.diff(novice.t).mean())   # the input's sample rate
+    expert_s = np.mean([m.duration for m in experts])
+    # an expert's duration, not the input's
+    assert abs(out.duration - expert_s) < 0.5 * abs(novice.duration - expert_s)
+    assert np.isfinite(out.channels()).all()
+    # the paper's setup stays: timeline input keeps the input's stamps
+    assert Translator.load(train(experts, novices, config.replace(epochs=1, epochs_decay=0),
+                                 tmp_path / 'input', progress=False).checkpoint_path
+                           ).translate(novice).t.tolist() == novice.t.tolist()
+
+
+def test_lateral_force_from_dynamics_recovers_mass_damping_and_friction(tmp_path, config, demos):
+    from mo2mo_ros.core.gan.dynamics import LateralForce, features
+    rate = 100.0
+    t = np.arange(0, 6, 1 / rate)
+    xy = 0.04 * np.stack([np.sin(1.3 * t), np.sin(0.9 * t + 1)], 1)
+    fz = -2.0 - np.sin(t)
+    channels = np.column_stack([xy, np.zeros(len(t)), np.zeros((len(t), 2)), fz])
+    channels[:, 3:5] = features(channels, rate) @ np.array([1.9, 0.4, 0.2])
+    fitted = LateralForce.fit([channels], rate)
+    assert np.allclose(fitted.coefficients, [1.9, 0.4, 0.2], rtol=1e-6) and fitted.r2 > 0.999
+    assert np.allclose(fitted.apply(channels * [1, 1, 1, 0, 0, 1], rate), channels)
+    with pytest.raises(ValueError, match='3 finite'):
+        LateralForce.from_dict({'coefficients': [1.0, float('nan'), 0.0]})
+    # fitted on the training experts, kept in the checkpoint, applied to what is generated
+    experts, novices = demos
+    result = train(experts, novices, config.replace(epochs=1, epochs_decay=0,
+                                                    lateral_force='dynamics'), tmp_path,
+                   progress=False)
+    model = Translator.load(result.checkpoint_path)
+    assert model.normaliser.lateral_force is not None
+    out = model.translate(novices[0]).resampled(rate)
+    assert np.allclose(out.force[5:-5, :2], model.normaliser.lateral_force.predict(
+        out.channels(), rate)[5:-5], atol=0.2)
 
 
 def test_dataset_windows(config, demos):

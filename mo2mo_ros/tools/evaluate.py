@@ -120,7 +120,7 @@ def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion
     counterparts: {non-expert bag label: [its counterparts, the reference first]}: also
     'paired', the tables against the counterpart with their summary (transfer.summarise_paired).
     """
-    from .transfer import score_trials, summarise_paired
+    from .transfer import floor_for, score_trials, summarise_paired
     scored = score_trials({'generated': translator}, experts, non_experts,
                           translator.config.sample_rate_hz, translator.config, extra=extra,
                           counterparts=counterparts)
@@ -132,7 +132,8 @@ def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion
         for table in scored['paired']:
             by_task.setdefault(table['task'], []).append(table)
         result['paired'] = {'trials': scored['paired'],
-                            **summarise_paired(by_task, held_out=list(by_task))}
+                            **summarise_paired(by_task, list(by_task),
+                                               floor_for(translator.config))}
     return result
 
 

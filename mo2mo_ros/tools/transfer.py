@@ -190,6 +190,12 @@ def score_trials(translators: dict, experts: list[Motion], non_experts: list[Mot
     return {'paper': paper, 'paired': paired}
 
 
+def floor_for(config) -> str:
+    """The paired floor a model is judged against: the second counterpart on the input's
+    timeline (FLOOR) or, for a model on the expert's timeline (GanConfig.timeline), as written."""
+    return FLOOR_AS_WRITTEN if getattr(config, 'timeline', 'input') == 'expert' else FLOOR
+
+
 def gap_closed(ratio: float, floor: float) -> float:
     """Share of the gap between the non-expert (ratio 1) and the floor that a ratio closes,
     (1 - ratio) / (1 - floor): 1 at the floor, 0 at the non-expert, < 0 farther than it; NaN
@@ -197,19 +203,22 @@ def gap_closed(ratio: float, floor: float) -> float:
     return (1 - ratio) / (1 - floor) if floor < 1 else float('nan')
 
 
-def summarise_paired(per_character: dict, held_out: list[str]) -> dict:
+def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOOR) -> dict:
     """summarise() of the paired tables, with 'gap_closed': {character: {candidate: {axis:
     share}}} from each character's mean ratios and FLOOR's, and 'held_out_gap' from the
     held-out means; verdict against TARGET_GAP_MEAN / TARGET_GAP_EACH, worst character and
-    trial per axis."""
+    trial per axis. `floor`: FLOOR for translations on the input's timeline, FLOOR_AS_WRITTEN
+    for those on the expert's (GanConfig.timeline), whose length is the expert's: DTW distance
+    sums along the path, so a floor of the input's length would flatter them."""
     summary = summarise({c: t for c, t in per_character.items() if t}, held_out)
     summary.pop('verdict')
     summary['targets'] = {'gap_mean': TARGET_GAP_MEAN, 'gap_each': TARGET_GAP_EACH}
+    summary['floor'] = floor
 
     def gaps(ratios: dict) -> dict:
-        if FLOOR not in ratios:
+        if floor not in ratios:
             return {}
-        return {name: {a: gap_closed(r[a], ratios[FLOOR][a]) for a in AXES}
+        return {name: {a: gap_closed(r[a], ratios[floor][a]) for a in AXES}
                 for name, r in ratios.items() if name not in (FLOOR, FLOOR_AS_WRITTEN)}
     summary['gap_closed'] = {c: gaps({n: v['mean'] for n, v in r.items() if n != 'distances'})
                              for c, r in summary['characters'].items()}
@@ -218,12 +227,12 @@ def summarise_paired(per_character: dict, held_out: list[str]) -> dict:
     summary['held_out_gap'] = {}
     for name in summary['held_out_mean']:
         having = [c for c in held if name in summary['characters'][c]
-                  and FLOOR in summary['characters'][c]]
+                  and floor in summary['characters'][c]]
         if name in (FLOOR, FLOOR_AS_WRITTEN) or not having:
             continue
         summary['held_out_gap'][name] = {a: gap_closed(
             np.mean([summary['characters'][c][name]['mean'][a] for c in having]),
-            np.mean([summary['characters'][c][FLOOR]['mean'][a] for c in having])) for a in AXES}
+            np.mean([summary['characters'][c][floor]['mean'][a] for c in having])) for a in AXES}
     training = [c for c in summary['characters'] if c not in held]
     if training and all(n in summary['characters'][c] for c in training
                         for n in (GENERATED, COPIED)):
@@ -320,13 +329,16 @@ def format_paired_report(summary: dict) -> str:
              'size, operator_model.TrialTask) with its own skill and jitter. r = d(candidate, '
              'counterpart) / d(non-expert, counterpart) per axis (ratio of the mean distances '
              'per character, then the mean over characters); the floor is the second '
-             'counterpart (another jitter seed) on the input\'s timeline, as translations are; '
-             'gap closed = (1 - r) / (1 - floor).', '',
+             'counterpart (another jitter seed), ' + (
+                 'as written (the translation runs on the expert\'s timeline)'
+                 if summary.get('floor') == FLOOR_AS_WRITTEN else
+                 'on the input\'s timeline, as translations are') +
+             '; gap closed = (1 - r) / (1 - floor).', '',
              f'### Mean over {count} held-out characters', '', f'| | {axes} |',
              '|---|' + '---|' * len(AXES)]
     for name, ratios in summary['held_out_mean'].items():
         having = sum(name in characters[c] for c in held)
-        label = (f'r, {name}' + (' (floor)' if name == FLOOR else '')
+        label = (f'r, {name}' + (' (floor)' if name == summary.get('floor', FLOOR) else '')
                  + (f' ({having} of {count})' if having != count else ''))
         lines.append(row(label, ratios))
     for name, gaps in summary['held_out_gap'].items():
@@ -546,7 +558,7 @@ def main(argv: list[str] | None = None) -> int:
                     for name, ratios in mean_table(tables)['ratios'].items()))
     summary = summarise(per_character, held_out)
     summary['model'] = str(model.path)
-    paired_summary = summarise_paired(paired, held_out)
+    paired_summary = summarise_paired(paired, held_out, floor_for(model.config))
     cards, card_data = skill_cards(recorded_eval, model, held_out, out)
     (out / 'transfer.json').write_text(json.dumps(
         {**summary, 'trials': per_character,

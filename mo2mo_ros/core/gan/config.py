@@ -21,6 +21,8 @@ POSITION_AXES = ('x', 'y', 'z')
 POSITION_FRAMES = ('absolute', 'window')
 SHAPE_CORRECTIONS = ('none', 'affine')
 FORCE_FRAMES = ('paper', 'stroke')
+TIMELINES = ('input', 'expert')
+LATERAL_FORCES = ('generated', 'dynamics')
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,8 @@ class GanConfig:
     trim_idle_s: float | None
     time_warp: float
     augment_rotation_deg: float
+    timeline: str
+    lateral_force: str
     # normalisation
     position_scaling: str
     position_frame: str
@@ -96,6 +100,10 @@ class GanConfig:
             problems.append(f'shape_correction must be one of {SHAPE_CORRECTIONS}')
         if self.force_frame not in FORCE_FRAMES:
             problems.append(f'force_frame must be one of {FORCE_FRAMES}')
+        if self.timeline not in TIMELINES:
+            problems.append(f'timeline must be one of {TIMELINES}')
+        if self.lateral_force not in LATERAL_FORCES:
+            problems.append(f'lateral_force must be one of {LATERAL_FORCES}')
         if self.upsampling not in UPSAMPLINGS:
             problems.append(f'upsampling must be one of {UPSAMPLINGS}')
         if self.pairing not in PAIRINGS:

@@ -9,6 +9,8 @@
    press-in and lift, where x-y stand still, are aligned too), so sample i of both corresponds
    in the motion (same place in the character), not in clock time; smoothly interpolated with
    config.alignment_smoothing_s > 0.
+   With config.timeline 'expert' the target also holds the expert's pace (pace_of): how many
+   expert samples the path advances per non-expert sample, which translate.retime replays.
 4. Both are normalised per channel (see Normaliser) and cut into windows of n samples, step d;
    with config.time_warp > 0 the trainer cuts each epoch's windows from randomly re-paced
    copies of the pairs instead (PairedWindowDataset.rewarp).
@@ -25,6 +27,7 @@ from .. import dtw
 from ..motion import AXES, Motion
 from ..windowing import MIN_SPAN, MinMax, cut_windows, window_anchors
 from .config import GanConfig
+from .dynamics import LateralForce
 
 
 #: A sample is on the paper (for ShapeMap) when its z is within this of the motion's lowest z [m]:
@@ -151,9 +154,10 @@ class Normaliser:
 
     def __init__(self, modes, dataset_bounds: MinMax | None = None,
                  shape_map: ShapeMap | None = None, force_frame: str = 'paper',
-                 rate_hz: float | None = None):
+                 rate_hz: float | None = None, lateral_force: LateralForce | None = None):
         self.modes = tuple(modes)
         self.shape_map = shape_map  # applied to an input before it is normalised
+        self.lateral_force = lateral_force  # replaces the generated Fx, Fy (config.lateral_force)
         self.force_frame, self.rate_hz = force_frame, rate_hz
         if force_frame not in ('paper', 'stroke'):
             raise ValueError(f'unknown force frame {force_frame!r}')
@@ -229,14 +233,18 @@ class Normaliser:
                 'force_frame': self.force_frame, 'rate_hz': self.rate_hz}
         if self.shape_map is not None:
             data['shape_map'] = self.shape_map.to_dict()
+        if self.lateral_force is not None:
+            data['lateral_force'] = self.lateral_force.to_dict()
         return data
 
     @classmethod
     def from_dict(cls, data: dict) -> 'Normaliser':
         bounds, shape = data.get('dataset_bounds'), data.get('shape_map')
+        lateral = data.get('lateral_force')
         normaliser = cls(data['modes'], MinMax.from_dict(bounds) if bounds is not None else None,
                          ShapeMap.from_dict(shape) if shape is not None else None,
-                         data.get('force_frame', 'paper'), data.get('rate_hz'))
+                         data.get('force_frame', 'paper'), data.get('rate_hz'),
+                         LateralForce.from_dict(lateral) if lateral is not None else None)
         normaliser.check_spans()  # what a checkpoint holds: never scale by 1 / 0
         return normaliser
 
@@ -299,10 +307,30 @@ def pair_with_experts(non_expert: list[Motion], expert: list[Motion],
     return pairs
 
 
+def alignment_map(reference: Motion, other: Motion, window: int | None = None,
+                  axes=dtw.ALIGNMENT_AXES, smoothing: int = 0) -> tuple:
+    """The joint DTW path of `reference` and `other` on the position `axes` (squared Euclidean
+    distance of the samples, in metres) as (idx_ref, idx_other, index): index is the mean
+    `other` sample per `reference` sample, a non-decreasing map, averaged over `smoothing`
+    samples when > 0 (see align_onto)."""
+    columns = [AXES.index(axis) for axis in axes]
+    idx_ref, idx_other = dtw.path(reference.channels()[:, columns],
+                                  other.channels()[:, columns], window)
+    counts = np.bincount(idx_ref, minlength=len(reference))
+    index = np.bincount(idx_ref, weights=idx_other, minlength=len(reference)) / counts
+    if smoothing > 0:
+        # point-symmetric padding keeps the map non-decreasing and its slope at both ends
+        padded = np.pad(index, (smoothing // 2, smoothing - 1 - smoothing // 2), mode='reflect',
+                        reflect_type='odd')
+        index = np.clip(np.convolve(padded, np.full(smoothing, 1.0 / smoothing), mode='valid'),
+                        0, len(other) - 1)
+    return idx_ref, idx_other, index
+
+
 def align_onto(reference: Motion, other: Motion, window: int | None = None,
                axes=dtw.ALIGNMENT_AXES, smoothing: int = 0) -> Motion:
     """`other` re-timed onto `reference`'s time stamps along their joint DTW path on the
-    position `axes` (default x, y; squared Euclidean distance of the samples, in metres).
+    position `axes` (default x, y; alignment_map).
 
     smoothing = 0: where the path maps one reference sample to several samples of `other`
     (other lingers), their mean is taken; where it maps several reference samples to one
@@ -312,24 +340,48 @@ def align_onto(reference: Motion, other: Motion, window: int | None = None,
     faster `other` is stretched smoothly instead of in steps (the steps would be high-frequency
     content of the training target, which the generator learns to imitate as jitter).
     """
-    columns = [AXES.index(axis) for axis in axes]
-    idx_ref, idx_other = dtw.path(reference.channels()[:, columns],
-                                  other.channels()[:, columns], window)
-    counts = np.bincount(idx_ref, minlength=len(reference))
+    return aligned_along(reference, other, alignment_map(reference, other, window, axes,
+                                                         smoothing), smoothing)
+
+
+def aligned_along(reference: Motion, other: Motion, mapping: tuple, smoothing: int) -> Motion:
+    """align_onto along a given alignment_map (its smoothing the same)."""
+    idx_ref, idx_other, index = mapping
     labels = {**other.labels, 'aligned_to': reference.labels.get('trial')}
     if smoothing <= 0:
+        counts = np.bincount(idx_ref, minlength=len(reference))
         channels = other.channels()[idx_other]
         aligned = np.stack([np.bincount(idx_ref, weights=channels[:, k],
                                         minlength=len(reference))
                             for k in range(channels.shape[1])], axis=1) / counts[:, None]
         return Motion.from_channels(reference.t, aligned, labels)
-    index = np.bincount(idx_ref, weights=idx_other, minlength=len(reference)) / counts
-    # point-symmetric padding keeps the map non-decreasing and its slope at both ends
-    padded = np.pad(index, (smoothing // 2, smoothing - 1 - smoothing // 2), mode='reflect',
-                    reflect_type='odd')
-    index = np.clip(np.convolve(padded, np.full(smoothing, 1.0 / smoothing), mode='valid'),
-                    0, len(other) - 1)
     return Motion.from_channels(reference.t, resample_at(other.channels(), index), labels)
+
+
+#: The pace channel stores pace / PACE_SCALE: paces in [0, PACE_SCALE] fill the unit range,
+#: the identity pace 1 (the input's own, given to the generator) is 1 / PACE_SCALE.
+PACE_SCALE = 4.0
+#: The pace target is the slope of the alignment map averaged over a Gaussian of this standard
+#: deviation [s]: the DTW path's single steps are no pace.
+PACE_SMOOTHING_S = 0.05
+
+
+def with_pace(channels: np.ndarray, pace: np.ndarray) -> np.ndarray:
+    """(N, C + 1): normalised channels with the pace channel appended."""
+    return np.column_stack([channels, np.asarray(pace, float) / PACE_SCALE])
+
+
+def pace_of(index: np.ndarray, rate_hz: float) -> np.ndarray:
+    """(N,) the expert's pace along a non-expert motion: the slope of the alignment map `index`
+    (expert samples per non-expert sample; 0 where the non-expert lingers and the expert did
+    not, 0.5 where the expert took half the time), smoothed, within [0, PACE_SCALE]."""
+    slope = np.gradient(np.asarray(index, float)) if len(index) > 1 else np.ones(len(index))
+    sigma = PACE_SMOOTHING_S * rate_hz
+    if sigma > 0.5:
+        half = int(np.ceil(3 * sigma))
+        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
+        slope = np.convolve(np.pad(slope, half, mode='edge'), kernel / kernel.sum(), 'valid')
+    return np.clip(slope, 0.0, PACE_SCALE)
 
 
 def random_time_warp(length: int, strength: float, rate_hz: float,
@@ -358,24 +410,30 @@ def resample_at(channels: np.ndarray, positions: np.ndarray) -> np.ndarray:
 
 
 class PairedWindowDataset(Dataset):
-    """Windows A (non-expert) and B (aligned expert), float32 tensors (W, 6, n) in [0, 1].
+    """Windows A (non-expert) and B (aligned expert), float32 tensors (W, C, n) in [0, 1]:
+    C = 6, or 7 with `paces` (config.timeline 'expert': A carries the identity pace, B the
+    expert's, see pace_of).
 
     Keeps the full normalised pairs (`sequences`) so that `rewarp` can cut a fresh set of
     windows from randomly time-warped copies (config.time_warp, beyond the paper).
     """
 
     def __init__(self, sequences: list[tuple[np.ndarray, np.ndarray]], pairs: list[Pair],
-                 normaliser: Normaliser, config: GanConfig, physical=None):
+                 normaliser: Normaliser, config: GanConfig, physical=None, paces=None):
         self.sequences = sequences  # (non-expert, aligned expert) (N, 6) arrays, one per pair
         self.physical = physical    # the same in physical units (for rotated copies)
+        self.paces = paces          # the expert's pace along each pair's non-expert, or None
         self.pairs = pairs
         self.normaliser = normaliser
         self.config = config
-        self._cut(sequences)
+        self._cut(sequences, paces)
 
-    def _cut(self, sequences):
+    def _cut(self, sequences, paces=None):
         inputs, targets, sources = [], [], []
-        for (a, b), pair in zip(sequences, self.pairs):
+        paces = paces if paces is not None else [None] * len(sequences)
+        for (a, b), pace, pair in zip(sequences, paces, self.pairs):
+            if pace is not None:   # the generator is given the identity pace (translate)
+                a, b = with_pace(a, np.ones(len(a))), with_pace(b, pace)
             windows_a, _ = cut_windows(a, self.config.window, self.config.train_window_step)
             windows_b, _ = cut_windows(b, self.config.window, self.config.train_window_step)
             anchors = window_anchors(windows_a, self.config.position_frame)
@@ -394,22 +452,28 @@ class PairedWindowDataset(Dataset):
         """Replace the windows by windows of the pairs replayed at a random pace: the same
         warp for a non-expert and its aligned expert, so they stay aligned. The non-expert's
         pace surges and drags differently in every trial; the warp teaches the generator
-        that pace, unlike the shape, is not what tells it where in the character it is."""
+        that pace, unlike the shape, is not what tells it where in the character it is. The
+        expert's pace along a warped non-expert is its pace there times the warp's slope."""
         sequences = self.sequences
         if self.config.augment_rotation_deg > 0 and self.physical is not None:
             sequences = [self._rotated(a, b, rng) for a, b in self.physical]
         if self.config.time_warp <= 0:
-            self._cut(sequences)
+            self._cut(sequences, self.paces)
             return
-        warped = []
-        for a, b in sequences:
+        warped, paces = [], []
+        for k, (a, b) in enumerate(sequences):
+            pace = None if self.paces is None else self.paces[k]
             positions = random_time_warp(len(a), self.config.time_warp,
                                          self.config.sample_rate_hz, rng)
             if len(positions) < self.config.window:  # warped shorter than a window: as is
                 warped.append((a, b))
             else:
                 warped.append((resample_at(a, positions), resample_at(b, positions)))
-        self._cut(warped)
+                if pace is not None:
+                    pace = np.clip(np.interp(positions, np.arange(len(pace)), pace)
+                                   * np.gradient(positions), 0.0, PACE_SCALE)
+            paces.append(pace)
+        self._cut(warped, None if self.paces is None else paces)
 
     def _rotated(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
         """A pair turned on the paper by one random angle (uniform within
@@ -455,14 +519,20 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
 
     window = config.dtw_window_samples
     pairs = pair_with_experts(non_expert, expert, window, config.pairing)
-    physical = []
+    physical, paces = [], []
     for pair in pairs:
         novice = non_expert[pair.non_expert_index]
-        master = align_onto(novice, expert[pair.expert_index], window, config.alignment_axes,
-                            config.alignment_smoothing_samples)
+        smoothing = config.alignment_smoothing_samples
+        mapping = alignment_map(novice, expert[pair.expert_index], window,
+                                config.alignment_axes, smoothing)
+        master = aligned_along(novice, expert[pair.expert_index], mapping, smoothing)
         physical.append((novice.channels(), master.channels()))
+        paces.append(pace_of(mapping[2], config.sample_rate_hz))
     if config.shape_correction == 'affine' and normaliser.shape_map is None:
         normaliser.shape_map = ShapeMap.fit(physical)
+    if config.lateral_force == 'dynamics' and normaliser.lateral_force is None:
+        normaliser.lateral_force = LateralForce.fit([m.channels() for m in expert],
+                                                    config.sample_rate_hz)
     sequences, prepared = [], []
     for novice, master in physical:
         novice = normaliser.prepare_input(novice)
@@ -470,7 +540,8 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
         prepared.append((novice, master))
         sequences.append((normaliser.stats_for(novice).normalise(novice),
                           normaliser.stats_for(master).normalise(master)))
-    return PairedWindowDataset(sequences, pairs, normaliser, config, prepared)
+    return PairedWindowDataset(sequences, pairs, normaliser, config, prepared,
+                               paces if config.timeline == 'expert' else None)
 
 
 def _describe(motion: Motion) -> str:

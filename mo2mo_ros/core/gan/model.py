@@ -29,7 +29,7 @@ class Pix2Pix1d:
         # pix2pix 'linear' policy: constant for `epochs`, then linearly to 0 over `epochs_decay`.
         self.schedulers = [torch.optim.lr_scheduler.LambdaLR(o, self._lr_factor)
                            for o in self.optimizers]
-        position = torch.tensor(networks.POSITION_CHANNELS)
+        position = torch.tensor(networks.position_channels(config))
         force = torch.tensor(networks.FORCE_CHANNELS)
         self._position, self._force = position.to(self.device), force.to(self.device)
         self.losses = {name: 0.0 for name in LOSS_NAMES}

@@ -2,7 +2,8 @@
 junyanz/pytorch-CycleGAN-and-pix2pix models/networks.py with Conv2d -> Conv1d over time.
 
 Tensors are (batch, channels, time); channels follow mo2mo_ros.core.motion.AXES
-(x, y, z, fx, fy, fz), each normalised to [0, 1].
+(x, y, z, fx, fy, fz), each normalised to [0, 1], then with config.timeline 'expert' the pace
+(PACE_CHANNEL, see dataset.pace_of).
 """
 from __future__ import annotations
 
@@ -15,6 +16,18 @@ POSITION_CHANNELS = (0, 1, 2)
 #: Inputs of a residual generator are clamped to [eps, 1 - eps] before the logit (|logit| < 6.9).
 RESIDUAL_EPS = 1e-3
 FORCE_CHANNELS = (3, 4, 5)
+#: The expert's pace (config.timeline 'expert'): judged and weighed with the position, as the
+#: path and the speed along it are one motion.
+PACE_CHANNEL = 6
+
+
+def channel_count(config) -> int:
+    return 7 if config.timeline == 'expert' else 6
+
+
+def position_channels(config) -> tuple:
+    """The channels of the position group (L1 weight lambda_l1, the position head of D)."""
+    return POSITION_CHANNELS + ((PACE_CHANNEL,) if config.timeline == 'expert' else ())
 
 
 def get_norm_layer(norm_type: str = 'batch'):
@@ -240,15 +253,17 @@ class GANLoss(nn.Module):
 
 def residual_channels(config) -> tuple:
     """Channels the generator learns as a correction of its input: config.residual_generator
-    true = all six, 'position' = x, y, z only (force is generated outright), false = none."""
-    value = config.residual_generator
+    true = all (the pace too), 'position' = x, y, z and the pace (force is generated outright),
+    false = none."""
+    value, position = config.residual_generator, position_channels(config)
     if value == 'position':
-        return POSITION_CHANNELS
-    return POSITION_CHANNELS + FORCE_CHANNELS if value else ()
+        return position
+    return position + FORCE_CHANNELS if value else ()
 
 
 def define_G(config) -> UnetGenerator1d:
-    net = UnetGenerator1d(6, 6, config.unet_levels, config.ngf, get_norm_layer(config.norm),
+    nc = channel_count(config)
+    net = UnetGenerator1d(nc, nc, config.unet_levels, config.ngf, get_norm_layer(config.norm),
                           config.dropout, config.dropout_levels, config.kernel_size,
                           config.leaky_slope, residual=residual_channels(config),
                           upsampling=config.upsampling)
@@ -256,9 +271,10 @@ def define_G(config) -> UnetGenerator1d:
 
 
 def define_D(config) -> ConditionalDiscriminator1d:
-    heads = (POSITION_CHANNELS, FORCE_CHANNELS) if config.effective_split_discriminator \
-        else (POSITION_CHANNELS + FORCE_CHANNELS,)
-    net = ConditionalDiscriminator1d(6, heads, ndf=config.ndf, n_layers=config.n_layers_d,
+    position = position_channels(config)
+    heads = (position, FORCE_CHANNELS) if config.effective_split_discriminator \
+        else (position + FORCE_CHANNELS,)
+    net = ConditionalDiscriminator1d(channel_count(config), heads, ndf=config.ndf, n_layers=config.n_layers_d,
                                      norm_layer=get_norm_layer(config.norm),
                                      kernel_size=config.kernel_size,
                                      leaky_slope=config.leaky_slope)

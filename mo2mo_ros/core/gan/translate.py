@@ -4,6 +4,8 @@ Resample to the model rate, normalise (paper 3.1), cut windows of n with step d,
 rescale with the *input's* min/max (per channel, see dataset.Normaliser), rebuild the full length
 with the Eq. (6) cross-fade, and interpolate back onto the input's own time stamps: the result
 has exactly the input's length and time stamps, so it can replace the input wherever it is used.
+With config.timeline 'expert' the generated pace re-times it instead (retime): it starts at the
+input's first stamp, at the input's sample rate, and lasts as long as the expert would take.
 """
 from __future__ import annotations
 
@@ -15,10 +17,27 @@ import torch
 from ..motion import Motion
 from ..windowing import cut_windows, merge_windows, window_anchors
 from .config import GanConfig
-from .dataset import Normaliser
+from .dataset import PACE_SCALE, Normaliser, resample_at, with_pace
+from .networks import PACE_CHANNEL
 
 #: Windows per generator call: bounds memory for long recordings without slowing short ones.
 GENERATOR_BATCH = 64
+#: The least pace replayed (output samples per input sample): where the expert would not move
+#: on at all the output still does, by this much, so that its clock always runs forward.
+PACE_FLOOR = 0.02
+
+
+def retime(channels: np.ndarray, pace: np.ndarray, rate_hz: float) -> np.ndarray:
+    """(N, C) channels on the input's clock replayed on the expert's: sample i of the input
+    happens at the expert's time tau_i = sum of the pace up to i / rate_hz (pace (N,), expert
+    samples per input sample, at least PACE_FLOOR), and the result is tau sampled at rate_hz:
+    (M, C), M ~ sum of the pace. Where the pace is 0 (the input lingers where an expert would
+    not) the output passes on at once; where it is 0.5 it takes half the input's time."""
+    pace = np.maximum(np.asarray(pace, float), PACE_FLOOR)
+    clock = np.concatenate([[0.0], np.cumsum(0.5 * (pace[1:] + pace[:-1]))])
+    count = max(2, int(np.floor(clock[-1])) + 1)
+    positions = np.interp(np.arange(count, dtype=float), clock, np.arange(len(pace), dtype=float))
+    return resample_at(channels, positions)
 
 
 def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanConfig,
@@ -37,7 +56,10 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
 
     prepared = normaliser.prepare_input(at_rate.channels())
     stats = normaliser.stats_for(prepared)
-    windows, starts = cut_windows(stats.normalise(prepared), config.window, step)
+    normalised = stats.normalise(prepared)
+    if config.timeline == 'expert':   # the identity pace, as in training (dataset.with_pace)
+        normalised = with_pace(normalised, np.ones(len(normalised)))
+    windows, starts = cut_windows(normalised, config.window, step)
     anchors = window_anchors(windows, config.position_frame)
     windows = windows - anchors
     device = next(netG.parameters()).device
@@ -48,10 +70,18 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
                                     dtype=torch.float32, device=device)
             generated.append(netG(batch).cpu().numpy().transpose(0, 2, 1))
     merged = merge_windows(np.concatenate(generated) + anchors, starts, len(at_rate))
-    physical = normaliser.restore_output(stats.rescale(merged), prepared)
+    physical = normaliser.restore_output(stats.rescale(merged[:, :6]), prepared)
 
     labels = {**motion.labels, 'skill': 'generated',
-              'source_skill': motion.labels.get('skill', '')}
+              'source_skill': motion.labels.get('skill', ''), 'timeline': config.timeline}
+    if config.timeline == 'expert':
+        physical = retime(physical, merged[:, PACE_CHANNEL] * PACE_SCALE, config.sample_rate_hz)
+    if normaliser.lateral_force is not None:   # config.lateral_force 'dynamics'
+        physical = normaliser.lateral_force.apply(physical, config.sample_rate_hz)
+    if config.timeline == 'expert':
+        out = Motion.from_channels(at_rate.t[0] + np.arange(len(physical)) / config.sample_rate_hz,
+                                   physical, labels)
+        return out.resampled((len(motion) - 1) / motion.duration)   # at the input's rate
     return Motion.from_channels(at_rate.t, physical, labels).at_times(motion.t.copy())
 
 
