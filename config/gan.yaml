@@ -60,6 +60,8 @@ dataset_range_quantile: 0.001  # 'dataset' bounds are these quantiles (0 = min/m
                              # rare spikes of hundreds of N that would crush the +-5 N of writing
 
 # --- networks (junyanz/pytorch-CycleGAN-and-pix2pix defaults, converted to 1-D) ------------------
+generator: unet              # unet (pix2pix unet: the whole window in view) | resnet (pix2pix resnet_6blocks,
+                             # local view); networks.GENERATORS
 ngf: 32                      # generator filters in the first level (pix2pix: 64)
 ndf: 32                      # discriminator filters in the first layer (pix2pix: 64)
 unet_levels: 5               # down-sampling levels; 256 = 2^5 * 8 (800 = 2^5 * 25) needs no padding

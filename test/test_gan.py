@@ -79,6 +79,28 @@ def test_residual_generator_starts_as_the_identity(config):
     assert 0 <= residual(x * 3 - 1).min() and residual(x * 3 - 1).max() <= 1  # out of range in
 
 
+def test_generators_by_name_behind_one_translator_interface(tmp_path, config, demos):
+    from mo2mo_ros.core.gan.config import GENERATOR_NAMES
+    from mo2mo_ros.core.translation import MotionTranslator
+    from mo2mo_ros.tools.transfer import NearestExpertCopy
+    assert set(networks.GENERATORS) == set(GENERATOR_NAMES)
+    x = 0.1 + 0.8 * torch.rand(2, 6, 70)
+    resnet = networks.define_G(config.replace(generator='resnet', residual_generator=True)).eval()
+    assert isinstance(resnet, networks.ResnetGenerator1d)
+    assert resnet(x).shape == x.shape and (resnet(x) - x).abs().max() < 0.05   # identity start
+    plain = networks.define_G(config.replace(generator='resnet', residual_generator=False))
+    assert 0 <= plain(x).min() and plain(x).max() <= 1
+    with pytest.raises(ValueError, match='generator must be one of'):
+        config.replace(generator='transformer')
+    experts, novices = demos
+    result = train(experts, novices, config.replace(generator='resnet', epochs=1, epochs_decay=0),
+                   tmp_path, progress=False)
+    for translator in (Translator.load(result.checkpoint_path), NearestExpertCopy(experts, config)):
+        assert isinstance(translator, MotionTranslator)
+        out = translator.translate(novices[0])
+        assert len(out) == len(novices[0]) and np.isfinite(out.channels()).all()
+
+
 def test_resize_convolution_generator(config):
     linear = networks.define_G(config.replace(upsampling='linear'))
     assert not any(isinstance(m, torch.nn.ConvTranspose1d) for m in linear.modules())

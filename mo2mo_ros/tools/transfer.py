@@ -36,6 +36,7 @@ import numpy as np
 import yaml
 
 from ..core.motion import AXES, Motion
+from ..core.translation import MotionTranslator
 from .evaluate import AXIS_LABELS, BASELINE, dtw_table, mean_over_characters, mean_table
 
 #: The former target of the paper metric (mean over the held-out set, and every character);
@@ -101,7 +102,7 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
 
 
 class NearestExpertCopy:
-    """The no-model reference: 'translates' a motion into the training expert nearest to it (the
+    """A MotionTranslator (core/translation), the no-model reference: 'translates' a motion into the training expert nearest to it (the
     pairing distance of training), aligned onto the input's time axis as training targets are.
     On the training character this is what a model reproducing its targets reaches; on another
     character it writes the training character: the task is not taken from the input."""
@@ -142,7 +143,8 @@ def score_character(translators: dict, experts: list[Motion], non_experts: list[
     return score_trials(translators, experts, non_experts, rate_hz, config, extra)['paper']
 
 
-def score_trials(translators: dict, experts: list[Motion], non_experts: list[Motion],
+def score_trials(translators: dict[str, MotionTranslator], experts: list[Motion],
+                 non_experts: list[Motion],
                  rate_hz: float, config=None, extra: dict | None = None,
                  counterparts: dict | None = None) -> dict:
     """{'paper': score_character's tables, 'paired': tables}: each non-expert trial translated

@@ -23,6 +23,8 @@ SHAPE_CORRECTIONS = ('none', 'affine')
 FORCE_FRAMES = ('paper', 'stroke')
 TIMELINES = ('input', 'expert')
 LATERAL_FORCES = ('generated', 'dynamics')
+#: networks.GENERATORS' names (config must not import torch)
+GENERATOR_NAMES = ('unet', 'resnet')
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,7 @@ class GanConfig:
     dataset_range_margin: float
     dataset_range_quantile: float
     # networks
+    generator: str
     ngf: int
     ndf: int
     unet_levels: int
@@ -102,6 +105,8 @@ class GanConfig:
             problems.append(f'force_frame must be one of {FORCE_FRAMES}')
         if self.timeline not in TIMELINES:
             problems.append(f'timeline must be one of {TIMELINES}')
+        if self.generator not in GENERATOR_NAMES:
+            problems.append(f'generator must be one of {GENERATOR_NAMES}')
         if self.lateral_force not in LATERAL_FORCES:
             problems.append(f'lateral_force must be one of {LATERAL_FORCES}')
         if self.upsampling not in UPSAMPLINGS:

@@ -177,11 +177,71 @@ class UnetGenerator1d(nn.Module):
         pad = (-length) % multiple
         padded = nn.functional.pad(x, (0, pad), mode='replicate') if pad else x
         out = self.model(padded)[..., :length]
-        if self.residual:
-            # clamp: inputs may sit slightly outside [0, 1] ('dataset' scaling at translation)
-            skip = torch.logit(x.clamp(RESIDUAL_EPS, 1 - RESIDUAL_EPS))
-            out = torch.sigmoid(torch.where(self.residual_mask, skip + out, out))
-        return out
+        return residual_output(x, out, self.residual_mask) if self.residual else out
+
+
+def residual_output(x, out, mask):
+    """sigmoid(logit(x) + out) on the residual channels (mask), sigmoid(out) on the others."""
+    # clamp: inputs may sit slightly outside [0, 1] ('dataset' scaling at translation)
+    skip = torch.logit(x.clamp(RESIDUAL_EPS, 1 - RESIDUAL_EPS))
+    return torch.sigmoid(torch.where(mask, skip + out, out))
+
+
+class ResnetGenerator1d(nn.Module):
+    """pix2pix's ResnetGenerator (resnet_6blocks) over time: a 7-sample convolution, two
+    stride-2 down-samplings, `blocks` residual blocks at a quarter of the length, two
+    up-samplings (as config.upsampling) and a 7-sample convolution to the output. Its field of
+    view is local (~100 samples), unlike the U-Net's whole window. Sigmoid output, or residual
+    on the channels of `residual` as UnetGenerator1d."""
+
+    def __init__(self, input_nc=6, output_nc=6, ngf=64, norm_layer=nn.BatchNorm1d, dropout=0.5,
+                 blocks=6, residual=(), upsampling='transpose'):
+        super().__init__()
+        if residual and input_nc != output_nc:
+            raise ValueError('a residual generator needs as many output as input channels')
+        self.residual = tuple(range(output_nc)) if residual is True else tuple(residual or ())
+        mask = torch.zeros(1, output_nc, 1, dtype=torch.bool)
+        mask[:, list(self.residual)] = True
+        self.register_buffer('residual_mask', mask, persistent=False)
+        bias = _uses_bias(norm_layer)
+        layers = [nn.ReplicationPad1d(3), nn.Conv1d(input_nc, ngf, 7, bias=bias),
+                  norm_layer(ngf), nn.ReLU(True)]
+        for k in range(2):
+            layers += [nn.Conv1d(ngf * 2 ** k, ngf * 2 ** (k + 1), 3, stride=2, padding=1,
+                                 bias=bias), norm_layer(ngf * 2 ** (k + 1)), nn.ReLU(True)]
+        layers += [ResnetBlock1d(ngf * 4, norm_layer, dropout, bias) for _ in range(blocks)]
+        for k in (2, 1):
+            inner, outer = ngf * 2 ** k, ngf * 2 ** (k - 1)
+            up = (nn.Sequential(nn.Upsample(scale_factor=2, mode='linear', align_corners=False),
+                                nn.Conv1d(inner, outer, 3, padding=1, bias=bias))
+                  if upsampling == 'linear' else
+                  nn.ConvTranspose1d(inner, outer, 4, stride=2, padding=1, bias=bias))
+            layers += [up, norm_layer(outer), nn.ReLU(True)]
+        layers += [nn.ReplicationPad1d(3), nn.Conv1d(ngf, output_nc, 7)]
+        self.model = nn.Sequential(*layers)
+
+    def forward(self, x):
+        length = x.shape[-1]
+        pad = (-length) % 4
+        padded = nn.functional.pad(x, (0, pad), mode='replicate') if pad else x
+        out = self.model(padded)[..., :length]
+        return residual_output(x, out, self.residual_mask) if self.residual else torch.sigmoid(out)
+
+
+class ResnetBlock1d(nn.Module):
+    """x + conv-norm-relu-(dropout)-conv-norm (x), replicate padding (pix2pix's ResnetBlock)."""
+
+    def __init__(self, dim, norm_layer, dropout, bias):
+        super().__init__()
+        layers = [nn.ReplicationPad1d(1), nn.Conv1d(dim, dim, 3, bias=bias), norm_layer(dim),
+                  nn.ReLU(True)]
+        if dropout > 0:
+            layers.append(nn.Dropout(dropout))
+        layers += [nn.ReplicationPad1d(1), nn.Conv1d(dim, dim, 3, bias=bias), norm_layer(dim)]
+        self.block = nn.Sequential(*layers)
+
+    def forward(self, x):
+        return x + self.block(x)
 
 
 class NLayerDiscriminator1d(nn.Module):
@@ -261,13 +321,28 @@ def residual_channels(config) -> tuple:
     return position + FORCE_CHANNELS if value else ()
 
 
-def define_G(config) -> UnetGenerator1d:
-    nc = channel_count(config)
-    net = UnetGenerator1d(nc, nc, config.unet_levels, config.ngf, get_norm_layer(config.norm),
-                          config.dropout, config.dropout_levels, config.kernel_size,
-                          config.leaky_slope, residual=residual_channels(config),
-                          upsampling=config.upsampling)
-    return init_weights(net, config.init_gain)
+def _unet(config, nc: int) -> nn.Module:
+    return UnetGenerator1d(nc, nc, config.unet_levels, config.ngf, get_norm_layer(config.norm),
+                           config.dropout, config.dropout_levels, config.kernel_size,
+                           config.leaky_slope, residual=residual_channels(config),
+                           upsampling=config.upsampling)
+
+
+def _resnet(config, nc: int) -> nn.Module:
+    return ResnetGenerator1d(nc, nc, config.ngf, get_norm_layer(config.norm), config.dropout,
+                             residual=residual_channels(config), upsampling=config.upsampling)
+
+
+#: Generators by name (config.generator), as pix2pix's define_G: one line to add one, a builder
+#: (config, channels) -> module mapping (batch, channels, n) in [0, 1] onto the same shape.
+GENERATORS = {'unet': _unet, 'resnet': _resnet}
+
+
+def define_G(config) -> nn.Module:
+    if config.generator not in GENERATORS:
+        raise ValueError(f'unknown generator {config.generator!r}; known: {sorted(GENERATORS)}')
+    return init_weights(GENERATORS[config.generator](config, channel_count(config)),
+                        config.init_gain)
 
 
 def define_D(config) -> ConditionalDiscriminator1d:
