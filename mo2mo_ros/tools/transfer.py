@@ -102,10 +102,11 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
 
 
 class NearestExpertCopy:
-    """A MotionTranslator (core/translation), the no-model reference: 'translates' a motion into the training expert nearest to it (the
-    pairing distance of training), aligned onto the input's time axis as training targets are.
-    On the training character this is what a model reproducing its targets reaches; on another
-    character it writes the training character: the task is not taken from the input."""
+    """A MotionTranslator (core/translation), the no-model reference: 'translates' a motion
+    into the training expert nearest to it (the pairing distance of training), aligned onto the
+    input's time axis as training targets are. On the training character this is what a model
+    reproducing its targets reaches; on another character it writes the training character: the
+    task is not taken from the input."""
 
     path = sha256 = None
 
