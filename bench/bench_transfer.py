@@ -34,8 +34,8 @@ from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: 
 from mo2mo_ros.core.gan.config import load_config  # noqa: E402
 from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
-from mo2mo_ros.core.operator_model import (find_character, load_profiles,  # noqa: E402
-                                            plan_counterpart, plan_writing)
+from mo2mo_ros.core.operator_model.planner import plan_counterpart, plan_writing  # noqa: E402
+from mo2mo_ros.core.operator_model.profiles import find_character, load_profiles  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
                                       epochs_for, floor_for, format_paired_report, format_report,
                                       load_evaluation_config, score_trials, skill_cards,

@@ -4,8 +4,8 @@
 # The hand is an impedance to a planned path:
 #   hand_force = K_h (p_plan - x) + D_h (v_plan - v) + [0, 0, -press_force_plan]
 # so every feature below is a feature of the plan (path, timing, feed-forward down-force).
-# Each one is measurable on a plan or on a recorded motion with operator_model.measure_features();
-# the key it shows up under is given as "-> key".
+# Each one is measurable on a plan or on a recorded motion with
+# operator_model.features.measure_features(); the key it shows up under is given as "-> key".
 #
 # The two profiles differ the way the paper (and calligraphy teaching) describes experts: the expert
 # presses into strokes and varies the pressure, ends strokes with tome / hane / harai, and moves at a
@@ -71,14 +71,15 @@ profiles:
     shape:
       jitter: 0.008                  # per-trial displacement of each control point (normalised box units)
       scale_cv: 0.03                 # per-trial size variation
-      # trial-to-trial layout (operator_model.trial_layout): people never write a character the
-      # same way twice, experts included (though more consistently than a beginner: consistency
-      # is part of the skill); the skill features (endings, pressure shape, pace) stay
+      # trial-to-trial layout (operator_model.planner.trial_layout): people never write a
+      # character the same way twice, experts included (though more consistently than a
+      # beginner: consistency is part of the skill); the skill features (endings, pressure
+      # shape, pace) stay
       trial_offset_m: 0.0015         # std of the placement on the paper, per axis [m]
       trial_aspect_cv: 0.03          # width / height ratio, log-normal at constant area
       trial_slant_sd: 0.02           # extra shear x += s * (y - 0.5) of this trial
       # systematic shape (the same in every trial; an expert writes the model's proportions):
-      # (operator_model.systematic_shape; measured as repeatable offsets of stroke_endpoints())
+      # (operator_model.planner.systematic_shape; measured as repeatable offsets of stroke_endpoints())
       width_factor: 1.0              # x extent relative to the model (about the box centre)
       height_factor: 1.0             # y extent relative to the model
       slant: 0.0                     # shear x += slant * (y - 0.5): > 0 verticals lean right at the top

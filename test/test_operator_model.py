@@ -7,9 +7,12 @@ import numpy as np
 import pytest
 
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.operator_model import (
-    SHAPE_DEFAULTS, HandImpedance, HandPlan, load_characters, load_profiles, measure_features,
-    plan_counterpart, plan_writing, stroke_endpoints, systematic_shape, trial_task)
+from mo2mo_ros.core.operator_model.features import measure_features, stroke_endpoints
+from mo2mo_ros.core.operator_model.hand import HandImpedance
+from mo2mo_ros.core.operator_model.plan import HandPlan
+from mo2mo_ros.core.operator_model.planner import (SHAPE_DEFAULTS, plan_counterpart, plan_writing,
+                                                   systematic_shape, trial_task)
+from mo2mo_ros.core.operator_model.profiles import load_characters, load_profiles
 
 SEEDS = (0, 1, 2)
 

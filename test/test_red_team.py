@@ -90,8 +90,9 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile, \
     write_motion
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.nodes.common import STEADY_CLOCK
-from mo2mo_ros.nodes.motion_copy_system import CONFIG_DIR, compose
+from mo2mo_ros.nodes.motion_copy_system import compose
 from mo2mo_ros.testing import GraphWatch, NodeHarness, wait_until
 from mo2mo_ros.tools.processes import NodeProcess
 
@@ -118,16 +119,16 @@ def processes(sync_mode: str, log_dir: Path) -> dict:
     operator, the leader does not wait for a hand)."""
     mode = ['-p', f'sync_mode:={sync_mode}']
     specs = {'leader': ('sim_robot', ['-r', '__ns:=/leader', '--params-file',
-                                      str(CONFIG_DIR / 'sim_leader.yaml'), *mode]),
+                                      str(config_dir() / 'sim_leader.yaml'), *mode]),
              'follower': ('sim_robot', ['-r', '__ns:=/follower', '--params-file',
-                                        str(CONFIG_DIR / 'sim_follower.yaml'), *mode]),
+                                        str(config_dir() / 'sim_follower.yaml'), *mode]),
              # (the 5 s watchdog would end bilateral mode when a loaded machine delays this
              # test's checks of a SIGSTOPped follower by seconds; the hold is what is tested)
              'controller': ('bilateral_controller', ['--params-file',
-                                                     str(CONFIG_DIR / 'bilateral_controller.yaml'),
+                                                     str(config_dir() / 'bilateral_controller.yaml'),
                                                      *mode, '-p', 'watchdog_periods:=30000'])}
     if sync_mode == 'lockstep':
-        specs['operator'] = ('operator', ['--params-file', str(CONFIG_DIR / 'operator.yaml')])
+        specs['operator'] = ('operator', ['--params-file', str(config_dir() / 'operator.yaml')])
     return {name: NodeProcess(exe, args, log_dir / f'{name}.log')
             for name, (exe, args) in specs.items()}
 

@@ -24,8 +24,9 @@ from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.replay import (TrajectoryLimits, acceleration, build_replay_plan,
                                    check_trajectory)
 from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
+from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.nodes.bilateral_controller import MIN_EASE_IN, BilateralControllerNode
-from mo2mo_ros.nodes.motion_copy_system import COMPONENTS, CONFIG_DIR
+from mo2mo_ros.nodes.motion_copy_system import COMPONENTS
 from mo2mo_ros.testing import wait_until
 
 HOME = [0.1, 0.1, 0.02]
@@ -228,7 +229,7 @@ def shipped(ros, component, **overrides):
     builds it, spinning on the harness."""
     name, node_class, params_file, namespace = next(c for c in COMPONENTS if c[0] == component)
     node = node_class(context=ros.context,
-                      cli_args=['--ros-args', '--params-file', str(CONFIG_DIR / params_file),
+                      cli_args=['--ros-args', '--params-file', str(config_dir() / params_file),
                                 '-r', f'__ns:={namespace}'],
                       parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
     ros.add_nodes([node])

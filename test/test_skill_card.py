@@ -9,7 +9,8 @@ import pytest
 
 from mo2mo_ros.core import skill_card as sc
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.operator_model import find_character, load_profiles, plan_writing
+from mo2mo_ros.core.operator_model.planner import plan_writing
+from mo2mo_ros.core.operator_model.profiles import find_character, load_profiles
 
 #: Moving mass the hand accelerates in z under bilateral control, leader + follower
 #: (config/bilateral_controller.yaml's nominal 0.3 kg each): its m a is the +-1.7 N force spike
@@ -211,7 +212,7 @@ def bilateral_recording(plan) -> Motion:
     following the plan; position as the leader's encoder reads it, force as the controller
     estimates it (RFOB)."""
     from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
-    from mo2mo_ros.core.operator_model import HandImpedance
+    from mo2mo_ros.core.operator_model.hand import HandImpedance
     from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig
     config = ControllerConfig()
     leader = BrushRobot(False, sensors=SensorConfig(encoder_noise=ENCODER_NOISE_M,

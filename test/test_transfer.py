@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.operator_model import plan_counterpart, plan_writing
+from mo2mo_ros.core.operator_model.planner import plan_counterpart, plan_writing
 from mo2mo_ros.tools.evaluate import BASELINE
 from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, FLOOR, FLOOR_AS_WRITTEN, GENERATED,
                                       NearestExpertCopy, epochs_for, format_paired_report,

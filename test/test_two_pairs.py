@@ -11,9 +11,10 @@ from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.operator_model import contact_segments
+from mo2mo_ros.core.operator_model.features import contact_segments
+from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.nodes.common import motion_topic, robot_topic
-from mo2mo_ros.nodes.motion_copy_system import COMPONENTS, CONFIG_DIR, compose, pair_namespace
+from mo2mo_ros.nodes.motion_copy_system import COMPONENTS, compose, pair_namespace
 from mo2mo_ros.testing import GraphWatch, wait_until
 from mo2mo_ros.tools.processes import NodeProcess
 
@@ -174,7 +175,7 @@ def test_a_pair_started_in_a_namespace_lives_there_whole(ros, layout, tmp_path):
         specs = [('motion_copy_system', ['-r', '__ns:=/pair2'], ['--no-clock'])]
     else:
         specs = [(executable, ['-r', f'__ns:={pair_namespace("/pair2", namespace)}',
-                               '--params-file', str(CONFIG_DIR / file_name)]
+                               '--params-file', str(config_dir() / file_name)]
                   + (['-p', 'publish_clock:=false'] if component == 'follower' else []), [])
                  for (component, _, file_name, namespace), executable in zip(
                      COMPONENTS, ('sim_robot', 'sim_robot', 'bilateral_controller', 'operator'))]

@@ -24,6 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .operator_model.features import mask_runs
+from .operator_model.profiles import Character, StrokeSpec
+
 #: Side of KanjiVG's view box (its SVG coordinates run over [0, 109]).
 BOX = 109.0
 CORNER_TURN_DEG = 50.0
@@ -169,10 +172,9 @@ def find_corners(xy: np.ndarray, turn_deg: float = CORNER_TURN_DEG,
     # heading of the segment before point i over h samples vs after it
     for i in range(h, len(xy) - h):
         turn[i] = abs(heading[min(i + h - 1, len(heading) - 1)] - heading[i - h])
-    from .operator_model import _runs
     sharp = turn > np.radians(turn_deg)
     corners = []
-    for a, b in _runs(sharp):
+    for a, b in mask_runs(sharp):
         corners.append(int(a + np.argmax(turn[a:b])))
     return [c for c in corners if 2 <= c <= len(xy) - 3]
 
@@ -199,7 +201,6 @@ def simplify(xy: np.ndarray, tolerance: float = SIMPLIFY_TOLERANCE) -> list[int]
 
 def stroke_spec(d: str, stroke_type: str, number: int):
     """One KanjiVG path as a StrokeSpec (see the module docstring)."""
-    from .operator_model import StrokeSpec
     xy = _dense_polyline(d)
     name, ending = stroke_ending(stroke_type)
     corners = find_corners(xy)
@@ -226,7 +227,6 @@ def stroke_spec(d: str, stroke_type: str, number: int):
 @lru_cache(maxsize=256)
 def load_kanji(name: str):
     """The KanjiVG character `name` (a glyph or its hex key) as an operator_model.Character."""
-    from .operator_model import Character
     path = svg_path(name)
     root = ET.parse(path).getroot()
     strokes = []

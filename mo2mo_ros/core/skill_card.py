@@ -37,8 +37,8 @@ from typing import Callable
 import numpy as np
 
 from .motion import Motion
-from .operator_model import (ENDINGS, HESITATION_SPEED_FRACTION,
-                             TREMOR_BAND_HZ, Character, find_character)
+from .operator_model.features import HESITATION_SPEED_FRACTION, TREMOR_BAND_HZ
+from .operator_model.profiles import ENDINGS, Character, find_character
 
 
 

@@ -27,12 +27,11 @@ from rclpy.parameter import Parameter
 from rclpy.validate_namespace import validate_namespace
 import yaml
 
+from mo2mo_ros.core import paths
 from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
 from mo2mo_ros.nodes.common import run_node
 from mo2mo_ros.nodes.operator import OperatorNode
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
-
-CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 
 # (component, class, parameters file, namespace within the pair's)
 COMPONENTS = (
@@ -95,11 +94,12 @@ def _flat(values: dict, prefix: str = '') -> dict:
     return flat
 
 
-def compose(context=None, config_dir: Path | str = CONFIG_DIR,
+def compose(context=None, config_dir: Path | str | None = None,
             overrides: dict[str, dict] | None = None,
             ros_args: dict[str, list[str]] | None = None, namespace: str = '/') -> list:
     """The nodes of the robot loop, constructed in order (not yet on an executor).
 
+    config_dir: the folder of the parameters files (None: the package's, core/paths.config_dir);
     overrides: {component: {parameter: value}} on top of its parameters file;
     ros_args: {component: [extra --ros-args, e.g. '-r', 'from:=to']} (parameters: overrides);
     namespace: the pair's (/pair2: the sims in /pair2/leader, /pair2/follower, the rest in /pair2)."""
@@ -107,10 +107,11 @@ def compose(context=None, config_dir: Path | str = CONFIG_DIR,
     unknown = (set(overrides) | set(ros_args)) - set(NAMES)
     if unknown:
         raise ValueError(f'unknown components {sorted(unknown)} (have {list(NAMES)})')
+    folder = paths.config_dir() if config_dir is None else Path(config_dir)
     nodes = []
     try:
         for name, node_class, params_file, component_namespace in COMPONENTS:
-            params = Path(config_dir) / params_file
+            params = folder / params_file
             if not params.is_file():
                 raise FileNotFoundError(f'parameters file {params} of {name} not found')
             kwargs = {} if context is None else {'context': context}
@@ -150,7 +151,7 @@ def main(args=None):
     argv = list(sys.argv if args is None else args)
     own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
     parser = argparse.ArgumentParser(prog='motion_copy_system', description=__doc__.split('\n\n')[0])
-    parser.add_argument('--config-dir', default=str(CONFIG_DIR), help='default: %(default)s')
+    parser.add_argument('--config-dir', default=str(paths.config_dir()), help='default: %(default)s')
     parser.add_argument('--executor', default='events', choices=('events', 'single'),
                         help="default: %(default)s (rclpy's EventsExecutor: 2.4x the periods/s "
                              'of the SingleThreadedExecutor here)')

@@ -10,7 +10,7 @@ strokes (config/characters.yaml) and a skill profile (config/operator_profiles.y
 Action ~/write (mo2mo_msgs/WriteCharacter): write one character with a skill and a trial seed,
 from the first period after the goal; a goal sent before any leader state waits for one up to
 peer_timeout. With task_skill set, the goal is a counterpart: the skill writing the task
-(placement, size: operator_model.TrialTask) of the trial (character, task_skill, task_seed) as
+(placement, size: operator_model.plan.TrialTask) of the trial (character, task_skill, task_seed) as
 this node would plan it (same origin and size), with `seed` as its jitter seed.
 Between writings the hand holds the leader where the last writing left it (hold_between_trials)
 or lets go (zero force).
@@ -32,8 +32,9 @@ from rclpy.task import Future
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.core.control import LEADER
-from mo2mo_ros.core.operator_model import (HandImpedance, find_character, load_characters,
-                                           load_profiles, plan_writing, trial_task)
+from mo2mo_ros.core.operator_model.hand import HandImpedance
+from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
+from mo2mo_ros.core.operator_model.profiles import find_character, load_characters, load_profiles
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, robot_topic, run_node, time_to_ns,
                                     wait_for_condition)

@@ -14,7 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from mo2mo_ros.core.operator_model import find_character, load_characters, plan_writing
+from mo2mo_ros.core.operator_model.planner import plan_writing
+from mo2mo_ros.core.operator_model.profiles import find_character, load_characters
 
 
 def key(character) -> str:

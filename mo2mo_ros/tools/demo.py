@@ -405,7 +405,7 @@ def unseen_character(client: DemoClient, out: Path, name: str, model: Path, redo
     evaluation.yaml's seeds), written once by each skill, the non-expert's translated and replayed
     by the follower, and the non-expert trial's counterparts (the expert writing its task,
     counterpart_seeds) for the paired reference. Returns the trials and bags for the report."""
-    from mo2mo_ros.core.operator_model import find_character
+    from mo2mo_ros.core.operator_model.profiles import find_character
     from mo2mo_ros.tools.characters import key
     from mo2mo_ros.tools.transfer import load_evaluation_config
     evaluation = load_evaluation_config()

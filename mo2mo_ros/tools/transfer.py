@@ -58,7 +58,7 @@ FLOOR_AS_WRITTEN = 'second counterpart, as written'
 def load_evaluation_config(path: str | Path | None = None) -> dict:
     """config/evaluation.yaml: training / held-out characters and their seeds."""
     if path is None:
-        from ..core.operator_model import config_dir
+        from ..core.paths import config_dir
         path = config_dir() / 'evaluation.yaml'
     data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
     for key in ('training_characters', 'held_out_characters', 'training_seeds',
@@ -69,7 +69,7 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
         if set(data[key]) != {'expert', 'non_expert'}:
             raise ValueError(f'{path}: {key} needs expert and non_expert seed lists')
     from ..core.kanjivg import elements
-    from ..core.operator_model import find_character
+    from ..core.operator_model.profiles import find_character
     parts = {name: elements(find_character(name).glyph)
              for name in data['training_characters'] + data['held_out_characters']}
     for name in data['held_out_characters']:
@@ -386,7 +386,7 @@ def _trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=())
     trial followed by its counterparts."""
     from .characters import key
     from .demo import Trial, counterparts
-    from ..core.operator_model import find_character
+    from ..core.operator_model.profiles import find_character
     out = []
     for name in characters:
         character = key(find_character(name))
@@ -491,7 +491,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from ..core.gan.config import load_config
     from ..core.gan.translate import Translator
-    from ..core.operator_model import find_character
+    from ..core.operator_model.profiles import find_character
     from ..testing import LoopStalled
     from .characters import key
     from .demo import PACKAGE_ROOT, Graph, console, log, record_trials

@@ -1,0 +1,22 @@
+"""Where the package's files are found: the one home of the config/ folder lookup. ROS-free."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+
+def config_dir() -> Path:
+    """The package's config/ folder: $MO2MO_CONFIG_DIR if set, else the source tree's, else the
+    installed share/mo2mo_ros/config (the ament index's, else under sys.prefix)."""
+    env = os.environ.get('MO2MO_CONFIG_DIR')
+    if env:
+        return Path(env)
+    source = Path(__file__).resolve().parents[2] / 'config'
+    if (source / 'characters.yaml').exists():
+        return source
+    try:  # installed with colcon / ament
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('mo2mo_ros')) / 'config'
+    except Exception:  # noqa: BLE001 - no ament index: fall back to the prefix's share/
+        return Path(sys.prefix) / 'share' / 'mo2mo_ros' / 'config'
