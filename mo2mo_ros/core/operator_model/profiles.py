@@ -66,11 +66,15 @@ class OperatorProfile:
     impedance: dict
 
 
+def _read_yaml(path: str | os.PathLike | None, default_name: str) -> dict:
+    """The YAML file at path, or config_dir()'s default_name when path is None or ''."""
+    with open(Path(path) if path else config_dir() / default_name, encoding='utf-8') as f:
+        return yaml.safe_load(f)
+
+
 def load_characters(path: str | os.PathLike | None = None) -> dict:
     """{name: Character} from characters.yaml."""
-    path = Path(path) if path else config_dir() / 'characters.yaml'
-    with open(path, encoding='utf-8') as f:
-        data = yaml.safe_load(f)
+    data = _read_yaml(path, 'characters.yaml')
     characters = {}
     for name, c in data['characters'].items():
         strokes = [StrokeSpec(name=s['name'], points=s['points'], corners=s.get('corners') or (),
@@ -84,9 +88,7 @@ def load_characters(path: str | os.PathLike | None = None) -> dict:
 
 def load_profiles(path: str | os.PathLike | None = None) -> dict:
     """{name: OperatorProfile} from operator_profiles.yaml."""
-    path = Path(path) if path else config_dir() / 'operator_profiles.yaml'
-    with open(path, encoding='utf-8') as f:
-        data = yaml.safe_load(f)
+    data = _read_yaml(path, 'operator_profiles.yaml')
     profiles = {}
     for name, p in data['profiles'].items():
         missing = [s for s in PROFILE_SECTIONS if s not in p]
