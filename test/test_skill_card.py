@@ -203,6 +203,18 @@ def test_command_line_reads_bags_by_label(tmp_path):
     assert (out / 'skill_card_ei.png').exists() and (out / 'skill_card.json').exists()
 
 
+def test_command_line_without_bags_says_so_in_one_line(tmp_path, capsys):
+    """A folder with no bag in it (bag_io.find_bags, the one the train command uses too) and a
+    path that is neither: one line on stderr naming it, exit 1, no card written."""
+    (tmp_path / 'empty').mkdir()
+    for path, says in ((tmp_path / 'empty', 'no bag (folder with metadata.yaml) under'),
+                       (tmp_path / 'missing', 'is neither a bag nor a folder of bags')):
+        assert sc.main([str(path), '--out', str(tmp_path / 'card')]) == 1
+        error = capsys.readouterr().err
+        assert error.startswith('skill_card: ') and says in error and error.count('\n') == 1
+    assert not (tmp_path / 'card').exists()
+
+
 # ----------------------------------------------------------------------------------------------
 
 def bilateral_recording(plan) -> Motion:

@@ -717,6 +717,23 @@ def _custom_data_as_text(root) -> dict | None:
     return custom
 
 
+def find_bags(paths) -> list[Path]:
+    """Bag folders (holding metadata.yaml) named directly or found below the given folders, each
+    once. Raises FileNotFoundError for a path that is neither, and when no bag is found."""
+    bags = []
+    for path in map(Path, paths):
+        if (path / METADATA_FILE).is_file():
+            bags.append(path)
+        elif path.is_dir():
+            bags += sorted(p.parent for p in path.rglob(METADATA_FILE))
+        else:
+            raise FileNotFoundError(f'{path} is neither a bag nor a folder of bags')
+    unique = list(dict.fromkeys(p.resolve() for p in bags))
+    if not unique:
+        raise FileNotFoundError(f'no bag (folder with {METADATA_FILE}) under {list(map(str, paths))}')
+    return unique
+
+
 def read_labels(bag_path) -> dict:
     """The bag's custom_data (skill, task, trial ...); trial as int when it is one."""
     labels = dict(read_metadata(bag_path).get('custom_data') or {})

@@ -956,18 +956,6 @@ def plot_card(card: SkillCard, path, trials: int = 2, title: str | None = None) 
 # Command line
 # ----------------------------------------------------------------------------------------------
 
-def _find_bags(paths) -> list[Path]:
-    bags = []
-    for path in map(Path, paths):
-        if (path / 'metadata.yaml').is_file():
-            bags.append(path)
-        elif path.is_dir():
-            bags += sorted(p.parent for p in path.rglob('metadata.yaml'))
-        else:
-            raise FileNotFoundError(f'{path} is neither a bag nor a folder of bags')
-    return list(dict.fromkeys(p.resolve() for p in bags))
-
-
 #: Bags the demo writes when the follower replays a translation (controller ~/replay): their
 #: 'skill' label is the translation's, so they are told apart by name and read on REPLAY_TOPIC.
 REPLAY_PREFIX = 'replay_'
@@ -981,10 +969,10 @@ def load_labelled(bags, topic: str = '/motion/leader', label_key: str = 'skill',
     labelled 'generated'); a replay bag (named replay_*) is read on replay_topic (the follower
     writing the translation) and labelled '<its label> replay'. Bags of another character than
     `character` (when given) and bags without the topic are skipped with a note on stderr."""
-    from .bag_io import BagError, read_labels, read_motion
+    from .bag_io import BagError, find_bags, read_labels, read_motion
     grouped = {}
     wanted = find_character(character).name if character else None
-    for bag in _find_bags(bags):
+    for bag in find_bags(bags):
         labels = read_labels(bag)
         task = labels.get('task') or labels.get('character') or ''
         if wanted is not None and task and find_character(task).name != wanted:
@@ -1015,8 +1003,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--trials', type=int, default=2, help='rows of the figure (default: 2)')
     parser.add_argument('--out', required=True, type=Path, help='folder for the card')
     args = parser.parse_args(argv)
-    grouped = load_labelled(args.bags, args.topic, args.label_key, args.character,
-                            args.replay_topic)
+    try:
+        grouped = load_labelled(args.bags, args.topic, args.label_key, args.character,
+                                args.replay_topic)
+    except FileNotFoundError as error:
+        print(f'skill_card: {error}', file=sys.stderr)
+        return 1
     if not grouped:
         print('skill_card: no motion read', file=sys.stderr)
         return 1

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..core import dtw
 from ..core.motion import AXES, Motion
-from .train import find_bags, skill_of, strip_ros_args
+from .train import skill_of, strip_ros_args
 
 #: Paper Table II (Tanaka & Katsura): DTW distance to the expert, calligraphy robot.
 PAPER_TABLE_II = {
@@ -183,7 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
-    from ..core.bag_io import read_motion
+    from ..core.bag_io import find_bags, read_motion
     from ..core.gan.translate import Translator
     try:
         bags = []

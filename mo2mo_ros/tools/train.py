@@ -38,22 +38,6 @@ def strip_ros_args(argv: list[str]) -> list[str]:
     return kept
 
 
-def find_bags(paths) -> list[Path]:
-    """Bag folders (holding metadata.yaml) named directly or found below the given folders."""
-    bags = []
-    for path in map(Path, paths):
-        if (path / 'metadata.yaml').is_file():
-            bags.append(path)
-        elif path.is_dir():
-            bags += sorted(p.parent for p in path.rglob('metadata.yaml'))
-        else:
-            raise FileNotFoundError(f'{path} is neither a bag nor a folder of bags')
-    unique = list(dict.fromkeys(p.resolve() for p in bags))
-    if not unique:
-        raise FileNotFoundError(f'no bag (folder with metadata.yaml) under {list(map(str, paths))}')
-    return unique
-
-
 def skill_of(motion: Motion) -> str | None:
     """'expert' / 'non-expert' from the labels, tolerant of spelling ('non_expert', 'Novice')."""
     skill = str(motion.labels.get('skill', '')).strip().lower().replace('_', '-').replace(' ', '-')
@@ -138,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         print('[train] error: --threads must be at least 1', file=sys.stderr)
         return 2
     torch.set_num_threads(args.threads)
+    from ..core.bag_io import find_bags
     try:
         demos = load_demonstrations(find_bags(args.bags), args.topic)
         split = {skill: split_holdout(demos[skill], args.holdout) for skill in SKILLS}
