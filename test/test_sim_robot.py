@@ -97,8 +97,7 @@ def test_published_state_is_the_sensors_reading_and_ideal_sensors_the_ground_tru
     for ns, by_stamp in states.items():
         probe.create_subscription(RobotState, f'/{ns}/state',
                                   lambda m, s=by_stamp: s.setdefault(stamp_ns(m), m), 1000)
-        commands[ns] = probe.create_publisher(RobotCommand, f'/{ns}/command', 100)
-        ros.wait_for_subscribers(probe, f'/{ns}/command')
+        commands[ns] = ros.publisher(probe, RobotCommand, f'/{ns}/command')
     wait_until(lambda: all(0 in s for s in states.values()), 10, what='the first states')
     truth = BrushRobot(with_paper=True, home=HOME)
     substeps = int(round(1e-3 / truth.timestep))
@@ -179,10 +178,8 @@ def test_non_finite_and_huge_inputs_are_made_safe_and_the_lockstep_goes_on(ros):
         received.append(msg)
         by_stamp.setdefault(stamp_ns(msg), msg)
     probe.create_subscription(RobotState, '/leader/state', on_state, 1000)
-    command = probe.create_publisher(RobotCommand, '/leader/command', 100)
-    hand = probe.create_publisher(WrenchStamped, '/leader/hand_wrench', 100)
-    ros.wait_for_subscribers(probe, '/leader/command')
-    ros.wait_for_subscribers(probe, '/leader/hand_wrench')
+    command = ros.publisher(probe, RobotCommand, '/leader/command')
+    hand = ros.publisher(probe, WrenchStamped, '/leader/hand_wrench')
     wait_until(lambda: 0 in by_stamp, 10, what='the first state')
 
     nan, inf = float('nan'), float('inf')
@@ -245,10 +242,8 @@ def test_a_hand_force_beyond_the_sensor_range_is_a_fault_and_the_leader_stays(ro
     by_stamp = {}
     probe.create_subscription(RobotState, '/leader/state',
                               lambda m: by_stamp.setdefault(stamp_ns(m), m), 1000)
-    command = probe.create_publisher(RobotCommand, '/leader/command', 100)
-    hand = probe.create_publisher(WrenchStamped, '/leader/hand_wrench', 100)
-    ros.wait_for_subscribers(probe, '/leader/command')
-    ros.wait_for_subscribers(probe, '/leader/hand_wrench')
+    command = ros.publisher(probe, RobotCommand, '/leader/command')
+    hand = ros.publisher(probe, WrenchStamped, '/leader/hand_wrench')
     wait_until(lambda: 0 in by_stamp, 10, what='the first state')
     n = 300
     for k in range(n):

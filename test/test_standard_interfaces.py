@@ -147,8 +147,7 @@ def test_joint_state_and_wrench_equal_the_robot_state_of_the_same_stamp(ros):
                                   lambda m, got=received[topic]: got.setdefault(stamp_ns(m), m), 1000)
     every_joint_state = []
     probe.create_subscription(JointState, '/follower/joint_states', every_joint_state.append, 1000)
-    command = probe.create_publisher(RobotCommand, '/follower/command', 100)
-    ros.wait_for_subscribers(probe, '/follower/command')
+    command = ros.publisher(probe, RobotCommand, '/follower/command')
     # the sim sends the standard messages only to subscribers: wait until it has matched ours
     wait_until(lambda: robot.joint_state_pub.get_subscription_count() >= 1
                and robot.wrench_pub.get_subscription_count() >= 1, 10, what='the probe to match')
@@ -202,10 +201,8 @@ def test_leader_wrench_is_the_hand_force_in_its_namespaced_tool_frame(ros):
     wrenches = {}
     probe.create_subscription(WrenchStamped, '/pair2/leader/external_wrench',
                               lambda m: wrenches.setdefault(stamp_ns(m), m), 100)
-    command = probe.create_publisher(RobotCommand, '/pair2/leader/command', 100)
-    hand = probe.create_publisher(WrenchStamped, '/pair2/leader/hand_wrench', 100)
-    ros.wait_for_subscribers(probe, '/pair2/leader/command')
-    ros.wait_for_subscribers(probe, '/pair2/leader/hand_wrench')
+    command = ros.publisher(probe, RobotCommand, '/pair2/leader/command')
+    hand = ros.publisher(probe, WrenchStamped, '/pair2/leader/hand_wrench')
     wait_until(lambda: robot.wrench_pub.get_subscription_count() >= 1, 10, what='the probe to match')
     for k, push in enumerate(([1.5, -0.5, 0.25], [0.0, 2.0, -1.0])):
         c = RobotCommand()

@@ -99,6 +99,13 @@ class NodeHarness:
         wait_until(lambda: node.count_subscribers(topic) >= count, timeout,
                    what=f'{count} subscriber(s) on {topic}')
 
+    def publisher(self, node: Node, msg_type, topic: str, depth: int = 100,
+                  timeout: float = 10.0):
+        """A publisher of `node` on topic, returned once the topic has a subscriber."""
+        publisher = node.create_publisher(msg_type, topic, depth)
+        self.wait_for_subscribers(node, topic, timeout=timeout)
+        return publisher
+
     def call(self, client, request, timeout: float = 30.0):
         """Call a service from the test thread and return the response."""
         if not client.wait_for_service(timeout_sec=timeout):
