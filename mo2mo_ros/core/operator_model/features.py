@@ -96,11 +96,24 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
         out['hesitation_count'] = 0
         return out
 
-    # Brush speed in the plane, low-passed (Gaussian, sigma 0.05 s) so that tremor (6-12 Hz) does not count as pace.
-    # (the velocity vector is smoothed, not its magnitude: |tremor velocity| would not average out)
+    speed = _brush_speed(pos, t, dt)
+    out.update(_stroke_features(t, pos, fz, speed, segments, dt))
+    out.update(_ending_features(t, pos, fz, speed, segments, dt, endings))
+    return out
+
+
+def _brush_speed(pos: np.ndarray, t: np.ndarray, dt: float) -> np.ndarray:
+    """Brush speed in the plane, low-passed (Gaussian, sigma 0.05 s) so that tremor (6-12 Hz)
+    does not count as pace (the velocity vector is smoothed, not its magnitude: |tremor
+    velocity| would not average out)."""
     vxy = np.gradient(pos[:, :2], t, axis=0)
     sigma = 0.05 / dt
-    speed = np.hypot(_gaussian_smooth(vxy[:, 0], sigma), _gaussian_smooth(vxy[:, 1], sigma))
+    return np.hypot(_gaussian_smooth(vxy[:, 0], sigma), _gaussian_smooth(vxy[:, 1], sigma))
+
+
+def _stroke_features(t, pos, fz, speed, segments, dt) -> dict:
+    """Writing duration, pace, pressure, hesitations and tremor over the contact segments."""
+    nan = float('nan')
     contact = np.zeros(len(t), bool)
     for a, b in segments:
         contact[a:b] = True
@@ -138,7 +151,7 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
                 power += 2 * spec[band].sum() / (n * n * 0.375)
             band_power += power * n
             band_w += n
-    out.update({
+    out = {
         'writing_duration_s': float(t[segments[-1][1] - 1] - t[segments[0][0]]),
         'mean_stroke_speed_mps': float(speed[contact].mean()),
         'pace_unevenness_cv': cv_num / cv_den if cv_den else nan,
@@ -147,10 +160,16 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
         'pressure_max_n': float(fz[contact].max()),
         'tremor_band_power_m2': band_power / band_w if band_w else nan,
         'hesitation_count': int(hesitations),
-    })
+    }
     out['tremor_rms_mm'] = (float(np.sqrt(out['tremor_band_power_m2']) * 1e3)
                             if band_w else nan)
+    return out
 
+
+def _ending_features(t, pos, fz, speed, segments, dt, endings) -> dict:
+    """Harai taper and end force, hane lift speed and tome end press, averaged over the strokes
+    of each ending; NaN where none is measurable (or the contacts do not match `endings`)."""
+    nan = float('nan')
     slopes, ratios, lifts, tomes = [], [], [], []
     if endings is not None and len(endings) == len(segments):
         vz = _gaussian_smooth(np.gradient(pos[:, 2], t), 0.01 / dt)
@@ -175,11 +194,10 @@ def measure_features(motion_or_plan, character=None, contact_threshold_n: float 
                 n = b - a
                 if mid > 0:
                     tomes.append(float(fz[a + int(0.7 * n):b].max()) / mid)
-    out['harai_taper_slope_n_per_s'] = float(np.mean(slopes)) if slopes else nan
-    out['harai_end_force_ratio'] = float(np.mean(ratios)) if ratios else nan
-    out['hane_lift_speed_mps'] = float(np.mean(lifts)) if lifts else nan
-    out['tome_end_press_ratio'] = float(np.mean(tomes)) if tomes else nan
-    return out
+    return {'harai_taper_slope_n_per_s': float(np.mean(slopes)) if slopes else nan,
+            'harai_end_force_ratio': float(np.mean(ratios)) if ratios else nan,
+            'hane_lift_speed_mps': float(np.mean(lifts)) if lifts else nan,
+            'tome_end_press_ratio': float(np.mean(tomes)) if tomes else nan}
 
 
 def stroke_endpoints(motion_or_plan, contact_threshold_n: float = 0.1) -> np.ndarray:
