@@ -90,6 +90,8 @@ lr: 0.0002                   # Adam, both networks
 beta1: 0.5
 beta2: 0.999
 lambda_l1: 100.0             # L = L_BCE + lambda * L1 (paper Eq. 4: lambda = 100)
+lambda_jerk: 0.0             # beyond the paper: + this * L1 of the 3rd time difference of x, y, z against the
+                             # target's (the path's jerk); 0 = the paper
 seed: 0                      # torch / numpy / python RNGs and the batch order
 device: auto                 # auto (CUDA when present, else CPU) | cpu | cuda | cuda:N
 keep_epoch_checkpoints: false  # true: also keep checkpoint_epoch_NNNN.safetensors every epoch

@@ -449,6 +449,26 @@ def test_rotation_augmentation_turns_positions_and_lateral_forces_together(confi
 
 # --- training -------------------------------------------------------------------------------
 
+def test_jerk_loss_holds_the_generated_paths_third_difference_to_the_targets(config, demos):
+    from mo2mo_ros.core.gan.model import third_difference
+    ramp = torch.arange(10.0).view(1, 1, 10)
+    assert torch.allclose(third_difference(ramp ** 2), torch.zeros(1, 1, 7))   # a parabola: 0
+    assert torch.allclose(third_difference(ramp ** 3), torch.full((1, 1, 7), 6.0))
+    experts, novices = demos
+    dataset = build_paired_dataset(experts, novices, config)
+    batch = {'A': dataset.inputs[:8], 'B': dataset.targets[:8]}
+    for weight in (0.0, 1000.0):
+        torch.manual_seed(0)
+        model = Pix2Pix1d(config.replace(lambda_jerk=weight))
+        model.set_input(batch)
+        model.forward()
+        model.backward_G()
+        expected = (model.loss_G_GAN + config.lambda_l1 * model.loss_G_L1_position
+                    + config.effective_lambda_l1_force * model.loss_G_L1_force
+                    + weight * model.loss_G_jerk)
+        assert model.loss_G_jerk > 0 and torch.isclose(model.loss_G, expected)
+
+
 def test_short_training_lowers_the_l1_loss(trained):
     l1 = trained.history['G_L1']
     assert len(l1) == 14

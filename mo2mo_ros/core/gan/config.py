@@ -73,6 +73,7 @@ class GanConfig:
     beta1: float
     beta2: float
     lambda_l1: float
+    lambda_jerk: float
     seed: int
     device: str
     keep_epoch_checkpoints: bool
@@ -115,6 +116,8 @@ class GanConfig:
             problems.append(f'pairing must be one of {PAIRINGS}')
         if self.residual_generator not in (True, False, 'position'):
             problems.append("residual_generator must be true, false or 'position'")
+        if self.lambda_jerk < 0:
+            problems.append('lambda_jerk must be >= 0')
         if self.alignment_smoothing_s < 0:
             problems.append('alignment_smoothing_s must be >= 0')
         if not 0.0 <= self.augment_rotation_deg <= 180.0:

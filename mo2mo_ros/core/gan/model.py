@@ -2,7 +2,9 @@
 
 A = non-expert windows (the condition), B = DTW-aligned expert windows (the target); both
 (batch, 6, n) in [0, 1]. D is stepped first on 0.5 * (real + fake), then G with D frozen on
-L_BCE + lambda * L1 (paper Eq. 4), the L1 split by domain so force can weigh more than position.
+L_BCE + lambda * L1 (paper Eq. 4), the L1 split by domain so force can weigh more than position,
+plus lambda_jerk * the L1 of the third time difference of the position (beyond the paper: the
+generated path's jerk held to the target's).
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ from . import networks
 from .config import GanConfig
 
 #: Keys of the per-step losses (unweighted L1 values, so runs with different lambdas compare).
-LOSS_NAMES = ('D_real', 'D_fake', 'G_GAN', 'G_L1', 'G_L1_position', 'G_L1_force')
+LOSS_NAMES = ('D_real', 'D_fake', 'G_GAN', 'G_L1', 'G_L1_position', 'G_L1_force', 'G_jerk')
 
 
 class Pix2Pix1d:
@@ -60,9 +62,12 @@ class Pix2Pix1d:
         error = torch.abs(self.fake_B - self.real_B)
         self.loss_G_L1_position = error.index_select(1, self._position).mean()
         self.loss_G_L1_force = error.index_select(1, self._force).mean()
+        self.loss_G_jerk = torch.abs(third_difference(self.fake_B[:, :3])
+                                     - third_difference(self.real_B[:, :3])).mean()
         self.loss_G = (self.loss_G_GAN
                        + self.config.lambda_l1 * self.loss_G_L1_position
-                       + self.config.effective_lambda_l1_force * self.loss_G_L1_force)
+                       + self.config.effective_lambda_l1_force * self.loss_G_L1_force
+                       + self.config.lambda_jerk * self.loss_G_jerk)
         self.loss_G.backward()
 
     def optimize_parameters(self) -> dict:
@@ -83,7 +88,7 @@ class Pix2Pix1d:
             'G_GAN': self.loss_G_GAN.item(),
             'G_L1': torch.abs(self.fake_B.detach() - self.real_B).mean().item(),
             'G_L1_position': self.loss_G_L1_position.item(),
-            'G_L1_force': self.loss_G_L1_force.item()}
+            'G_L1_force': self.loss_G_L1_force.item(), 'G_jerk': self.loss_G_jerk.item()}
         return self.losses
 
     def update_learning_rate(self):
@@ -100,6 +105,12 @@ class Pix2Pix1d:
     def generator_for_inference(self) -> torch.nn.Module:
         """G in eval mode, or with only its dropout active when dropout_at_inference is set."""
         return prepare_generator_for_inference(self.netG, self.config)
+
+
+def third_difference(x: torch.Tensor) -> torch.Tensor:
+    """(batch, C, n) -> (batch, C, n - 3): x[k+3] - 3 x[k+2] + 3 x[k+1] - x[k], the jerk times
+    the sample time cubed."""
+    return x[..., 3:] - 3 * x[..., 2:-1] + 3 * x[..., 1:-2] - x[..., :-3]
 
 
 def prepare_generator_for_inference(netG: torch.nn.Module, config: GanConfig) -> torch.nn.Module:
