@@ -385,7 +385,7 @@ class BilateralControllerNode(Node):
         self.periods_answered += 1
         if self.stalled or self.periods_answered == self.ready_periods:
             if self.stalled:
-                self.get_logger().info('lockstep running again')   # (testing.graph.RESUME_MARK)
+                self.get_logger().info('lockstep running again')   # (client.watch.RESUME_MARK)
             self.stalled = ''
             self.publish_status()
 

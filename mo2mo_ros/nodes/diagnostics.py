@@ -103,7 +103,7 @@ class Diagnostics:
 
 
 #: the stamp of the last period the controller answered [s]: how far the loop has run (sim time
-#: in lockstep), which is what a wait on the loop's work scales with (testing.graph.GraphWatch)
+#: in lockstep), which is what a wait on the loop's work scales with (client.watch.GraphWatch)
 LOOP_TIME_KEY = 'loop time [s]'
 
 

@@ -12,8 +12,6 @@ never hear other ROS traffic on the machine.
 """
 from __future__ import annotations
 
-import os
-import random
 import threading
 import time
 from typing import Callable, TypeVar
@@ -23,21 +21,9 @@ from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 
+from mo2mo_ros.client.environment import isolated_ros_environment  # noqa: F401 (re-exported)
+
 NodeT = TypeVar('NodeT', bound=Node)
-
-
-def isolated_ros_environment(domain_id: int | None = None) -> int:
-    """Put this process (and the subprocesses it starts) on a private, localhost-only DDS domain.
-
-    Must run before the first rclpy.init() of the process. Returns the domain id.
-    """
-    if domain_id is None:
-        # 1..101 stays clear of the default domain 0 and inside Fast DDS's safe port range.
-        domain_id = random.Random(os.getpid() ^ time.time_ns()).randint(1, 101)
-    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; conflicts with the above
-    return domain_id
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float = 10.0, period: float = 0.01,

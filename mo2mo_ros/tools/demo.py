@@ -19,298 +19,30 @@ Each step is skipped when its result exists (resumable); --redo STEP forces it a
 from __future__ import annotations
 
 import argparse
-from contextlib import contextmanager
-from dataclasses import dataclass
 import json
-import os
 from pathlib import Path
 import shutil
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
-import rclpy
-from rclpy.action import ActionClient
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.node import Node
 
-from diagnostic_msgs.msg import KeyValue
-from mo2mo_msgs.action import Replay, WriteCharacter
-from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
-from std_srvs.srv import SetBool
+from mo2mo_msgs.action import Replay
+from mo2mo_msgs.srv import StartRecording, StopRecording, Translate
+from mo2mo_ros.client.console import (COUNTERPART, GraphClient, Progress, Trial,  # noqa: F401
+                                      bag_is_complete, console, counterparts, protocol,
+                                      record_trials)
+from mo2mo_ros.client.graph import PACKAGE_ROOT, Graph
+from mo2mo_ros.client.watch import LoopStalled
 from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.progress import progress_bar
-from mo2mo_ros.testing import GraphWatch, LoopStalled, isolated_ros_environment
-from mo2mo_ros.tools.processes import NodeProcess
 
 STEPS = ('record', 'train', 'translate', 'replay', 'unseen', 'report')
-PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 
 
 def log(message: str) -> None:
     print(f'[demo {time.strftime("%H:%M:%S")}] {message}', flush=True)
-
-
-#: The skill label of a counterpart's bag: never read as an expert trial (train and evaluate
-#: take bags labelled expert / non-expert), its writer's profile is its `profile` label.
-COUNTERPART = 'counterpart'
-
-
-@dataclass(frozen=True)
-class Trial:
-    skill: str      # expert | non-expert (the profile writing)
-    number: int     # 1-based (a counterpart's: 1 the reference, 2 the floor)
-    character: str  # as the operator names it; ASCII (a bag name holds it)
-    seed: int = -1  # -1: the protocol's, number (+ 100 for a non-expert: never the same);
-    #                 a counterpart's: its jitter seed
-    counterpart_of: 'Trial | None' = None   # a counterpart: `skill` writing this trial's task
-
-    def __post_init__(self):
-        if self.seed == -1:
-            object.__setattr__(self, 'seed', self.number + (0 if self.skill == 'expert' else 100))
-        if self.counterpart_of is not None and self.counterpart_of.character != self.character:
-            raise ValueError(f'the counterpart of {self.counterpart_of.bag_name} writes its '
-                             'character')
-
-    @property
-    def bag_name(self) -> str:
-        if self.counterpart_of is not None:
-            return f'{COUNTERPART}_{self.counterpart_of.bag_name}_{self.number}'
-        return f'{self.skill}_{self.character}_{self.number}'
-
-    def labels(self) -> dict:
-        """The bag's custom_data besides task and trial: skill, and a counterpart's profile,
-        the bag of its trial (counterpart_of), that trial's skill and seed, its jitter seed."""
-        if self.counterpart_of is None:
-            return {'skill': self.skill}
-        return {'skill': COUNTERPART, 'profile': self.skill,
-                'counterpart_of': self.counterpart_of.bag_name,
-                'task_skill': self.counterpart_of.skill,
-                'task_seed': str(self.counterpart_of.seed), 'seed': str(self.seed)}
-
-    def goal(self) -> WriteCharacter.Goal:
-        """The operator's ~/write goal that writes this trial."""
-        goal = WriteCharacter.Goal(character=self.character, skill=self.skill, seed=self.seed)
-        if self.counterpart_of is not None:
-            goal.task_skill = self.counterpart_of.skill
-            goal.task_seed = self.counterpart_of.seed
-        return goal
-
-
-def counterparts(trial: Trial, seeds, skill: str = 'expert') -> list[Trial]:
-    """The counterparts of `trial` with these jitter seeds (numbered 1, 2, ...): `skill` writing
-    its task (operator_model.TrialTask)."""
-    return [Trial(skill, k, trial.character, seed=seed, counterpart_of=trial)
-            for k, seed in enumerate(seeds, 1)]
-
-
-def protocol(character: str, expert_trials: int, non_expert_trials: int) -> list[Trial]:
-    return ([Trial('expert', k, character) for k in range(1, expert_trials + 1)]
-            + [Trial('non-expert', k, character) for k in range(1, non_expert_trials + 1)])
-
-
-def bag_is_complete(path: Path) -> bool:
-    try:
-        read_labels(path)
-        read_motion(path, '/motion/leader')
-        return True
-    except (BagError, OSError):
-        return False
-
-
-# ----------------------------------------------------------------------------------------------
-# The graph
-# ----------------------------------------------------------------------------------------------
-
-class Graph:
-    """The node processes of the motion-copying system, stopped with SIGINT on exit."""
-
-    def __init__(self, out: Path, config_dir: Path, separate: bool = False,
-                 live_view: bool = False):
-        self.out, self.config, self.separate = out, config_dir, separate
-        self.live_view = live_view
-        self.processes: list[NodeProcess] = []
-
-    def start(self, executable: str, params_file: str, *extra: str) -> None:
-        args = ['--params-file', str(self.config / params_file), *extra]
-        log_name = params_file.replace('.yaml', '')
-        self.processes.append(NodeProcess(executable, args, self.out / 'logs' / f'{log_name}.log'))
-
-    def __enter__(self) -> 'Graph':
-        if self.separate:
-            self.start('sim_robot', 'sim_leader.yaml', '-r', '__ns:=/leader')
-            self.start('sim_robot', 'sim_follower.yaml', '-r', '__ns:=/follower')
-            self.start('bilateral_controller', 'bilateral_controller.yaml')
-            self.start('operator', 'operator.yaml')
-        else:
-            self.processes.append(NodeProcess(
-                'motion_copy_system', [], self.out / 'logs' / 'motion_copy_system.log',
-                args=['--config-dir', str(self.config)]))
-        self.start('recorder', 'recorder.yaml', '-p', f'output_dir:={self.out / "bags"}')
-        self.start('translator', 'translator.yaml',
-                   '-p', f'output_dir:={self.out / "translations"}')
-        if self.live_view:
-            self.start('live_view', 'live_view.yaml')
-        log(f'graph up: {len(self.processes)} node processes, logs in {self.out / "logs"}')
-        return self
-
-    def check_alive(self) -> None:
-        for p in self.processes:
-            if not p.alive():
-                raise RuntimeError(f'node {p.name} exited ({p.process.returncode}); its log:\n'
-                                   + p.log_tail())
-
-    def __exit__(self, *exc) -> None:
-        codes = {p.log_path.stem: p.stop() for p in reversed(self.processes)}
-        bad = {name: code for name, code in codes.items() if code != 0}
-        log('graph stopped' + (f'; non-zero exits: {bad}' if bad else ' cleanly'))
-
-
-class DemoClient(Node):
-    """The operator's console: service and action calls into the graph."""
-
-    def __init__(self, **kwargs):   # kwargs: Node's (a context, in a test's NodeHarness)
-        super().__init__('mo2mo_demo', **kwargs)
-        self.set_mode = self.create_client(SetMode, '/bilateral_controller/set_mode')
-        self.start_recording = self.create_client(StartRecording, '/recorder/start')
-        self.stop_recording = self.create_client(StopRecording, '/recorder/stop')
-        self.translate_client = self.create_client(Translate, '/translator/translate')
-        self.pause_clients = [self.create_client(SetBool, f'/{role}/sim_robot/pause')
-                              for role in ('leader', 'follower')]
-        self.write = ActionClient(self, WriteCharacter, '/operator/write')
-        self.replay = ActionClient(self, Replay, '/bilateral_controller/replay')
-        self.watch = GraphWatch(self)
-        self.alive = lambda: None
-
-    def wait_ready(self, graph: Graph, timeout: float = 60.0) -> None:
-        """The graph-ready condition (controller ~/status), then every service and action."""
-        self.alive = graph.check_alive
-        status = self.watch.wait_ready(timeout, alive=graph.check_alive)
-        log(f'graph ready: {status.message}')
-        deadline = time.monotonic() + timeout
-        for client in (self.set_mode, self.start_recording, self.stop_recording,
-                       self.translate_client, *self.pause_clients):
-            while not client.wait_for_service(timeout_sec=0.5):
-                graph.check_alive()
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'service {client.srv_name} did not come up')
-        for action in (self.write, self.replay):
-            while not action.wait_for_server(timeout_sec=0.5):
-                graph.check_alive()
-                if time.monotonic() > deadline:
-                    raise TimeoutError('action servers did not come up')
-
-    def pause_simulation(self, paused: bool) -> None:
-        """Hold the lockstep loop (it would otherwise run on, taking the CPU from training)."""
-        if paused:
-            self.watch.set_paused(True)
-        for client in self.pause_clients:
-            answer = self.call(client, SetBool.Request(data=paused))
-            if not answer.success:
-                raise RuntimeError(f'{client.srv_name}: {answer.message}')
-        if not paused:
-            self.watch.set_paused(False)
-
-    def wait(self, future, timeout: float, what: str):
-        """The answer of a call; fails fast when the loop stalls or a node process dies."""
-        return self.watch.wait(future, timeout, f'answer to {what}', alive=self.alive)
-
-    def call(self, client, request, timeout: float = 60.0):
-        return self.wait(client.call_async(request), timeout, client.srv_name)
-
-    def run_action(self, client, goal, timeout: float, on_feedback=None):
-        handle = self.watch.send_goal(client, goal, 30, alive=self.alive,
-                                      feedback_callback=on_feedback)
-        if not handle.accepted:
-            raise RuntimeError(f'goal refused: {goal}')
-        return self.wait(handle.get_result_async(), timeout, 'action result').result
-
-
-class Progress:
-    """A one-line progress bar for action feedback (tqdm when the output is a terminal)."""
-
-    def __init__(self, label: str):
-        self.bar = progress_bar(total=100, desc=label, unit='%', leave=False,
-                                bar_format='{desc} {bar} {n:.0f}%')
-
-    def __call__(self, feedback_msg) -> None:
-        self.bar.n = round(100 * feedback_msg.feedback.progress)
-        self.bar.refresh()
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-# ----------------------------------------------------------------------------------------------
-# Steps
-# ----------------------------------------------------------------------------------------------
-
-@contextmanager
-def console(domain_id: int | None = None):
-    """rclpy up and a spinning DemoClient on the demo's DDS domain (domain_id, else
-    $ROS_DOMAIN_ID, else a random private one the node processes inherit); shut down on exit."""
-    if domain_id is not None or 'ROS_DOMAIN_ID' not in os.environ:
-        domain = isolated_ros_environment(domain_id)
-    else:
-        domain = int(os.environ['ROS_DOMAIN_ID'])
-    log(f'ROS_DOMAIN_ID={domain} (to watch: ROS_DOMAIN_ID={domain} ros2 topic list)')
-    rclpy.init()
-    client = DemoClient()
-    executor = MultiThreadedExecutor()
-    executor.add_node(client)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
-    try:
-        yield client
-    finally:
-        executor.shutdown()
-        # no thread may still be inside rclpy when the interpreter tears down: a demo once
-        # ended 'terminate called without an active exception' (SIGABRT) after its report
-        spinner.join(timeout=10)
-        client.destroy_node()
-        rclpy.try_shutdown()
-
-
-def record_trials(client: DemoClient, trials: list[Trial], bags: Path, redo: bool) -> int:
-    """Record every trial whose bag is missing or incomplete; returns how many were recorded."""
-    answer = client.call(client.set_mode, SetMode.Request(mode='bilateral'))
-    if not answer.success:
-        raise RuntimeError(f'cannot enter bilateral mode: {answer.message}')
-    recorded = 0
-    for index, trial in enumerate(trials, 1):
-        path = bags / trial.bag_name
-        if path.exists() and bag_is_complete(path) and not redo:
-            log(f'[{index}/{len(trials)}] {trial.bag_name}: recorded already, kept')
-            continue
-        if path.exists():
-            shutil.rmtree(path)  # incomplete (interrupted) or --redo: record it again
-        labels = trial.labels()
-        request = StartRecording.Request(
-            bag_name=trial.bag_name, skill=labels.pop('skill'), task=trial.character,
-            trial=trial.number, labels=[KeyValue(key=k, value=v) for k, v in labels.items()])
-        started = client.call(client.start_recording, request)
-        if not started.success:
-            raise RuntimeError(f'recorder refused {trial.bag_name}: {started.message}')
-        t0 = time.monotonic()
-        progress = Progress(f'[{index}/{len(trials)}] {trial.bag_name}')
-        try:
-            result = client.run_action(client.write, trial.goal(), timeout=600,
-                                       on_feedback=progress)
-        finally:
-            progress.close()
-            stopped = client.call(client.stop_recording, StopRecording.Request())
-        if not result.success:
-            raise RuntimeError(f'writing failed: {result.message}')
-        if not stopped.success:
-            raise RuntimeError(f'recorder stop failed: {stopped.message}')
-        log(f'[{index}/{len(trials)}] {trial.bag_name}: {result.duration:.2f} s written in '
-            f'{time.monotonic() - t0:.1f} s wall, {stopped.messages_written} messages '
-            f'({stopped.messages_received - stopped.messages_written} dropped)')
-        recorded += 1
-    return recorded
 
 
 def train_model(out: Path, trials: list[Trial], epochs: int | None, epochs_decay: int | None,
@@ -353,7 +85,7 @@ def train_model(out: Path, trials: list[Trial], epochs: int | None, epochs_decay
     return checkpoint, True
 
 
-def translate_heldout(client: DemoClient, out: Path, heldout: Trial, model: Path,
+def translate_heldout(client: GraphClient, out: Path, heldout: Trial, model: Path,
                       redo: bool) -> Path:
     output = out / 'translations' / f'generated_{heldout.character}'
     if output.exists() and bag_is_complete(output) and not redo:
@@ -370,7 +102,7 @@ def translate_heldout(client: DemoClient, out: Path, heldout: Trial, model: Path
     return Path(answer.output_bag)
 
 
-def replay_translation(client: DemoClient, out: Path, generated: Path, redo: bool,
+def replay_translation(client: GraphClient, out: Path, generated: Path, redo: bool,
                        result_file: str = 'replay_result.json') -> Path:
     name = 'replay_' + generated.name
     path = out / 'bags' / name
@@ -400,14 +132,14 @@ def replay_translation(client: DemoClient, out: Path, generated: Path, redo: boo
     return path
 
 
-def unseen_character(client: DemoClient, out: Path, name: str, model: Path, redo: bool) -> dict:
+def unseen_character(client: GraphClient, out: Path, name: str, model: Path, redo: bool) -> dict:
     """Task from the input, skill from the model: a character the model never saw (config/
     evaluation.yaml's seeds), written once by each skill, the non-expert's translated and replayed
     by the follower, and the non-expert trial's counterparts (the expert writing its task,
     counterpart_seeds) for the paired reference. Returns the trials and bags for the report."""
     from mo2mo_ros.core.operator_model.profiles import find_character
     from mo2mo_ros.tools.characters import key
-    from mo2mo_ros.tools.transfer import load_evaluation_config
+    from mo2mo_ros.tools.scoring import load_evaluation_config
     evaluation = load_evaluation_config()
     seeds = evaluation['evaluation_seeds']
     character = key(find_character(name))
@@ -438,7 +170,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
                  model: Path, argv: list[str], unseen: dict | None = None) -> Path:
     from mo2mo_ros.core.gan.checkpoint import file_sha256
     from mo2mo_ros.core.plots import plot_waveforms, plot_xy_trajectories
-    from mo2mo_ros.tools.evaluate import dtw_table, format_table
+    from mo2mo_ros.tools.scoring import dtw_table, format_table
 
     figures = out / 'figures'
     figures.mkdir(parents=True, exist_ok=True)
@@ -532,7 +264,7 @@ def calligraphy_table(paths: dict, figures: Path, prefix: str) -> list[str]:
 def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list[str]:
     """Report lines for the unseen character: its Table II, the paired reference and its
     calligraphy."""
-    from mo2mo_ros.tools.evaluate import dtw_table, format_table
+    from mo2mo_ros.tools.scoring import dtw_table, format_table
     bags = out / 'bags'
     character = unseen['character']
     table = dtw_table(read_motion(bags / unseen['expert'].bag_name),
@@ -557,8 +289,8 @@ def _paired_unseen(out: Path, unseen: dict, model: Path) -> list[str]:
     (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
     counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
     from mo2mo_ros.core.gan.translate import Translator
-    from mo2mo_ros.tools.evaluate import AXIS_LABELS
-    from mo2mo_ros.tools.transfer import FLOOR, FLOOR_AS_WRITTEN, gap_closed, score_trials
+    from mo2mo_ros.tools.scoring import AXIS_LABELS
+    from mo2mo_ros.tools.scoring import FLOOR, FLOOR_AS_WRITTEN, gap_closed, score_trials
     if not unseen.get('counterparts'):
         return []
     bags = out / 'bags'
@@ -637,10 +369,10 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.monotonic()
     config_dir = PACKAGE_ROOT / 'config'
     timings = {}
-    with console(args.domain_id) as client:
+    with console(args.domain_id, 'mo2mo_demo') as client:
         try:
             with Graph(out, config_dir, separate=args.separate_processes,
-                       live_view=args.live_view) as graph:
+                       live_view=args.live_view, say=log) as graph:
                 client.wait_ready(graph)
                 t = time.monotonic()
                 if record_trials(client, trials, out / 'bags', 'record' in redo):

@@ -27,90 +27,12 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 
-from ..core import dtw
-from ..core.motion import AXES, Motion
+from ..core.motion import Motion
+from .scoring import (AXIS_LABELS, BASELINE, PAPER_RATIOS, PAPER_TABLE_II,  # noqa: F401
+                      TARGET_RATIO, dtw_table, floor_for, format_table, mean_over_characters,
+                      mean_table, score_trials, summarise_paired)
 from .train import skill_of, strip_ros_args
-
-#: Paper Table II (Tanaka & Katsura): DTW distance to the expert, calligraphy robot.
-PAPER_TABLE_II = {
-    'non-expert': {'x': 2.82, 'y': 1.60, 'z': 0.683, 'fx': 7.07, 'fy': 8.60, 'fz': 31.7},
-    'generated': {'x': 2.02, 'y': 1.35, 'z': 0.589, 'fx': 9.95, 'fy': 9.45, 'fz': 35.0},
-}
-PAPER_RATIOS = {axis: PAPER_TABLE_II['generated'][axis] / PAPER_TABLE_II['non-expert'][axis]
-                for axis in AXES}
-TARGET_RATIO = 0.70
-BASELINE = 'non-expert'
-AXIS_LABELS = {'x': 'x', 'y': 'y', 'z': 'z', 'fx': 'Fx', 'fy': 'Fy', 'fz': 'Fz'}
-
-
-def dtw_table(expert: Motion, candidates: dict, rate_hz: float | None = 100.0,
-              window: int | None = None, baseline: str = BASELINE) -> dict:
-    """Per-axis DTW distance of each candidate Motion to the expert, and ratios to `baseline`.
-
-    Motions are resampled to rate_hz first (None: used as they are), because the distance sums
-    over samples and so depends on the rate. Returns a JSON-ready dict:
-    {'definition', 'rate_hz', 'axes', 'distances': {name: {axis: d}},
-     'ratios': {name: {axis: d / d_baseline}} (when baseline is a candidate), 'paper': ...}.
-    """
-    def prepared(motion):
-        return motion.resampled(rate_hz) if rate_hz else motion
-    reference = prepared(expert)
-    distances = {name: dtw.per_axis_distance(reference, prepared(m), AXES, window)
-                 for name, m in candidates.items()}
-    ratios = {}
-    if baseline in distances:
-        base = distances[baseline]
-        ratios = {name: {axis: (d[axis] / base[axis] if base[axis] > 0 else float('inf'))
-                         for axis in AXES}
-                  for name, d in distances.items() if name != baseline}
-    return {'definition': dtw.DEFINITION, 'rate_hz': rate_hz, 'axes': list(AXES),
-            'distances': distances, 'ratios': ratios,
-            'paper': {'distances': PAPER_TABLE_II, 'ratio_generated': PAPER_RATIOS},
-            'target_ratio': TARGET_RATIO}
-
-
-def mean_table(tables: list[dict]) -> dict:
-    """Mean distance per candidate and axis over trials; ratios of the means."""
-    names = list(tables[0]['distances'])
-    distances = {name: {axis: float(np.mean([t['distances'][name][axis] for t in tables]))
-                        for axis in AXES} for name in names}
-    ratios = {}
-    if BASELINE in distances:
-        ratios = {name: {axis: d[axis] / distances[BASELINE][axis]
-                         if distances[BASELINE][axis] > 0 else float('inf') for axis in AXES}
-                  for name, d in distances.items() if name != BASELINE}
-    return {**tables[0], 'distances': distances, 'ratios': ratios, 'trials': len(tables)}
-
-
-def format_table(table: dict, title: str = '') -> str:
-    names = list(table['distances'])
-    ratio_names = list(table['ratios'])
-    header = ['axis'] + names + [f'{n}/{BASELINE}' for n in ratio_names] \
-        + ['paper NE', 'paper gen', 'paper ratio']
-    rows = []
-    for axis in AXES:
-        row = [AXIS_LABELS[axis]]
-        row += [f"{table['distances'][n][axis]:.4g}" for n in names]
-        row += [f"{table['ratios'][n][axis]:.2f}" for n in ratio_names]
-        row += [f"{PAPER_TABLE_II['non-expert'][axis]:.3g}",
-                f"{PAPER_TABLE_II['generated'][axis]:.3g}", f'{PAPER_RATIOS[axis]:.2f}']
-        rows.append(row)
-    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
-    lines = [title] if title else []
-    lines.append('  '.join(h.rjust(w) for h, w in zip(header, widths)))
-    lines.append('  '.join('-' * w for w in widths))
-    lines += ['  '.join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
-    lines.append(f"({table['definition']}; motions at {table['rate_hz']} Hz; paper units differ, "
-                 f"compare ratios)")
-    if 'generated' in table['ratios']:
-        worst = max(table['ratios']['generated'].values())
-        verdict = 'met' if worst <= TARGET_RATIO else 'not met'
-        lines.append(f'target generated/{BASELINE} <= {TARGET_RATIO} on every axis: {verdict} '
-                     f'(worst {worst:.2f})')
-    return '\n'.join(lines)
-
 
 def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion],
                      extra: dict | None = None, counterparts: dict | None = None) -> dict:
@@ -120,7 +42,6 @@ def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion
     counterparts: {non-expert bag label: [its counterparts, the reference first]}: also
     'paired', the tables against the counterpart with their summary (transfer.summarise_paired).
     """
-    from .transfer import floor_for, score_trials, summarise_paired
     scored = score_trials({'generated': translator}, experts, non_experts,
                           translator.config.sample_rate_hz, translator.config, extra=extra,
                           counterparts=counterparts)
@@ -155,15 +76,6 @@ def per_character(trials: list[dict]) -> dict:
     tasks = list(dict.fromkeys(t['task'] for t in trials))
     characters = {task: mean_table([t for t in trials if t['task'] == task]) for task in tasks}
     return {'characters': characters, 'character_mean': mean_over_characters(characters)}
-
-
-def mean_over_characters(means: dict) -> dict:
-    """{candidate: {axis: mean ratio}} over {character: mean_table}, each character counting once
-    (a candidate over the characters that have it)."""
-    names = list(dict.fromkeys(n for table in means.values() for n in table['ratios']))
-    return {name: {axis: float(np.mean([t['ratios'][name][axis] for t in means.values()
-                                        if name in t['ratios']])) for axis in AXES}
-            for name in names}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -228,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
               + '; '.join(f'{name} ' + ' '.join(f'{AXIS_LABELS[a]} {v:.2f}' for a, v in r.items())
                           for name, r in result['character_mean'].items()))
     if 'paired' in result:
-        from .transfer import format_paired_report
+        from .scoring import format_paired_report
         print('\n' + format_paired_report(result['paired']))
     output = Path(args.output) if args.output else Path(args.model).parent / 'evaluation.json'
     output.write_text(json.dumps(result, indent=1))

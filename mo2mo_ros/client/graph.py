@@ -1,0 +1,126 @@
+"""The motion-copying graph: its nodes described once, and brought up as node processes.
+
+`mo2mo up`, the demo and transfer start the graph from GRAPH: the robot loop (the two sims,
+bilateral_controller, operator), composed in one motion_copy_system process or one process each,
+and the recorder, translator and (on request) live_view, each with its parameters file from the
+config folder, started as `ros2 run` starts them (tools/processes.NodeProcess).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+import time
+
+from mo2mo_ros.tools.processes import NodeProcess
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[2]
+CONFIG_DIR = PACKAGE_ROOT / 'config'
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    name: str            # as `mo2mo up --nodes` names it
+    executable: str      # of package mo2mo_ros
+    params_file: str     # in the config folder
+    namespace: str = '/'           # within the graph's namespace
+    robot_loop: bool = False       # one of the nodes motion_copy_system composes
+    output: str = ''               # its output_dir: this folder under the graph's output folder
+    default: bool = True           # started when no --nodes is given
+
+    def remapped_namespace(self, namespace: str) -> str:
+        """Its namespace in the graph's: /pair2 + /leader -> /pair2/leader."""
+        return ('/' + namespace.strip('/')).rstrip('/') + self.namespace if self.namespace != '/' \
+            else '/' + namespace.strip('/')
+
+
+#: The nodes of the graph, in start order (motion_copy_system.COMPONENTS composes the robot loop
+#: with the same parameters files and namespaces).
+GRAPH = (
+    NodeSpec('leader', 'sim_robot', 'sim_leader.yaml', '/leader', robot_loop=True),
+    NodeSpec('follower', 'sim_robot', 'sim_follower.yaml', '/follower', robot_loop=True),
+    NodeSpec('controller', 'bilateral_controller', 'bilateral_controller.yaml', robot_loop=True),
+    NodeSpec('operator', 'operator', 'operator.yaml', robot_loop=True),
+    NodeSpec('recorder', 'recorder', 'recorder.yaml', output='bags'),
+    NodeSpec('translator', 'translator', 'translator.yaml', output='translations'),
+    NodeSpec('live_view', 'live_view', 'live_view.yaml', default=False),
+)
+NODE_NAMES = tuple(spec.name for spec in GRAPH)
+
+
+def select_nodes(names=None, live_view: bool = False) -> tuple[NodeSpec, ...]:
+    """The specs named (any order; GRAPH's order kept), else the default ones (+ live_view)."""
+    if names:
+        unknown = sorted(set(names) - set(NODE_NAMES))
+        if unknown:
+            raise ValueError(f'unknown node(s) {", ".join(unknown)}: choose from '
+                             f'{", ".join(NODE_NAMES)}')
+        return tuple(spec for spec in GRAPH if spec.name in names)
+    return tuple(spec for spec in GRAPH if spec.default or (live_view and spec.name == 'live_view'))
+
+
+def log(message: str) -> None:
+    print(f'[mo2mo {time.strftime("%H:%M:%S")}] {message}', flush=True)
+
+
+class Graph:
+    """The node processes of the motion-copying system, stopped with SIGINT on exit.
+
+    out: logs go to out/logs, bags to out/bags, translations to out/translations;
+    separate: one process per robot-loop node instead of one motion_copy_system;
+    nodes: the specs to start (select_nodes()); namespace: the graph's (every node's under it);
+    overrides: {node name: {parameter: value}} on top of its parameters file."""
+
+    def __init__(self, out: Path, config_dir: Path = CONFIG_DIR, separate: bool = False,
+                 live_view: bool = False, nodes=None, namespace: str = '/',
+                 overrides: dict | None = None, say=log):
+        self.out, self.config, self.separate = Path(out), Path(config_dir), separate
+        self.nodes = tuple(nodes) if nodes is not None else select_nodes(live_view=live_view)
+        self.namespace = '/' + namespace.strip('/')
+        self.overrides = overrides or {}
+        self.say = say
+        self.processes: list[NodeProcess] = []
+
+    def _start(self, spec: NodeSpec) -> None:
+        args = ['--params-file', str(self.config / spec.params_file)]
+        node_ns = spec.remapped_namespace(self.namespace)
+        if node_ns != '/':
+            args += ['-r', f'__ns:={node_ns}']
+        params = dict(self.overrides.get(spec.name, {}))
+        if spec.output:
+            params.setdefault('output_dir', str(self.out / spec.output))
+        for name, value in params.items():
+            args += ['-p', f'{name}:={value}']
+        log_name = spec.params_file.replace('.yaml', '')
+        self.processes.append(NodeProcess(spec.executable, args,
+                                          self.out / 'logs' / f'{log_name}.log'))
+
+    def __enter__(self) -> 'Graph':
+        try:
+            loop = [spec for spec in self.nodes if spec.robot_loop]
+            composed = (not self.separate and len(loop) == sum(s.robot_loop for s in GRAPH))
+            if composed:
+                args = ['--config-dir', str(self.config)]
+                if self.namespace != '/':
+                    args += ['--namespace', self.namespace]
+                self.processes.append(NodeProcess(
+                    'motion_copy_system', [], self.out / 'logs' / 'motion_copy_system.log',
+                    args=args))
+            for spec in self.nodes:
+                if not (composed and spec.robot_loop):
+                    self._start(spec)
+        except BaseException:
+            self.__exit__()
+            raise
+        self.say(f'graph up: {len(self.processes)} node processes, logs in {self.out / "logs"}')
+        return self
+
+    def check_alive(self) -> None:
+        for p in self.processes:
+            if not p.alive():
+                raise RuntimeError(f'node {p.name} exited ({p.process.returncode}); its log:\n'
+                                   + p.log_tail())
+
+    def __exit__(self, *exc) -> None:
+        codes = {p.log_path.stem: p.stop() for p in reversed(self.processes)}
+        bad = {name: code for name, code in codes.items() if code != 0}
+        self.say('graph stopped' + (f'; non-zero exits: {bad}' if bad else ' cleanly'))

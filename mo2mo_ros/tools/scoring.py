@@ -1,0 +1,443 @@
+"""Scoring motions against the expert: the paper's Table II (DTW distance per axis to the
+nearest expert trial, ratios to the non-expert's) and the paired reference (against the
+counterpart of each trial, its floor and the share of the gap closed).
+
+The library of `evaluate`, `transfer` and `demo` (each a command on it); ROS-free. The metric and
+its targets are described in `evaluate` and `transfer`'s headers and docs/.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..core import dtw
+from ..core.motion import AXES, Motion
+from ..core.translation import MotionTranslator
+
+
+#: Paper Table II (Tanaka & Katsura): DTW distance to the expert, calligraphy robot.
+PAPER_TABLE_II = {
+    'non-expert': {'x': 2.82, 'y': 1.60, 'z': 0.683, 'fx': 7.07, 'fy': 8.60, 'fz': 31.7},
+    'generated': {'x': 2.02, 'y': 1.35, 'z': 0.589, 'fx': 9.95, 'fy': 9.45, 'fz': 35.0},
+}
+PAPER_RATIOS = {axis: PAPER_TABLE_II['generated'][axis] / PAPER_TABLE_II['non-expert'][axis]
+                for axis in AXES}
+TARGET_RATIO = 0.70
+BASELINE = 'non-expert'
+AXIS_LABELS = {'x': 'x', 'y': 'y', 'z': 'z', 'fx': 'Fx', 'fy': 'Fy', 'fz': 'Fz'}
+
+
+def dtw_table(expert: Motion, candidates: dict, rate_hz: float | None = 100.0,
+              window: int | None = None, baseline: str = BASELINE) -> dict:
+    """Per-axis DTW distance of each candidate Motion to the expert, and ratios to `baseline`.
+
+    Motions are resampled to rate_hz first (None: used as they are), because the distance sums
+    over samples and so depends on the rate. Returns a JSON-ready dict:
+    {'definition', 'rate_hz', 'axes', 'distances': {name: {axis: d}},
+     'ratios': {name: {axis: d / d_baseline}} (when baseline is a candidate), 'paper': ...}.
+    """
+    def prepared(motion):
+        return motion.resampled(rate_hz) if rate_hz else motion
+    reference = prepared(expert)
+    distances = {name: dtw.per_axis_distance(reference, prepared(m), AXES, window)
+                 for name, m in candidates.items()}
+    ratios = {}
+    if baseline in distances:
+        base = distances[baseline]
+        ratios = {name: {axis: (d[axis] / base[axis] if base[axis] > 0 else float('inf'))
+                         for axis in AXES}
+                  for name, d in distances.items() if name != baseline}
+    return {'definition': dtw.DEFINITION, 'rate_hz': rate_hz, 'axes': list(AXES),
+            'distances': distances, 'ratios': ratios,
+            'paper': {'distances': PAPER_TABLE_II, 'ratio_generated': PAPER_RATIOS},
+            'target_ratio': TARGET_RATIO}
+
+
+def mean_table(tables: list[dict]) -> dict:
+    """Mean distance per candidate and axis over trials; ratios of the means."""
+    names = list(tables[0]['distances'])
+    distances = {name: {axis: float(np.mean([t['distances'][name][axis] for t in tables]))
+                        for axis in AXES} for name in names}
+    ratios = {}
+    if BASELINE in distances:
+        ratios = {name: {axis: d[axis] / distances[BASELINE][axis]
+                         if distances[BASELINE][axis] > 0 else float('inf') for axis in AXES}
+                  for name, d in distances.items() if name != BASELINE}
+    return {**tables[0], 'distances': distances, 'ratios': ratios, 'trials': len(tables)}
+
+
+def format_table(table: dict, title: str = '') -> str:
+    names = list(table['distances'])
+    ratio_names = list(table['ratios'])
+    header = ['axis'] + names + [f'{n}/{BASELINE}' for n in ratio_names] \
+        + ['paper NE', 'paper gen', 'paper ratio']
+    rows = []
+    for axis in AXES:
+        row = [AXIS_LABELS[axis]]
+        row += [f"{table['distances'][n][axis]:.4g}" for n in names]
+        row += [f"{table['ratios'][n][axis]:.2f}" for n in ratio_names]
+        row += [f"{PAPER_TABLE_II['non-expert'][axis]:.3g}",
+                f"{PAPER_TABLE_II['generated'][axis]:.3g}", f'{PAPER_RATIOS[axis]:.2f}']
+        rows.append(row)
+    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
+    lines = [title] if title else []
+    lines.append('  '.join(h.rjust(w) for h, w in zip(header, widths)))
+    lines.append('  '.join('-' * w for w in widths))
+    lines += ['  '.join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    lines.append(f"({table['definition']}; motions at {table['rate_hz']} Hz; paper units differ, "
+                 f"compare ratios)")
+    if 'generated' in table['ratios']:
+        worst = max(table['ratios']['generated'].values())
+        verdict = 'met' if worst <= TARGET_RATIO else 'not met'
+        lines.append(f'target generated/{BASELINE} <= {TARGET_RATIO} on every axis: {verdict} '
+                     f'(worst {worst:.2f})')
+    return '\n'.join(lines)
+
+
+def mean_over_characters(means: dict) -> dict:
+    """{candidate: {axis: mean ratio}} over {character: mean_table}, each character counting once
+    (a candidate over the characters that have it)."""
+    names = list(dict.fromkeys(n for table in means.values() for n in table['ratios']))
+    return {name: {axis: float(np.mean([t['ratios'][name][axis] for t in means.values()
+                                        if name in t['ratios']])) for axis in AXES}
+            for name in names}
+
+
+#: The former target of the paper metric (mean over the held-out set, and every character);
+#: withdrawn by issue 18 (most of that distance is the trial's own task), still reported.
+TARGET_MEAN, TARGET_EACH = 0.70, 0.85
+#: Targets of the paired reference (issue 18): share of the gap closed, held-out mean / every
+#: held-out character, on every axis.
+TARGET_GAP_MEAN, TARGET_GAP_EACH = 0.6, 0.3
+GENERATED, COPIED, UPPER = 'generated', 'copied expert', 'trained on it'
+#: The floor of the metric: another expert trial of the same character, aligned onto the input.
+ANOTHER_EXPERT = 'another expert trial'
+#: The floor of the paired metric: the second counterpart (another jitter seed) aligned onto the
+#: input's timeline as the translations are (a translation that keeps the input's timeline
+#: and wrote what an expert writes of this task could reach it), and as it was written.
+FLOOR = 'second counterpart'
+FLOOR_AS_WRITTEN = 'second counterpart, as written'
+
+
+def load_evaluation_config(path: str | Path | None = None) -> dict:
+    """config/evaluation.yaml: training / held-out characters and their seeds."""
+    if path is None:
+        from ..core.paths import config_dir
+        path = config_dir() / 'evaluation.yaml'
+    data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    for key in ('training_characters', 'held_out_characters', 'training_seeds',
+                'evaluation_seeds'):
+        if key not in data:
+            raise ValueError(f'{path}: missing {key!r}')
+    for key in ('training_seeds', 'evaluation_seeds'):
+        if set(data[key]) != {'expert', 'non_expert'}:
+            raise ValueError(f'{path}: {key} needs expert and non_expert seed lists')
+    from ..core.kanjivg import elements
+    from ..core.operator_model.profiles import find_character
+    parts = {name: elements(find_character(name).glyph)
+             for name in data['training_characters'] + data['held_out_characters']}
+    for name in data['held_out_characters']:
+        shared = {p for c in data['training_characters'] for p in parts[c] & parts[name]}
+        if shared:
+            raise ValueError(f'{path}: held-out {name} shares {"".join(sorted(shared))} with the '
+                             'training characters')
+    used = set(data['training_seeds']['expert']) | set(data['training_seeds']['non_expert'])
+    if used & (set(data['evaluation_seeds']['expert']) | set(data['evaluation_seeds']['non_expert'])):
+        raise ValueError(f'{path}: evaluation seeds must be disjoint from training seeds')
+    seeds = data.setdefault('counterpart_seeds', [1, 2])
+    if len(seeds) < 1 or len(set(seeds)) != len(seeds):
+        raise ValueError(f'{path}: counterpart_seeds needs distinct jitter seeds (the first the '
+                         'reference, the second the floor)')
+    # the characters tuned on (bench/bench_transfer.py) are never judged: no glyph of them in
+    # the training or held-out set, no component shared with the held-out set
+    tuning = data.setdefault('tuning_characters', [])
+    glyphs = {name: find_character(name).glyph for name in
+              data['training_characters'] + data['held_out_characters'] + tuning}
+    for name in tuning:
+        for role in ('training_characters', 'held_out_characters'):
+            if glyphs[name] in {glyphs[c] for c in data[role]}:
+                raise ValueError(f'{path}: tuning character {name} is one of the {role}')
+        shared = {p for c in data['held_out_characters']
+                  for p in elements(glyphs[name]) & parts[c]}
+        if shared:
+            raise ValueError(f'{path}: tuning character {name} shares {"".join(sorted(shared))} '
+                             'with the held-out characters')
+    return data
+
+
+class NearestExpertCopy:
+    """A MotionTranslator (core/translation), the no-model reference: 'translates' a motion
+    into the training expert nearest to it (the pairing distance of training), aligned onto the
+    input's time axis as training targets are. On the training character this is what a model
+    reproducing its targets reaches; on another character it writes the training character: the
+    task is not taken from the input."""
+
+    path = sha256 = None
+
+    def __init__(self, experts: list[Motion], config):
+        from ..core.gan.dataset import to_model_rate
+        self.config = config
+        self.experts = [to_model_rate(m, config) for m in experts]
+
+    def translate(self, motion: Motion) -> Motion:
+        from ..core.gan.dataset import align_onto, pair_with_experts
+        at_rate = motion.resampled(self.config.sample_rate_hz)
+        pair, = pair_with_experts([at_rate], self.experts, self.config.dtw_window_samples)
+        aligned = align_onto(at_rate, self.experts[pair.expert_index],
+                             self.config.dtw_window_samples, self.config.alignment_axes,
+                             self.config.alignment_smoothing_samples)
+        return Motion.from_channels(aligned.t, aligned.channels(),
+                                    {'skill': 'generated'}).at_times(motion.t)
+
+
+def epochs_for(config, characters: int) -> tuple[int, int]:
+    """(epochs, epochs_decay) for a model trained on `characters` characters: config's divided
+    by their number, so it takes about as many optimisation steps (and as long) as one trained
+    on a single character with config's schedule."""
+    return (max(1, round(config.epochs / characters)),
+            max(0, round(config.epochs_decay / characters)))
+
+
+def score_character(translators: dict, experts: list[Motion], non_experts: list[Motion],
+                    rate_hz: float, config=None, extra: dict | None = None) -> list[dict]:
+    """Table II of each non-expert trial against the nearest expert trial of the same character
+    (of its own, with trials of several: pairing stays within a task), with every translator's
+    output as a candidate ({name: object with .translate}) and the Motions of `extra`; with a
+    GAN config and more than one expert trial, also ANOTHER_EXPERT: the next expert trial of the
+    character aligned onto the input, the best any translation can expect while experts vary."""
+    return score_trials(translators, experts, non_experts, rate_hz, config, extra)['paper']
+
+
+def score_trials(translators: dict[str, MotionTranslator], experts: list[Motion],
+                 non_experts: list[Motion],
+                 rate_hz: float, config=None, extra: dict | None = None,
+                 counterparts: dict | None = None) -> dict:
+    """{'paper': score_character's tables, 'paired': tables}: each non-expert trial translated
+    once and scored both ways. `counterparts` {non-expert bag label: [counterpart Motions,
+    the reference first]}: a paired table per non-expert trial that has one, every candidate
+    against the first counterpart (dtw_table: ratio to the non-expert's distance), with FLOOR
+    (given a GAN config) and FLOOR_AS_WRITTEN from the second. `experts` may be empty: then
+    only the paired tables."""
+    from ..core.gan.dataset import pair_with_experts
+    at_rate = [m.resampled(rate_hz) for m in experts]
+    novices = [m.resampled(rate_hz) for m in non_experts]
+    pairs = ([(pair.non_expert_index, pair.expert_index)
+              for pair in pair_with_experts(novices, at_rate)] if experts else
+             [(k, None) for k in range(len(non_experts))])
+    paper, paired = [], []
+    for novice_index, expert_index in pairs:
+        novice = non_experts[novice_index]
+        bag = str(novice.labels.get('bag', novice_index))
+        candidates = {BASELINE: novice}
+        candidates.update({name: t.translate(novice) for name, t in translators.items()})
+        candidates.update(extra or {})
+        if experts:
+            others = [m for k, m in enumerate(experts) if k != expert_index]
+            floor = {}
+            if others and config is not None:
+                # how close a real expert comes: the floor the expert's own variation sets
+                floor[ANOTHER_EXPERT] = NearestExpertCopy(others, config).translate(novice)
+            table = dtw_table(experts[expert_index], {**candidates, **floor}, rate_hz)
+            table['expert'] = str(experts[expert_index].labels.get('bag', expert_index))
+            table['non_expert'] = bag
+            table['task'] = str(novice.labels.get('task', ''))
+            paper.append(table)
+        own = (counterparts or {}).get(bag) or []
+        if own:
+            floor = {}
+            if len(own) > 1:
+                if config is not None:
+                    floor[FLOOR] = NearestExpertCopy([own[1]], config).translate(novice)
+                floor[FLOOR_AS_WRITTEN] = own[1]
+            table = dtw_table(own[0], {**candidates, **floor}, rate_hz)
+            table['counterpart'] = str(own[0].labels.get('bag', 0))
+            table['non_expert'] = bag
+            table['task'] = str(novice.labels.get('task', ''))
+            paired.append(table)
+    return {'paper': paper, 'paired': paired}
+
+
+def floor_for(config) -> str:
+    """The paired floor a model is judged against: the second counterpart on the input's
+    timeline (FLOOR) or, for a model on the expert's timeline (GanConfig.timeline), as written."""
+    return FLOOR_AS_WRITTEN if getattr(config, 'timeline', 'input') == 'expert' else FLOOR
+
+
+def gap_closed(ratio: float, floor: float) -> float:
+    """Share of the gap between the non-expert (ratio 1) and the floor that a ratio closes,
+    (1 - ratio) / (1 - floor): 1 at the floor, 0 at the non-expert, < 0 farther than it; NaN
+    where the floor is not below 1 (no gap to close)."""
+    return (1 - ratio) / (1 - floor) if floor < 1 else float('nan')
+
+
+def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOOR) -> dict:
+    """summarise() of the paired tables, with 'gap_closed': {character: {candidate: {axis:
+    share}}} from each character's mean ratios and FLOOR's, and 'held_out_gap' from the
+    held-out means; verdict against TARGET_GAP_MEAN / TARGET_GAP_EACH, worst character and
+    trial per axis. `floor`: FLOOR for translations on the input's timeline, FLOOR_AS_WRITTEN
+    for those on the expert's (GanConfig.timeline), whose length is the expert's: DTW distance
+    sums along the path, so a floor of the input's length would flatter them."""
+    summary = summarise({c: t for c, t in per_character.items() if t}, held_out)
+    summary.pop('verdict')
+    summary['targets'] = {'gap_mean': TARGET_GAP_MEAN, 'gap_each': TARGET_GAP_EACH}
+    summary['floor'] = floor
+
+    def gaps(ratios: dict) -> dict:
+        if floor not in ratios:
+            return {}
+        return {name: {a: gap_closed(r[a], ratios[floor][a]) for a in AXES}
+                for name, r in ratios.items() if name not in (FLOOR, FLOOR_AS_WRITTEN)}
+    summary['gap_closed'] = {c: gaps({n: v['mean'] for n, v in r.items() if n != 'distances'})
+                             for c, r in summary['characters'].items()}
+    held = summary['held_out']
+    # each candidate's mean gap: its mean ratio and the floor's over the characters it has
+    summary['held_out_gap'] = {}
+    for name in summary['held_out_mean']:
+        having = [c for c in held if name in summary['characters'][c]
+                  and floor in summary['characters'][c]]
+        if name in (FLOOR, FLOOR_AS_WRITTEN) or not having:
+            continue
+        summary['held_out_gap'][name] = {a: gap_closed(
+            np.mean([summary['characters'][c][name]['mean'][a] for c in having]),
+            np.mean([summary['characters'][c][floor]['mean'][a] for c in having])) for a in AXES}
+    training = [c for c in summary['characters'] if c not in held]
+    if training and all(n in summary['characters'][c] for c in training
+                        for n in (GENERATED, COPIED)):
+        closer = sum(summary['characters'][c][GENERATED]['mean'][a]
+                     < summary['characters'][c][COPIED]['mean'][a] for c in training for a in AXES)
+        summary['training_closer_than_copy'] = {'closer': int(closer),
+                                                'of': len(training) * len(AXES)}
+    verdict = {}
+    if GENERATED in summary['held_out_gap'] and held:
+        worst = {}
+        def share(c, a):   # a character with no gap to close on an axis is not the worst
+            value = summary['gap_closed'][c][GENERATED][a]
+            return float('inf') if np.isnan(value) else value
+        for a in AXES:
+            character = min(held, key=lambda c: share(c, a))
+            trial = max((t for c in held for t in per_character[c]),
+                        key=lambda t: t['ratios'][GENERATED][a])
+            worst[a] = {'character': character,
+                        'gap_closed': summary['gap_closed'][character][GENERATED][a],
+                        'trial': trial['non_expert'], 'ratio': trial['ratios'][GENERATED][a]}
+        mean = summary['held_out_gap'][GENERATED]
+        verdict = {'mean_ok': all(v >= TARGET_GAP_MEAN for v in mean.values()),
+                   'each_ok': all(w['gap_closed'] >= TARGET_GAP_EACH for w in worst.values()),
+                   'worst': worst}
+    summary['verdict'] = verdict
+    return summary
+
+
+def summarise(per_character: dict, held_out: list[str]) -> dict:
+    """{'characters': {c: {candidate: {'mean': ratios, 'worst': ratios}}}, 'held_out_mean':
+    {candidate: ratios (mean over held-out characters of their ratio)}, 'verdict': ...}."""
+    characters, means = {}, {}
+    for character, tables in per_character.items():
+        mean = means[character] = mean_table(tables)
+        characters[character] = {
+            name: {'mean': mean['ratios'][name],
+                   'worst': {a: max(t['ratios'][name][a] for t in tables) for a in AXES},
+                   'trials': len(tables)}
+            for name in mean['ratios']}
+        characters[character]['distances'] = mean['distances']
+    held = [c for c in held_out if c in characters]
+    held_mean = mean_over_characters({c: means[c] for c in held})
+    verdict = {}
+    if GENERATED in held_mean:
+        worst_char = {a: max(characters[c][GENERATED]['mean'][a] for c in held) for a in AXES}
+        verdict = {'mean_ok': all(v <= TARGET_MEAN for v in held_mean[GENERATED].values()),
+                   'each_ok': all(v <= TARGET_EACH for v in worst_char.values()),
+                   'worst_character': worst_char}
+    return {'characters': characters, 'held_out': held, 'held_out_mean': held_mean,
+            'verdict': verdict, 'targets': {'mean': TARGET_MEAN, 'each': TARGET_EACH}}
+
+
+def format_report(summary: dict, training: list[str], title: str = 'Transfer') -> str:
+    def row(label, ratios):
+        return f'| {label} | ' + ' | '.join(f'{ratios[a]:.2f}' for a in AXES) + ' |'
+    header = '| | ' + ' | '.join(AXIS_LABELS[a] for a in AXES) + ' |\n|---|' + '---|' * len(AXES)
+    lines = [f'# {title}', '',
+             f'Ratio of the mean DTW distance to the expert (same character) over the '
+             f'non-expert\'s: < 1 is closer to the expert. Trained on {", ".join(training)}; '
+             f'held out: {" ".join(summary["held_out"])}.', '']
+    for name in summary['held_out_mean']:
+        lines += [f'## {name}', '', header]
+        for character, result in summary['characters'].items():
+            if name in result:
+                mark = '' if character in summary['held_out'] else ' (training character, fresh seeds)'
+                lines.append(row(f'{character}{mark}', result[name]['mean']))
+        count = sum(name in summary['characters'][c] for c in summary['held_out'])
+        lines.append(row(f'**mean over {count} held out**', summary['held_out_mean'][name]))
+        worst = {a: max(summary['characters'][c][name]['worst'][a] for c in summary['held_out']
+                        if name in summary['characters'][c]) for a in AXES}
+        lines += [row('worst single held-out trial', worst), '']
+    verdict = summary['verdict']
+    if verdict:
+        lines.append(f"Targets (generated): mean <= {TARGET_MEAN} on every axis: "
+                     f"{'met' if verdict['mean_ok'] else 'not met'}; no character above "
+                     f"{TARGET_EACH}: {'met' if verdict['each_ok'] else 'not met'} (worst "
+                     + ', '.join(f'{AXIS_LABELS[a]} {v:.2f}'
+                                 for a, v in verdict['worst_character'].items()) + ').')
+    return '\n'.join(lines) + '\n'
+
+
+def format_paired_report(summary: dict) -> str:
+    """The paired section of the report (summarise_paired's summary)."""
+    def cell(value):
+        return '-' if value is None or np.isnan(value) else f'{value:.2f}'
+
+    def row(label, values):
+        return f'| {label} | ' + ' | '.join(cell(values[a]) for a in AXES) + ' |'
+    axes = ' | '.join(AXIS_LABELS[a] for a in AXES)
+    held, characters = summary['held_out'], summary['characters']
+    count = len(held)
+    lines = ['## Paired reference: every candidate against the counterpart', '',
+             'The counterpart is the expert writing this very trial\'s task (its placement and '
+             'size, operator_model.TrialTask) with its own skill and jitter. r = d(candidate, '
+             'counterpart) / d(non-expert, counterpart) per axis (ratio of the mean distances '
+             'per character, then the mean over characters); the floor is the second '
+             'counterpart (another jitter seed), ' + (
+                 'as written (the translation runs on the expert\'s timeline)'
+                 if summary.get('floor') == FLOOR_AS_WRITTEN else
+                 'on the input\'s timeline, as translations are') +
+             '; gap closed = (1 - r) / (1 - floor).', '',
+             f'### Mean over {count} held-out characters', '', f'| | {axes} |',
+             '|---|' + '---|' * len(AXES)]
+    for name, ratios in summary['held_out_mean'].items():
+        having = sum(name in characters[c] for c in held)
+        label = (f'r, {name}' + (' (floor)' if name == summary.get('floor', FLOOR) else '')
+                 + (f' ({having} of {count})' if having != count else ''))
+        lines.append(row(label, ratios))
+    for name, gaps in summary['held_out_gap'].items():
+        lines.append(row(f'**gap closed, {name}**' if name == GENERATED
+                         else f'gap closed, {name}', gaps))
+    verdict = summary.get('verdict') or {}
+    if verdict:
+        worst = verdict['worst']
+        lines.append('| worst held-out character (gap closed, generated) | ' + ' | '.join(
+            f"{cell(worst[a]['gap_closed'])} {worst[a]['character']}" for a in AXES) + ' |')
+        lines.append('| worst held-out trial (r, generated) | ' + ' | '.join(
+            f"{cell(worst[a]['ratio'])} `{worst[a]['trial']}`" for a in AXES) + ' |')
+    lines += ['', '### Generated, per character: r | gap closed', '',
+              f'| character | {axes} | gap: {axes} |', '|---|' + '---|' * (2 * len(AXES))]
+    for character, result in characters.items():
+        if GENERATED not in result:
+            continue
+        mark = '' if character in held else ' (training character, fresh seeds)'
+        gap = summary['gap_closed'].get(character, {}).get(GENERATED) or dict.fromkeys(AXES)
+        lines.append(row(f'{character}{mark}', result[GENERATED]['mean'])
+                     + ' ' + ' | '.join(cell(gap[a]) for a in AXES) + ' |')
+    lines.append('')
+    if verdict:
+        lines.append(f"Targets (generated, paired): gap closed >= {TARGET_GAP_MEAN} on every "
+                     f"axis of the held-out mean: {'met' if verdict['mean_ok'] else 'not met'}; "
+                     f"no held-out character below {TARGET_GAP_EACH}: "
+                     f"{'met' if verdict['each_ok'] else 'not met'}.")
+    closer = summary.get('training_closer_than_copy')
+    if closer:
+        lines.append(f"Training characters, fresh seeds: the model closer to the counterpart "
+                     f"than the copied training expert on {closer['closer']} of {closer['of']} "
+                     f"character-axes (target: all).")
+    return '\n'.join(lines) + '\n'
