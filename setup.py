@@ -21,6 +21,8 @@ executables = {
     'characters': 'mo2mo_ros.tools.characters:main',
     'transfer': 'mo2mo_ros.tools.transfer:main',
     'generate_urdf': 'mo2mo_ros.core.urdf:main',
+    # the command line of the whole graph: mo2mo up | status | write | ... (mo2mo_ros/cli)
+    'mo2mo': 'mo2mo_ros.cli.main:main',
 }
 
 setup(

@@ -1,0 +1,1 @@
+"""mo2mo: the command line of the graph (main.py)."""

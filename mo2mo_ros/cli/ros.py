@@ -1,0 +1,112 @@
+"""What the verbs that talk to the graph share: a spinning client node, waits that say what they
+wait for, names in the graph's namespace, messages as text."""
+from __future__ import annotations
+
+from contextlib import contextmanager
+import importlib
+import os
+import time
+
+from mo2mo_ros.cli.registry import CliError
+
+#: How often a discovery wait looks again [s]
+POLL_S = 0.05
+
+
+def hint(args) -> str:
+    """Where the graph is looked for, and what to do about it: the tail of a wait's error."""
+    domain = os.environ.get('ROS_DOMAIN_ID', '0')
+    ns = '' if args.ns.strip('/') == '' else f' --ns {args.ns}'
+    return (f'is the graph up (`mo2mo up{ns}`) on ROS_DOMAIN_ID={domain}? '
+            f'(--timeout {args.timeout:.0f} s: wait longer)')
+
+
+@contextmanager
+def session(args, what: str = 'cli'):
+    """A GraphClient (client/console.py) spinning on its own thread in the graph's namespace."""
+    from mo2mo_ros.client.console import console
+    with console(name=f'mo2mo_{what}_{os.getpid()}', namespace=args.ns, isolate=False,
+                 ros_args=args.ros_args, ros_signal_handlers=False) as client:
+        yield client
+
+
+def wait_for(args, client, *servers) -> None:
+    """Every service / action client in servers matched within --timeout; else one line naming
+    the first missing and what to check."""
+    try:
+        client.wait_for(args.timeout, *servers)
+    except TimeoutError as error:
+        raise CliError(f'{error}: {hint(args)}') from None
+
+
+def wait_status(args, client):
+    """The controller's latched ~/status (LoopStatus) within --timeout."""
+    deadline = time.monotonic() + args.timeout
+    while client.watch.status is None:
+        if time.monotonic() > deadline:
+            raise CliError(f'no {client.watch.status_topic} after {args.timeout:.0f} s: '
+                           + hint(args))
+        time.sleep(POLL_S)
+    return client.watch.status
+
+
+def resolve(args, name: str) -> str:
+    """A topic / node name as given (absolute) or relative to the graph's namespace."""
+    if name.startswith('/'):
+        return name
+    return ('/' + args.ns.strip('/')).rstrip('/') + '/' + name
+
+
+def topic_type(args, node, topic: str) -> str:
+    """The type of a topic with a publisher, once discovered (within --timeout)."""
+    deadline = time.monotonic() + args.timeout
+    while True:
+        types = dict(node.get_topic_names_and_types())
+        if topic in types and node.count_publishers(topic):
+            return types[topic][0]
+        if time.monotonic() > deadline:
+            raise CliError(f'no publisher of {topic} after {args.timeout:.0f} s '
+                           f'(`mo2mo topics` lists them): {hint(args)}')
+        time.sleep(POLL_S)
+
+
+def message_class(type_name: str):
+    """'sensor_msgs/msg/JointState' -> the class."""
+    try:
+        package, kind, name = type_name.split('/')
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ValueError, ImportError, AttributeError):
+        raise CliError(f'message type {type_name} is not installed here') from None
+
+
+def subscriber_qos(node, topic: str):
+    """A QoS that matches every publisher of topic: transient local when all offer it (a latched
+    status), best effort when any is best effort."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    infos = node.get_publishers_info_by_topic(topic)
+    latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                  for i in infos)
+    best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+    return QoSProfile(
+        depth=10, reliability=(ReliabilityPolicy.BEST_EFFORT if best_effort
+                               else ReliabilityPolicy.RELIABLE),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE))
+
+
+def to_plain(value):
+    """A ROS message (or field value) as plain Python: dicts, lists, numbers, strings."""
+    if hasattr(value, 'get_fields_and_field_types'):
+        return {name: to_plain(getattr(value, name)) for name in value.get_fields_and_field_types()}
+    if hasattr(value, 'tolist'):                  # numpy arrays of numeric fields
+        return value.tolist()
+    if isinstance(value, (list, tuple)) or type(value).__name__ == 'array':
+        return [to_plain(v) for v in value]
+    if isinstance(value, bytes):
+        return list(value)
+    return value
+
+
+def to_yaml(value) -> str:
+    import yaml
+    return yaml.safe_dump(to_plain(value), sort_keys=False, allow_unicode=True,
+                          default_flow_style=None, width=100).rstrip()

@@ -1,0 +1,45 @@
+"""mo2mo bag info|recover: a rosbag2 folder's metadata (topics, counts, duration, labels), read
+here; recover: tools/bag_recover (a bag whose recorder was killed)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from mo2mo_ros.cli.registry import CliError, Verb
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('action', choices=('info', 'recover'))
+    parser.add_argument('bag', metavar='BAG', type=Path, help='rosbag2 folder')
+
+
+def run(args) -> int:
+    from mo2mo_ros.core.bag_io import BagError, read_labels, read_metadata
+    if args.action == 'recover':
+        from mo2mo_ros.tools import bag_recover
+        return bag_recover.main([str(args.bag)])
+    try:
+        info = read_metadata(args.bag)
+        labels = read_labels(args.bag)
+    except (BagError, OSError) as error:
+        raise CliError(f'{args.bag}: {error}') from None
+    duration = info.get('duration', {}).get('nanoseconds', 0) * 1e-9
+    start = info.get('starting_time', {}).get('nanoseconds_since_epoch', 0) * 1e-9
+    print(f'bag:       {args.bag.resolve()}')
+    print(f'storage:   {info.get("storage_identifier", "?")} (rosbag2 metadata v{info.get("version", "?")}), '
+          f'files: {", ".join(str(p) for p in info.get("relative_file_paths", []))}')
+    print(f'duration:  {duration:.3f} s, start {start:.3f} s')
+    print(f'messages:  {info.get("message_count", 0)}')
+    print('topics:')
+    topics = info.get('topics_with_message_count', [])
+    width = max((len(t['topic_metadata']['name']) for t in topics), default=0)
+    for t in topics:
+        meta = t['topic_metadata']
+        print(f'  {meta["name"]:<{width}}  {t["message_count"]:>8}  {meta["type"]}')
+    if labels:
+        print('labels:    ' + ', '.join(f'{k}={v}' for k, v in labels.items()))
+    return 0
+
+
+VERB = Verb('bag', 'what a bag holds: topics, message counts, duration, labels (recover: mend one)',
+            'mo2mo bag info output/graph/bags/expert_ei_1', run, add_arguments, rank=14,
+            offline=True)

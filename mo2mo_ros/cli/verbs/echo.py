@@ -1,0 +1,54 @@
+"""mo2mo echo: print a topic's messages as YAML (its type and QoS from its publishers)."""
+from __future__ import annotations
+
+import time
+
+from mo2mo_ros.cli.registry import CliError, Verb
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('topic', metavar='TOPIC', help='absolute, or relative to --ns')
+    parser.add_argument('--once', action='store_true', help='print one message and exit')
+    parser.add_argument('--count', type=int, metavar='N', help='print N messages and exit')
+    parser.add_argument('--no-arr', action='store_true', help="don't print array fields' values")
+    parser.add_argument('--message-timeout', type=float, metavar='S',
+                        help='with --once / --count: exit 1 if they did not come within S s')
+
+
+def run(args) -> int:
+    from mo2mo_ros.cli.ros import message_class, resolve, session, subscriber_qos, to_plain, \
+        to_yaml, topic_type
+    topic = resolve(args, args.topic)
+    wanted = 1 if args.once else args.count
+    with session(args, 'echo') as client:
+        msg_type = message_class(topic_type(args, client, topic))
+        received = []
+        client.create_subscription(msg_type, topic, received.append,
+                                   subscriber_qos(client, topic))
+        shown, start = 0, time.monotonic()
+        while wanted is None or shown < wanted:
+            if shown < len(received):
+                msg = received[shown]
+                if args.no_arr:
+                    plain = {k: ('<array>' if isinstance(v, list) else v)
+                             for k, v in to_plain(msg).items()}
+                    print(to_yaml_plain(plain))
+                else:
+                    print(to_yaml(msg))
+                print('---', flush=True)
+                shown += 1
+                continue
+            if args.message_timeout and time.monotonic() - start > args.message_timeout:
+                raise CliError(f'{shown} of {wanted} messages on {topic} in '
+                               f'{args.message_timeout:.0f} s')
+            time.sleep(0.01)
+    return 0
+
+
+def to_yaml_plain(value) -> str:
+    import yaml
+    return yaml.safe_dump(value, sort_keys=False, allow_unicode=True).rstrip()
+
+
+VERB = Verb('echo', 'print the messages of a topic (--once: one)',
+            'mo2mo echo /follower/joint_states --once', run, add_arguments, rank=11)

@@ -1,0 +1,56 @@
+"""mo2mo status: the controller's latched ~/status (mo2mo_msgs/LoopStatus), the nodes of the
+graph and the loop's rate (periods of /clock per wall second, and sim time per wall time)."""
+from __future__ import annotations
+
+import time
+
+from mo2mo_ros.cli.registry import CliError, Verb
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('--wait', action='store_true',
+                        help='wait until the graph is ready (within --timeout); exit 1 if not')
+    parser.add_argument('--window', type=float, default=1.0, metavar='S',
+                        help='wall time over which the loop rate is measured (default: %(default)s s)')
+
+
+def run(args) -> int:
+    from rosgraph_msgs.msg import Clock
+
+    from mo2mo_ros.cli.ros import session, wait_status
+    from mo2mo_ros.nodes.common import time_to_ns
+    with session(args, 'status') as client:
+        status = wait_status(args, client)
+        if args.wait:
+            deadline = time.monotonic() + args.timeout
+            while not client.watch.ready:
+                if time.monotonic() > deadline:
+                    raise CliError(f'graph not ready after {args.timeout:.0f} s: '
+                                   f'{client.watch.status.message} (--timeout to wait longer)')
+                time.sleep(0.05)
+            status = client.watch.status
+        stamps = []
+        client.create_subscription(Clock, '/clock', lambda m: stamps.append(
+            (time.monotonic(), time_to_ns(m.clock))), 100)
+        time.sleep(args.window)
+        samples = list(stamps)
+        nodes = sorted((ns.rstrip('/') + '/' + name) for name, ns in
+                       client.get_node_names_and_namespaces()
+                       if not name.startswith('mo2mo_status_'))
+    print(f'graph: {"ready" if status.ready else "not ready"}, mode {status.mode or "?"}')
+    print(f'  status:      {status.message}')
+    print(f'  waiting for: {status.waiting_for or "-"}')
+    print(f'  sim time:    {time_to_ns(status.stamp) * 1e-9:.3f} s (last period answered)')
+    if len(samples) >= 2:
+        wall = samples[-1][0] - samples[0][0]
+        sim = (samples[-1][1] - samples[0][1]) * 1e-9
+        print(f'  loop:        {(len(samples) - 1) / wall:.0f} periods/s, '
+              f'{sim / wall:.2f}x real time (/clock over {wall:.1f} s)')
+    else:
+        print(f'  loop:        no /clock in {args.window:.1f} s (paused, or no sim publishes it)')
+    print(f'nodes ({len(nodes)}): ' + ' '.join(nodes))
+    return 0
+
+
+VERB = Verb('status', 'the loop status (ready, mode, what it waits for), nodes and loop rate',
+            'mo2mo status --wait', run, add_arguments, rank=1)

@@ -1,0 +1,47 @@
+"""mo2mo translate: the translator's ~/translate of a recorded non-expert bag."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from mo2mo_ros.cli.registry import CliError, Verb
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('bag', metavar='BAG', type=Path, help='rosbag2 folder of the demonstration')
+    parser.add_argument('--model', type=Path,
+                        help="safetensors checkpoint from `mo2mo train` (default: the translator's "
+                             'model parameter, empty unless `mo2mo up --model` set it)')
+    parser.add_argument('--output', metavar='NAME',
+                        help="bag folder under the translator's output_dir (default: "
+                             'translated_<BAG name>)')
+    parser.add_argument('--call-timeout', type=float, default=300.0, metavar='S',
+                        help='longest wait for the answer (default: %(default)s s)')
+
+
+def run(args) -> int:
+    from mo2mo_msgs.srv import Translate
+
+    from mo2mo_ros.cli.ros import session, wait_for
+    if not (args.bag / 'metadata.yaml').is_file():
+        raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
+    if args.model is not None and not args.model.is_file():
+        raise CliError(f'no checkpoint {args.model} (--model)')
+    request = Translate.Request(input_bag=str(args.bag.resolve()),
+                                output_bag=args.output or f'translated_{args.bag.resolve().name}',
+                                model=str(args.model.resolve()) if args.model else '')
+    with session(args, 'translate') as client:
+        wait_for(args, client, client.translate_client)
+        answer = client.call(client.translate_client, request, timeout=args.call_timeout)
+    if not answer.success:
+        raise CliError(f'translator: {answer.message}')
+    print(answer.message)
+    for axis in answer.summary:
+        print('  ' + '  '.join(f'{name}={getattr(axis, name)}' for name in
+                               axis.get_fields_and_field_types()))
+    print(f'bag: {answer.output_bag} ({answer.num_samples} samples)')
+    return 0
+
+
+VERB = Verb('translate', 'translate a non-expert bag into an expert-like trajectory bag',
+            'mo2mo translate output/graph/bags/non-expert_ei_1 --model '
+            'output/demo/gan/checkpoint_last.safetensors', run, add_arguments, rank=4)
