@@ -111,9 +111,13 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         rtf = real_time_factor(status.stdout)
         assert rtf > 0, status.stdout
 
-        topics = mo2mo('topics', '-t')
-        assert topics.returncode == 0, topics.stderr
-        assert '/follower/joint_states [sensor_msgs/msg/JointState]' in topics.stdout
+        # each run discovers the graph anew (no daemon): listed once discovery has settled
+        for _ in range(5):
+            topics = mo2mo('topics', '-t')
+            assert topics.returncode == 0, topics.stderr
+            if '/follower/joint_states [sensor_msgs/msg/JointState]' in topics.stdout:
+                break
+        assert '/follower/joint_states [sensor_msgs/msg/JointState]' in topics.stdout, topics.stdout
 
         echo = mo2mo('echo', '/follower/joint_states', '--once')
         assert echo.returncode == 0, echo.stderr
