@@ -23,8 +23,8 @@ def run(args) -> int:
     with session(args, 'echo') as client:
         msg_type = message_class(topic_type(args, client, topic))
         received = []
-        client.create_subscription(msg_type, topic, received.append,
-                                   subscriber_qos(client, topic))
+        subscription = client.create_subscription(msg_type, topic, received.append,
+                                                  subscriber_qos(client, topic))
         shown, start = 0, time.monotonic()
         while wanted is None or shown < wanted:
             if shown < len(received):
@@ -42,6 +42,7 @@ def run(args) -> int:
                 raise CliError(f'{shown} of {wanted} messages on {topic} in '
                                f'{args.message_timeout:.0f} s')
             time.sleep(0.01)
+        client.destroy_subscription(subscription)   # no take of it left when the client ends
     return 0
 
 

@@ -43,8 +43,6 @@ def run(args) -> int:
         raise CliError(f'recorder: {answer.message}')
     print(answer.message)
     print(f'bag: {answer.bag_path}')
-    if args.action == 'stop':
-        print(f'messages: {answer.messages_written} written of {answer.messages_received} received')
     return 0
 
 

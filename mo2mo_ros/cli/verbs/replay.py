@@ -64,10 +64,7 @@ def run(args) -> int:
                 print(f'bag: {stopped.bag_path}')
     if not result.success:
         raise CliError(f'replay failed: {result.message}')
-    print(result.message)
-    print('rms position error [mm]: ' + ' '.join(f'{1e3 * v:.3f}' for v in result.rms_position_error))
-    print('rms force error [N]:     ' + ' '.join(f'{v:.3f}' for v in result.rms_force_error))
-    print(f'duration: {result.duration:.2f} s of trajectory')
+    print(result.message)     # the trajectory's duration, rms position and force errors
     return 0
 
 

@@ -40,7 +40,8 @@ def run(args) -> int:
     print(f'graph: {"ready" if status.ready else "not ready"}, mode {status.mode or "?"}')
     print(f'  status:      {status.message}')
     print(f'  waiting for: {status.waiting_for or "-"}')
-    print(f'  sim time:    {time_to_ns(status.stamp) * 1e-9:.3f} s (last period answered)')
+    print(f'  changed at:  {time_to_ns(status.stamp) * 1e-9:.3f} s sim time (the status is latched: '
+          'sent when it changes)')
     if len(samples) >= 2:
         wall = samples[-1][0] - samples[0][0]
         sim = (samples[-1][1] - samples[0][1]) * 1e-9

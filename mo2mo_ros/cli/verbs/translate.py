@@ -35,9 +35,12 @@ def run(args) -> int:
     if not answer.success:
         raise CliError(f'translator: {answer.message}')
     print(answer.message)
-    for axis in answer.summary:
-        print('  ' + '  '.join(f'{name}={getattr(axis, name)}' for name in
-                               axis.get_fields_and_field_types()))
+    if answer.summary:
+        print(f'  {"axis":<4} {"input min":>10} {"input max":>10} {"output min":>10} '
+              f'{"output max":>10} {"DTW to input":>12}')
+        for a in answer.summary:
+            print(f'  {a.axis:<4} {a.input_min:>10.4g} {a.input_max:>10.4g} {a.output_min:>10.4g} '
+                  f'{a.output_max:>10.4g} {a.dtw_to_input:>12.4g}')
     print(f'bag: {answer.output_bag} ({answer.num_samples} samples)')
     return 0
 
