@@ -3,15 +3,15 @@
 /**/recorder:
   ros__parameters:
     output_dir: ~/mo2mo_bags          # bags are <output_dir>/<bag_name>/ (rosbag2 folders)
-    topics:                           # exact names; recorded as they appear in the graph
-      - /leader/state
-      - /follower/state
-      - /leader/command
-      - /follower/command
-      - /leader/hand_wrench
-      - /motion/leader
-      - /motion/follower
-      - /motion/virtual_leader
+    topics:                           # exact names, recorded as they appear; relative: in the recorder's namespace
+      - leader/state
+      - follower/state
+      - leader/command
+      - follower/command
+      - leader/hand_wrench
+      - motion/leader
+      - motion/follower
+      - motion/virtual_leader
       - /clock
     topic_regex: ""                   # also record topics fully matching this (e.g. "/sim/.*")
     exclude_regex: ""                 # never record topics fully matching this

@@ -110,6 +110,7 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         assert 'graph: ready' in status.stdout and '/bilateral_controller' in status.stdout
         rtf = real_time_factor(status.stdout)
         assert rtf > 0, status.stdout
+        assert status.stderr == '', status.stderr   # (its /clock subscription ends cleanly)
 
         # each run discovers the graph anew (no daemon): listed once discovery has settled
         for _ in range(5):
@@ -122,6 +123,7 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         echo = mo2mo('echo', '/follower/joint_states', '--once')
         assert echo.returncode == 0, echo.stderr
         assert 'position:' in echo.stdout and 'name:' in echo.stdout and '---' in echo.stdout
+        assert echo.stderr == '', echo.stderr       # nothing from the client's shutdown
 
         params = mo2mo('params', 'get', '/bilateral_controller')
         assert params.returncode == 0, params.stderr

@@ -4,6 +4,8 @@ from a full disk (ENOSPC from /dev/full) through the stop and from a start that 
 bag, and OK again from the next start that succeeds."""
 import os
 import shutil
+import socket
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
@@ -31,6 +33,7 @@ def test_recorder_diagnostics_idle_recording_low_disk_and_a_write_error(ros, tmp
 
     idle = log.wait(NAME, lambda s: True, 'a first status')
     assert idle.level == DiagnosticStatus.OK and idle.message == 'idle', idle.message
+    assert idle.hardware_id == socket.gethostname()       # the machine whose disk it writes
     assert values(idle)['state'] == 'idle' and values(idle)['messages written'] == '0'
     free_mb = shutil.disk_usage(tmp_path).free / 1e6
     assert abs(float(values(idle)['free disk [MB]']) - free_mb) < max(100.0, 0.05 * free_mb)
@@ -101,3 +104,17 @@ def test_recorder_diagnostics_idle_recording_low_disk_and_a_write_error(ros, tmp
     last = log.wait(NAME, lambda s: values(s)['state'] == 'idle' and values(s)['bag'] == 'next',
                     'idle after the next bag')
     assert last.level == DiagnosticStatus.OK and last.message == 'idle', last.message
+
+
+def test_relative_topics_are_the_recorders_namespace(ros, tmp_path):
+    """The shipped topics are relative: a recorder started in a robot pair's namespace records
+    that pair's topics (/pair2/leader/state), /clock stays global."""
+    import yaml
+    from mo2mo_ros.nodes.recorder import DEFAULT_TOPICS, RecorderNode
+    shipped = yaml.safe_load((Path(__file__).resolve().parents[1] / 'config' / 'recorder.yaml')
+                             .read_text())['/**/recorder']['ros__parameters']['topics']
+    assert shipped == DEFAULT_TOPICS and 'leader/state' in shipped
+    node = ros.add(RecorderNode, cli_args=['--ros-args', '-r', '__ns:=/pair2'],
+                   parameter_overrides=[Parameter('output_dir', value=str(tmp_path))])
+    assert '/pair2/leader/state' in node.topics and '/pair2/motion/leader' in node.topics
+    assert '/clock' in node.topics and not any(t.startswith('/leader') for t in node.topics)

@@ -312,6 +312,7 @@ def test_controller_and_sim_diagnostics_in_the_composed_graph_and_an_estop_warni
                   and float(values(s)['periods/s']) > 0, 'ready and running')
     assert ok.level == DiagnosticStatus.OK, ok.message
     assert values(ok)['mode'] == 'bilateral'
+    assert ok.hardware_id == 'leader, follower'          # the robots it drives
     for robot in ('leader', 'follower'):
         sim = log.wait(f'{robot}/sim_robot: lockstep loop',
                        lambda s: float(values(s)['periods/s']) > 0, 'running')

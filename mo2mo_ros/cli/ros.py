@@ -24,9 +24,12 @@ def hint(args) -> str:
 @contextmanager
 def session(args, what: str = 'cli'):
     """A GraphClient (client/console.py) spinning on its own thread in the graph's namespace."""
+    from rclpy.executors import SingleThreadedExecutor
+
     from mo2mo_ros.client.console import console
     with console(name=f'mo2mo_{what}_{os.getpid()}', namespace=args.ns, isolate=False,
-                 ros_args=args.ros_args, ros_signal_handlers=False) as client:
+                 ros_args=args.ros_args, ros_signal_handlers=False,
+                 executor_class=SingleThreadedExecutor) as client:
         yield client
 
 

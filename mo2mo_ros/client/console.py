@@ -192,19 +192,22 @@ class Progress:
 @contextmanager
 def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace: str = '/',
             isolate: bool = True, ros_args: list[str] | None = None,
-            ros_signal_handlers: bool = True):
+            ros_signal_handlers: bool = True, executor_class=MultiThreadedExecutor):
     """rclpy up and a spinning GraphClient on the graph's DDS domain (domain_id, else
     $ROS_DOMAIN_ID, else with isolate a random private one the node processes inherit); shut down
     on exit. ros_args: ['--ros-args', ...] for rclpy (remaps, log levels). ros_signal_handlers:
     rclpy's (Ctrl-C shuts rclpy down, then raises KeyboardInterrupt); without, Ctrl-C raises
-    KeyboardInterrupt and the client still answers: it can cancel its goal."""
+    KeyboardInterrupt and the client still answers: it can cancel its goal. executor_class:
+    rclpy's MultiThreadedExecutor.shutdown() (Jazzy) does not wait for the callbacks in its
+    pool, so a busy subscription (/clock) may meet its destroyed node ("exception was never
+    retrieved"); a SingleThreadedExecutor's last callback ends with its thread."""
     if domain_id is not None or ('ROS_DOMAIN_ID' not in os.environ and isolate):
         domain = isolated_ros_environment(domain_id)
         log(f'ROS_DOMAIN_ID={domain} (to watch: ROS_DOMAIN_ID={domain} mo2mo topics)')
     rclpy.init(args=['mo2mo', *(ros_args or [])], signal_handler_options=(
         SignalHandlerOptions.ALL if ros_signal_handlers else SignalHandlerOptions.NO))
     client = GraphClient(name, namespace)
-    executor = MultiThreadedExecutor()
+    executor = executor_class()
     executor.add_node(client)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()

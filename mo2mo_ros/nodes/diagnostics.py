@@ -130,4 +130,7 @@ def watch_controller(node) -> Diagnostics:
             report.flag(OK, f'starting: waiting for {node.waiting_for() or "the first periods"}')
         if report.new('saturation hits', node.limit_hits) > 0:
             report.flag(WARN, 'command saturated (force or workspace limit)')
-    return Diagnostics(node, 'control loop', check)
+    # hardware: the robot pair it drives, in its namespace ('/pair2: leader, follower')
+    namespace = node.get_namespace().rstrip('/')
+    return Diagnostics(node, 'control loop', check,
+                       hardware_id=(f'{namespace}: ' if namespace else '') + ', '.join(node.robots))

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import importlib
 import re
+import socket
 import shutil
 import threading
 import time
@@ -59,13 +60,16 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 
 from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.core import bag_io
-from mo2mo_ros.nodes.common import report_start_failure
+from mo2mo_ros.nodes.common import motion_topic, report_start_failure, robot_topic
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
 
-DEFAULT_TOPICS = ['/leader/state', '/follower/state', '/leader/command', '/follower/command',
-                  '/leader/hand_wrench', '/motion/leader', '/motion/follower',
-                  '/motion/virtual_leader', '/clock']
+#: Relative names are the recorder's namespace's (its robot pair's: -r __ns:=/pair2 records
+#: /pair2/leader/state); /clock is global.
+DEFAULT_TOPICS = [robot_topic('leader', 'state'), robot_topic('follower', 'state'),
+                  robot_topic('leader', 'command'), robot_topic('follower', 'command'),
+                  robot_topic('leader', 'hand_wrench'), motion_topic('leader'),
+                  motion_topic('follower'), motion_topic('virtual_leader'), '/clock']
 _BAG_NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.\-]*')  # fullmatch: 'ok\n' is refused
 
 
@@ -108,8 +112,9 @@ def _labels_check(items) -> str | None:
 
 
 def _topics_check(items) -> str | None:
-    bad = [item for item in items if item and not item.startswith('/')]
-    return (f'{bad} are not absolute topic names (recorded as the graph names them: /...)'
+    bad = [item for item in items if item and (item.startswith('~') or item.endswith('/')
+                                               or '//' in item or ' ' in item)]
+    return (f'{bad} are not topic names (absolute /..., or relative to the namespace)'
             if bad else None)
 
 
@@ -207,7 +212,8 @@ class RecorderNode(Node):
             'max_bag_size': 'max_bag_size', 'flush_period': 'flush_period',
             'max_queue': 'max_queue', 'disk_warn_mb': 'disk_warn_mb'})
         self.output_dir = Path(values['output_dir']).expanduser()
-        self.topics = [t for t in values['topics'] if t]
+        # as the graph names them: relative ones in the recorder's namespace (and its remaps)
+        self.topics = [self.resolve_topic_name(t) for t in values['topics'] if t]
         self.topic_regex = values['topic_regex']
         self.exclude_regex = values['exclude_regex']
         start_on_launch = values['start_on_launch']
@@ -250,7 +256,9 @@ class RecorderNode(Node):
         self.create_service(StopRecording, '~/stop', self._on_stop)
         self.create_timer(self.graph_scan_period, self._scan_graph)
         self.create_timer(self.status_period, self._log_status)
-        self.diagnostics = Diagnostics(self, 'recording', self.diagnose)
+        # hardware: the machine whose disk it writes
+        self.diagnostics = Diagnostics(self, 'recording', self.diagnose,
+                                       hardware_id=socket.gethostname())
         selection = ', '.join(self.topics) + (f' + regex {self.topic_regex}'
                                               if self.topic_regex else '')
         self.get_logger().info(f'ready to record {selection} into {self.output_dir} '
