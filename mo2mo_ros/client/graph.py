@@ -1,4 +1,4 @@
-"""The motion-copying graph: its nodes described once, and brought up as node processes.
+"""The motion-copying graph brought up as node processes, from its description (nodes/layout.py).
 
 `mo2mo up`, the demo and transfer start the graph from GRAPH: the robot loop (the two sims,
 bilateral_controller, operator), composed in one motion_copy_system process or one process each,
@@ -7,55 +7,14 @@ config folder, started as `ros2 run` starts them (tools/processes.NodeProcess).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 import time
 
+from mo2mo_ros.nodes.layout import GRAPH, NODE_NAMES, NodeSpec, select_nodes  # noqa: F401
 from mo2mo_ros.tools.processes import NodeProcess
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = PACKAGE_ROOT / 'config'
-
-
-@dataclass(frozen=True)
-class NodeSpec:
-    name: str            # as `mo2mo up --nodes` names it
-    executable: str      # of package mo2mo_ros
-    params_file: str     # in the config folder
-    namespace: str = '/'           # within the graph's namespace
-    robot_loop: bool = False       # one of the nodes motion_copy_system composes
-    output: str = ''               # its output_dir: this folder under the graph's output folder
-    default: bool = True           # started when no --nodes is given
-
-    def remapped_namespace(self, namespace: str) -> str:
-        """Its namespace in the graph's: /pair2 + /leader -> /pair2/leader."""
-        return ('/' + namespace.strip('/')).rstrip('/') + self.namespace if self.namespace != '/' \
-            else '/' + namespace.strip('/')
-
-
-#: The nodes of the graph, in start order (motion_copy_system.COMPONENTS composes the robot loop
-#: with the same parameters files and namespaces).
-GRAPH = (
-    NodeSpec('leader', 'sim_robot', 'sim_leader.yaml', '/leader', robot_loop=True),
-    NodeSpec('follower', 'sim_robot', 'sim_follower.yaml', '/follower', robot_loop=True),
-    NodeSpec('controller', 'bilateral_controller', 'bilateral_controller.yaml', robot_loop=True),
-    NodeSpec('operator', 'operator', 'operator.yaml', robot_loop=True),
-    NodeSpec('recorder', 'recorder', 'recorder.yaml', output='bags'),
-    NodeSpec('translator', 'translator', 'translator.yaml', output='translations'),
-    NodeSpec('live_view', 'live_view', 'live_view.yaml', default=False),
-)
-NODE_NAMES = tuple(spec.name for spec in GRAPH)
-
-
-def select_nodes(names=None, live_view: bool = False) -> tuple[NodeSpec, ...]:
-    """The specs named (any order; GRAPH's order kept), else the default ones (+ live_view)."""
-    if names:
-        unknown = sorted(set(names) - set(NODE_NAMES))
-        if unknown:
-            raise ValueError(f'unknown node(s) {", ".join(unknown)}: choose from '
-                             f'{", ".join(NODE_NAMES)}')
-        return tuple(spec for spec in GRAPH if spec.name in names)
-    return tuple(spec for spec in GRAPH if spec.default or (live_view and spec.name == 'live_view'))
 
 
 def log(message: str) -> None:

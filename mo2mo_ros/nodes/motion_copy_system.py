@@ -30,16 +30,16 @@ import yaml
 from mo2mo_ros.core import paths
 from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
 from mo2mo_ros.nodes.common import run_node
+from mo2mo_ros.nodes.layout import GRAPH
 from mo2mo_ros.nodes.operator import OperatorNode
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
 
-# (component, class, parameters file, namespace within the pair's)
-COMPONENTS = (
-    ('leader', SimRobotNode, 'sim_leader.yaml', '/leader'),
-    ('follower', SimRobotNode, 'sim_follower.yaml', '/follower'),
-    ('controller', BilateralControllerNode, 'bilateral_controller.yaml', '/'),
-    ('operator', OperatorNode, 'operator.yaml', '/'),
-)
+# (component, class, parameters file, namespace within the pair's): the robot loop of
+# nodes/layout.GRAPH, each with the Node class its executable runs
+CLASSES = {'sim_robot': SimRobotNode, 'bilateral_controller': BilateralControllerNode,
+           'operator': OperatorNode}
+COMPONENTS = tuple((spec.name, CLASSES[spec.executable], spec.params_file, spec.namespace)
+                   for spec in GRAPH if spec.robot_loop)
 NAMES = tuple(c[0] for c in COMPONENTS)
 
 
