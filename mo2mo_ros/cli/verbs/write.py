@@ -24,7 +24,7 @@ def add_arguments(parser) -> None:
 def character_key(name: str) -> str:
     """The bag-name-safe key of a character ('永' -> 'ei'); the name as given if this machine
     does not know it (the operator of the graph decides)."""
-    from mo2mo_ros.core.operator_model import find_character
+    from mo2mo_ros.core.operator_model.profiles import find_character
     from mo2mo_ros.tools.characters import key
     try:
         return key(find_character(name))
