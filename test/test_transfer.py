@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -152,6 +153,62 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     for name in (BASELINE, GENERATED, FLOOR, FLOOR_AS_WRITTEN):
         for axis, value in trial['distances'][name].items():
             assert again['distances'][name][axis] == pytest.approx(value, rel=1e-6), (name, axis)
+    # every bag recorded: a rerun scores without starting the graph
+    rerun = subprocess.run(command + ['--model', result['model']], capture_output=True, text=True,
+                           timeout=1200)
+    assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
+    assert 'the graph is not started' in rerun.stdout and 'graph up' not in rerun.stdout
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
+    """Ctrl-C (SIGINT) while recording: exit 130 and every node process it started stopped
+    (rclpy's own signal handlers used to swallow it and leave them running)."""
+    import queue
+    import signal
+    import threading
+    evaluation = tmp_path / 'evaluation.yaml'
+    evaluation.write_text(yaml.safe_dump({
+        'training_characters': ['ju'], 'held_out_characters': ['一'],
+        'training_seeds': {'expert': [1], 'non_expert': [101]},
+        'evaluation_seeds': {'expert': [9001], 'non_expert': [9101]}}, allow_unicode=True),
+        encoding='utf-8')
+    out = tmp_path / 'transfer'
+    command = [sys.executable, '-m', 'mo2mo_ros.tools.transfer', '--output-dir', str(out),
+               '--evaluation-config', str(evaluation), '--model', str(tmp_path / 'none')]
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in run.stdout], daemon=True).start()
+    seen = []
+    try:
+        while not any('graph ready' in line for line in seen):
+            seen.append(lines.get(timeout=600))   # bring-up on a busy machine: a hang guard
+        children = _children(run.pid)
+        assert len(children) == 3, seen                   # motion_copy_system, recorder, translator
+        run.send_signal(signal.SIGINT)
+        code = run.wait(timeout=300)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    run.wait()
+    time.sleep(0.5)
+    while not lines.empty():
+        seen.append(lines.get())
+    text = ''.join(seen)
+    assert code == 130 and 'interrupted' in text and 'graph stopped' in text, text
+    assert not [pid for pid in children if Path(f'/proc/{pid}').exists()
+                and 'Z' not in Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1][:3]], text
 
 
 def check_recorded_counterparts(bags, character, trial_bag, trial_seed):

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import os
 from pathlib import Path
 import shutil
+import signal
 import threading
 import time
 
@@ -206,6 +207,9 @@ def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace
         log(f'ROS_DOMAIN_ID={domain} (to watch: ROS_DOMAIN_ID={domain} mo2mo topics)')
     rclpy.init(args=['mo2mo', *(ros_args or [])], signal_handler_options=(
         SignalHandlerOptions.ALL if ros_signal_handlers else SignalHandlerOptions.NO))
+    previous_term = None
+    if not ros_signal_handlers and threading.current_thread() is threading.main_thread():
+        previous_term = signal.signal(signal.SIGTERM, _interrupt)   # SIGTERM ends it as Ctrl-C
     client = GraphClient(name, namespace)
     executor = executor_class()
     executor.add_node(client)
@@ -220,6 +224,12 @@ def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace
         spinner.join(timeout=10)
         client.destroy_node()
         rclpy.try_shutdown()
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f'signal {signum}')
 
 
 def set_bilateral(client: GraphClient) -> None:
@@ -260,6 +270,12 @@ def write_trial(client: GraphClient, trial: Trial, label: str, bag_name: str | N
     say(f'{label}: {result.duration:.2f} s written in {time.monotonic() - t0:.1f} s wall'
         + written)
     return result, started, stopped
+
+
+def trials_to_record(trials: list[Trial], bags: Path, redo: bool) -> list[Trial]:
+    """The trials whose bag is missing or incomplete (all of them with redo)."""
+    return [t for t in trials
+            if redo or not ((bags / t.bag_name).exists() and bag_is_complete(bags / t.bag_name))]
 
 
 def record_trials(client: GraphClient, trials: list[Trial], bags: Path, redo: bool) -> int:

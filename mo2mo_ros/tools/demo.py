@@ -369,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.monotonic()
     config_dir = PACKAGE_ROOT / 'config'
     timings = {}
-    with console(args.domain_id, 'mo2mo_demo') as client:
+    with console(args.domain_id, 'mo2mo_demo', ros_signal_handlers=False) as client:
         try:
             with Graph(out, config_dir, separate=args.separate_processes,
                        live_view=args.live_view, say=log) as graph:

@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     from ..core.gan.config import load_config
     from ..core.gan.translate import Translator
     from ..core.operator_model.profiles import find_character
-    from ..client.console import console, record_trials
+    from ..client.console import console, record_trials, trials_to_record
     from ..client.graph import Graph, log
     from ..client.watch import LoopStalled
     from .characters import key
@@ -174,17 +174,23 @@ def main(argv: list[str] | None = None) -> int:
                           evaluation['evaluation_seeds'], number_from=1001,
                           counterpart_seeds=evaluation['counterpart_seeds'])
     t_start = time.monotonic()
-    with console(args.domain_id, 'mo2mo_transfer') as client:
-        try:
-            with Graph(out, say=log) as graph:
-                client.wait_ready(graph)
-                record_trials(client, train_trials + eval_trials, out / 'bags', redo=False)
-        except KeyboardInterrupt:
-            log('interrupted: recorded bags are kept; run the same command to resume')
-            return 130
-        except (RuntimeError, TimeoutError, LoopStalled) as error:
-            log(f'failed: {error}')
-            return 1
+    trials = train_trials + eval_trials
+    try:
+        if not trials_to_record(trials, out / 'bags', redo=False):
+            log(f'all {len(trials)} bags recorded already: the graph is not started')
+        else:
+            # Ctrl-C / SIGTERM raise KeyboardInterrupt here (not rclpy's handlers, which would
+            # shut rclpy down under the recording and leave the node processes running)
+            with console(args.domain_id, 'mo2mo_transfer', ros_signal_handlers=False) as client:
+                with Graph(out, say=log) as graph:
+                    client.wait_ready(graph)
+                    record_trials(client, trials, out / 'bags', redo=False)
+    except KeyboardInterrupt:
+        log('interrupted: recorded bags are kept; run the same command to resume')
+        return 130
+    except (RuntimeError, TimeoutError, LoopStalled) as error:
+        log(f'failed: {error}')
+        return 1
 
     config = load_config(args.gan_config)
     recorded_train = _motions(out / 'bags', train_trials)
