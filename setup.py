@@ -13,6 +13,7 @@ executables = {
     'bilateral_controller': 'mo2mo_ros.nodes.bilateral_controller:main',
     'operator': 'mo2mo_ros.nodes.operator:main',
     'motion_copy_system': 'mo2mo_ros.nodes.motion_copy_system:main',
+    'robot_loop': 'mo2mo_ros.nodes.robot_loop:main',
     'translator': 'mo2mo_ros.nodes.translator:main',
     'live_view': 'mo2mo_ros.nodes.live_view:main',
     'train': 'mo2mo_ros.tools.train:main',

@@ -34,6 +34,7 @@ from dataclasses import fields, replace
 import threading
 import time
 import traceback
+import weakref
 
 import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -47,6 +48,8 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag_io import read_motion
 from mo2mo_ros.core.control import (ROLES, VIRTUAL_LEADER, BilateralController,
                                     ControllerConfig)
+from mo2mo_ros.core.control_loop import (  # noqa: F401 - the modes, re-exported
+    BILATERAL, IDLE, MOTION_COPY, SAFETY_TICK, ControlLoop, Outputs)
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
                                     ReusedRobotState, motion_topic, ns_to_time, robot_command,
@@ -55,9 +58,6 @@ from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, Reus
 from mo2mo_ros.nodes.diagnostics import watch_controller
 from mo2mo_ros.nodes.params import Param, declare_parameters, ordered
 
-IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
-#: [s] steady-clock period of the hold, watchdog and stall checks
-SAFETY_TICK = 0.01
 #: [s] longest ease-in a goal or ease_in_duration may ask for (a plan is built per period)
 MAX_EASE_IN = 60.0
 #: [s] shortest: a replay never starts with a jerk (a goal asking for less is refused)
@@ -174,9 +174,21 @@ def _watchdog_check(values) -> str | None:
     return None
 
 
+def _loop_attribute(name: str, writable: bool = True) -> property:
+    """A node attribute that is the core loop's (BilateralControllerNode.loop)."""
+    def get(node):
+        return getattr(node.loop, name)
+
+    def set_(node, value):
+        setattr(node.loop, name, value)
+    return property(get, set_ if writable else None, doc=f'ControlLoop.{name}')
+
+
 class BilateralControllerNode(Node):
 
-    def __init__(self, **kwargs):
+    def __init__(self, driven: bool = False, **kwargs):
+        """driven: a loop owner in this process (nodes/robot_loop.py) calls self.loop directly:
+        no state subscriptions and no safety timer (it ticks the loop itself)."""
         super().__init__('bilateral_controller', **kwargs)
         self.lock = threading.RLock()
         values = declare_parameters(
@@ -196,46 +208,34 @@ class BilateralControllerNode(Node):
         initial_mode = values['mode']
         self.sync_mode = values['sync_mode']
         self.robots = tuple(values['robots'])
-        self.watchdog_periods = values['watchdog_periods']
-        self.hold_timeout = values['hold_timeout']
-        self.stall_timeout = values['stall_timeout']
-        self.ready_periods = values['ready_periods']
+        # the mode machine, lockstep matching, hold and watchdog: core/control_loop.py; this node
+        # carries its inputs and outputs over ROS
+        self.loop = ControlLoop(
+            self.law, self.robots, self.sync_mode, watchdog_periods=values['watchdog_periods'],
+            hold_timeout=values['hold_timeout'], stall_timeout=values['stall_timeout'],
+            ready_periods=values['ready_periods'], sync_duration=values['sync_duration'],
+            ease_out_lift=values['ease_out_lift'],
+            # a replayed trajectory must stay in the workspace and under these (checked before
+            # it starts), and the replay is held to them while it runs
+            replay_limits=TrajectoryLimits(
+                workspace_min=self.config.workspace_min, workspace_max=self.config.workspace_max,
+                max_force=values['replay_max_force'], max_speed=values['replay_max_speed'],
+                max_acceleration=values['replay_max_acceleration']),
+            outputs=_NodeOutputs(self))
         self.peer_timeout = values['peer_timeout']
-        self.sync_duration = values['sync_duration']
         self.ease_in_duration = values['ease_in_duration']
-        self.ease_out_lift = values['ease_out_lift']
         self.trajectory_topic = values['trajectory_topic']
         self.replay_max_duration = values['replay_max_duration']
-        # a replayed trajectory must stay in the workspace and under these (checked before it
-        # starts), and the replay is held to them while it runs
-        self.replay_limits = TrajectoryLimits(
-            workspace_min=self.config.workspace_min, workspace_max=self.config.workspace_max,
-            max_force=values['replay_max_force'], max_speed=values['replay_max_speed'],
-            max_acceleration=values['replay_max_acceleration'])
 
         # Callbacks never block (the replay action is a coroutine the control loop resolves), so
         # one thread serves all; the lock (above) guards the same state when hosted on a
         # multithreaded executor (in-process tests may use one).
-        self.mode = IDLE
-        self.period_ns = int(round(self.config.period * 1e9))
-        self.replay = None                # the running ReplayPlan
-        self.replay_goal = None           # its goal handle
-        self.replay_cancelled = False
+        self.replay_goal = None           # the running replay's goal handle
         self.replay_finished = None       # Future resolved by the control loop
         self.replay_reserved = False      # a replay goal is accepted: no other until it ends
-        self.feedback_periods = max(1, int(round(0.05 / self.config.period)))  # 20 Hz feedback
-        self.pending = {role: None for role in ROLES}     # newest unanswered (stamp, position)
-        self.pending_since = {role: None for role in ROLES}
-        self.last_state_wall = {role: None for role in ROLES}
-        self.last_stamp = {role: -1 for role in ROLES}    # answered; its command is cached
-        self.periods_answered = 0         # lockstep periods answered since start (all robots)
-        self.stalled = ''                 # what a stalled loop waits for
-        self.period_mismatch_logged = False
-        self.limit_hits = 0
-        self.holding = ()                 # bilateral: the silent robots while both get zero force
-        self.hold_since = 0.0
-        self.hold_count = 0               # holds begun since start
-        self.hold_sent = set()            # the robots sent zero force in this hold
+        # how replay_finished is resolved: at once here; a composed loop thread resolves it on
+        # the executor's thread instead (nodes/robot_loop.py)
+        self.resolve = Future.set_result
 
         self.command_pubs = {r: self.create_publisher(RobotCommand, robot_topic(r, 'command'),
                                                       CONTROL_QOS) for r in ROLES}
@@ -250,15 +250,18 @@ class BilateralControllerNode(Node):
         self.status_pub = self.create_publisher(LoopStatus, '~/status', LATCHED_QOS)
         self._status = None
         self.diagnostics = watch_controller(self)   # /diagnostics, 1 Hz (nodes/diagnostics.py)
-        self.state_subs = {
+        self.state_subs = {} if driven else {
             role: self.create_subscription(RobotState, robot_topic(role, 'state'),
                                            lambda msg, role=role: self.on_state(role, msg),
                                            CONTROL_QOS)
             for role in self.robots}
+        self.loop.state_names.update({r: self.resolve_topic_name(robot_topic(r, 'state'))
+                                      for r in self.robots})
         self.create_service(SetMode, '~/set_mode', self.on_set_mode)
         self.create_service(Trigger, '~/estop', self.on_estop)
         # hold, watchdog and stall checks on the wall clock: /clock stops when the loop does
-        self.create_timer(SAFETY_TICK, self.check_watchdog, clock=STEADY_CLOCK)
+        if not driven:
+            self.create_timer(SAFETY_TICK, self.check_watchdog, clock=STEADY_CLOCK)
         self.replay_server = ActionServer(
             self, Replay, '~/replay', execute_callback=self.execute_replay,
             goal_callback=self.on_replay_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
@@ -270,6 +273,27 @@ class BilateralControllerNode(Node):
             f'Kf {self.config.kf:g}, g_pd {self.config.pseudo_derivative_pole:g} rad/s, '
             f'g_f {self.config.force_filter_pole:g} rad/s, period {self.config.period * 1e3:g} ms')
 
+    # the loop's state and live settings (core/control_loop.py), as this node's
+    mode = _loop_attribute('mode', writable=False)
+    replay = _loop_attribute('replay', writable=False)
+    pending = _loop_attribute('pending', writable=False)
+    last_stamp = _loop_attribute('last_stamp', writable=False)
+    last_state_wall = _loop_attribute('last_state_wall', writable=False)
+    periods_answered = _loop_attribute('periods_answered', writable=False)
+    stalled = _loop_attribute('stalled', writable=False)
+    period_mismatch_logged = _loop_attribute('period_mismatch_logged', writable=False)
+    limit_hits = _loop_attribute('limit_hits', writable=False)
+    holding = _loop_attribute('holding', writable=False)
+    hold_count = _loop_attribute('hold_count', writable=False)
+    period_ns = _loop_attribute('period_ns', writable=False)
+    watchdog_periods = _loop_attribute('watchdog_periods')
+    hold_timeout = _loop_attribute('hold_timeout')
+    stall_timeout = _loop_attribute('stall_timeout')
+    ready_periods = _loop_attribute('ready_periods', writable=False)
+    sync_duration = _loop_attribute('sync_duration')
+    ease_out_lift = _loop_attribute('ease_out_lift')
+    replay_limits = _loop_attribute('replay_limits')
+
     def set_replay_limit(self, name: str, value: float) -> None:
         """A live replay_max_*: goals from now on are checked against it, and a running replay
         is held to it from the next period."""
@@ -277,61 +301,28 @@ class BilateralControllerNode(Node):
 
     @property
     def estopped(self) -> bool:
-        return not self.law.enabled
+        return self.loop.estopped
+
+    @property
+    def ready(self) -> bool:
+        return self.loop.ready
+
+    def waiting_for(self) -> str:
+        return self.loop.waiting_for()
 
     # --- modes -------------------------------------------------------------------------------
     def set_mode(self, mode: str) -> None:
-        if mode == BILATERAL and self.mode != BILATERAL:
-            self.law.start_sync(self.sync_duration)
-        if mode != self.mode:
-            self.get_logger().info(f'mode {self.mode} -> {mode}')
-        self.mode = mode
-        self.publish_status()
+        self.loop.set_mode(mode)
 
     def on_set_mode(self, request, response):
         with self.lock:
-            if request.mode not in (IDLE, BILATERAL):
-                response.success = False
-                response.message = (f"unknown mode {request.mode!r}: use '{IDLE}' or '{BILATERAL}' "
-                                    '(motion copy runs through the ~/replay action)')
-            elif request.mode == BILATERAL and 'leader' not in self.robots:
-                response.success = False
-                response.message = 'bilateral mode needs the leader (parameter robots)'
-            elif self.replay is not None:
-                response.success = False
-                response.message = 'a replay is running: cancel it first'
-            else:
-                self.law.enabled = True
-                self.set_mode(request.mode)
-                response.success = True
-                response.message = f'mode {self.mode}'
+            response.success, response.message = self.loop.request_mode(request.mode)
             response.mode = self.mode
         return response
 
-    def publish_zero_force(self) -> None:
-        """Zero actuator force to both robots at once, outside the lockstep (stamp 0)."""
-        for role in self.robots:
-            self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
-
     def on_estop(self, request, response):
         with self.lock:
-            self.law.enabled = False
-            self.interrupt_replay()
-            self.set_mode(IDLE)
-            # a re-announced state gets its period's answer again: from now on that is zero force
-            for role in ROLES:
-                if self.last_stamp[role] >= 0:
-                    self._command_msgs[role].fill(self.last_stamp[role], np.zeros(3))
-            # a robot whose state waits for its partner's (lockstep) is answered now, with zero
-            # force: lockstep sims ignore the stamp-0 command below, they apply their period's
-            for role in self.robots:
-                if self.pending[role] is not None:
-                    stamp = self.pending[role][0]
-                    self.command_pubs[role].publish(self._command_msgs[role].fill(stamp,
-                                                                                  np.zeros(3)))
-                    self.pending[role] = None
-                    self.last_stamp[role] = stamp
-            self.publish_zero_force()
+            self.loop.estop()
         self.get_logger().error('E-STOP: zero force, idle; call ~/set_mode to resume')
         response.success = True
         response.message = 'e-stop engaged: zero force, idle'
@@ -341,141 +332,12 @@ class BilateralControllerNode(Node):
     def on_state(self, role: str, msg: RobotState) -> None:
         stamp = time_to_ns(msg.header.stamp)
         with self.lock:
-            now = time.monotonic()
-            self.last_state_wall[role] = now
-            if stamp == self.last_stamp[role]:
+            # a fresh array per message; observers copy
+            if self.loop.receive(role, stamp, msg.position, time.monotonic()) == 'repeat':
                 # re-announced (our answer was lost or is late): the same answer, bit for bit
                 self.command_pubs[role].publish(self._command_msgs[role].msg)
-                return
-            if stamp < self.last_stamp[role]:
-                return  # a late duplicate of a period answered already
-            if self.pending[role] is None or self.pending[role][0] != stamp:
-                self.pending_since[role] = now
-            self.pending[role] = (stamp, msg.position)  # a fresh array per message; observers copy
-            if self.sync_mode == 'realtime':
-                self.step_realtime(role, now)
-            else:
-                self.step_lockstep()
-
-    def step_lockstep(self) -> None:
-        """Answer period k once every robot's state for k is in; robots behind catch up first."""
-        pending = [self.pending[r] for r in self.robots]
-        if any(p is None for p in pending):
-            return
-        stamps = [p[0] for p in pending]
-        newest = max(stamps)
-        if min(stamps) != newest:
-            # the robots are at different periods (one started or was paused later): answer the
-            # ones behind alone, as in idle, until all are at the same period
-            for role, stamp in zip(self.robots, stamps):
-                if stamp < newest:
-                    self.send(role, stamp, self.law.step_idle(role, self.pending[role][1]))
-            return
-        self.check_period(newest)
-        positions = {r: self.pending[r][1] for r in self.robots}
-        if self.mode == BILATERAL:
-            taus = dict(zip(ROLES, self.law.step_bilateral(positions['leader'],
-                                                           positions['follower'])))
-            self.log_limits()
-        else:
-            taus = {r: self.law.step_idle(r, positions[r]) for r in self.robots if r != 'follower'}
-            taus['follower'] = self.step_follower(newest, positions['follower'])
-        for role in self.robots:
-            self.send(role, newest, taus[role])
-        self.periods_answered += 1
-        if self.stalled or self.periods_answered == self.ready_periods:
-            if self.stalled:
-                self.get_logger().info('lockstep running again')   # (testing.graph.RESUME_MARK)
-            self.stalled = ''
-            self.publish_status()
-
-    def step_realtime(self, role: str, now: float) -> None:
-        """Real-time robots step on their own clocks: answer each state as it comes (in
-        bilateral mode with zero force while the partner is silent: hold_timeout)."""
-        stamp, position = self.pending[role]
-        if self.mode == BILATERAL and self.silent_robots(now):
-            tau = self.law.step_released(role, position)
-        elif self.mode == BILATERAL:
-            tau = self.law.step_bilateral_one(role, position)
-            self.log_limits()
-        elif role == 'follower':
-            tau = self.step_follower(stamp, position)
-        else:
-            tau = self.law.step_idle(role, position)
-        self.send(role, stamp, tau)
-        self.periods_answered += role == 'follower'
-        if self.periods_answered == self.ready_periods:
-            self.publish_status()
-
-    def step_follower(self, stamp: int, position) -> np.ndarray:
-        """The follower outside bilateral mode: the replay's virtual leader, or idle."""
-        replay = self.replay
-        if self.mode != MOTION_COPY or replay is None or replay.done:
-            return self.law.step_idle('follower', position)
-        if replay.in_trajectory:   # the saved trajectory, as the plan has it
-            self.virtual_leader_pub.publish(robot_state(stamp, VIRTUAL_LEADER, *replay.sample()))
-        limits = self.replay_limits
-        p, v, f = replay.limited_sample(limits.max_speed, self.config.period)
-        tau = self.law.step_motion_copy(position, p, v, f, envelope=limits)
-        replay.enveloped_periods += self.law.last_saturation.envelope
-        replay.record_error(self.law.follower.position, self.law.follower.external_force)
-        replay.advance()
-        self.log_limits()
-        self.advance_replay(replay)
-        return tau
-
-    def send(self, role: str, stamp_ns: int, force) -> None:
-        self.command_pubs[role].publish(self._command_msgs[role].fill(stamp_ns, force))
-        observer = self.law.observer(role)
-        self.motion_pubs[role].publish(self._motion_msgs[role].fill(
-            stamp_ns, observer.position, observer.velocity, observer.external_force))
-        self.pending[role] = None
-        self.last_stamp[role] = stamp_ns
-
-    def check_period(self, stamp: int) -> None:
-        """The robots' control period is theirs to set; it must be the controller's."""
-        last = self.last_stamp['follower']
-        if last < 0 or stamp - last == self.period_ns or self.period_mismatch_logged:
-            return
-        self.period_mismatch_logged = True
-        self.interrupt_replay()
-        self.set_mode(IDLE)
-        # the observers and gains assume the period: do not drive. Last, so that whoever sees the
-        # controller stopped (estopped, from another thread) sees it idle as well
-        self.law.enabled = False
-        self.get_logger().error(
-            f'state stamps advance by {(stamp - last) * 1e-6:g} ms but the controller period is '
-            f'{self.config.period * 1e3:g} ms: zero force, idle. Set the robots\' control_period '
-            'to the controller\'s period and restart')
-
-    def log_limits(self) -> None:
-        sat = self.law.last_saturation
-        if sat.force or sat.workspace or sat.envelope:
-            self.limit_hits += 1
-            what = ' and '.join(w for w, hit in (('force', sat.force), ('workspace', sat.workspace),
-                                                 ('replay envelope', sat.envelope)) if hit)
-            self.get_logger().warning(f'{what} limit hit: command saturated '
-                                      f'({self.limit_hits} periods so far)',
-                                      throttle_duration_sec=1.0)
 
     # --- status, stall, watchdog -------------------------------------------------------------
-    def waiting_for(self) -> str:
-        """What the loop waits for, '' when it has all it needs."""
-        missing = [r for r in self.robots if self.last_state_wall[r] is None]
-        if missing:
-            return ' and '.join(f'the first {self.state_subs[r].topic_name}' for r in missing)
-        if self.sync_mode == 'lockstep' and any(self.pending[r] is not None for r in self.robots):
-            waiting = [r for r in self.robots if self.pending[r] is None]
-            stamp = max(p[0] for p in self.pending.values() if p is not None)
-            return ' and '.join(f'{self.state_subs[r].topic_name} stamped {stamp * 1e-9:.3f} s '
-                                f'(last answered {self.last_stamp[r] * 1e-9:.3f} s)'
-                                for r in waiting)
-        return ''
-
-    @property
-    def ready(self) -> bool:
-        return self.periods_answered >= self.ready_periods and not self.stalled
-
     def publish_status(self) -> None:
         waiting = self.stalled or ('' if self.ready else self.waiting_for())
         status = (self.ready, self.mode, waiting)
@@ -492,80 +354,9 @@ class BilateralControllerNode(Node):
             msg.message = f'starting: waiting for {waiting or "the first periods"}'
         self.status_pub.publish(msg)
 
-    def check_stall(self, now: float) -> None:
-        """A robot's state has waited stall_timeout for a partner that went silent: say which.
-
-        A partner that keeps re-announcing a period answered already is waiting for something
-        else (its hand input, a pause): that robot reports its own stall."""
-        if self.sync_mode != 'lockstep' or self.stalled or not self.periods_answered:
-            return
-        since = [self.pending_since[r] for r in self.robots if self.pending[r] is not None]
-        silent = [r for r in self.robots if self.pending[r] is None
-                  and now - self.last_state_wall[r] >= self.stall_timeout]
-        if not since or not silent or now - min(since) < self.stall_timeout:
-            return
-        self.stalled = self.waiting_for()
-        self.get_logger().warning(f'lockstep stalled for {now - min(since):.1f} s: waiting for '
-                                  f'{self.stalled}')
-        self.publish_status()
-
-    def silent_robots(self, now: float) -> list[str]:
-        """The robots heard from before whose state is older than hold_timeout (wall time)."""
-        return [r for r in self.robots if self.last_state_wall[r] is not None
-                and now - self.last_state_wall[r] > self.hold_timeout]
-
-    def check_hold(self, now: float) -> None:
-        """Bilateral: zero force to both robots as soon as one falls silent for hold_timeout,
-        as a drive does when its partner's data is stale; the law goes on when it is heard
-        again. Lockstep sims wait for the silent one anyway (nothing moves) and ignore the
-        command: it is stamped 0, which is no period of theirs once period 0 is answered (until
-        then it is not sent)."""
-        silent = tuple(self.silent_robots(now)) if self.mode == BILATERAL else ()
-        if silent and not self.holding:
-            self.hold_since = now
-            self.hold_count += 1
-            self.hold_sent = set()
-            gap = max(now - self.last_state_wall[r] for r in silent)
-            message = (f'no state from {", ".join(silent)} for {gap * 1e3:.0f} ms (hold_timeout '
-                       f'{self.hold_timeout * 1e3:g} ms): zero force until it is heard again')
-            # (one call site per severity: rclpy refuses one at two) in lockstep a busy machine
-            # looks the same and nothing moves meanwhile: a stall persisting is warned of later
-            if self.sync_mode == 'lockstep':
-                self.get_logger().info(message, throttle_duration_sec=1.0)
-            else:
-                self.get_logger().warning(message, throttle_duration_sec=1.0)
-        elif self.holding and not silent and self.mode == BILATERAL:
-            self.get_logger().info(f'{", ".join(self.holding)} heard again after '
-                                   f'{now - self.hold_since:.2f} s: bilateral control goes on',
-                                   throttle_duration_sec=1.0)
-        self.holding = silent
-        for role in self.robots if silent else ():
-            if role not in self.hold_sent and (self.sync_mode == 'realtime'
-                                               or self.last_stamp[role] > 0):
-                self.command_pubs[role].publish(robot_command(0, np.zeros(3)))
-                self.hold_sent.add(role)
-
     def check_watchdog(self) -> None:
         with self.lock:
-            now = time.monotonic()
-            self.check_stall(now)
-            self.publish_status()
-            self.check_hold(now)
-            if self.mode == IDLE:
-                return
-            needed = ('follower',) if self.mode == MOTION_COPY else self.robots
-            limit = self.watchdog_periods * self.config.period
-            stale = [r for r in needed
-                     if self.last_state_wall[r] is not None and now - self.last_state_wall[r] > limit]
-            if not stale:
-                return
-            gap = max(now - self.last_state_wall[r] for r in stale)
-            self.get_logger().error(
-                f'no state from {", ".join(stale)} for {gap * 1e3:.0f} ms '
-                f'(limit {limit * 1e3:g} ms): zero force, idle')
-            self.interrupt_replay()
-            self.set_mode(IDLE)
-            self.publish_zero_force()
+            self.loop.tick(time.monotonic())
 
     # --- replay action -----------------------------------------------------------------------
     def on_replay_goal(self, goal) -> GoalResponse:
@@ -606,7 +397,7 @@ class BilateralControllerNode(Node):
                 self.config.period, limits))
             if not await wait_for_condition(self, lambda: self.law.follower.position is not None,
                                             self.peer_timeout):
-                raise ValueError(f'no follower state on {self.state_subs["follower"].topic_name} '
+                raise ValueError(f'no follower state on {self.loop.state_names["follower"]} '
                                  f'within {self.peer_timeout:g} s: is the follower sim_robot running?')
             with self.lock:
                 if goal_handle.is_cancel_requested:
@@ -620,11 +411,9 @@ class BilateralControllerNode(Node):
                     prepared = prepare_trajectory(prepared, self.config.period, self.replay_limits)
                 plan = self.validated_replay_plan(prepared, self.law.follower.position, ease,
                                                   prepared=True)
-                self.replay = plan
                 self.replay_goal = goal_handle
-                self.replay_cancelled = False
                 self.replay_finished = Future()
-                self.set_mode(MOTION_COPY)
+                self.loop.start_replay(plan)
             motion = prepared
         except (ValueError, OSError) as error:
             goal_handle.abort()
@@ -690,36 +479,77 @@ class BilateralControllerNode(Node):
                                  prepared=prepared)
 
     def interrupt_replay(self) -> None:
-        replay = self.replay
-        if replay is not None:
-            replay.interrupt()
-            self.finish_replay('interrupted')
+        self.loop.interrupt_replay()
 
-    def advance_replay(self, replay) -> None:
-        """Per-period bookkeeping of a running replay: feedback, cancel, completion."""
+    def replay_feedback(self, replay) -> None:
+        """Every feedback period of a running replay: a cancel requested, the feedback."""
         goal_handle = self.replay_goal
-        if replay.index % self.feedback_periods == 0:
-            if goal_handle.is_cancel_requested and not self.replay_cancelled:
-                self.replay_cancelled = True
-                replay.abort_from(self.law.follower.position, self.config.period,
-                                  self.ease_out_lift, 0.3, limits=self.replay_limits)
-            feedback = Replay.Feedback()
-            feedback.progress = replay.progress
-            if replay.position_error:
-                feedback.position_error = replay.position_error[-1]
-                feedback.force_error = replay.force_error[-1]
-            goal_handle.publish_feedback(feedback)
-        if replay.done:
-            self.set_mode(IDLE)
-            self.finish_replay('cancelled' if self.replay_cancelled else 'done')
+        if goal_handle.is_cancel_requested:
+            self.loop.cancel_replay()
+        feedback = Replay.Feedback()
+        feedback.progress = replay.progress
+        if replay.position_error:
+            feedback.position_error = replay.position_error[-1]
+            feedback.force_error = replay.force_error[-1]
+        goal_handle.publish_feedback(feedback)
 
-    def finish_replay(self, outcome: str) -> None:
-        if self.replay is None:
-            return
-        self.replay = None
+    def replay_ended(self, outcome: str) -> None:
         self.replay_goal = None
         if not self.replay_finished.done():
-            self.replay_finished.set_result(outcome)
+            self.resolve(self.replay_finished, outcome)
+
+
+class _NodeOutputs(Outputs):
+    """The loop's outputs as the node's publishers and log (held weakly: no node cycle)."""
+
+    def __init__(self, node: BilateralControllerNode):
+        self.node = weakref.ref(node)
+
+    def command(self, role, stamp_ns, force, observer) -> None:
+        node = self.node()
+        node.command_pubs[role].publish(node._command_msgs[role].fill(stamp_ns, force))
+        if observer is not None:
+            node.motion_pubs[role].publish(node._motion_msgs[role].fill(
+                stamp_ns, observer.position, observer.velocity, observer.external_force))
+
+    def cache_command(self, role, stamp_ns, force) -> None:
+        self.node()._command_msgs[role].fill(stamp_ns, force)
+
+    def zero_force(self, role) -> None:
+        self.node().command_pubs[role].publish(robot_command(0, np.zeros(3)))
+
+    def virtual_leader(self, stamp_ns, position, velocity, force) -> None:
+        self.node().virtual_leader_pub.publish(robot_state(stamp_ns, VIRTUAL_LEADER, position,
+                                                           velocity, force))
+
+    def status_changed(self) -> None:
+        self.node().publish_status()
+
+    def replay_feedback(self, replay) -> None:
+        self.node().replay_feedback(replay)
+
+    def replay_ended(self, outcome: str) -> None:
+        self.node().replay_ended(outcome)
+
+    def event(self, kind: str, message: str) -> None:
+        # one call site per kind (and severity): rclpy throttles per call site
+        log = self.node().get_logger()
+        if kind == 'mode':
+            log.info(message)
+        elif kind == 'hold':
+            log.info(message, throttle_duration_sec=1.0)
+        elif kind == 'hold_realtime':
+            log.warning(message, throttle_duration_sec=1.0)
+        elif kind == 'heard_again':
+            log.info(message, throttle_duration_sec=1.0)
+        elif kind == 'limit':
+            log.warning(message, throttle_duration_sec=1.0)
+        elif kind == 'stall':
+            log.warning(message)
+        elif kind == 'resumed':
+            log.info(message)
+        else:   # watchdog, period_mismatch
+            log.error(message)
 
 
 def main(args=None):

@@ -53,7 +53,7 @@ def motion_topic(name: str) -> str:
 STOP_POLL_S = 0.1
 
 
-def run_node(node_class, args=None, executor_class=None) -> None:
+def run_node(node_class, args=None, executor_class=None, started=None, stopping=None) -> None:
     """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly.
 
     node_class: a Node class, or a callable returning a list of nodes (a composed process).
@@ -67,6 +67,9 @@ def run_node(node_class, args=None, executor_class=None) -> None:
     Python gets to run its handler at all). rclpy's own handler ends in a KeyboardInterrupt
     wherever Python happens to be; inside rclpy's C++ message take that surfaced as
     "RuntimeError: Unable to convert call argument" and an exit status of 1.
+
+    started(nodes) / stopping(nodes), if given, run once the nodes are on the executor (a
+    loop owner's thread starts: nodes/robot_loop.py) and before they are destroyed.
 
     A node that refuses to start (a parameter out of range, a missing file: an exception from
     its constructor) is said as "[FATAL] [<program>]: cannot start: <why>" on stderr and the
@@ -96,11 +99,15 @@ def run_node(node_class, args=None, executor_class=None) -> None:
             # of the collector's sight, a full collection (which stops every thread, the
             # executor's too) only scans what came after: tens of ms instead of hundreds
             gc.freeze()
+            if started is not None:
+                started(nodes)
             while not stop_requested and rclpy.ok():
                 executor.spin_once(timeout_sec=STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if stopping is not None and nodes:
+            stopping(nodes)
         executor.shutdown(timeout_sec=1.0)
         for node in reversed(nodes):
             node.destroy_node()

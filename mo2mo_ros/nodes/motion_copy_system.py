@@ -96,13 +96,16 @@ def _flat(values: dict, prefix: str = '') -> dict:
 
 def compose(context=None, config_dir: Path | str | None = None,
             overrides: dict[str, dict] | None = None,
-            ros_args: dict[str, list[str]] | None = None, namespace: str = '/') -> list:
+            ros_args: dict[str, list[str]] | None = None, namespace: str = '/',
+            driven: bool = False, operator: bool = True) -> list:
     """The nodes of the robot loop, constructed in order (not yet on an executor).
 
     config_dir: the folder of the parameters files (None: the package's, core/paths.config_dir);
     overrides: {component: {parameter: value}} on top of its parameters file;
     ros_args: {component: [extra --ros-args, e.g. '-r', 'from:=to']} (parameters: overrides);
-    namespace: the pair's (/pair2: the sims in /pair2/leader, /pair2/follower, the rest in /pair2)."""
+    namespace: the pair's (/pair2: the sims in /pair2/leader, /pair2/follower, the rest in /pair2);
+    driven: for a loop owner that calls them directly (nodes/robot_loop.py), not over topics;
+    operator: False leaves the operator out."""
     overrides, ros_args = overrides or {}, ros_args or {}
     unknown = (set(overrides) | set(ros_args)) - set(NAMES)
     if unknown:
@@ -111,10 +114,14 @@ def compose(context=None, config_dir: Path | str | None = None,
     nodes = []
     try:
         for name, node_class, params_file, component_namespace in COMPONENTS:
+            if name == 'operator' and not operator:
+                continue
             params = folder / params_file
             if not params.is_file():
                 raise FileNotFoundError(f'parameters file {params} of {name} not found')
             kwargs = {} if context is None else {'context': context}
+            if driven:
+                kwargs['driven'] = True
             nodes.append(node_class(
                 cli_args=['--ros-args', '-r',
                           f'__ns:={pair_namespace(namespace, component_namespace)}',

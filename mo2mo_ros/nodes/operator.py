@@ -65,7 +65,9 @@ def parameters() -> list[Param]:
 
 class OperatorNode(Node):
 
-    def __init__(self, **kwargs):
+    def __init__(self, driven: bool = False, **kwargs):
+        """driven: the composed loop (nodes/robot_loop.py) calls hand_force() directly: no
+        state subscription."""
         super().__init__('operator', **kwargs)
         self.lock = threading.Lock()  # for multithreaded hosts; callbacks never block
         values = declare_parameters(self, parameters(), apply={
@@ -82,6 +84,9 @@ class OperatorNode(Node):
         self.profiles = load_profiles(profiles_file or None)
 
         self.feedback_periods = 50
+        # how a writing's Future is resolved: at once here; a composed loop thread resolves it
+        # on the executor's thread instead (nodes/robot_loop.py)
+        self.resolve = Future.set_result
         self.writing = None   # (goal_handle, Future resolved by on_leader_state) while writing
         self.periods = 0
         self.plan = None
@@ -96,8 +101,9 @@ class OperatorNode(Node):
 
         self.wrench_pub = self.create_publisher(WrenchStamped, robot_topic(LEADER, 'hand_wrench'),
                                                 CONTROL_QOS)
-        self.state_sub = self.create_subscription(RobotState, robot_topic(LEADER, 'state'),
-                                                  self.on_leader_state, CONTROL_QOS)
+        self.state_sub = None if driven else self.create_subscription(
+            RobotState, robot_topic(LEADER, 'state'), self.on_leader_state, CONTROL_QOS)
+        self.state_topic = self.resolve_topic_name(robot_topic(LEADER, 'state'))
         self.write_server = ActionServer(
             self, WriteCharacter, '~/write', execute_callback=self.execute_write,
             goal_callback=self.on_write_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
@@ -106,31 +112,39 @@ class OperatorNode(Node):
 
     def on_leader_state(self, msg: RobotState) -> None:
         stamp_ns = time_to_ns(msg.header.stamp)
-        x, v = np.asarray(msg.position), np.asarray(msg.velocity)
         with self.lock:
-            if stamp_ns <= self.answered_stamp:
+            force = self.hand_force(stamp_ns, np.asarray(msg.position), np.asarray(msg.velocity))
+            if force is None:
                 if stamp_ns == self.answered_stamp:  # re-announced: the same answer
                     self.wrench_pub.publish(self.wrench)
                 return
-            self.answered_stamp = stamp_ns
-            self.leader_position = x
-            force = np.zeros(3)
-            if self.plan is not None:
-                if self.plan_start_ns is None:
-                    self.plan_start_ns = stamp_ns
-                self.plan_time = (stamp_ns - self.plan_start_ns) * 1e-9
-                p, pv, press = self.plan.sample(self.plan_time)
-                force = self.hand.force(p, pv, press, x, v)
-                self.periods += 1
-                self.track_writing()
-            elif self.hold is not None:
-                position, impedance = self.hold
-                force = impedance.force(position, np.zeros(3), 0.0, x, v)
             wrench = self.wrench
             wrench.header.stamp = ns_to_time(stamp_ns)
             wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (
                 float(f) for f in force)
             self.wrench_pub.publish(wrench)
+
+    def hand_force(self, stamp_ns: int, x: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+        """The hand's force [N] on the leader for its state at stamp_ns (position x [m],
+        velocity v [m/s]); None for a stamp answered already (its answer is self.wrench).
+        Under self.lock; the composed loop (nodes/robot_loop.py) calls it directly."""
+        if stamp_ns <= self.answered_stamp:
+            return None
+        self.answered_stamp = stamp_ns
+        self.leader_position = x
+        force = np.zeros(3)
+        if self.plan is not None:
+            if self.plan_start_ns is None:
+                self.plan_start_ns = stamp_ns
+            self.plan_time = (stamp_ns - self.plan_start_ns) * 1e-9
+            p, pv, press = self.plan.sample(self.plan_time)
+            force = self.hand.force(p, pv, press, x, v)
+            self.periods += 1
+            self.track_writing()
+        elif self.hold is not None:
+            position, impedance = self.hold
+            force = impedance.force(position, np.zeros(3), 0.0, x, v)
+        return force
 
     def profile_name(self, skill: str) -> str:
         """Bag labels say non-expert, profile keys non_expert: accept both."""
@@ -160,7 +174,7 @@ class OperatorNode(Node):
         if not await wait_for_condition(self, lambda: self.leader_position is not None,
                                         self.peer_timeout):
             goal_handle.abort()
-            message = (f'no leader state on {self.state_sub.topic_name} within '
+            message = (f'no leader state on {self.state_topic} within '
                        f'{self.peer_timeout:g} s: is the leader sim_robot running?')
             self.get_logger().error(f'write failed: {message}')
             return WriteCharacter.Result(success=False, message=message)
@@ -217,7 +231,7 @@ class OperatorNode(Node):
             self.plan = None
             self.writing = None
             self.hold = (self.leader_position.copy(), self.hand) if self.hold_between_trials else None
-            finished.set_result(outcome)
+            self.resolve(finished, outcome)
 
 
 def main(args=None):

@@ -62,6 +62,7 @@ from __future__ import annotations
 
 from array import array
 import math
+import threading
 import time
 
 from geometry_msgs.msg import WrenchStamped
@@ -73,8 +74,8 @@ from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
-from mo2mo_ros.core.robot_model import (HOME, BrushRobot, PaperContact, SensorConfig,
-                                        joint_ranges)
+from mo2mo_ros.core.robot import MujocoRobot
+from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
 from mo2mo_ros.core.urdf import TOOL_FRAME
 from mo2mo_ros.nodes.common import (CONTROL_QOS, STEADY_CLOCK, ReusedClock, ReusedRobotState,
                                     run_node, time_to_ns)
@@ -141,8 +142,13 @@ def parameters(role: str) -> list[Param]:
 
 class SimRobotNode(Node):
 
-    def __init__(self, **kwargs):
+    def __init__(self, driven: bool = False, **kwargs):
+        """driven: a loop owner in this process (nodes/robot_loop.py) reads and writes
+        self.robot directly, under self.lock, and publishes what it reads: no command or hand
+        subscription, no stepping or re-announcing timer; the services and diagnostics stay."""
         super().__init__('sim_robot', **kwargs)
+        self.driven = driven
+        self.lock = threading.RLock()   # the services against a loop owner's thread
         self.role = declare_parameters(self, [ROLE])['role']
         values = declare_parameters(self, parameters(self.role), apply={
             'command_timeout': 'command_timeout', 'stall_timeout': 'stall_timeout',
@@ -164,28 +170,22 @@ class SimRobotNode(Node):
         ideal_sensors = values['ideal_sensors']
         self.max_step_periods = values['max_step_periods']
 
-        self.robot = BrushRobot(with_paper=self.role == 'follower', paper=paper, home=home,
-                                sensors=None if ideal_sensors else sensors)
-        self.substeps = int(round(self.control_period / self.robot.timestep))
-        if self.substeps < 1 or abs(self.substeps * self.robot.timestep - self.control_period) > 1e-9:
-            raise ParameterError(f'{self.get_fully_qualified_name()}: control_period = '
-                                 f'{self.control_period!r} s is refused: allowed a whole multiple '
-                                 f'of the physics timestep {self.robot.timestep:g} s')
-        self.period_ns = int(round(self.control_period * 1e9))
+        # the robot itself (MuJoCo, input checks, sensors) is core's, behind the seam: this node
+        # only carries it over ROS (topics, lockstep, services, diagnostics)
+        try:
+            self.robot = MujocoRobot(self.role, self.control_period, home=home, paper=paper,
+                                     sensors=None if ideal_sensors else sensors,
+                                     max_hand_force=values['max_hand_force'])
+        except ValueError as error:
+            raise ParameterError(f'{self.get_fully_qualified_name()}: {error}') from None
+        self.substeps = self.robot.substeps
+        self.period_ns = self.robot.period_ns
         model = self.robot.model
-        limited = model.actuator_ctrllimited.astype(bool)
-        self.command_min = tuple(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf).tolist())
-        self.command_max = tuple(np.where(limited, model.actuator_ctrlrange[:, 1], np.inf).tolist())
-        self.set_max_hand_force(values['max_hand_force'])
-        self.rejected_inputs = 0     # non-finite inputs replaced by zero force
-        self.out_of_range_inputs = 0  # hand forces beyond the sensor's range: zero force instead
-        self.clamped_inputs = 0      # commands clamped to the actuator limit
-        self.non_finite_states = 0   # states not published
+        self.command_min, self.command_max = self.robot.command_min, self.robot.command_max
         self.frame_id = self.role
         self.needs_command = 'command' in lockstep_inputs
         self.needs_hand = 'hand' in lockstep_inputs and self.role == 'leader'
 
-        self.stamp_ns = 0
         self.paused = bool(start_paused)
         self.command = np.zeros(3)
         self.hand = np.zeros(3)
@@ -216,16 +216,18 @@ class SimRobotNode(Node):
         model.site(TOOL_FRAME)   # the tool frame is the model's (KeyError otherwise)
         self._wrench.header.frame_id = f'{namespace}/{TOOL_FRAME}' if namespace else TOOL_FRAME
         self._standard_stamp = None   # the stamp they were last sent for
-        self.command_sub = self.create_subscription(RobotCommand, 'command', self.on_command,
-                                                    CONTROL_QOS)
+        self.command_sub = None if driven else self.create_subscription(
+            RobotCommand, 'command', self.on_command, CONTROL_QOS)
         self.hand_sub = (self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand,
                                                   CONTROL_QOS)
-                         if self.role == 'leader' else None)
+                         if self.role == 'leader' and not driven else None)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_service(SetBool, '~/pause', self.on_pause)
         self.create_service(StepSimulation, '~/step', self.on_step)
 
-        if self.sync_mode == 'realtime':
+        if driven:
+            pass
+        elif self.sync_mode == 'realtime':
             self.create_timer(self.control_period, self.realtime_tick)
         else:
             # Lockstep is driven by arriving inputs; this timer re-announces the current state
@@ -244,37 +246,38 @@ class SimRobotNode(Node):
                f'{sensors.encoder_noise * 1e6:g} um / {sensors.force_noise:g} N, seed {sensors.seed}'))
 
     def set_max_hand_force(self, value: float) -> None:
-        self.max_hand_force = float(value)
-        self.hand_min = (-self.max_hand_force,) * 3
-        self.hand_max = (self.max_hand_force,) * 3
+        self.robot.set_max_hand_force(value)
+
+    # the robot's clock and counters (core/robot.py MujocoRobot), as this node's
+    @property
+    def stamp_ns(self) -> int:
+        return self.robot.stamp_ns
+
+    @property
+    def max_hand_force(self) -> float:
+        return self.robot.max_hand_force
+
+    @property
+    def rejected_inputs(self) -> int:
+        """Non-finite inputs replaced by zero force."""
+        return self.robot.rejected_inputs
+
+    @property
+    def out_of_range_inputs(self) -> int:
+        """Hand forces beyond the sensor's range: zero force instead."""
+        return self.robot.out_of_range_inputs
+
+    @property
+    def clamped_inputs(self) -> int:
+        """Commands clamped to the actuator limit."""
+        return self.robot.clamped_inputs
+
+    @property
+    def non_finite_states(self) -> int:
+        """States not published."""
+        return self.robot.non_finite_states
 
     # --- inputs ------------------------------------------------------------------------------
-    def sanitized(self, values, low, high) -> tuple[np.ndarray, str]:
-        """values (3 forces) as a finite force within [low, high] per axis, and what was done to
-        it: '' nothing, 'not finite' (zero force instead) or 'clamped'. Python scalars: this runs
-        for every input of every period."""
-        x, y, z = values.tolist() if isinstance(values, np.ndarray) else values
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-            self.rejected_inputs += 1
-            return np.zeros(3), 'not finite'
-        (lx, ly, lz), (hx, hy, hz) = low, high
-        if lx <= x <= hx and ly <= y <= hy and lz <= z <= hz:
-            return np.array((x, y, z)), ''
-        self.clamped_inputs += 1
-        return np.array((min(max(x, lx), hx), min(max(y, ly), hy), min(max(z, lz), hz))), 'clamped'
-
-    def sensed_hand(self, values) -> tuple[np.ndarray, str]:
-        """The hand force read by its sensor, and what was done to it: '' nothing, else
-        'not finite' or 'beyond range' (each a fault: zero force instead)."""
-        x, y, z = values
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-            self.rejected_inputs += 1
-            return np.zeros(3), 'not finite'
-        limit = self.max_hand_force
-        if abs(x) > limit or abs(y) > limit or abs(z) > limit:
-            self.out_of_range_inputs += 1
-            return np.zeros(3), 'beyond range'
-        return np.array((x, y, z)), ''
 
     def warn_input(self, problem: str, what: str, topic: str, values, stamp: int) -> None:
         """A throttled warning per kind of bad input (one call site each: rclpy throttles per
@@ -306,7 +309,7 @@ class SimRobotNode(Node):
         if self.sync_mode == 'lockstep' and stamp != self.stamp_ns:
             return  # for another period: a duplicate or a late one
         # for this period: a bad one is this period's input, made safe, so the loop goes on
-        self.command, problem = self.sanitized(msg.force, self.command_min, self.command_max)
+        self.command, problem = self.robot.sanitized_command(msg.force)
         if problem:
             self.warn_input(problem, 'command', self.command_sub.topic_name, msg.force, stamp)
         self.command_stamp_ns = stamp
@@ -321,7 +324,7 @@ class SimRobotNode(Node):
             return
         f = msg.wrench.force
         raw = (f.x, f.y, f.z)
-        self.hand, problem = self.sensed_hand(raw)
+        self.hand, problem = self.robot.sensed_hand(raw)
         if problem:
             self.warn_input(problem, 'hand force', self.hand_sub.topic_name, raw, stamp)
         self.hand_stamp_ns = stamp
@@ -360,9 +363,7 @@ class SimRobotNode(Node):
         self.advance(np.zeros(3) if stale else self.command, self.held_hand())
 
     def advance(self, actuator_force, hand_force, periods: int = 1) -> None:
-        for _ in range(periods):
-            self.robot.step(actuator_force, hand_force, self.substeps)
-            self.stamp_ns += self.period_ns
+        self.robot.advance(actuator_force, hand_force, periods)
         self.publish_state()
         self.last_advance_wall = self.last_publish_wall
         self.advanced_once = True
@@ -372,17 +373,14 @@ class SimRobotNode(Node):
 
     def publish_state(self) -> None:
         # the sensors' reading of this period: reading it again (a re-announcement) draws nothing
-        r = self.robot
-        position, velocity, force = (r.measured_position, r.measured_velocity,
-                                     r.measured_external_force)
-        # one sum is not finite when any term is (or, harmlessly, when it overflows)
-        if not math.isfinite(sum(position.tolist()) + sum(velocity.tolist()) + sum(force.tolist())):
+        reading = self.robot.read()
+        position, velocity, force = reading.position, reading.velocity, reading.external_force
+        if not reading.finite:
             # never hand a NaN to the controller: it would be an actuator command next period
             self.get_logger().error(
                 f'state at t = {self.stamp_ns * 1e-9:.3f} s is not finite (position '
                 f'{position.tolist()}, velocity {velocity.tolist()}, external force '
                 f'{force.tolist()}): not published; call ~/reset', throttle_duration_sec=1.0)
-            self.non_finite_states += 1
             self.last_publish_wall = time.monotonic()
             return
         self.state_pub.publish(self._state_msg.fill(self.stamp_ns, position, velocity, force))
@@ -400,7 +398,7 @@ class SimRobotNode(Node):
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self.stamp_ns, 1_000_000_000)
             msg.position[:] = array('d', position.tolist())   # in place: cheaper than a setter
             msg.velocity[:] = array('d', velocity.tolist())
-            msg.effort[:] = array('d', self.robot.data.qfrc_actuator.tolist())   # per joint, geared
+            msg.effort[:] = array('d', self.robot.applied_effort())   # per joint, geared
             self.joint_state_pub.publish(msg)
         if self.wrench_pub.get_subscription_count():
             msg = self._wrench
@@ -424,6 +422,8 @@ class SimRobotNode(Node):
             report.flag(WARN, f'{n} commands clamped to the actuator limit')
         if self.paused:
             report.flag(OK, 'paused')
+        elif self.driven:
+            pass   # the loop owner reports its own timing (nodes/robot_loop.py)
         elif self.sync_mode == 'lockstep':
             if self.stall_reported:
                 report.flag(WARN, f'lockstep stalled at t = {self.stamp_ns * 1e-9:.3f} s: waiting '
@@ -471,6 +471,10 @@ class SimRobotNode(Node):
 
     # --- services ----------------------------------------------------------------------------
     def on_reset(self, request, response):
+        with self.lock:
+            return self._reset(response)
+
+    def _reset(self, response):
         self.robot.reset()
         self.command[:] = 0.0
         self._standard_stamp = None   # the same stamp, a new state: send it
@@ -481,14 +485,22 @@ class SimRobotNode(Node):
         return response
 
     def on_pause(self, request, response):
+        with self.lock:
+            return self._pause(request, response)
+
+    def _pause(self, request, response):
         self.paused = bool(request.data)
         response.success = True
         response.message = 'paused' if self.paused else 'running'
-        if not self.paused and self.sync_mode == 'lockstep':
+        if not self.paused and self.sync_mode == 'lockstep' and not self.driven:
             self.try_lockstep()
         return response
 
     def on_step(self, request, response):
+        with self.lock:
+            return self._step(request, response)
+
+    def _step(self, request, response):
         if not self.paused:
             response.success = False
             response.message = 'step needs a paused simulation (call ~/pause first)'
