@@ -334,7 +334,8 @@ def sim_args(role: str, period: float, with_operator: bool) -> list[str]:
 
 
 def controller_args(period: float) -> list[str]:
-    return ['--params-file', str(CONFIG / 'bilateral_controller.yaml'), '-p', f'period:={period!r}']
+    return ['--params-file', str(CONFIG / 'bilateral_controller.yaml'), '-p',
+            f'control_period:={period!r}']
 
 
 def loop_summary(name, period, rate, latencies, cpu=None, note=''):
@@ -448,6 +449,174 @@ def bench_loop_in_process(kind: str, period: float, seconds: float, with_probe: 
                         'controller left bilateral mode' if idle else '')
 
 
+# --- the composed loop with one owner of time (nodes/robot_loop.py) -------------------------------
+#: what an observer (a recorder) subscribes to in the robot_loop rows: every per-period topic
+OBSERVED = ('/leader/state', '/follower/state', '/leader/command', '/follower/command',
+            '/motion/leader', '/motion/follower', '/clock')
+
+
+def observer_main() -> None:
+    """Child process: raw subscriptions to OBSERVED, counting what arrives; prints the counts
+    (one line of JSON) at SIGINT. A recorder's cost without its disk."""
+    import json
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from rosgraph_msgs.msg import Clock
+    from mo2mo_msgs.msg import RobotCommand, RobotState
+    from mo2mo_ros.nodes.common import CONTROL_QOS
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    node = Node('bench_observer')
+    counts = {t: 0 for t in OBSERVED}
+    for topic in OBSERVED:
+        kind = Clock if topic == '/clock' else RobotCommand if 'command' in topic else RobotState
+        qos = 10_000 if topic == '/clock' else CONTROL_QOS
+
+        def count(data, topic=topic):
+            counts[topic] += 1
+        node.create_subscription(kind, topic, count, qos, raw=True)
+    from rclpy.experimental import EventsExecutor
+    ex = EventsExecutor()
+    ex.add_node(node)
+    try:
+        while not stop:
+            ex.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    print(json.dumps(counts), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def bench_work_alone(period: float, seconds: float):
+    """The loop's own work without ROS: two MujocoRobot and the ControlLoop, read -> update ->
+    write, as robot_loop runs it (bilateral, no hand)."""
+    from mo2mo_ros.core.control import BilateralController, ControllerConfig
+    from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop, Outputs
+    from mo2mo_ros.core.robot import MujocoRobot
+    from mo2mo_ros.core.robot_model import HOME
+    robots = {r: MujocoRobot(r, period, home=HOME) for r in ('leader', 'follower')}
+    answers = {}
+
+    class Direct(Outputs):
+        def command(self, role, stamp_ns, force, observer):
+            answers[role] = force
+    loop = ControlLoop(BilateralController(ControllerConfig(period=period)), outputs=Direct())
+    loop.set_mode(BILATERAL)
+    cpu0, t0, n = time.process_time(), time.perf_counter(), 0
+    deadline = t0 + seconds
+    while True:
+        for _ in range(100):
+            readings = {r: robot.read() for r, robot in robots.items()}
+            loop.update(readings['leader'].stamp_ns, {r: x.position for r, x in readings.items()},
+                        time.monotonic())
+            for role, robot in robots.items():
+                robot.write(answers[role])
+        n += 100
+        if time.perf_counter() >= deadline:
+            break
+    window = time.perf_counter() - t0
+    return {'name': 'work alone (no ROS)', 'period': period, 'rate': n / window,
+            'cpu': {'process': (time.process_time() - cpu0) / window}, 'note': ''}
+
+
+def bench_robot_loop(period: float, seconds: float, procs: Processes, sync_mode='lockstep',
+                     observer=True, divisor=1):
+    """robot_loop in this process (no operator: as (b)), every sample published; with a
+    separate observer process subscribed to OBSERVED, whose counts say what reached it."""
+    import json
+    import gc
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from mo2mo_ros.core.robot_model import HOME
+    from mo2mo_ros.nodes.robot_loop import compose_loop
+    ctx = Context()
+    rclpy.init(context=ctx)
+    sim = {'control_period': period, 'home': list(HOME)}
+    nodes = compose_loop(ctx, operator=False, overrides={
+        'leader': sim, 'follower': sim, 'controller': {'control_period': period},
+        'robot_loop': {'sync_mode': sync_mode, 'publish_divisor': divisor}})
+    loop = nodes[-1].loop
+    ex = EventsExecutor(context=ctx)
+    for n in nodes:
+        ex.add_node(n)
+    spinner = Spinner(ex).start()
+    watcher = None
+    try:
+        if observer:
+            watcher = procs.start('observer', [sys.executable, __file__, '--observer'])
+            publishers = [nodes[0].state_pub, nodes[1].state_pub, nodes[2].command_pubs['leader'],
+                          nodes[2].command_pubs['follower'], nodes[2].motion_pubs['leader'],
+                          nodes[2].motion_pubs['follower'], nodes[1].clock_pub]
+            wait_for(lambda: all(p.get_subscription_count() > 0 for p in publishers), 60,
+                     'the observer to subscribe', procs)
+            time.sleep(0.5)   # matched both ways
+        gc.collect()
+        gc.freeze()
+        loop.start()
+        wait_for(lambda: loop.periods > 200, 60, f'robot_loop at {period * 1e6:g} us')
+        time.sleep(0.5)
+        cpu0, p0, m0, t0 = cpu_seconds(os.getpid()), loop.periods, loop.missed, time.perf_counter()
+        starts0 = len(loop.lateness)
+        time.sleep(seconds)
+        cpu1, p1, m1, t1 = cpu_seconds(os.getpid()), loop.periods, loop.missed, time.perf_counter()
+        lateness = list(loop.lateness)[-(len(loop.lateness) - starts0):] if sync_mode == 'realtime' else []
+        loop.stop()
+        published = loop.periods // divisor + (loop.periods % divisor > 0)
+        overruns = loop.overruns
+        received = None
+        if watcher is not None:
+            time.sleep(2.0)    # let the observer drain
+            watcher.send_signal(signal.SIGINT)
+            watcher.wait(timeout=20)
+            lines = procs.log('observer').strip().splitlines()
+            received = json.loads(lines[-1]) if lines and lines[-1].startswith('{') else None
+        error = loop.error
+    finally:
+        spinner.close()
+        for n in reversed(nodes):
+            ex.remove_node(n)
+            n.destroy_node()
+        ctx.try_shutdown()
+        procs.close()
+    window = t1 - t0
+    rate = (p1 - p0) / window
+    row = {'name': f'robot_loop ({sync_mode}' + (', observer)' if observer else ')'),
+           'period': period, 'rate': rate, 'cpu': {'process': (cpu1 - cpu0) / window},
+           'note': f'loop error {error!r}' if error else ''}
+    if received is not None:
+        # the observer subscribed before the loop began: it should hold every published sample
+        worst = min(received.values())
+        row['observed'] = worst / published if published else float('nan')
+        row['note'] += (f' observer got {worst} of {published} samples on its worst topic'
+                        if worst < published else '')
+    if sync_mode == 'realtime':
+        intervals = [b - a for a, b in zip(lateness, lateness[1:])]   # lateness differences
+        row['missed'] = (m1 - m0) / ((p1 - p0) + (m1 - m0)) if p1 > p0 else float('nan')
+        row['jitter_p99_us'] = percentile([abs(x) * 1e6 for x in intervals], 99)
+        row['late_p99_us'] = percentile([x * 1e6 for x in lateness], 99)
+        row['late_max_us'] = max(lateness) * 1e6 if lateness else float('nan')
+        row['overruns'] = overruns
+    return row
+
+
+class Busy:
+    """n CPU-bound processes (two busy neighbours), stopped at close()."""
+
+    def __init__(self, n: int):
+        self.procs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+                      for _ in range(n)]
+
+    def close(self):
+        for p in self.procs:
+            p.kill()
+            p.wait()
+
+
 # --- report ---------------------------------------------------------------------------------------
 def fmt_cpu(cpu):
     return ', '.join(f'{k} {v * 100:.0f}%' for k, v in cpu.items()) if cpu else ''
@@ -468,7 +637,12 @@ def main() -> None:
     # ~1 period/s (the lockstep loop reports itself stalled), which says nothing about the loop
     parser.add_argument('--executors', nargs='+', default=['single', 'events'],
                         choices=['single', 'multi', 'events'])
-    parser.add_argument('--skip', nargs='*', default=[], choices=['pingpong', 'processes', 'inprocess'])
+    parser.add_argument('--skip', nargs='*', default=[],
+                        choices=['pingpong', 'processes', 'inprocess', 'robotloop', 'realtime'])
+    parser.add_argument('--rt-seconds', type=float, default=60.0,
+                        help='window of the real-time rows (robot_loop at 1 kHz)')
+    parser.add_argument('--busy', type=int, default=2,
+                        help='busy processes beside the second real-time row (0: no such row)')
     options = parser.parse_args()
 
     from mo2mo_ros.testing import isolated_ros_environment
@@ -503,6 +677,30 @@ def main() -> None:
             if best:
                 kind = best['name'].split(', ')[1]
                 loops.append(bench_loop_in_process(kind, 1e-3, options.seconds, with_probe=False))
+        composed = []
+        if 'robotloop' not in options.skip:
+            for period in (1e-4, 1e-3):
+                print(f'(d) robot_loop, {period * 1e6:g} us ...', flush=True)
+                composed.append(bench_work_alone(period, options.seconds))
+                composed.append(bench_robot_loop(period, options.seconds, procs))
+            composed.append(bench_robot_loop(1e-4, options.seconds, procs, observer=False))
+        realtime = []
+        if 'realtime' not in options.skip:
+            print(f'(e) robot_loop real time, 1 ms, {options.rt_seconds:g} s ...', flush=True)
+            load_rt = os.getloadavg()[0]
+            row = bench_robot_loop(1e-3, options.rt_seconds, procs, sync_mode='realtime')
+            row['load'] = load_rt
+            realtime.append(row)
+            if options.busy:
+                busy = Busy(options.busy)
+                try:
+                    time.sleep(2.0)
+                    row = bench_robot_loop(1e-3, options.rt_seconds, procs, sync_mode='realtime')
+                    row['name'] += f' + {options.busy} busy processes'
+                    row['load'] = os.getloadavg()[0]
+                    realtime.append(row)
+                finally:
+                    busy.close()
     finally:
         procs.close()
 
@@ -550,11 +748,59 @@ def main() -> None:
         r = max(inproc, key=lambda r: r['rate'])
         print(f'   target, one process at 100 us in real time (10 kHz): best {r["name"]} '
               f'{r["rate"]:.0f} periods/s, RTF {r["rtf"]:.2f} -> {"met" if r["rtf"] >= 1 else "NOT met"}')
+    if composed:
+        in_process = {b['name'].split(', ')[1]: b for b in bare if b['name'].startswith('one process')}
+        bare_ref = in_process.get('events') or (max(in_process.values(), key=lambda b: b['per_s'])
+                                                if in_process else None)
+        print('\n(d) one owner of time: robot_loop, read -> update -> write in one thread, every '
+              'sample published (raw CDR); beside the loop\'s own work timed alone (no ROS) and the '
+              'previous composed loop (b) of this run')
+        print(f'   {"":40s} {"period":>7s} {"periods/s":>9s} {"RTF":>6s} {"/bare":>6s} '
+              f'{"/work":>6s} {"CPU/period":>10s}   observed')
+        for r in composed:
+            work = next((w for w in composed if w['name'].startswith('work')
+                         and w['period'] == r['period']), None)
+            ratio_bare = r['rate'] / bare_ref['per_s'] if bare_ref else float('nan')
+            ratio_work = work['rate'] / r['rate'] if work else float('nan')
+            cpu = sum(r['cpu'].values()) / r['rate'] * 1e6 if r['rate'] else float('nan')
+            observed = f'{r["observed"] * 100:.1f} %' if 'observed' in r else ''
+            print(f'   {r["name"]:40s} {r["period"] * 1e6:5.0f}us {r["rate"]:9.0f} '
+                  f'{r["rate"] * r["period"]:6.2f} {ratio_bare:6.2f} {ratio_work:6.2f} '
+                  f'{cpu:8.0f}us   {observed}{"  !! " + r["note"] if r["note"] else ""}')
+        previous = [r for r in loops if r['name'].startswith('one process') and 'probe' not in r['name']
+                    and r['period'] == 1e-4]
+        for r in previous:
+            ratio_bare = r['rate'] / bare_ref['per_s'] if bare_ref else float('nan')
+            print(f'   {"previous: " + r["name"]:40s} {r["period"] * 1e6:5.0f}us {r["rate"]:9.0f} '
+                  f'{r["rtf"]:6.2f} {ratio_bare:6.2f} {"":>6s} {cpu_per_period(r):8.0f}us')
+        print('   /bare: loop periods per s / bare in-process round trips per s (events executor); '
+              '/work: the work alone per s / the loop per s (1 = no overhead)')
+        target = next((r for r in composed if r['name'] == 'robot_loop (lockstep, observer)'
+                       and r['period'] == 1e-4), None)
+        work = next((w for w in composed if w['name'].startswith('work') and w['period'] == 1e-4), None)
+        if target and bare_ref and work:
+            a, b = target['rate'] / bare_ref['per_s'], work['rate'] / target['rate']
+            print(f'   target, composed at 100 us, every sample published: >= 2x the bare round '
+                  f'trip: {a:.2f}x -> {"met" if a >= 2 else "NOT met"}; within 2x of the work '
+                  f'alone: {b:.2f}x -> {"met" if b <= 2 else "NOT met"}; RTF '
+                  f'{target["rate"] * 1e-4:.2f}')
+    if realtime:
+        print('\n(e) real time, robot_loop at 1 kHz (steady clock, own thread, gc out of the loop)')
+        print(f'   {"":52s} {"load":>5s} {"periods/s":>9s} {"missed":>8s} {"jitter p99":>10s} '
+              f'{"late p99":>9s} {"late max":>9s} {"overruns":>8s}')
+        for r in realtime:
+            print(f'   {r["name"]:52s} {r["load"]:5.1f} {r["rate"]:9.0f} {r["missed"] * 100:7.2f}% '
+                  f'{r["jitter_p99_us"]:8.0f}us {r["late_p99_us"]:7.0f}us {r["late_max_us"]:7.0f}us '
+                  f'{r["overruns"]:8d}{"  !! " + r["note"] if r["note"] else ""}')
+        print('   missed: deadlines skipped / (periods run + skipped); jitter: |change of the start '
+              'lateness between consecutive periods|; late: period start - its deadline')
     print(f'\n   total {time.monotonic() - t_start:.0f} s')
 
 
 if __name__ == '__main__':
     if len(sys.argv) > 1 and sys.argv[1] == '--pong':
         pong_main()
+    elif len(sys.argv) > 1 and sys.argv[1] == '--observer':
+        observer_main()
     else:
         main()

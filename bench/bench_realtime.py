@@ -40,10 +40,11 @@ def realtime_config(folder: Path, period: float) -> Path:
     for name in ('sim_leader.yaml', 'sim_follower.yaml', 'bilateral_controller.yaml'):
         values = yaml.safe_load((config / name).read_text())
         (section,) = values.values()      # one node per shipped file
-        params = section['ros__parameters']
-        params['sync_mode'] = 'realtime'
-        params['control_period' if 'sim' in name else 'period'] = period
+        section['ros__parameters']['sync_mode'] = 'realtime'
         (config / name).write_text(yaml.safe_dump(values))
+    values = yaml.safe_load((config / 'control_period.yaml').read_text())
+    values['/**']['ros__parameters']['control_period'] = period   # the loop's one period
+    (config / 'control_period.yaml').write_text(yaml.safe_dump(values))
     return config
 
 

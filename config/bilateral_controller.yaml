@@ -5,7 +5,6 @@
     mode: bilateral              # idle | bilateral at start; motion copy is the ~/replay action
     sync_mode: lockstep          # lockstep: answer both robots' period k together | realtime
     robots: [leader, follower]   # the robots driven; [follower] replays without a leader
-    period: 0.001                # [s] must equal the robots' control_period (paper: 100 us)
     # Paper Table I
     kp: 1200.0                   # [1/s^2] position P gain
     kd: 70.0                     # [1/s]   position D gain

@@ -3,7 +3,6 @@
   ros__parameters:
     role: follower
     sync_mode: lockstep
-    control_period: 0.001
     lockstep_inputs: [command]
     publish_clock: true          # in lockstep the simulation is the clock
     command_timeout: 0.05

@@ -3,7 +3,6 @@
   ros__parameters:
     role: leader
     sync_mode: lockstep          # lockstep | realtime
-    control_period: 0.001        # [s] n x 100 us physics steps; = the controller's period (checked)
     lockstep_inputs: [command, hand]   # wait for the controller and the operator each period
     publish_clock: false         # the follower publishes /clock
     command_timeout: 0.05        # [s] stale command -> zero force (realtime mode)

@@ -172,3 +172,20 @@ def test_two_mujoco_robots_and_the_loop_close_the_bilateral_loop_by_direct_calls
     assert leader[0] - HOME[0] > 0.01                     # the hand moved the leader
     assert abs(leader[0] - follower[0]) < 1e-3            # and the follower copied it
     assert loop.periods_answered == 600 and not loop.estopped
+
+
+def test_the_period_has_one_home():
+    """control_period is set in config/control_period.yaml only, for every node of the loop, and
+    its value is the code's default (sims and controller)."""
+    from pathlib import Path
+    import yaml
+    from mo2mo_ros.core.control import CONTROL_PERIOD
+    config = Path(__file__).resolve().parents[1] / 'config'
+    (section,) = yaml.safe_load((config / 'control_period.yaml').read_text()).values()
+    assert section['ros__parameters'] == {'control_period': CONTROL_PERIOD}
+    assert ControllerConfig().period == CONTROL_PERIOD
+    for path in config.glob('*.yaml'):
+        if path.name != 'control_period.yaml':
+            for node in (yaml.safe_load(path.read_text()) or {}).values():
+                params = node.get('ros__parameters', {}) if isinstance(node, dict) else {}
+                assert not {'period', 'control_period'} & set(params), path.name

@@ -18,9 +18,10 @@ from mo2mo_ros.testing.harness import NodeHarness
 from mo2mo_ros.tools.processes import NodeProcess
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
-SEPARATE = [('sim_robot', ['-r', '__ns:=/leader', '--params-file', str(CONFIG / 'sim_leader.yaml')]),
-            ('sim_robot', ['-r', '__ns:=/follower', '--params-file', str(CONFIG / 'sim_follower.yaml')]),
-            ('bilateral_controller', ['--params-file', str(CONFIG / 'bilateral_controller.yaml')]),
+PERIOD = ['--params-file', str(CONFIG / 'control_period.yaml')]   # the loop's one period
+SEPARATE = [('sim_robot', ['-r', '__ns:=/leader', *PERIOD, '--params-file', str(CONFIG / 'sim_leader.yaml')]),
+            ('sim_robot', ['-r', '__ns:=/follower', *PERIOD, '--params-file', str(CONFIG / 'sim_follower.yaml')]),
+            ('bilateral_controller', [*PERIOD, '--params-file', str(CONFIG / 'bilateral_controller.yaml')]),
             ('operator', ['--params-file', str(CONFIG / 'operator.yaml')])]
 
 

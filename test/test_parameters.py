@@ -122,7 +122,8 @@ START_REFUSALS = [
     (BilateralControllerNode, dict(max_force=-5.0), ['max_force = -5.0', 'allowed > 0 N']),
     (BilateralControllerNode, dict(nominal_mass=[0.0, 0.0, 0.0]), ['nominal_mass', 'each > 0 kg']),
     (BilateralControllerNode, dict(nominal_mass=[1.2, 0.0, 0.3]), ['(y = 0.0)', 'each > 0 kg']),
-    (BilateralControllerNode, dict(period=0.0), ['period = 0.0', 'in (0, 1] s']),   # was ZeroDivisionError
+    (BilateralControllerNode, dict(control_period=0.0),   # was ZeroDivisionError
+     ['control_period = 0.0', 'in (0, 1] s']),
     (BilateralControllerNode, dict(stall_timeout=0.0), ['stall_timeout = 0.0', 'in [0.1, 60] s']),
     (BilateralControllerNode, dict(kp=math.inf), ['kp = inf', 'not finite']),
     (BilateralControllerNode, dict(robots=['leader']), ['must include the follower']),
@@ -158,7 +159,7 @@ def test_every_refused_parameter_is_named_at_once(ros):
     ('sim_robot', ['-r', '__ns:=/follower', '--params-file', str(CONFIG / 'sim_follower.yaml'),
                    '-p', 'paper_stiffness:=-5.0'], ['paper_stiffness = -5.0', 'allowed > 0 N/m']),
     ('bilateral_controller', ['--params-file', str(CONFIG / 'bilateral_controller.yaml'),
-                              '-p', 'period:=0.0'], ['period = 0.0', 'in (0, 1] s']),
+                              '-p', 'control_period:=0.0'], ['control_period = 0.0', 'in (0, 1] s']),
     ('recorder', ['-p', 'queue_depth:=-5'], ['queue_depth = -5', '>= 1 messages']),
 ])
 def test_an_executable_started_with_an_impossible_value_exits_1_with_the_message(
@@ -246,7 +247,7 @@ def test_controller_and_recorder_refuse_what_they_cannot_apply_and_apply_the_res
 
     remote = RemoteParameters(ros, probe, '/bilateral_controller')
     for name, value in (('kp', -1200.0), ('kp', 1000.0), ('workspace_min', [0.3, 0.0, 0.0]),
-                        ('max_force', -5.0), ('period', 0.0), ('mode', 'bilateral')):
+                        ('max_force', -5.0), ('control_period', 0.0), ('mode', 'bilateral')):
         assert_refused(remote, name, value, ['read-only'])
     assert_refused(remote, 'watchdog_periods', 0)
     assert_refused(remote, 'replay_max_force', 0.0, ['replay_max_force = 0.0', 'in (0, 20] N'])

@@ -21,6 +21,9 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 GRAVITY = 9.81
+#: [s] the control period's default: one period for the whole loop, set by the one parameter
+#: `control_period` (config/control_period.yaml, read by every node of the loop; paper: 100 us)
+CONTROL_PERIOD = 1e-3
 
 
 def _vec(values) -> np.ndarray:
@@ -31,7 +34,7 @@ def _vec(values) -> np.ndarray:
 
 @dataclass
 class ControllerConfig:
-    period: float = 1e-3                 # [s] control period (paper: 100 us)
+    period: float = CONTROL_PERIOD       # [s] control period (paper: 100 us)
     kp: float = 1200.0                   # [1/s^2] position P gain (paper Table I)
     kd: float = 70.0                     # [1/s] position D gain (paper Table I)
     kf: float = 1.0                      # [-] force gain, acceleration per N over Mn

@@ -72,8 +72,8 @@ _AXES = ('x', 'y', 'z')
 # are built from them at start (their state depends on them), and the replay limits copy the
 # workspace.
 _CONFIG = {
-    'period': ("control period; must equal the robots' control_period", 's',
-               dict(high=1.0, **_POSITIVE)),
+    'period': ('control period: the one parameter of the loop (config/control_period.yaml), the '
+               "robots read it too", 's', dict(high=1.0, **_POSITIVE)),
     'kp': ('position P gain (paper Table I)', '1/s^2', dict(low=0.0)),
     'kd': ('position D gain (paper Table I)', '1/s', dict(low=0.0)),
     'kf': ('force gain: common-mode acceleration = kf (f_l + f_f) / Mn', '1', dict(low=0.0)),
@@ -95,6 +95,15 @@ _CONFIG = {
 }
 
 
+#: ControllerConfig settings whose parameter has another name: the period is the loop's one
+#: `control_period`, as the robots name it
+PARAMETER_NAMES = {'period': 'control_period'}
+
+
+def parameter_name(setting: str) -> str:
+    return PARAMETER_NAMES.get(setting, setting)
+
+
 def config_parameters(defaults: ControllerConfig) -> list[Param]:
     """A read-only parameter for every controller setting; vectors become float arrays."""
     names = [f.name for f in fields(ControllerConfig)]
@@ -106,7 +115,7 @@ def config_parameters(defaults: ControllerConfig) -> list[Param]:
         default = getattr(defaults, name)
         default = [float(v) for v in default] if isinstance(default, np.ndarray) else float(default)
         description, unit, allowed = _CONFIG[name]
-        params.append(Param(name, default, description, unit, **allowed))
+        params.append(Param(parameter_name(name), default, description, unit, **allowed))
     return params
 
 
@@ -165,11 +174,11 @@ def _robots_check(values) -> str | None:
 
 
 def _watchdog_check(values) -> str | None:
-    watchdog = values['watchdog_periods'] * values['period']
+    watchdog = values['watchdog_periods'] * values['control_period']
     low, high = WATCHDOG_RANGE
     if not low <= watchdog <= high:
         return (f"watchdog_periods = {values['watchdog_periods']} with period "
-                f"{values['period']:g} s is a watchdog of {watchdog:g} s: allowed "
+                f"{values['control_period']:g} s is a watchdog of {watchdog:g} s: allowed "
                 f'{low:g}-{high:g} s')
     return None
 
@@ -202,7 +211,7 @@ class BilateralControllerNode(Node):
             | {name: lambda node, value, name=name: node.set_replay_limit(name, value)
                for name in ('replay_max_force', 'replay_max_speed', 'replay_max_acceleration')},
             lock=self.lock)
-        self.config = ControllerConfig.from_dict({f.name: values[f.name]
+        self.config = ControllerConfig.from_dict({f.name: values[parameter_name(f.name)]
                                                   for f in fields(ControllerConfig)})
         self.law = BilateralController(self.config)
         initial_mode = values['mode']

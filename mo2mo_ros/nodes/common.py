@@ -49,6 +49,10 @@ def motion_topic(name: str) -> str:
     return f'motion/{name}'
 
 
+#: The loop's one period (parameter control_period) lives in this file of config/, read by every
+#: node of the loop before its own file (motion_copy_system, robot_loop, the demo's processes)
+PERIOD_FILE = 'control_period.yaml'
+
 #: Longest a node takes to notice Ctrl-C / SIGTERM while it has nothing else to do.
 STOP_POLL_S = 0.1
 

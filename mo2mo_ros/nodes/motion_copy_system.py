@@ -29,7 +29,7 @@ import yaml
 
 from mo2mo_ros.core import paths
 from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
-from mo2mo_ros.nodes.common import run_node
+from mo2mo_ros.nodes.common import PERIOD_FILE, run_node
 from mo2mo_ros.nodes.operator import OperatorNode
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
 
@@ -41,6 +41,7 @@ COMPONENTS = (
     ('operator', OperatorNode, 'operator.yaml', '/'),
 )
 NAMES = tuple(c[0] for c in COMPONENTS)
+
 
 
 def pair_namespace(namespace: str, component_namespace: str) -> str:
@@ -81,6 +82,12 @@ def file_parameters(path: Path, namespace: str) -> list[Parameter]:
         raise ValueError(f'parameters file {path}: {error!r}') from None
     except ValueError as error:
         raise ValueError(f'parameters file {path}: {error}') from None
+
+
+def period_parameters(config_dir: Path | str, namespace: str) -> list[Parameter]:
+    """control_period from config_dir's PERIOD_FILE (none when it has none: the code default)."""
+    path = Path(config_dir) / PERIOD_FILE
+    return file_parameters(path, namespace) if path.is_file() else []
 
 
 def _flat(values: dict, prefix: str = '') -> dict:
@@ -126,7 +133,8 @@ def compose(context=None, config_dir: Path | str | None = None,
                 cli_args=['--ros-args', '-r',
                           f'__ns:={pair_namespace(namespace, component_namespace)}',
                           *ros_args.get(name, [])],
-                parameter_overrides=file_parameters(params, component_namespace) + [
+                parameter_overrides=period_parameters(config_dir, component_namespace)
+                + file_parameters(params, component_namespace) + [
                     Parameter(k, value=v) for k, v in overrides.get(name, {}).items()],
                 **kwargs))
     except BaseException:

@@ -74,6 +74,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
+from mo2mo_ros.core.control import CONTROL_PERIOD
 from mo2mo_ros.core.robot import MujocoRobot
 from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
 from mo2mo_ros.core.urdf import TOOL_FRAME
@@ -100,8 +101,9 @@ def parameters(role: str) -> list[Param]:
         Param('sync_mode', 'lockstep', 'lockstep: physics advances one control period when the '
               "period's inputs arrive; realtime: a wall timer steps it",
               choices=('lockstep', 'realtime')),
-        Param('control_period', 1e-3, "control period: a whole number of physics steps; must equal "
-              "the controller's period", 's', high=1.0, **positive),
+        Param('control_period', CONTROL_PERIOD, 'control period: a whole number of physics steps; '
+              'the one parameter of the loop (config/control_period.yaml), the controller reads '
+              'it too', 's', high=1.0, **positive),
         Param('command_timeout', 0.05, 'an input older than this is replaced by zero force '
               '(realtime: commands and hand; lockstep: an unsynchronised hand)', 's', live=True,
               **positive),

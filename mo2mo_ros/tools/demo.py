@@ -43,6 +43,7 @@ from std_srvs.srv import SetBool
 from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.progress import progress_bar
+from mo2mo_ros.nodes.common import PERIOD_FILE
 from mo2mo_ros.testing import GraphWatch, LoopStalled, isolated_ros_environment
 from mo2mo_ros.tools.processes import NodeProcess
 
@@ -135,7 +136,9 @@ class Graph:
         self.processes: list[NodeProcess] = []
 
     def start(self, executable: str, params_file: str, *extra: str) -> None:
-        args = ['--params-file', str(self.config / params_file), *extra]
+        period = (['--params-file', str(self.config / PERIOD_FILE)]   # the loop's one period
+                  if executable in ('sim_robot', 'bilateral_controller') else [])
+        args = [*period, '--params-file', str(self.config / params_file), *extra]
         log_name = params_file.replace('.yaml', '')
         self.processes.append(NodeProcess(executable, args, self.out / 'logs' / f'{log_name}.log'))
 
