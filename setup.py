@@ -21,6 +21,7 @@ executables = {
     'demo': 'mo2mo_ros.tools.demo:main',
     'characters': 'mo2mo_ros.tools.characters:main',
     'transfer': 'mo2mo_ros.tools.transfer:main',
+    'check_driver': 'mo2mo_ros.tools.check_driver:main',
     'generate_urdf': 'mo2mo_ros.core.urdf:main',
 }
 

@@ -27,6 +27,7 @@ NODES = {
     'translator': (['--params-file', str(CONFIG / 'translator.yaml')], '/translator'),
     'live_view': (['--params-file', str(CONFIG / 'live_view.yaml'), '-p', 'port:=0'],
                   '/live_view'),
+    'robot_loop': ([], '/robot_loop'),   # the composed loop, its parameters from config/
 }
 
 

@@ -45,7 +45,7 @@ from mo2mo_ros.core.control import ROLES, VIRTUAL_LEADER
 from mo2mo_ros.core.control_loop import SAFETY_TICK
 from mo2mo_ros.nodes import raw_messages
 from mo2mo_ros.nodes.bilateral_controller import _NodeOutputs
-from mo2mo_ros.nodes.common import run_node
+from mo2mo_ros.nodes.common import STEADY_CLOCK, run_node
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.motion_copy_system import (compose, file_parameters,
                                                 pair_namespace, ros_args_namespace)
@@ -151,10 +151,10 @@ class RobotLoop:
                            for r, s in sims.items()}
         self.raw_hand = raw_messages.wrench_stamped('leader')
         controller.loop.out = _DirectOutputs(controller, self)
-        # Futures (a replay's, a writing's) are resolved on the executor's thread: a guard
-        # condition wakes it from this one
+        # Futures (a replay's, a writing's) are resolved on the executor's thread, polled every
+        # 10 ms (rclpy's EventsExecutor has no guard conditions)
         self._deferred = deque()
-        self._wake = owner.create_guard_condition(self._run_deferred)
+        owner.create_timer(0.01, self._run_deferred, clock=STEADY_CLOCK)
         controller.resolve = self.defer_result
         if operator is not None:
             operator.resolve = self.defer_result
@@ -175,7 +175,6 @@ class RobotLoop:
     # --- executor side -----------------------------------------------------------------------
     def defer_result(self, future, value) -> None:
         self._deferred.append((future, value))
-        self._wake.trigger()
 
     def _run_deferred(self) -> None:
         while self._deferred:
