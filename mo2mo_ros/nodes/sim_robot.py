@@ -260,6 +260,11 @@ class SimRobotNode(Node):
         return self.robot.max_hand_force
 
     @property
+    def hand_max(self) -> tuple[float, float, float]:
+        """[N] per axis: the hand force sensor's range (max_hand_force)."""
+        return (self.robot.max_hand_force,) * 3
+
+    @property
     def rejected_inputs(self) -> int:
         """Non-finite inputs replaced by zero force."""
         return self.robot.rejected_inputs
