@@ -1,6 +1,7 @@
 """Closed-loop lockstep control rate over DDS, beside a bare rclpy ping-pong measured in the same run.
 
     source scripts/setup.sh && python bench/bench_control_loop.py [--seconds 3] [--with-operator]
+        [--rt-seconds 60] [--busy 2] [--skip pingpong processes inprocess robotloop realtime]
 
 The loop is the real graph: leader and follower sim_robot, bilateral_controller in bilateral mode,
 lockstep (each sim advances one control period when the command stamped with its state arrives;
@@ -19,6 +20,15 @@ one round trip sim -> controller -> sim, so the bare reference is a ping-pong ro
     spin on the EventsExecutor in (a) too (run_node): the rate is
     read off the follower node without any probe; the latency comes from a second run with the
     probe node on the same executor (its callbacks slow the loop it measures: rate shown too).
+
+(d) robot_loop (nodes/robot_loop.py): one thread, read -> update -> write by direct calls, every
+    sample published, at 100 us and 1 ms, with an observer process (raw subscriptions to every
+    per-period topic, the recorder's depth) whose counts say what reached it, and without; beside
+    the loop's own work timed alone (two MujocoRobot + ControlLoop, no ROS) and the bare in-process
+    round trip (events executor). Targets: >= 2x the bare round trip, within 2x of the work.
+(e) robot_loop in real time at 1 kHz for --rt-seconds (60), alone and beside --busy (2) busy
+    processes: missed periods (deadlines skipped / all), jitter p99 (change of the start lateness
+    between consecutive periods), start lateness p99 / max, overruns; the load average is printed.
 
 Ratios: loop period / bare round trip (mean, i.e. bare round trips per s / loop periods per s),
 and latency / bare one-way (half the round trip). Private DDS domain on localhost; every
@@ -456,12 +466,14 @@ OBSERVED = ('/leader/state', '/follower/state', '/leader/command', '/follower/co
 
 
 def observer_main() -> None:
-    """Child process: raw subscriptions to OBSERVED, counting what arrives; prints the counts
-    (one line of JSON) at SIGINT. A recorder's cost without its disk."""
+    """Child process: raw subscriptions to OBSERVED (reliable, the recorder's depth 10,000),
+    counting what arrives; prints the counts (one line of JSON) at SIGINT. A recorder's cost
+    without its disk."""
     import json
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
     from mo2mo_msgs.msg import RobotCommand, RobotState
@@ -473,7 +485,9 @@ def observer_main() -> None:
     counts = {t: 0 for t in OBSERVED}
     for topic in OBSERVED:
         kind = Clock if topic == '/clock' else RobotCommand if 'command' in topic else RobotState
-        qos = 10_000 if topic == '/clock' else CONTROL_QOS
+        # the recorder's depth (queue_depth 10,000): the loop waits for no observer
+        qos = QoSProfile(depth=10_000, reliability=CONTROL_QOS.reliability,
+                         history=CONTROL_QOS.history) if topic != '/clock' else 10_000
 
         def count(data, topic=topic):
             counts[topic] += 1
