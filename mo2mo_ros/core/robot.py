@@ -56,7 +56,7 @@ class Robot(ABC):
     """One robot behind the seam: connect(), then read() / write() once per period, close().
 
     role: 'leader' or 'follower'; period [s]: the control period the robot runs at (the one
-    parameter `control_period`, nodes/params.py). Implementations are not thread-safe: one loop
+    parameter `control_period`, config/control_period.yaml). Implementations are not thread-safe: one loop
     owner calls them."""
 
     role: str
