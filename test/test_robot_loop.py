@@ -170,3 +170,12 @@ def test_real_time_never_runs_ahead_of_the_steady_clock_and_reports_what_it_miss
     wall_periods = (loop.stopped_at - loop.started_at) / loop.period
     assert abs(loop.periods + loop.missed - wall_periods) <= 2 + 1e-3 * wall_periods, (
         loop.periods, loop.missed, wall_periods)
+
+
+def test_robot_loop_yaml_equals_the_code_defaults():
+    from pathlib import Path
+    import yaml
+    from mo2mo_ros.nodes.robot_loop import parameters
+    path = Path(__file__).resolve().parents[1] / 'config' / 'robot_loop.yaml'
+    (section,) = yaml.safe_load(path.read_text()).values()
+    assert section['ros__parameters'] == {p.name: p.default for p in parameters()}
