@@ -22,6 +22,10 @@ them at start); watchdog_periods, hold_timeout, stall_timeout, peer_timeout, syn
 replay's ease_in_duration, ease_out_lift, trajectory_topic and limits apply at once when set within
 range.
 
+The logic (modes, lockstep matching, hold, watchdog, e-stop, replay stepping) is ROS-free in
+core/control_loop.py (ControlLoop); this node carries its inputs and outputs over ROS, and
+robot_loop drives the same ControlLoop without topics.
+
 Safety (docs/robot_loop.md, "Safety"), every check on the steady clock: in bilateral mode a robot
 whose partner's state is older than hold_timeout (50 ms) is sent zero force until the partner is
 heard again (in lockstep the sims ignore it, as they wait anyway; nothing else changes); no state
