@@ -12,9 +12,10 @@ in one process, but the control links are not topics: one thread runs, per contr
     the law, lockstep matching, hold, watchdog)  ->  write both robots (MujocoRobot.write)
 
 with one period (control_period, config/control_period.yaml, which every node reads; a node
-given another is refused at start) and no DDS inside. Every sample is still published with the topics and stamps the separate
-nodes use (/<role>/state, /<role>/command, /motion/*, /<role>/joint_states, /<role>/external_wrench,
-/leader/hand_wrench, /clock) for the recorder and other observers, as serialized bytes
+given another is refused at start) and no DDS inside. Every sample is still published with the
+topics and stamps the separate nodes use (/<role>/state, /<role>/command, /motion/*,
+/<role>/joint_states, /<role>/external_wrench, /leader/hand_wrench, /clock) for the recorder and
+other observers, as serialized bytes
 (nodes/raw_messages.py), after the period's write: in lockstep right away, in real time in the
 period's slack (the loop never waits for DDS; a backlog is carried to the next period and counted).
 
