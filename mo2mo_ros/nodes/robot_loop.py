@@ -22,7 +22,8 @@ period's slack (the loop never waits for DDS; a backlog is carried to the next p
 Parameters (node robot_loop, config/robot_loop.yaml): sync_mode lockstep (as fast as the CPU
 allows, sim time the clock) or realtime (one period per period of the steady clock: gc kept
 out of the loop (frozen at start, a young-generation collection in a period's slack every
-gc_periods), overruns and missed periods counted and reported on /diagnostics, never silent);
+gc_periods, the middle one every 100 x gc_periods), overruns and missed periods counted and
+reported on /diagnostics, never silent);
 publish_divisor (1: every sample; n: every n-th period's samples, a lighter recording).
 The services of the nodes are served by the executor's thread meanwhile, under each node's lock.
 docs/robot_loop.md ("One loop owner") says more.
@@ -257,7 +258,10 @@ class RobotLoop:
                 if not self.outbox.flush(deadline - SLACK_MARGIN):
                     self.outbox.carried += 1
                 if self.periods % self.gc_periods == 0 and clock() < deadline - 2 * SLACK_MARGIN:
-                    gc.collect(0)
+                    # young objects each time, the middle generation every 100th (what survives
+                    # a young collection: cycles there would otherwise accumulate); the oldest,
+                    # frozen at start, is left to the end
+                    gc.collect(1 if self.periods % (100 * self.gc_periods) == 0 else 0)
         finally:
             self.stopped_at = time.monotonic()
             if gc_was_enabled:
