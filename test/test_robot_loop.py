@@ -53,11 +53,13 @@ class Log:
 
     def __init__(self, node, msg_type, topic):
         self.raw = {}
+        self.seen = 0
         self.msg_type = msg_type
         self.active = True
         node.create_subscription(msg_type, topic, self.on_msg, 100_000, raw=True)
 
     def on_msg(self, data):
+        self.seen += 1
         if self.active:
             sec, nanosec = struct.unpack_from('<iI', data, 4)   # CDR: the header's stamp first
             self.raw.setdefault(sec * 1_000_000_000 + nanosec, data)
@@ -149,6 +151,17 @@ def test_the_composed_loop_writes_transparently_and_publishes_every_sample(ros, 
                what='commands after the e-stop')
     after = [k for k in commands.raw if k > boundary]
     assert after and all(not any(commands[k].force) for k in after), 'a force after the e-stop'
+    quiesce(loop, [*logs.values(), commands])
+
+
+def quiesce(loop, logs):
+    """Stop the loop and let this probe take what is still on its way: the harness's executor
+    is then idle when it shuts down (rclpy's executor can trip over its own shutdown while busy)."""
+    loop.stop()
+    counts, deadline = None, time.monotonic() + 60.0
+    while counts != [log.seen for log in logs] and time.monotonic() < deadline:
+        counts = [log.seen for log in logs]
+        time.sleep(0.5)
 
 
 def test_real_time_never_runs_ahead_of_the_steady_clock_and_reports_what_it_missed(ros, request):
