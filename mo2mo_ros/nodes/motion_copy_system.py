@@ -133,7 +133,7 @@ def compose(context=None, config_dir: Path | str | None = None,
                 cli_args=['--ros-args', '-r',
                           f'__ns:={pair_namespace(namespace, component_namespace)}',
                           *ros_args.get(name, [])],
-                parameter_overrides=period_parameters(config_dir, component_namespace)
+                parameter_overrides=period_parameters(folder, component_namespace)
                 + file_parameters(params, component_namespace) + [
                     Parameter(k, value=v) for k, v in overrides.get(name, {}).items()],
                 **kwargs))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
-from pathlib import Path
 import sys
 import threading
 import time
@@ -252,7 +251,8 @@ def run_checks(checker: Checker, periods: int, timeout: float, max_latency: floa
 def default_period() -> float:
     """control_period of config/control_period.yaml (the loop's one period), else the default."""
     import yaml
-    path = Path(__file__).resolve().parents[2] / 'config' / 'control_period.yaml'
+    from mo2mo_ros.core import paths
+    path = paths.config_dir() / 'control_period.yaml'
     try:
         return float(yaml.safe_load(path.read_text())['/**']['ros__parameters']['control_period'])
     except (OSError, KeyError, TypeError, ValueError):
