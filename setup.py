@@ -13,6 +13,7 @@ executables = {
     'bilateral_controller': 'mo2mo_ros.nodes.bilateral_controller:main',
     'operator': 'mo2mo_ros.nodes.operator:main',
     'motion_copy_system': 'mo2mo_ros.nodes.motion_copy_system:main',
+    'robot_loop': 'mo2mo_ros.nodes.robot_loop:main',
     'translator': 'mo2mo_ros.nodes.translator:main',
     'live_view': 'mo2mo_ros.nodes.live_view:main',
     'train': 'mo2mo_ros.tools.train:main',
@@ -20,6 +21,7 @@ executables = {
     'demo': 'mo2mo_ros.tools.demo:main',
     'characters': 'mo2mo_ros.tools.characters:main',
     'transfer': 'mo2mo_ros.tools.transfer:main',
+    'check_driver': 'mo2mo_ros.tools.check_driver:main',
     'generate_urdf': 'mo2mo_ros.core.urdf:main',
     # the command line of the whole graph: mo2mo up | status | write | ... (mo2mo_ros/cli)
     'mo2mo': 'mo2mo_ros.cli.main:main',

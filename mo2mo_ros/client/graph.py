@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 import time
 
+from mo2mo_ros.nodes.common import PERIOD_FILE
 from mo2mo_ros.nodes.layout import GRAPH, NODE_NAMES, NodeSpec, select_nodes  # noqa: F401
 from mo2mo_ros.tools.processes import NodeProcess
 
@@ -40,7 +41,9 @@ class Graph:
         self.processes: list[NodeProcess] = []
 
     def _start(self, spec: NodeSpec) -> None:
-        args = ['--params-file', str(self.config / spec.params_file)]
+        period = (['--params-file', str(self.config / PERIOD_FILE)]   # the loop's one period
+                  if spec.executable in ('sim_robot', 'bilateral_controller') else [])
+        args = [*period, '--params-file', str(self.config / spec.params_file)]
         node_ns = spec.remapped_namespace(self.namespace)
         if node_ns != '/':
             args += ['-r', f'__ns:={node_ns}']

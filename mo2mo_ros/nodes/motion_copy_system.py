@@ -29,7 +29,7 @@ import yaml
 
 from mo2mo_ros.core import paths
 from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
-from mo2mo_ros.nodes.common import run_node
+from mo2mo_ros.nodes.common import PERIOD_FILE, run_node
 from mo2mo_ros.nodes.layout import GRAPH
 from mo2mo_ros.nodes.operator import OperatorNode
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
@@ -41,6 +41,7 @@ CLASSES = {'sim_robot': SimRobotNode, 'bilateral_controller': BilateralControlle
 COMPONENTS = tuple((spec.name, CLASSES[spec.executable], spec.params_file, spec.namespace)
                    for spec in GRAPH if spec.robot_loop)
 NAMES = tuple(c[0] for c in COMPONENTS)
+
 
 
 def pair_namespace(namespace: str, component_namespace: str) -> str:
@@ -83,6 +84,12 @@ def file_parameters(path: Path, namespace: str) -> list[Parameter]:
         raise ValueError(f'parameters file {path}: {error}') from None
 
 
+def period_parameters(config_dir: Path | str, namespace: str) -> list[Parameter]:
+    """control_period from config_dir's PERIOD_FILE (none when it has none: the code default)."""
+    path = Path(config_dir) / PERIOD_FILE
+    return file_parameters(path, namespace) if path.is_file() else []
+
+
 def _flat(values: dict, prefix: str = '') -> dict:
     """{'a': {'b': 1}} -> {'a.b': 1}, as rcl names nested parameters."""
     flat = {}
@@ -96,13 +103,16 @@ def _flat(values: dict, prefix: str = '') -> dict:
 
 def compose(context=None, config_dir: Path | str | None = None,
             overrides: dict[str, dict] | None = None,
-            ros_args: dict[str, list[str]] | None = None, namespace: str = '/') -> list:
+            ros_args: dict[str, list[str]] | None = None, namespace: str = '/',
+            driven: bool = False, operator: bool = True) -> list:
     """The nodes of the robot loop, constructed in order (not yet on an executor).
 
     config_dir: the folder of the parameters files (None: the package's, core/paths.config_dir);
     overrides: {component: {parameter: value}} on top of its parameters file;
     ros_args: {component: [extra --ros-args, e.g. '-r', 'from:=to']} (parameters: overrides);
-    namespace: the pair's (/pair2: the sims in /pair2/leader, /pair2/follower, the rest in /pair2)."""
+    namespace: the pair's (/pair2: the sims in /pair2/leader, /pair2/follower, the rest in /pair2);
+    driven: for a loop owner that calls them directly (nodes/robot_loop.py), not over topics;
+    operator: False leaves the operator out."""
     overrides, ros_args = overrides or {}, ros_args or {}
     unknown = (set(overrides) | set(ros_args)) - set(NAMES)
     if unknown:
@@ -111,15 +121,20 @@ def compose(context=None, config_dir: Path | str | None = None,
     nodes = []
     try:
         for name, node_class, params_file, component_namespace in COMPONENTS:
+            if name == 'operator' and not operator:
+                continue
             params = folder / params_file
             if not params.is_file():
                 raise FileNotFoundError(f'parameters file {params} of {name} not found')
             kwargs = {} if context is None else {'context': context}
+            if driven:
+                kwargs['driven'] = True
             nodes.append(node_class(
                 cli_args=['--ros-args', '-r',
                           f'__ns:={pair_namespace(namespace, component_namespace)}',
                           *ros_args.get(name, [])],
-                parameter_overrides=file_parameters(params, component_namespace) + [
+                parameter_overrides=period_parameters(folder, component_namespace)
+                + file_parameters(params, component_namespace) + [
                     Parameter(k, value=v) for k, v in overrides.get(name, {}).items()],
                 **kwargs))
     except BaseException:
