@@ -95,25 +95,14 @@ class GanConfig:
         for name in ('train_window_step', 'translate_window_step'):
             if getattr(self, name) > self.window:
                 problems.append(f'{name} must not exceed window (samples would be skipped)')
-        for name in ('position_scaling', 'force_scaling'):
-            if getattr(self, name) not in SCALINGS:
-                problems.append(f'{name} must be one of {SCALINGS}')
-        if self.position_frame not in POSITION_FRAMES:
-            problems.append(f'position_frame must be one of {POSITION_FRAMES}')
-        if self.shape_correction not in SHAPE_CORRECTIONS:
-            problems.append(f'shape_correction must be one of {SHAPE_CORRECTIONS}')
-        if self.force_frame not in FORCE_FRAMES:
-            problems.append(f'force_frame must be one of {FORCE_FRAMES}')
-        if self.timeline not in TIMELINES:
-            problems.append(f'timeline must be one of {TIMELINES}')
-        if self.generator not in GENERATOR_NAMES:
-            problems.append(f'generator must be one of {GENERATOR_NAMES}')
-        if self.lateral_force not in LATERAL_FORCES:
-            problems.append(f'lateral_force must be one of {LATERAL_FORCES}')
-        if self.upsampling not in UPSAMPLINGS:
-            problems.append(f'upsampling must be one of {UPSAMPLINGS}')
-        if self.pairing not in PAIRINGS:
-            problems.append(f'pairing must be one of {PAIRINGS}')
+        choices = {'position_scaling': SCALINGS, 'force_scaling': SCALINGS,
+                   'position_frame': POSITION_FRAMES, 'shape_correction': SHAPE_CORRECTIONS,
+                   'force_frame': FORCE_FRAMES, 'timeline': TIMELINES,
+                   'generator': GENERATOR_NAMES, 'lateral_force': LATERAL_FORCES,
+                   'upsampling': UPSAMPLINGS, 'pairing': PAIRINGS, 'norm': NORMS}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                problems.append(f'{name} must be one of {allowed}')
         if self.residual_generator not in (True, False, 'position'):
             problems.append("residual_generator must be true, false or 'position'")
         if self.lambda_jerk < 0:
@@ -126,8 +115,6 @@ class GanConfig:
             problems.append('time_warp must be in [0, 1]')
         if not 0.0 <= self.dataset_range_quantile < 0.5:
             problems.append('dataset_range_quantile must be in [0, 0.5)')
-        if self.norm not in NORMS:
-            problems.append(f'norm must be one of {NORMS}')
         if not 0.0 <= self.dropout < 1.0:
             problems.append('dropout must be in [0, 1)')
         if self.sample_rate_hz <= 0 or self.lr <= 0:
