@@ -207,9 +207,12 @@ def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace
         log(f'ROS_DOMAIN_ID={domain} (to watch: ROS_DOMAIN_ID={domain} mo2mo topics)')
     rclpy.init(args=['mo2mo', *(ros_args or [])], signal_handler_options=(
         SignalHandlerOptions.ALL if ros_signal_handlers else SignalHandlerOptions.NO))
-    previous_term = None
+    previous = {}
     if not ros_signal_handlers and threading.current_thread() is threading.main_thread():
-        previous_term = signal.signal(signal.SIGTERM, _interrupt)   # SIGTERM ends it as Ctrl-C
+        # Ctrl-C raises KeyboardInterrupt even where SIGINT came in ignored (a process started in
+        # the background of a shell without job control inherits SIG_IGN), SIGTERM as Ctrl-C
+        previous = {signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+                    signal.SIGTERM: signal.signal(signal.SIGTERM, _interrupt)}
     client = GraphClient(name, namespace)
     executor = executor_class()
     executor.add_node(client)
@@ -224,8 +227,8 @@ def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace
         spinner.join(timeout=10)
         client.destroy_node()
         rclpy.try_shutdown()
-        if previous_term is not None:
-            signal.signal(signal.SIGTERM, previous_term)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _interrupt(signum, frame):
