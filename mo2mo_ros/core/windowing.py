@@ -147,3 +147,19 @@ def merge_windows(windows: np.ndarray, starts, length: int) -> np.ndarray:
         merged[built:start + n] = window[overlap:]
         built = start + n
     return merged
+
+
+def gaussian_smoothed(x: np.ndarray, sigma: float) -> np.ndarray:
+    """(N,) or (N, C) averaged along its first axis over a Gaussian of `sigma` samples (the edge
+    values repeated beyond either end); as is for sigma <= 0.5."""
+    x = np.asarray(x, dtype=float)
+    if sigma <= 0.5:
+        return x
+    half = int(np.ceil(3 * sigma))
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
+    kernel /= kernel.sum()
+    columns = x.reshape(len(x), -1)
+    padded = np.pad(columns, ((half, half), (0, 0)), mode='edge')
+    out = np.stack([np.convolve(padded[:, k], kernel, mode='valid')
+                    for k in range(columns.shape[1])], 1)
+    return out.reshape(x.shape)

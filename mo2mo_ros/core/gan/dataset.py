@@ -25,7 +25,7 @@ from torch.utils.data import Dataset
 
 from .. import dtw
 from ..motion import AXES, Motion
-from ..windowing import MIN_SPAN, MinMax, cut_windows, window_anchors
+from ..windowing import MIN_SPAN, MinMax, cut_windows, gaussian_smoothed, window_anchors
 from .config import GanConfig
 from .dynamics import LateralForce
 
@@ -113,13 +113,7 @@ def stroke_heading(channels: np.ndarray, rate_hz: float) -> np.ndarray:
     (before the first, the first's; 0 for a motion that never moves)."""
     xy = np.asarray(channels, dtype=float)[:, :2]
     velocity = np.gradient(xy, axis=0) * rate_hz if len(xy) > 1 else np.zeros_like(xy)
-    sigma = HEADING_SMOOTHING_S * rate_hz
-    if sigma > 0.5:
-        half = int(np.ceil(3 * sigma))
-        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
-        kernel /= kernel.sum()
-        padded = np.pad(velocity, ((half, half), (0, 0)), mode='edge')
-        velocity = np.stack([np.convolve(padded[:, k], kernel, mode='valid') for k in range(2)], 1)
+    velocity = gaussian_smoothed(velocity, HEADING_SMOOTHING_S * rate_hz)
     moving = np.hypot(velocity[:, 0], velocity[:, 1]) > HEADING_SPEED_MPS
     if not moving.any():
         return np.zeros(len(xy))
@@ -376,12 +370,7 @@ def pace_of(index: np.ndarray, rate_hz: float) -> np.ndarray:
     (expert samples per non-expert sample; 0 where the non-expert lingers and the expert did
     not, 0.5 where the expert took half the time), smoothed, within [0, PACE_SCALE]."""
     slope = np.gradient(np.asarray(index, float)) if len(index) > 1 else np.ones(len(index))
-    sigma = PACE_SMOOTHING_S * rate_hz
-    if sigma > 0.5:
-        half = int(np.ceil(3 * sigma))
-        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
-        slope = np.convolve(np.pad(slope, half, mode='edge'), kernel / kernel.sum(), 'valid')
-    return np.clip(slope, 0.0, PACE_SCALE)
+    return np.clip(gaussian_smoothed(slope, PACE_SMOOTHING_S * rate_hz), 0.0, PACE_SCALE)
 
 
 def random_time_warp(length: int, strength: float, rate_hz: float,

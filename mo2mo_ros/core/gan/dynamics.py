@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..windowing import gaussian_smoothed
+
 #: The positions are smoothed by a Gaussian of this standard deviation [s] before they are
 #: differentiated twice: sensor noise would otherwise be the acceleration.
 SMOOTHING_S = 0.02
@@ -21,21 +23,10 @@ SMOOTHING_S = 0.02
 SPEED_EPS_MPS = 0.005
 
 
-def _smoothed(x: np.ndarray, sigma: float) -> np.ndarray:
-    if sigma <= 0.5:
-        return x
-    half = int(np.ceil(3 * sigma))
-    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
-    kernel /= kernel.sum()
-    padded = np.pad(x, ((half, half), (0, 0)), mode='edge')
-    return np.stack([np.convolve(padded[:, k], kernel, mode='valid')
-                     for k in range(x.shape[1])], 1)
-
-
 def features(channels: np.ndarray, rate_hz: float) -> np.ndarray:
     """(N, 2, 3): per sample and lateral axis the regressors a, v, |Fz| v / |v| of (N, 6)
     channels (x, y, z, fx, fy, fz) sampled at rate_hz."""
-    xy = _smoothed(np.asarray(channels, float)[:, :2], SMOOTHING_S * rate_hz)
+    xy = gaussian_smoothed(np.asarray(channels, float)[:, :2], SMOOTHING_S * rate_hz)
     v = np.gradient(xy, axis=0) * rate_hz
     a = np.gradient(v, axis=0) * rate_hz
     direction = v / np.maximum(np.hypot(v[:, :1], v[:, 1:]), SPEED_EPS_MPS)
