@@ -427,7 +427,9 @@ def test_a_long_replay_bag_is_read_off_the_executor_and_goals_stay_atomic(ros, t
     set_mode = probe.create_client(SetMode, '/bilateral_controller/set_mode')
     wait_until(lambda: controller.law.follower.position is not None, 30, what='a follower state')
     assert client.wait_for_server(timeout_sec=10) and other.wait_for_server(timeout_sec=10)
-    bag = long_bag(tmp_path, 40.0, claimed=1.0)
+    # long enough that the read outlasts the bounded stalls it may cause (the reader's chunks,
+    # a collection, a busy machine's slice: ~0.1-0.25 s seen), which do not grow with the bag
+    bag = long_bag(tmp_path, 120.0, claimed=1.0)
 
     def accepted(action_client, goal, timeout=10):
         future = action_client.send_goal_async(goal)
