@@ -81,6 +81,9 @@ residual_generator: true     # beyond the paper: G outputs sigmoid(logit(input) 
                              # character's lateral force on a new one: Fx 1.38 -> 1.26 of the
                              # non-expert's on unseen characters, and better on 永 too, in
                              # bench/bench_transfer.py); 'position': x, y, z only; false: paper
+correction_smoothing_s: 0.0  # beyond the paper: > 0 low-passes the x, y, z correction of a residual generator over
+                             # a Gaussian of this std [s] before it is added (networks.CorrectionFilter1d): the
+                             # generator moves a stroke, it cannot wiggle it; 0 = as generated
 
 # --- optimisation -----------------------------------------------------------------------------
 epochs: 40                   # epochs at the initial learning rate

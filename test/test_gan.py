@@ -422,6 +422,33 @@ def test_stroke_force_frame_trains_translates_and_is_kept_in_the_checkpoint(tmp_
     assert np.abs(other.force[:, :2] - out.force[:, :2]).max() > 1e-3
 
 
+def test_a_smoothed_correction_moves_a_path_without_wiggling_it(config):
+    """correction_smoothing_s > 0: whatever the U-Net adds to x, y, z is low-passed first, so
+    an alternating (2-sample) correction is all but removed and a constant one passes
+    unchanged; force channels and the checkpoint's tensors are as without it."""
+    from mo2mo_ros.core.gan.networks import CorrectionFilter1d, define_G
+    smooth = CorrectionFilter1d(6, (0, 1, 2), sigma=5.0)
+    wiggle = torch.zeros(1, 6, 200)
+    wiggle[:, :, ::2] = 1.0
+    wiggle[:, :, 1::2] = -1.0
+    out = smooth(wiggle)
+    assert out[:, :3, 20:-20].abs().max() < 1e-3 and torch.equal(out[:, 3:], wiggle[:, 3:])
+    constant = torch.full((1, 6, 200), 0.3)
+    assert torch.allclose(smooth(constant), constant)
+    plain, filtered = define_G(config), define_G(config.replace(correction_smoothing_s=0.05))
+    assert isinstance(filtered.correction_filter, CorrectionFilter1d)
+    assert plain.state_dict().keys() == filtered.state_dict().keys()
+    filtered.load_state_dict(plain.state_dict())
+    plain.eval(), filtered.eval()
+    x = torch.rand(2, 6, config.window)
+    with torch.no_grad():
+        a, b = plain(x), filtered(x)
+    # the same weights: the force channels agree, the positions differ only by the filter
+    assert torch.allclose(a[:, 3:], b[:, 3:]) and not torch.allclose(a[:, :3], b[:, :3])
+    with pytest.raises(ValueError, match='correction_smoothing_s'):
+        config.replace(correction_smoothing_s=-0.1)
+
+
 def test_rotation_augmentation_turns_positions_and_lateral_forces_together(config, demos):
     experts, novices = demos
     variant = config.replace(augment_rotation_deg=40.0, time_warp=0.0)

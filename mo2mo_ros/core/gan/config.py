@@ -64,6 +64,7 @@ class GanConfig:
     dropout_at_inference: bool
     init_gain: float
     residual_generator: bool | str
+    correction_smoothing_s: float
     upsampling: str
     # optimisation
     epochs: int
@@ -107,6 +108,8 @@ class GanConfig:
             problems.append("residual_generator must be true, false or 'position'")
         if self.lambda_jerk < 0:
             problems.append('lambda_jerk must be >= 0')
+        if self.correction_smoothing_s < 0:
+            problems.append('correction_smoothing_s must be >= 0')
         if self.alignment_smoothing_s < 0:
             problems.append('alignment_smoothing_s must be >= 0')
         if not 0.0 <= self.augment_rotation_deg <= 180.0:

@@ -8,6 +8,7 @@ Tensors are (batch, channels, time); channels follow mo2mo_ros.core.motion.AXES
 from __future__ import annotations
 
 import functools
+import math
 
 import torch
 from torch import nn
@@ -141,7 +142,7 @@ class UnetGenerator1d(nn.Module):
 
     def __init__(self, input_nc=6, output_nc=6, num_downs=5, ngf=64, norm_layer=nn.BatchNorm1d,
                  dropout=0.5, dropout_levels=3, kernel_size=4, leaky_slope=0.2, residual=False,
-                 upsampling='transpose'):
+                 upsampling='transpose', correction_filter: nn.Module | None = None):
         super().__init__()
         if num_downs < 2:
             raise ValueError('the U-Net needs at least 2 levels')
@@ -154,6 +155,7 @@ class UnetGenerator1d(nn.Module):
         mask = torch.zeros(1, output_nc, 1, dtype=torch.bool)
         mask[:, list(self.residual)] = True
         self.register_buffer('residual_mask', mask, persistent=False)
+        self.correction_filter = correction_filter or nn.Identity()
 
         def width(level):  # filters at the inner side of a level (0 = outermost)
             return ngf * min(2 ** level, 8)
@@ -177,7 +179,8 @@ class UnetGenerator1d(nn.Module):
         pad = (-length) % multiple
         padded = nn.functional.pad(x, (0, pad), mode='replicate') if pad else x
         out = self.model(padded)[..., :length]
-        return residual_output(x, out, self.residual_mask) if self.residual else out
+        return (residual_output(x, self.correction_filter(out), self.residual_mask)
+                if self.residual else out)
 
 
 def residual_output(x, out, mask):
@@ -185,6 +188,31 @@ def residual_output(x, out, mask):
     # clamp: inputs may sit slightly outside [0, 1] ('dataset' scaling at translation)
     skip = torch.logit(x.clamp(RESIDUAL_EPS, 1 - RESIDUAL_EPS))
     return torch.sigmoid(torch.where(mask, skip + out, out))
+
+
+class CorrectionFilter1d(nn.Module):
+    """A fixed Gaussian low-pass (std `sigma` samples, edges repeated) over time of the
+    correction a residual generator adds on `channels`, the others passed as they are: the
+    generator can then move a stroke, not wiggle it (config.correction_smoothing_s). No weights:
+    its kernel is a non-persistent buffer, so checkpoints are the same with or without it."""
+
+    def __init__(self, nc: int, channels, sigma: float):
+        super().__init__()
+        half = max(1, int(math.ceil(3 * sigma)))
+        kernel = torch.exp(-0.5 * (torch.arange(-half, half + 1, dtype=torch.float32)
+                                   / max(sigma, 1e-6)) ** 2)
+        self.half = half
+        self.register_buffer('kernel', (kernel / kernel.sum()).view(1, 1, -1), persistent=False)
+        mask = torch.zeros(1, nc, 1, dtype=torch.bool)
+        mask[:, list(channels)] = True
+        self.register_buffer('mask', mask, persistent=False)
+
+    def forward(self, out):
+        batch, nc, length = out.shape
+        padded = nn.functional.pad(out.reshape(batch * nc, 1, length), (self.half, self.half),
+                                   mode='replicate')
+        smooth = nn.functional.conv1d(padded, self.kernel).reshape(batch, nc, length)
+        return torch.where(self.mask, smooth, out)
 
 
 class ResnetGenerator1d(nn.Module):
@@ -195,7 +223,8 @@ class ResnetGenerator1d(nn.Module):
     on the channels of `residual` as UnetGenerator1d."""
 
     def __init__(self, input_nc=6, output_nc=6, ngf=64, norm_layer=nn.BatchNorm1d, dropout=0.5,
-                 blocks=6, residual=(), upsampling='transpose'):
+                 blocks=6, residual=(), upsampling='transpose',
+                 correction_filter: nn.Module | None = None):
         super().__init__()
         if residual and input_nc != output_nc:
             raise ValueError('a residual generator needs as many output as input channels')
@@ -203,6 +232,7 @@ class ResnetGenerator1d(nn.Module):
         mask = torch.zeros(1, output_nc, 1, dtype=torch.bool)
         mask[:, list(self.residual)] = True
         self.register_buffer('residual_mask', mask, persistent=False)
+        self.correction_filter = correction_filter or nn.Identity()
         bias = _uses_bias(norm_layer)
         layers = [nn.ReplicationPad1d(3), nn.Conv1d(input_nc, ngf, 7, bias=bias),
                   norm_layer(ngf), nn.ReLU(True)]
@@ -225,7 +255,8 @@ class ResnetGenerator1d(nn.Module):
         pad = (-length) % 4
         padded = nn.functional.pad(x, (0, pad), mode='replicate') if pad else x
         out = self.model(padded)[..., :length]
-        return residual_output(x, out, self.residual_mask) if self.residual else torch.sigmoid(out)
+        return (residual_output(x, self.correction_filter(out), self.residual_mask)
+                if self.residual else torch.sigmoid(out))
 
 
 class ResnetBlock1d(nn.Module):
@@ -321,16 +352,25 @@ def residual_channels(config) -> tuple:
     return position + FORCE_CHANNELS if value else ()
 
 
+def correction_filter(config, nc: int) -> nn.Module | None:
+    """The low-pass of the position correction (config.correction_smoothing_s), None at 0."""
+    sigma = config.correction_smoothing_s * config.sample_rate_hz
+    channels = [c for c in POSITION_CHANNELS if c in residual_channels(config)]
+    return CorrectionFilter1d(nc, channels, sigma) if sigma > 0.5 and channels else None
+
+
 def _unet(config, nc: int) -> nn.Module:
     return UnetGenerator1d(nc, nc, config.unet_levels, config.ngf, get_norm_layer(config.norm),
                            config.dropout, config.dropout_levels, config.kernel_size,
                            config.leaky_slope, residual=residual_channels(config),
-                           upsampling=config.upsampling)
+                           upsampling=config.upsampling,
+                           correction_filter=correction_filter(config, nc))
 
 
 def _resnet(config, nc: int) -> nn.Module:
     return ResnetGenerator1d(nc, nc, config.ngf, get_norm_layer(config.norm), config.dropout,
-                             residual=residual_channels(config), upsampling=config.upsampling)
+                             residual=residual_channels(config), upsampling=config.upsampling,
+                             correction_filter=correction_filter(config, nc))
 
 
 #: Generators by name (config.generator), as pix2pix's define_G: one line to add one, a builder
