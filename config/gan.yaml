@@ -31,6 +31,11 @@ timeline: input              # input: the translation keeps the input's clock (p
                              # that clock, so it drops the hesitations and lasts as long as an expert's
 lateral_force: generated     # generated: Fx, Fy as G generates them; dynamics: from the output's own motion,
                              # F = m a + b v + mu |Fz| v/|v| fitted on the training experts (core/gan/dynamics)
+xy_source: generated         # generated: x, y as G generates them (paper); input: the input's x, y (after
+                             # shape_correction) replace them, so the shape's skill is the learned shape map's:
+                             # on characters G has not seen its own x-y correction is worse than none (README)
+pace_smoothing_s: 0.0        # timeline expert: the generated pace is averaged over a Gaussian of this std [s]
+                             # before the output is replayed on it (a pace that flickers makes the path jerk)
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's

@@ -287,10 +287,27 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
     # an expert's duration, not the input's
     assert abs(out.duration - expert_s) < 0.5 * abs(novice.duration - expert_s)
     assert np.isfinite(out.channels()).all()
+    # xy_source 'input': the path is the input's, replayed on the expert's clock (every sample
+    # on the input's 100 Hz polyline); a smoothed pace replays it as long as the pace says
+    own = Translator(model.netG, model.config.replace(xy_source='input', pace_smoothing_s=0.2),
+                     model.normaliser).translate(novice)
+    path = novice.resampled(timed.sample_rate_hz).position[:, :2]
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1).max()
+    nearest = np.linalg.norm(own.position[:, None, :2] - path[None], axis=2).min(axis=1)
+    assert nearest.max() <= step and np.abs(own.position[:, :2] - out.position[:len(own), :2]
+                                            ).max() > 1e-4
+    assert abs(own.duration - out.duration) < 0.1 * out.duration
     # the paper's setup stays: timeline input keeps the input's stamps
-    assert Translator.load(train(experts, novices, config.replace(epochs=1, epochs_decay=0),
-                                 tmp_path / 'input', progress=False).checkpoint_path
-                           ).translate(novice).t.tolist() == novice.t.tolist()
+    plain = Translator.load(train(experts, novices, config.replace(epochs=1, epochs_decay=0),
+                                  tmp_path / 'input', progress=False).checkpoint_path)
+    generated = plain.translate(novice)
+    assert generated.t.tolist() == novice.t.tolist()
+    kept = Translator(plain.netG, plain.config.replace(xy_source='input'),
+                      plain.normaliser).translate(novice)   # the input's x-y, G's z and force
+    np.testing.assert_allclose(kept.position[:, :2], novice.resampled(timed.sample_rate_hz)
+                               .at_times(novice.t).position[:, :2], atol=1e-12)
+    np.testing.assert_allclose(kept.channels()[:, 2:], generated.channels()[:, 2:], atol=1e-12)
+    assert np.abs(kept.position[:, :2] - generated.position[:, :2]).max() > 1e-5
 
 
 def test_lateral_force_from_dynamics_recovers_mass_damping_and_friction(tmp_path, config, demos):

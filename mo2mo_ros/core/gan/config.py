@@ -23,6 +23,7 @@ SHAPE_CORRECTIONS = ('none', 'affine')
 FORCE_FRAMES = ('paper', 'stroke')
 TIMELINES = ('input', 'expert')
 LATERAL_FORCES = ('generated', 'dynamics')
+XY_SOURCES = ('generated', 'input')
 #: networks.GENERATORS' names (config must not import torch)
 GENERATOR_NAMES = ('unet', 'resnet')
 
@@ -43,6 +44,8 @@ class GanConfig:
     augment_rotation_deg: float
     timeline: str
     lateral_force: str
+    xy_source: str
+    pace_smoothing_s: float
     # normalisation
     position_scaling: str
     position_frame: str
@@ -99,7 +102,7 @@ class GanConfig:
         choices = {'position_scaling': SCALINGS, 'force_scaling': SCALINGS,
                    'position_frame': POSITION_FRAMES, 'shape_correction': SHAPE_CORRECTIONS,
                    'force_frame': FORCE_FRAMES, 'timeline': TIMELINES,
-                   'generator': GENERATOR_NAMES, 'lateral_force': LATERAL_FORCES,
+                   'generator': GENERATOR_NAMES, 'lateral_force': LATERAL_FORCES, 'xy_source': XY_SOURCES,
                    'upsampling': UPSAMPLINGS, 'pairing': PAIRINGS, 'norm': NORMS}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -108,8 +111,8 @@ class GanConfig:
             problems.append("residual_generator must be true, false or 'position'")
         if self.lambda_jerk < 0:
             problems.append('lambda_jerk must be >= 0')
-        if self.correction_smoothing_s < 0:
-            problems.append('correction_smoothing_s must be >= 0')
+        if self.correction_smoothing_s < 0 or self.pace_smoothing_s < 0:
+            problems.append('correction_smoothing_s and pace_smoothing_s must be >= 0')
         if self.alignment_smoothing_s < 0:
             problems.append('alignment_smoothing_s must be >= 0')
         if not 0.0 <= self.augment_rotation_deg <= 180.0:

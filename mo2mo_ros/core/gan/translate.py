@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from ..motion import Motion
-from ..windowing import cut_windows, merge_windows, window_anchors
+from ..windowing import cut_windows, gaussian_smoothed, merge_windows, window_anchors
 from .config import GanConfig
 from .dataset import PACE_SCALE, Normaliser, resample_at, with_pace
 from .networks import PACE_CHANNEL
@@ -71,11 +71,15 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
             generated.append(netG(batch).cpu().numpy().transpose(0, 2, 1))
     merged = merge_windows(np.concatenate(generated) + anchors, starts, len(at_rate))
     physical = normaliser.restore_output(stats.rescale(merged[:, :6]), prepared)
+    if config.xy_source == 'input':   # the shape map's x-y, not the generator's
+        physical[:, :2] = prepared[:, :2]
 
     labels = {**motion.labels, 'skill': 'generated',
               'source_skill': motion.labels.get('skill', ''), 'timeline': config.timeline}
     if config.timeline == 'expert':
-        physical = retime(physical, merged[:, PACE_CHANNEL] * PACE_SCALE, config.sample_rate_hz)
+        pace = gaussian_smoothed(merged[:, PACE_CHANNEL] * PACE_SCALE,
+                                 config.pace_smoothing_s * config.sample_rate_hz)
+        physical = retime(physical, pace, config.sample_rate_hz)
     if normaliser.lateral_force is not None:   # config.lateral_force 'dynamics'
         physical = normaliser.lateral_force.apply(physical, config.sample_rate_hz)
     if config.timeline == 'expert':
