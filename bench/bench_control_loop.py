@@ -50,7 +50,7 @@ import threading
 import time
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / 'config'
+CONFIG = ROOT / 'mo2mo_ros' / 'config'   # the mo2mo_ros package folder's
 EXECUTABLES = ROOT / '.venv' / 'lib' / 'mo2mo_ros'
 
 

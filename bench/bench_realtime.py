@@ -36,7 +36,7 @@ from bench_control_loop import cdr_stamp_ns, percentile  # noqa: E402
 
 def realtime_config(folder: Path, period: float) -> Path:
     config = folder / 'config'
-    shutil.copytree(ROOT / 'config', config)
+    shutil.copytree(ROOT / 'mo2mo_ros' / 'config', config)
     for name in ('sim_leader.yaml', 'sim_follower.yaml', 'bilateral_controller.yaml'):
         values = yaml.safe_load((config / name).read_text())
         (section,) = values.values()      # one node per shipped file

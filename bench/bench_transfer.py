@@ -27,7 +27,7 @@ import torch
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / 'mo2mo_ros'))   # the package folder: mo2mo_ros from this source tree
 sys.path.insert(0, str(ROOT / 'bench'))
 
 from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: E402

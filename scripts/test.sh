@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# One command: set up the environment (idempotent) and run the whole test suite.
-#   bash scripts/test.sh [pytest args...]
+# One command: set up the environment (idempotent) and run the whole test suite, from the
+# mo2mo_ros package folder as `colcon test` runs it (test paths are relative to it).
+#   bash scripts/test.sh [pytest args...]      e.g. bash scripts/test.sh test/test_dtw.py
 set -eo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh"
-cd "$MO2MO_ROOT"
+cd "$MO2MO_ROOT/mo2mo_ros"
 exec python -m pytest test -q -p no:cacheprovider "$@"

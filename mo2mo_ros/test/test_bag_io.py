@@ -21,7 +21,7 @@ from mo2mo_ros.core.bag_io import (BagError, BagWriter, qos_profile, read_labels
                                    recover_bag, write_motion)
 from mo2mo_ros.core.motion import Motion
 
-MSG_DEFS = Path(__file__).resolve().parents[1] / 'msg_defs' / 'msg'
+MSG_DEFS = Path(__file__).resolve().parents[2] / 'mo2mo_msgs' / 'msg'   # the sibling package
 
 
 @pytest.fixture(scope='module')

@@ -29,14 +29,14 @@ from mo2mo_ros.nodes.recorder import RecorderNode
 from mo2mo_ros.testing import wait_until
 from mo2mo_ros.tools import bag_recover
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]   # the repository: mo2mo_ros/test/ -> ..
 N = 200
 
 
 @pytest.fixture(scope='module')
 def typestore():
     store = get_typestore(Stores.ROS2_JAZZY)
-    store.register(get_types_from_msg((REPO / 'msg_defs/msg/RobotState.msg').read_text(),
+    store.register(get_types_from_msg((REPO / 'mo2mo_msgs/msg/RobotState.msg').read_text(),
                                       'mo2mo_msgs/msg/RobotState'))
     return store
 

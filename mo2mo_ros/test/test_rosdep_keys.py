@@ -25,9 +25,10 @@ from ament_index_python.packages import get_packages_with_prefixes
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-KEY_FILES = ROOT.parent / 'shared' / 'reference' / 'rosdep'
-MANIFESTS = [ROOT / 'package.xml', ROOT / 'msg_defs' / 'package.xml']
+PACKAGE = Path(__file__).resolve().parents[1]   # the mo2mo_ros package folder
+REPO = PACKAGE.parent                           # the repository: mo2mo_ros/ and mo2mo_msgs/ side by side
+KEY_FILES = REPO.parent / 'shared' / 'reference' / 'rosdep'
+MANIFESTS = [PACKAGE / 'package.xml', REPO / 'mo2mo_msgs' / 'package.xml']
 OS_NAME, OS_VERSION = 'ubuntu', 'noble'   # Jazzy's tier-1 platform
 RUN_TAGS = {'depend', 'exec_depend'}
 ALL_TAGS = RUN_TAGS | {'build_depend', 'build_export_depend', 'buildtool_depend',
@@ -62,7 +63,7 @@ def read_manifest(text: str) -> Manifest:
 #: What the checks need of the key files, for Ubuntu Noble: every key with its Noble rule and the
 #: pip packages it names on any platform (noble_table). Used where the snapshot is not beside the
 #: repository (a clean clone elsewhere); checked equal to the snapshot where it is.
-NOBLE_TABLE = ROOT / 'test' / 'data' / 'rosdep_noble.json'
+NOBLE_TABLE = PACKAGE / 'test' / 'data' / 'rosdep_noble.json'
 
 
 def load_snapshot() -> tuple[dict, dict] | None:
@@ -134,7 +135,7 @@ def pip_names(entry) -> set[str]:
 
 def pinned_requirements() -> set[str]:
     return {canonical(line.split('==')[0].split('[')[0]) for line in
-            (ROOT / 'requirements.txt').read_text().splitlines() if '==' in line and not line.startswith('#')}
+            (REPO / 'requirements.txt').read_text().splitlines() if '==' in line and not line.startswith('#')}
 
 
 def key_problems(manifests: list[Manifest], base: dict, python: dict, ros_packages: set[str]) -> list[str]:
@@ -221,8 +222,8 @@ def world():
     own_python = {'mo2mo_ros'}
     return dict(base=base, python=python, rules={**base, **python}, manifests=manifests,
                 ros_packages=ros_packages, distributions=importlib.metadata.packages_distributions(),
-                package_imports=third_party_imports(ROOT / 'mo2mo_ros', own_python),
-                test_imports=third_party_imports(ROOT / 'test', own_python, siblings=True))
+                package_imports=third_party_imports(PACKAGE / 'mo2mo_ros', own_python),
+                test_imports=third_party_imports(PACKAGE / 'test', own_python, siblings=True))
 
 
 def run_keys(manifest: Manifest) -> set[str]:
