@@ -30,7 +30,7 @@ executables = {
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test', 'bench']),
+    packages=find_packages(exclude=['test', 'test.*']),
     package_data={package_name: ['models/*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -39,6 +39,9 @@ setup(
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
     ],
     install_requires=['setuptools'],
+    # colcon test runs pytest only for a package that declares it (colcon-core's pytest step reads
+    # tests_require or the 'test' extra); without it colcon test ran 0 tests and passed
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='mo2mo_ros maintainers',
     maintainer_email='maintainers@mo2mo-ros.org',

@@ -1,11 +1,14 @@
 """A user's colcon workspace: this repository at src/mo2mo_ros, built with pip colcon over the wheels.
 
 The repository's files (tracked and untracked, not ignored: what a clone holds) are copied to
-<tmp>/src/mo2mo_ros and built with the one command docs/colcon.md gives, with this interpreter's
+<tmp>/src/mo2mo_ros and built with the one command docs/colcon.md gives (plain `colcon build`: the
+repository holds the packages mo2mo_ros/ and mo2mo_msgs/ side by side), with this interpreter's
 environment (the Jazzy wheels) as the underlay, as `source .venv/bin/activate; export
 AMENT_PREFIX_PATH=$VIRTUAL_ENV` makes it. Then, with install/setup.bash sourced, both packages
 must resolve to install/ and sim_robot started from install/mo2mo_ros/lib/mo2mo_ros/ must publish
-its state with the installed config's home position and exit 0 on SIGINT.
+its state with the installed config's home position and exit 0 on SIGINT; rosdep's crawler must
+see both manifests; `colcon test` must collect the whole suite (the count pytest collects here),
+and `colcon test-result` must report a failing test as a failure.
 """
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ import importlib.metadata
 import json
 import os
 from pathlib import Path
+import re
 import shlex
 import shutil
 import signal
@@ -28,7 +32,8 @@ from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.nodes.common import CONTROL_QOS
 from mo2mo_ros.testing import NodeHarness, wait_until
 
-ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = Path(__file__).resolve().parents[1]   # the mo2mo_ros package folder
+ROOT = PACKAGE.parent                           # the repository: mo2mo_ros/ and mo2mo_msgs/
 BIN = Path(sys.executable).parent
 
 
@@ -81,9 +86,9 @@ def workspace(tmp_path_factory):
 
 def test_readme_and_docs_give_the_tested_command():
     docs = documented_command(ROOT / 'docs' / 'colcon.md')
-    assert docs[:2] == ['colcon', 'build'] and 'src/mo2mo_ros/msg_defs' in docs
+    assert docs == ['colcon', 'build'], f'docs/colcon.md builds with {shlex.join(docs)}: plain colcon build finds both'
     readme = documented_command(ROOT / 'README.md')
-    assert readme in ([], docs), f'README.md builds with {shlex.join(readme)}, docs/colcon.md with {shlex.join(docs)}'
+    assert readme in ([], docs), f'README.md builds with {shlex.join(readme)}, docs/colcon.md with plain colcon build'
 
 
 def test_the_documented_build_installs_both_packages(workspace):
@@ -116,6 +121,71 @@ def test_the_documented_build_installs_both_packages(workspace):
     found = json.loads(result.stdout.splitlines()[-1])
     paths = [found['msgs'], found['ros'], *found['ext'], *found['prefixes'], found['executable']]
     assert len(found['ext']) >= 3 and all(Path(p).resolve().is_relative_to(install.resolve()) for p in paths), found
+
+
+def test_rosdep_sees_both_packages(workspace):
+    """`rosdep install --from-paths src` (rosdep2.catkin_packages.find_catkin_packages_in) and bloom
+    crawl with catkin_pkg, which stops at the first package.xml: both manifests, side by side."""
+    from catkin_pkg.packages import find_packages
+    ws, _, _ = workspace
+    found = {path: package.name for path, package in find_packages(str(ws / 'src')).items()}
+    assert found == {'mo2mo_ros/mo2mo_msgs': 'mo2mo_msgs', 'mo2mo_ros/mo2mo_ros': 'mo2mo_ros'}, found
+
+
+def colcon_test(ws: Path, env: dict, *args: str) -> tuple[subprocess.CompletedProcess, str]:
+    """`colcon test ARGS` in the sourced workspace (both packages: the pip colcon has no
+    --packages-select); its result and output, pytest's included (no colcon-output: no log files)."""
+    result = subprocess.run([str(BIN / 'colcon'), 'test', *args], cwd=ws, env=env, capture_output=True,
+                            text=True, timeout=600)
+    return result, result.stdout + result.stderr
+
+
+def collected(text: str) -> set[str]:
+    return {line.strip() for line in text.splitlines() if '::' in line and not line.startswith(' ')}
+
+
+def test_colcon_test_collects_the_whole_suite(workspace):
+    """Plain `colcon test` runs pytest on test/ (setup.py's 'test' extra names pytest: without it
+    colcon ran 0 tests and passed); collected only, the same tests as pytest collects here."""
+    ws, env, _ = workspace
+    result, text = colcon_test(ws, env, '--pytest-args', ' --collect-only', ' -q')
+    assert result.returncode == 0, text[-3000:]
+    assert 'Finished <<< mo2mo_ros' in text and 'Finished <<< mo2mo_msgs' in text, text[-3000:]
+    here = subprocess.run([sys.executable, '-m', 'pytest', '--collect-only', '-q', '-p', 'no:cacheprovider'],
+                          cwd=PACKAGE, capture_output=True, text=True, timeout=600)
+    assert here.returncode == 0, here.stdout[-3000:] + here.stderr[-3000:]
+    expected = collected(here.stdout)
+    functions = sum(len(re.findall(r'^(?:async )?def test_', f.read_text(), re.M))
+                    for f in (PACKAGE / 'test').glob('test_*.py'))
+    assert len(expected) >= functions > 100, (functions, here.stdout[-2000:])   # the suite, not a handful
+    assert collected(text) == expected, (sorted(collected(text) ^ expected)[:20], text[-3000:])
+
+
+def test_colcon_test_result_reports_a_failure_as_a_failure(workspace):
+    """Real tests pass under `colcon test` (mo2mo_ros from src/, mo2mo_msgs from install/); a
+    failing one makes `colcon test --return-code-on-test-failure` and `colcon test-result` fail."""
+    ws, env, _ = workspace
+    real = 'test/test_windowing.py'
+    result, text = colcon_test(ws, env, '--return-code-on-test-failure', '--pytest-args', real)
+    assert result.returncode == 0, text[-3000:]
+    passed = subprocess.run([str(BIN / 'colcon'), 'test-result', '--verbose'], cwd=ws, env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert passed.returncode == 0, passed.stdout
+    count = int(re.search(r'(\d+) tests, 0 errors, 0 failures', passed.stdout).group(1))
+    assert count > 0, passed.stdout
+    probe = ws / 'src/mo2mo_ros/mo2mo_ros/test/test_colcon_probe.py'
+    probe.write_text('def test_passes():\n    assert 1 + 1 == 2\n\n\ndef test_fails():\n    assert 1 + 1 == 3\n')
+    try:
+        result, text = colcon_test(ws, env, '--return-code-on-test-failure', '--pytest-args', real,
+                                   probe.relative_to(probe.parents[1]).as_posix())
+    finally:
+        probe.unlink()
+    assert result.returncode != 0 and '1 failed' in text, text[-3000:]
+    failed = subprocess.run([str(BIN / 'colcon'), 'test-result', '--verbose'], cwd=ws, env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert failed.returncode == 1, failed.stdout
+    assert f'{count + 2} tests, 0 errors, 1 failure' in failed.stdout, failed.stdout
+    assert 'test_fails' in failed.stdout, failed.stdout
 
 
 def test_a_node_from_install_answers_and_stops_on_sigint(workspace, tmp_path):
