@@ -10,12 +10,12 @@ from __future__ import annotations
 from pathlib import Path
 import time
 
+from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.nodes.common import PERIOD_FILE
 from mo2mo_ros.nodes.layout import GRAPH, NODE_NAMES, NodeSpec, select_nodes  # noqa: F401
 from mo2mo_ros.tools.processes import NodeProcess
 
-PACKAGE_ROOT = Path(__file__).resolve().parents[2]
-CONFIG_DIR = PACKAGE_ROOT / 'config'
+CONFIG_DIR = config_dir()   # the source tree's, else the installed share/mo2mo_ros/config
 
 
 def log(message: str) -> None:

@@ -33,7 +33,7 @@ from mo2mo_msgs.srv import StartRecording, StopRecording, Translate
 from mo2mo_ros.client.console import (COUNTERPART, GraphClient, Progress, Trial,  # noqa: F401
                                       bag_is_complete, console, counterparts, protocol,
                                       record_trials)
-from mo2mo_ros.client.graph import PACKAGE_ROOT, Graph
+from mo2mo_ros.client.graph import CONFIG_DIR, Graph
 from mo2mo_ros.client.watch import LoopStalled
 from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
@@ -62,7 +62,7 @@ def train_model(out: Path, trials: list[Trial], epochs: int | None, epochs_decay
     if epochs_decay is not None:
         command += ['--epochs-decay', str(epochs_decay)]
     # what the model is trained from: the command and the GAN configuration's text
-    config_text = Path(gan_config or PACKAGE_ROOT / 'config' / 'gan.yaml').read_text()
+    config_text = Path(gan_config or CONFIG_DIR / 'gan.yaml').read_text()
     recipe = {'command': command[1:], 'config': config_text}
     started_marker = gan_dir / 'started.json'
     same_recipe = (started_marker.exists()
@@ -367,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
             redo.update(STEPS[STEPS.index(step):])
             break
     t_start = time.monotonic()
-    config_dir = PACKAGE_ROOT / 'config'
+    config_dir = CONFIG_DIR
     timings = {}
     with console(args.domain_id, 'mo2mo_demo', ros_signal_handlers=False) as client:
         try:
