@@ -36,6 +36,9 @@ xy_source: generated         # generated: x, y as G generates them (paper); inpu
                              # on characters G has not seen its own x-y correction is worse than none (README)
 pace_smoothing_s: 0.0        # timeline expert: the generated pace is averaged over a Gaussian of this std [s]
                              # before the output is replayed on it (a pace that flickers makes the path jerk)
+path_speed_smoothing_s: 0.0  # timeline expert: > 0 replays the x-y along the input's own path at the arc length
+                             # the replay reached, averaged over a Gaussian of this std [s]: the path is kept, its
+                             # speed smoothed (translate.along_path)
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's

@@ -265,6 +265,28 @@ def test_pace_is_the_experts_clock_along_the_input_and_retime_replays_it():
     assert len(retime(slow.channels(), np.zeros(len(slow)), rate)) >= 2
 
 
+def test_along_path_keeps_the_path_and_smooths_the_speed_along_it():
+    """A square corner walked at a flickering speed: along_path's points lie on the path (the
+    corner is not cut) and their speed flickers far less; smoothing 0 is the arc length as
+    reached."""
+    from mo2mo_ros.core.gan.translate import along_path, arc_length
+    side = np.linspace(0.0, 0.02, 201)
+    path = np.vstack([np.c_[side, 0 * side], np.c_[0 * side[1:] + 0.02, side[1:]]])
+    rng = np.random.default_rng(0)
+    speed = 1e-4 * (1 + 0.8 * np.sign(rng.standard_normal(300)))       # m per sample, flickering
+    reached = np.minimum(np.cumsum(speed), arc_length(path)[-1])
+    plain, smooth = along_path(path, reached, 0.0), along_path(path, reached, 10.0)
+    corner = np.array([0.02, 0.0])
+    for points in (plain, smooth):       # every point on one of the two sides
+        on_side = np.minimum(np.abs(points[:, 1]), np.abs(points[:, 0] - 0.02))
+        assert on_side.max() < 1e-9
+    # (the chord between the two points either side of the corner is shorter than the walk)
+    np.testing.assert_allclose(arc_length(plain)[-1], reached[-1] - reached[0], rtol=5e-3)
+    assert np.linalg.norm(smooth - corner, axis=1).min() < 2e-4        # passes the corner
+    flicker = lambda p: np.std(np.diff(np.linalg.norm(np.diff(p, axis=0), axis=1)))  # noqa: E731
+    assert flicker(smooth[20:-20]) < 0.2 * flicker(plain[20:-20])
+
+
 def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(tmp_path, config,
                                                                                demos):
     experts, novices = demos   # non-experts 1.3x slower
@@ -289,7 +311,8 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
     assert np.isfinite(out.channels()).all()
     # xy_source 'input': the path is the input's, replayed on the expert's clock (every sample
     # on the input's 100 Hz polyline); a smoothed pace replays it as long as the pace says
-    own = Translator(model.netG, model.config.replace(xy_source='input', pace_smoothing_s=0.2),
+    own = Translator(model.netG, model.config.replace(xy_source='input', pace_smoothing_s=0.2,
+                                                      path_speed_smoothing_s=0.1),
                      model.normaliser).translate(novice)
     path = novice.resampled(timed.sample_rate_hz).position[:, :2]
     step = np.linalg.norm(np.diff(path, axis=0), axis=1).max()

@@ -46,6 +46,7 @@ class GanConfig:
     lateral_force: str
     xy_source: str
     pace_smoothing_s: float
+    path_speed_smoothing_s: float
     # normalisation
     position_scaling: str
     position_frame: str
@@ -111,8 +112,9 @@ class GanConfig:
             problems.append("residual_generator must be true, false or 'position'")
         if self.lambda_jerk < 0:
             problems.append('lambda_jerk must be >= 0')
-        if self.correction_smoothing_s < 0 or self.pace_smoothing_s < 0:
-            problems.append('correction_smoothing_s and pace_smoothing_s must be >= 0')
+        for name in ('correction_smoothing_s', 'pace_smoothing_s', 'path_speed_smoothing_s'):
+            if getattr(self, name) < 0:
+                problems.append(f'{name} must be >= 0')
         if self.alignment_smoothing_s < 0:
             problems.append('alignment_smoothing_s must be >= 0')
         if not 0.0 <= self.augment_rotation_deg <= 180.0:

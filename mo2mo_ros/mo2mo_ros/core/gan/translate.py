@@ -40,6 +40,24 @@ def retime(channels: np.ndarray, pace: np.ndarray, rate_hz: float) -> np.ndarray
     return resample_at(channels, positions)
 
 
+def along_path(xy: np.ndarray, reached: np.ndarray, smoothing: float) -> np.ndarray:
+    """(M, 2) points of the (N, 2) path `xy` at the arc length each of `reached` (M,) has got to,
+    that arc length first averaged over a Gaussian of `smoothing` samples: the path is kept
+    (corners and all), only the speed along it is smoothed. Replayed on the expert's clock, the
+    output's speed is the input's divided by the pace, 0 / 0 where the input slows into a stop:
+    a flickering pace there is a jerk of the path, which this removes (config
+    .path_speed_smoothing_s)."""
+    arc = arc_length(xy)
+    key = arc + 1e-12 * np.arange(len(arc))   # strictly increasing where the path stands still
+    along = gaussian_smoothed(reached, smoothing)
+    return np.column_stack([np.interp(along, key, xy[:, k]) for k in (0, 1)])
+
+
+def arc_length(xy: np.ndarray) -> np.ndarray:
+    """(N,) arc length [m] of an (N, 2) path from its first point."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+
+
 def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanConfig,
                      motion: Motion, window_step: int | None = None) -> Motion:
     """Generated expert-like motion with `motion`'s time stamps (netG in inference mode)."""
@@ -79,7 +97,13 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
     if config.timeline == 'expert':
         pace = gaussian_smoothed(merged[:, PACE_CHANNEL] * PACE_SCALE,
                                  config.pace_smoothing_s * config.sample_rate_hz)
-        physical = retime(physical, pace, config.sample_rate_hz)
+        path = physical[:, :2].copy()
+        physical = retime(np.column_stack([physical, arc_length(path)]), pace,
+                          config.sample_rate_hz)
+        if config.path_speed_smoothing_s > 0:
+            physical[:, :2] = along_path(path, physical[:, -1],
+                                         config.path_speed_smoothing_s * config.sample_rate_hz)
+        physical = physical[:, :-1]
     if normaliser.lateral_force is not None:   # config.lateral_force 'dynamics'
         physical = normaliser.lateral_force.apply(physical, config.sample_rate_hz)
     if config.timeline == 'expert':
