@@ -24,14 +24,13 @@ import time
 from pathlib import Path
 
 import torch
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'mo2mo_ros'))   # the package folder: mo2mo_ros from this source tree
 sys.path.insert(0, str(ROOT / 'bench'))
 
 from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: E402
-from mo2mo_ros.core.gan.config import load_config  # noqa: E402
+from mo2mo_ros.core.gan.config import load_config, parse_overrides  # noqa: E402
 from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.core.operator_model.planner import plan_counterpart, plan_writing  # noqa: E402
@@ -112,7 +111,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     evaluation = load_evaluation_config()
-    overrides = {k: yaml.safe_load(v) for k, v in (item.split('=', 1) for item in args.set)}
+    overrides = parse_overrides(args.set)
     config = load_config(overrides=overrides)
     training = args.train_characters or evaluation['training_characters']
     held = [find_character(c).name for c in (args.characters or evaluation['tuning_characters'])]

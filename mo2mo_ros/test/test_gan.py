@@ -144,6 +144,18 @@ def test_config_rejects_unknown_and_bad_values(tmp_path):
     bad.write_text('window: 800\n')
     with pytest.raises(ValueError, match='missing'):
         load_config(bad)
+    # a command line's --set: values read as YAML, and checked as the file's are
+    from mo2mo_ros.core.gan.config import parse_overrides
+    overrides = parse_overrides(['timeline=expert', 'pace_smoothing_s=0.2', 'lambda_jerk=0'])
+    assert overrides == {'timeline': 'expert', 'pace_smoothing_s': 0.2, 'lambda_jerk': 0}
+    config = load_config(overrides=overrides)
+    assert config.timeline == 'expert' and config.pace_smoothing_s == 0.2
+    with pytest.raises(ValueError, match="KEY=VALUE, not 'timeline'"):
+        parse_overrides(['timeline'])
+    with pytest.raises(ValueError, match='xy_source'):
+        load_config(overrides=parse_overrides(['xy_source=generator']))
+    with pytest.raises(ValueError, match='path_speed_smoothing_s'):
+        load_config(overrides={'path_speed_smoothing_s': -1})
 
 
 def test_discriminator_is_frozen_during_the_generator_step(config, demos):

@@ -158,6 +158,11 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
                            timeout=1200)
     assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
     assert 'the graph is not started' in rerun.stdout and 'graph up' not in rerun.stdout
+    # a bad --set is refused before anything is recorded or trained
+    typo = subprocess.run(command + ['--set', 'timeline=expret'], capture_output=True, text=True,
+                          timeout=600)
+    assert typo.returncode == 2 and 'timeline must be one of' in typo.stdout + typo.stderr
+    assert 'graph' not in typo.stdout and 'train on' not in typo.stdout
 
 
 def _children(pid: int) -> list[int]:

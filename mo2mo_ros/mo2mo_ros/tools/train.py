@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from ..core.gan.config import GanConfig, load_config
+from ..core.gan.config import GanConfig, load_config, parse_overrides
 from ..core.gan.trainer import TrainResult, train
 from ..core.motion import Motion
 
@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='bag folders, or folders containing them (labelled by custom_data '
                              'skill=expert|non-expert)')
     parser.add_argument('--config', help='GAN YAML (default: config/gan.yaml)')
+    parser.add_argument('--set', nargs='+', default=[], metavar='KEY=VALUE',
+                        help='override GAN config keys, e.g. --set timeline=expert')
     parser.add_argument('--output-dir', default='output/gan',
                         help='checkpoints, loss curves, split.json (default: %(default)s)')
     parser.add_argument('--epochs', type=int, help='epochs at constant learning rate')
@@ -129,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         for skill in SKILLS:
             if not split[skill][0]:
                 raise ValueError(f'no {skill} demonstration left to train on')
-        config = load_config(args.config)
+        config = load_config(args.config, parse_overrides(args.set))
     except (OSError, ValueError) as error:
         print(f'[train] error: {error}', file=sys.stderr)
         return 2

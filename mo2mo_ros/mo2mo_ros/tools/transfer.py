@@ -140,6 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--evaluation-config', help='default: config/evaluation.yaml')
     parser.add_argument('--model', type=Path, help='checkpoint to score (default: train one)')
     parser.add_argument('--gan-config', help='GAN YAML (default: config/gan.yaml)')
+    parser.add_argument('--set', nargs='+', default=[], metavar='KEY=VALUE',
+                        help='override GAN config keys, e.g. --set timeline=expert xy_source=input')
     parser.add_argument('--epochs', type=int)
     parser.add_argument('--epochs-decay', type=int)
     parser.add_argument('--upper', type=int, default=0, metavar='K',
@@ -152,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     import torch
 
-    from ..core.gan.config import load_config
+    from ..core.gan.config import load_config, parse_overrides
     from ..core.gan.translate import Translator
     from ..core.operator_model.profiles import find_character
     from ..client.console import console, record_trials, trials_to_record
@@ -163,6 +165,11 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(strip_ros_args(list(sys.argv[1:] if argv is None else argv)))
     torch.set_num_threads(1)
+    try:   # before anything is recorded: a typo in --set costs nothing
+        config = load_config(args.gan_config, parse_overrides(args.set))
+    except (OSError, ValueError) as error:
+        log(f'error: {error}')
+        return 2
     evaluation = load_evaluation_config(args.evaluation_config)
     out = Path(args.output_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -192,7 +199,6 @@ def main(argv: list[str] | None = None) -> int:
         log(f'failed: {error}')
         return 1
 
-    config = load_config(args.gan_config)
     recorded_train = _motions(out / 'bags', train_trials)
     recorded_eval = _motions(out / 'bags', eval_trials)
     def trained(characters, folder):

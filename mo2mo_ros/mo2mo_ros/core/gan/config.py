@@ -184,15 +184,21 @@ def config_from_dict(data: dict) -> GanConfig:
 
 
 def default_config_path() -> Path:
-    """config/gan.yaml of the source tree, else of an installed share/mo2mo_ros."""
-    source_tree = Path(__file__).resolve().parents[3] / 'config' / 'gan.yaml'
-    if source_tree.is_file():
-        return source_tree
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        candidate = Path(prefix) / 'share' / 'mo2mo_ros' / 'config' / 'gan.yaml'
-        if prefix and candidate.is_file():
-            return candidate
-    raise FileNotFoundError('config/gan.yaml not found in the source tree or AMENT_PREFIX_PATH')
+    """config/gan.yaml of the package's config folder (core.paths.config_dir)."""
+    from ..paths import config_dir
+    return config_dir() / 'gan.yaml'
+
+
+def parse_overrides(items) -> dict:
+    """{key: value} from ['key=value', ...] (a command line's --set), each value read as YAML
+    (true, 0.05, [x, y], expert). Raises ValueError naming an item without '='."""
+    overrides = {}
+    for item in items or ():
+        key, sep, value = item.partition('=')
+        if not sep or not key:
+            raise ValueError(f'--set takes KEY=VALUE, not {item!r}')
+        overrides[key] = yaml.safe_load(value)
+    return overrides
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> GanConfig:
