@@ -548,6 +548,21 @@ def test_jerk_loss_holds_the_generated_paths_third_difference_to_the_targets(con
         assert model.loss_G_jerk > 0 and torch.isclose(model.loss_G, expected)
 
 
+def test_a_trained_model_translates_with_other_translation_keys_only(trained, demos):
+    """Translator.load(path, overrides): the keys that act at translation (TRANSLATION_KEYS)
+    may differ from training's, and do; any other is refused by name."""
+    path = trained.checkpoint_path
+    novice = demos[1][0]
+    kept = Translator.load(path, overrides={'xy_source': 'input'})
+    assert kept.config.xy_source == 'input' and Translator.load(path).config.xy_source == 'generated'
+    assert np.abs(kept.translate(novice).position[:, :2]
+                  - Translator.load(path).translate(novice).position[:, :2]).max() > 1e-5
+    with pytest.raises(ValueError, match='timeline cannot change once a model is trained'):
+        Translator.load(path, overrides={'timeline': 'expert'})
+    with pytest.raises(ValueError, match='xy_source'):
+        Translator.load(path, overrides={'xy_source': 'both'})
+
+
 def test_short_training_lowers_the_l1_loss(trained):
     l1 = trained.history['G_L1']
     assert len(l1) == 14

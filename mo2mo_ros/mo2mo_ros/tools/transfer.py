@@ -141,7 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--model', type=Path, help='checkpoint to score (default: train one)')
     parser.add_argument('--gan-config', help='GAN YAML (default: config/gan.yaml)')
     parser.add_argument('--set', nargs='+', default=[], metavar='KEY=VALUE',
-                        help='override GAN config keys, e.g. --set timeline=expert xy_source=input')
+                        help='override GAN config keys, e.g. --set timeline=expert xy_source=input '
+                             '(with --model: only the keys that act at translation)')
     parser.add_argument('--epochs', type=int)
     parser.add_argument('--epochs-decay', type=int)
     parser.add_argument('--upper', type=int, default=0, metavar='K',
@@ -166,7 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(list(sys.argv[1:] if argv is None else argv)))
     torch.set_num_threads(1)
     try:   # before anything is recorded: a typo in --set costs nothing
-        config = load_config(args.gan_config, parse_overrides(args.set))
+        overrides = parse_overrides(args.set)
+        config = load_config(args.gan_config, overrides)
+        model = Translator.load(args.model, overrides=overrides) if args.model else None
     except (OSError, ValueError) as error:
         log(f'error: {error}')
         return 2
@@ -215,8 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         return Translator.load(result.checkpoint_path), experts
 
     train_keys = [key(find_character(c)) for c in training]
-    if args.model:
-        model = Translator.load(args.model)
+    if model is not None:   # --model (with --set's translation keys, if any)
         experts = [m for c in train_keys for m in recorded_train[c]['expert']]
     else:
         model, experts = trained(train_keys, 'gan')

@@ -189,6 +189,22 @@ def default_config_path() -> Path:
     return config_dir() / 'gan.yaml'
 
 
+#: Keys that act only when a trained model translates: they may differ from the training run's
+#: (Translator.load(..., overrides)); every other key is fixed by the weights.
+TRANSLATION_KEYS = ('translate_window_step', 'dropout_at_inference', 'xy_source',
+                    'pace_smoothing_s', 'path_speed_smoothing_s')
+
+
+def translation_overrides(config: GanConfig, overrides: dict | None) -> GanConfig:
+    """config with `overrides` of TRANSLATION_KEYS applied (and checked); ValueError naming any
+    other key, which only training can set."""
+    fixed = sorted(set(overrides or {}) - set(TRANSLATION_KEYS))
+    if fixed:
+        raise ValueError(f'{", ".join(fixed)} cannot change once a model is trained (only '
+                         f'{", ".join(TRANSLATION_KEYS)} can): train another')
+    return config.replace(**overrides) if overrides else config
+
+
 def parse_overrides(items) -> dict:
     """{key: value} from ['key=value', ...] (a command line's --set), each value read as YAML
     (true, 0.05, [x, y], expert). Raises ValueError naming an item without '='."""

@@ -16,7 +16,7 @@ import torch
 
 from ..motion import Motion
 from ..windowing import cut_windows, gaussian_smoothed, merge_windows, window_anchors
-from .config import GanConfig
+from .config import GanConfig, translation_overrides
 from .dataset import PACE_SCALE, Normaliser, resample_at, with_pace
 from .networks import PACE_CHANNEL
 
@@ -123,11 +123,14 @@ class Translator:
         self.path, self.sha256 = path, sha256
 
     @classmethod
-    def load(cls, path, device: str = 'cpu') -> 'Translator':
-        """Raises FileNotFoundError (no file) or ValueError (not a valid checkpoint)."""
+    def load(cls, path, device: str = 'cpu', overrides: dict | None = None) -> 'Translator':
+        """`overrides`: config.TRANSLATION_KEYS to translate with instead of the checkpoint's.
+        Raises FileNotFoundError (no file) or ValueError (not a valid checkpoint, or an
+        override of a key training fixed)."""
         from .checkpoint import file_sha256, load_generator
         netG, checkpoint = load_generator(path, device)
-        return cls(netG, checkpoint.config, checkpoint.normaliser, Path(path), file_sha256(path))
+        config = translation_overrides(checkpoint.config, overrides)
+        return cls(netG, config, checkpoint.normaliser, Path(path), file_sha256(path))
 
     @property
     def min_duration_s(self) -> float:
