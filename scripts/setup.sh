@@ -41,8 +41,6 @@ _mo2mo_setup() {
     _mo2mo_log "building mo2mo_msgs (mo2mo_msgs/) with CMake"
     local build="$MO2MO_ROOT/build/mo2mo_msgs"
     rm -rf "$build" && mkdir -p "$build"
-    # a colcon workspace holding this repository must not take build/'s generated setup.py for a package
-    touch "$MO2MO_ROOT/build/COLCON_IGNORE"
     (
       cd "$build"
       export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
@@ -57,6 +55,9 @@ _mo2mo_setup() {
     )
     _mo2mo_mark msgs "$msg_hash"
   fi
+
+  # a colcon workspace holding this repository must not take build/'s generated setup.py for a package
+  mkdir -p "$MO2MO_ROOT/build" && touch "$MO2MO_ROOT/build/COLCON_IGNORE"
 
   local pkg_hash
   pkg_hash=$(_mo2mo_hash mo2mo_ros/setup.py mo2mo_ros/setup.cfg mo2mo_ros/package.xml)  # editable install: code and config/ changes need no reinstall

@@ -297,6 +297,18 @@ def test_along_path_keeps_the_path_and_smooths_the_speed_along_it():
     assert np.linalg.norm(smooth - corner, axis=1).min() < 2e-4        # passes the corner
     flicker = lambda p: np.std(np.diff(np.linalg.norm(np.diff(p, axis=0), axis=1)))  # noqa: E731
     assert flicker(smooth[20:-20]) < 0.2 * flicker(plain[20:-20])
+    # with breaks (the brush lifts there), the smoothed arc is exact at each: a stop stays put
+    breaks = [100, 180]
+    reached[100:180] = reached[100]                                    # still from 100 to 179
+    pinned = along_path(path, reached, 10.0, breaks)
+    for k in (0, 99, 100, 179, 180, 299):
+        np.testing.assert_allclose(pinned[k], plain_at(path, reached[k]), atol=1e-12)
+    np.testing.assert_allclose(pinned[100:180], pinned[[100]].repeat(80, 0), atol=1e-12)
+
+
+def plain_at(path, arc):
+    from mo2mo_ros.core.gan.translate import along_path
+    return along_path(path, np.array([arc]), 0.0)[0]
 
 
 def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(tmp_path, config,

@@ -72,7 +72,15 @@ def test_recorder_diagnostics_idle_recording_low_disk_and_a_write_error(ros, tmp
     # a full disk: ERROR while recording, and after the stop until the next start
     assert start(ros, probe, 'full').success
     ros.wait_for_subscribers(probe, '/leader/state')
-    (tmp_path / 'full' / 'metadata.yaml.tmp').symlink_to('/dev/full')  # ENOSPC from the kernel
+    planted = tmp_path / 'full' / 'metadata.yaml.tmp'
+
+    def plant():   # ENOSPC from the kernel; the recorder may be writing its own .tmp just now
+        try:
+            planted.symlink_to('/dev/full')
+        except FileExistsError:
+            return False
+        return True
+    wait_until(plant, 60, what='metadata.yaml.tmp free (the recorder between two writes)')
     probe.create_publisher(WrenchStamped, '/leader/hand_wrench', 10)  # a topic: metadata.yaml
     failed = log.wait(NAME, lambda s: s.level == DiagnosticStatus.ERROR, 'the write error')
     assert values(failed)['bag'] == 'full' and values(failed)['state'] == 'recording'

@@ -46,8 +46,9 @@ class MotionLog:
         self.rows[role][stamp] = np.concatenate([msg.position, msg.external_force])
 
     def motion(self, role, start_ns, end_ns) -> Motion:
-        stamps = np.array(sorted(s for s in self.rows[role] if start_ns <= s <= end_ns))
-        rows = np.array([self.rows[role][s] for s in stamps])
+        kept = dict(self.rows[role])   # a copy: the probe's executor thread keeps adding rows
+        stamps = np.array(sorted(s for s in kept if start_ns <= s <= end_ns))
+        rows = np.array([kept[s] for s in stamps])
         return Motion(stamps * 1e-9, rows[:, :3], rows[:, 3:])
 
 

@@ -242,7 +242,9 @@ def run_checks(checker: Checker, periods: int, timeout: float, max_latency: floa
     frames = {m.header.frame_id for m in c.wrenches}
     points.append(Point('external_wrench in the tool frame', bool(c.wrenches) and frames == {tip},
                         f'{len(c.wrenches)} WrenchStamped, frame {sorted(frames)} (want {tip})'))
-    mine = [s for s in c.diagnostics if s.hardware_id == c.role]
+    # the contract says once a second: a check shorter than that waits for one (up to timeout)
+    c.wait(lambda: any(s.hardware_id == c.role for s in list(c.diagnostics)), timeout)
+    mine = [s for s in list(c.diagnostics) if s.hardware_id == c.role]
     points.append(Point('/diagnostics status for the robot', bool(mine),
                         f'{len(mine)} statuses with hardware_id {c.role!r}'))
     return points

@@ -95,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='bag folders, or folders containing them (labelled by custom_data '
                              'skill=expert|non-expert)')
     parser.add_argument('--config', help='GAN YAML (default: config/gan.yaml)')
-    parser.add_argument('--set', nargs='+', default=[], metavar='KEY=VALUE',
+    parser.add_argument('--set', nargs='+', action='extend', default=[], metavar='KEY=VALUE',
                         help='override GAN config keys, e.g. --set timeline=expert')
     parser.add_argument('--output-dir', default='output/gan',
                         help='checkpoints, loss curves, split.json (default: %(default)s)')

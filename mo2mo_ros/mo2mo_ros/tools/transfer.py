@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--evaluation-config', help='default: config/evaluation.yaml')
     parser.add_argument('--model', type=Path, help='checkpoint to score (default: train one)')
     parser.add_argument('--gan-config', help='GAN YAML (default: config/gan.yaml)')
-    parser.add_argument('--set', nargs='+', default=[], metavar='KEY=VALUE',
+    parser.add_argument('--set', nargs='+', action='extend', default=[], metavar='KEY=VALUE',
                         help='override GAN config keys, e.g. --set timeline=expert xy_source=input '
                              '(with --model: only the keys that act at translation)')
     parser.add_argument('--epochs', type=int)
@@ -167,8 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(list(sys.argv[1:] if argv is None else argv)))
     torch.set_num_threads(1)
     try:   # before anything is recorded: a typo in --set costs nothing
-        overrides = parse_overrides(args.set)
-        config = load_config(args.gan_config, overrides)
+        overrides = parse_overrides(args.set)   # with --model: its translation keys only
+        config = load_config(args.gan_config, None if args.model else overrides)
         model = Translator.load(args.model, overrides=overrides) if args.model else None
     except (OSError, ValueError) as error:
         log(f'error: {error}')

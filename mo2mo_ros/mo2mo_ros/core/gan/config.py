@@ -90,7 +90,9 @@ class GanConfig:
 
     def __post_init__(self):
         object.__setattr__(self, 'alignment_axes', tuple(self.alignment_axes))
-        problems = []
+        problems = self._type_problems()
+        if problems:   # (the checks below compare numbers)
+            raise ValueError('invalid GAN config: ' + '; '.join(problems))
         if not self.alignment_axes or not set(self.alignment_axes) <= set(POSITION_AXES):
             problems.append(f'alignment_axes must be a non-empty subset of {POSITION_AXES}')
         for name in ('window', 'train_window_step', 'translate_window_step', 'ngf', 'ndf',
@@ -132,8 +134,33 @@ class GanConfig:
         if self.window < 2 ** self.unet_levels:
             problems.append(f'window {self.window} is shorter than the U-Net bottleneck '
                             f'2^{self.unet_levels}')
+        if self.timeline != 'expert' and (self.pace_smoothing_s or self.path_speed_smoothing_s):
+            problems.append('pace_smoothing_s and path_speed_smoothing_s act on timeline expert '
+                            'only: set them to 0 or the timeline to expert')
+        if self.correction_smoothing_s and not self.residual_generator:
+            problems.append('correction_smoothing_s smooths a residual generator\'s correction: '
+                            'residual_generator is false')
         if problems:
             raise ValueError('invalid GAN config: ' + '; '.join(problems))
+
+    def _type_problems(self) -> list:
+        """A value of the wrong type per field (a command line's --set reads YAML: 'abc' is a
+        string, '' None): numbers are numbers (not booleans), counts integers, flags booleans."""
+        problems = []
+        for spec in fields(self):
+            value, kind = getattr(self, spec.name), str(spec.type)
+            if value is None and 'None' in kind:
+                continue
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if kind.startswith('float') and not number:
+                problems.append(f'{spec.name} must be a number, not {value!r}')
+            elif kind == 'int' and not (number and float(value).is_integer()):
+                problems.append(f'{spec.name} must be a whole number, not {value!r}')
+            elif kind == 'int':
+                object.__setattr__(self, spec.name, int(value))   # 256.0 -> 256
+            elif kind == 'bool' and not isinstance(value, bool):
+                problems.append(f'{spec.name} must be true or false, not {value!r}')
+        return problems
 
     # --- the force_aware ablation switch, resolved ------------------------------------------
     @property
@@ -191,8 +218,8 @@ def default_config_path() -> Path:
 
 #: Keys that act only when a trained model translates: they may differ from the training run's
 #: (Translator.load(..., overrides)); every other key is fixed by the weights.
-TRANSLATION_KEYS = ('translate_window_step', 'dropout_at_inference', 'xy_source',
-                    'pace_smoothing_s', 'path_speed_smoothing_s')
+TRANSLATION_KEYS = ('translate_window_step', 'xy_source', 'pace_smoothing_s',
+                    'path_speed_smoothing_s')
 
 
 def translation_overrides(config: GanConfig, overrides: dict | None) -> GanConfig:

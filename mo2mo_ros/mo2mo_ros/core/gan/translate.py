@@ -17,7 +17,7 @@ import torch
 from ..motion import Motion
 from ..windowing import cut_windows, gaussian_smoothed, merge_windows, window_anchors
 from .config import GanConfig, translation_overrides
-from .dataset import PACE_SCALE, Normaliser, resample_at, with_pace
+from .dataset import PACE_SCALE, Normaliser, ShapeMap, resample_at, with_pace
 from .networks import PACE_CHANNEL
 
 #: Windows per generator call: bounds memory for long recordings without slowing short ones.
@@ -40,16 +40,24 @@ def retime(channels: np.ndarray, pace: np.ndarray, rate_hz: float) -> np.ndarray
     return resample_at(channels, positions)
 
 
-def along_path(xy: np.ndarray, reached: np.ndarray, smoothing: float) -> np.ndarray:
+def along_path(xy: np.ndarray, reached: np.ndarray, smoothing: float, breaks=()) -> np.ndarray:
     """(M, 2) points of the (N, 2) path `xy` at the arc length each of `reached` (M,) has got to,
     that arc length first averaged over a Gaussian of `smoothing` samples: the path is kept
     (corners and all), only the speed along it is smoothed. Replayed on the expert's clock, the
     output's speed is the input's divided by the pace, 0 / 0 where the input slows into a stop:
     a flickering pace there is a jerk of the path, which this removes (config
-    .path_speed_smoothing_s)."""
-    arc = arc_length(xy)
-    key = arc + 1e-12 * np.arange(len(arc))   # strictly increasing where the path stands still
-    along = gaussian_smoothed(reached, smoothing)
+    .path_speed_smoothing_s). `breaks` (indices into reached, e.g. where the brush touches down
+    or lifts): the arc length is smoothed between them only and is exact at them, so the path
+    is where the input's was whenever the brush changes (no stroke dragged into a lift)."""
+    along = np.array(reached, dtype=float)
+    edges = [0, *sorted(int(b) for b in breaks if 0 < b < len(along)), len(along)]
+    for first, end in zip(edges[:-1], edges[1:]):
+        piece = gaussian_smoothed(along[first:end], smoothing)
+        span = piece[-1] - piece[0]
+        if end - first > 2 and span > 0:   # monotone, with both ends where they were
+            low, high = along[first], along[end - 1]
+            along[first:end] = low + (piece - piece[0]) * ((high - low) / span)
+    key = arc_length(xy) + 1e-12 * np.arange(len(xy))   # increasing where the path stands still
     return np.column_stack([np.interp(along, key, xy[:, k]) for k in (0, 1)])
 
 
@@ -100,9 +108,11 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
         path = physical[:, :2].copy()
         physical = retime(np.column_stack([physical, arc_length(path)]), pace,
                           config.sample_rate_hz)
-        if config.path_speed_smoothing_s > 0:
+        if config.path_speed_smoothing_s > 0:   # exact where the brush touches down or lifts
+            touching = ShapeMap.on_paper(physical)
             physical[:, :2] = along_path(path, physical[:, -1],
-                                         config.path_speed_smoothing_s * config.sample_rate_hz)
+                                         config.path_speed_smoothing_s * config.sample_rate_hz,
+                                         np.flatnonzero(np.diff(touching.astype(int))) + 1)
         physical = physical[:, :-1]
     if normaliser.lateral_force is not None:   # config.lateral_force 'dynamics'
         physical = normaliser.lateral_force.apply(physical, config.sample_rate_hz)
