@@ -33,7 +33,8 @@ lateral_force: generated     # generated: Fx, Fy as G generates them; dynamics: 
                              # F = m a + b v + mu |Fz| v/|v| fitted on the training experts (core/gan/dynamics)
 xy_source: generated         # generated: x, y as G generates them (paper); input: the input's x, y (after
                              # shape_correction) replace them, so the shape's skill is the learned shape map's:
-                             # on characters G has not seen its own x-y correction is worse than none (README)
+                             # on characters G has not seen its own x-y correction is worse than none
+                             # (docs/translation.md)
 pace_smoothing_s: 0.0        # timeline expert: the generated pace is averaged over a Gaussian of this std [s]
                              # before the output is replayed on it (a pace that flickers makes the path jerk)
 path_speed_smoothing_s: 0.0  # timeline expert: > 0 replays the x-y along the input's own path at the arc length
