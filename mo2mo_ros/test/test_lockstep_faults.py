@@ -49,18 +49,20 @@ def write_once(fraction: float, seed: int = 1):
         probe = ros.node('fault_probe')
         watch = GraphWatch(probe)
         samples = {topic: {} for topic in RECORDED}
+        changed = []   # (topic, stamp) heard twice with other values: asserted below, not here
 
-        def keep(topic, msg):
+        def keep(topic, msg):   # (an assert in a callback would stop the executor, and the test)
             stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
             row = np.concatenate([msg.position, msg.velocity, msg.external_force])
-            if stamp in samples[topic]:     # a re-announced state repeats its sample exactly
-                assert np.array_equal(samples[topic][stamp], row), (topic, stamp)
+            if stamp in samples[topic] and not np.array_equal(samples[topic][stamp], row):
+                changed.append((topic, stamp))   # a re-announced state repeats its sample exactly
             samples[topic][stamp] = row
         for topic in RECORDED:
             probe.create_subscription(RobotState, topic, lambda m, t=topic: keep(t, m), 10000)
 
         # paused at stamp 0: the write starts at the same period in every run
-        wait_until(lambda: nodes['operator'].answered_stamp == 0, 30, what='stamp 0 answered')
+        # discovery of the composed nodes and relays: seconds idle, far more on a busy machine
+        wait_until(lambda: nodes['operator'].answered_stamp == 0, 120, what='stamp 0 answered')
         client = ActionClient(probe, WriteCharacter, '/operator/write')
         assert client.wait_for_server(timeout_sec=30)
         handle = watch.send_goal(client, GOAL, 30)
@@ -75,6 +77,7 @@ def write_once(fraction: float, seed: int = 1):
         # machine that runs the loop slowly gets the wall time it needs
         result = watch.wait(handle.get_result_async(), 60, 'write result').result
         assert result.success, result.message
+        assert not changed, f'samples that changed when heard again: {changed[:5]}'
         faults = sum((relay.total() for relay in relays), Counter())
         return ({t: dict(s) for t, s in samples.items()}, faults, nodes['controller'].periods_answered)
 

@@ -29,10 +29,16 @@ def run(args) -> int:
                                    f'{client.watch.status.message} (--timeout to wait longer)')
                 time.sleep(0.05)
             status = client.watch.status
-        stamps = []
+        stamps, started = [], time.monotonic()
         client.create_subscription(Clock, '/clock', lambda m: stamps.append(
             (time.monotonic(), time_to_ns(m.clock))), 100)
-        time.sleep(args.window)
+        # the window starts at the first /clock, not at the subscription: matching it to the
+        # sims' publishers takes what discovery takes (seconds on a busy machine)
+        first_by = time.monotonic() + (args.timeout if args.wait else args.window + 2.0)
+        while not stamps and time.monotonic() < first_by:
+            time.sleep(0.01)
+        if stamps:
+            time.sleep(args.window)
         samples = list(stamps)
         nodes = sorted((ns.rstrip('/') + '/' + name) for name, ns in
                        client.get_node_names_and_namespaces()
@@ -48,7 +54,8 @@ def run(args) -> int:
         print(f'  loop:        {(len(samples) - 1) / wall:.0f} periods/s, '
               f'{sim / wall:.2f}x real time (/clock over {wall:.1f} s)')
     else:
-        print(f'  loop:        no /clock in {args.window:.1f} s (paused, or no sim publishes it)')
+        print(f'  loop:        no /clock in {first_by - started:.1f} s (paused, or no sim '
+              'publishes it)')
     print(f'nodes ({len(nodes)}): ' + ' '.join(nodes))
     return 0
 
