@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Builds (or refreshes) the embedded ROS 2 Jazzy environment in .venv from the project's own
 # files: pip wheels pinned in requirements.txt, the mo2mo_msgs interfaces built with CMake from
-# the mo2mo_msgs/ package, and the mo2mo_ros/ package installed editable with its executables where
-# `ros2 run` looks (<prefix>/lib/mo2mo_ros/<name>). Idempotent: each step reruns only when its
-# inputs changed.
+# the mo2mo_msgs/ package (and tf2_msgs' TFMessage from vendor/tf2_msgs/), and the mo2mo_ros/
+# package installed editable with its executables where `ros2 run` looks
+# (<prefix>/lib/mo2mo_ros/<name>). Idempotent: each step reruns only when its inputs changed.
 #
 # Source it to also get the environment (ROS_LOG_DIR, PATH):  source scripts/setup.sh
 set -eo pipefail
@@ -17,6 +17,28 @@ _mo2mo_log() { printf '[setup] %s\n' "$*" >&2; }
 _mo2mo_hash() { (cd "$MO2MO_ROOT" && cat "$@" | sha256sum | cut -d' ' -f1); }
 _mo2mo_stale() { [ "$(cat "$VENV/.stamp-$1" 2>/dev/null)" != "$2" ]; }
 _mo2mo_mark() { echo "$2" > "$VENV/.stamp-$1"; }
+
+_mo2mo_interfaces() {   # stamp name, source folder (relative to the root)
+  local name=$1 src=$2 hash
+  hash=$(_mo2mo_hash $(cd "$MO2MO_ROOT" && find "$src" mo2mo_msgs/cmake -type f | sort))
+  _mo2mo_stale "$name" "$hash" || return 0
+  _mo2mo_log "building $(basename "$src") ($src/) with CMake"
+  local build="$MO2MO_ROOT/build/$(basename "$src")"
+  rm -rf "$build" && mkdir -p "$build"
+  (
+    cd "$build"
+    export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
+    cmake "$MO2MO_ROOT/$src" \
+      -DCMAKE_INSTALL_PREFIX="$VENV" \
+      -DPython3_EXECUTABLE="$VENV/bin/python" \
+      -DBUILD_TESTING=OFF \
+      -DCMAKE_PROJECT_INCLUDE="$MO2MO_ROOT/mo2mo_msgs/cmake/drop_missing_imported_includes.cmake" \
+      > configure.log 2>&1 || { cat configure.log >&2; exit 1; }
+    cmake --build . -j "$(nproc)" > build.log 2>&1 || { tail -50 build.log >&2; exit 1; }
+    cmake --install . > install.log 2>&1 || { cat install.log >&2; exit 1; }
+  )
+  _mo2mo_mark "$name" "$hash"
+}
 
 _mo2mo_setup() {
   local t0=$SECONDS
@@ -32,29 +54,14 @@ _mo2mo_setup() {
     _mo2mo_log "installing pinned wheels (requirements.txt)"
     "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$MO2MO_ROOT/requirements.txt"
     _mo2mo_mark requirements "$req_hash"
-    rm -f "$VENV/.stamp-msgs"  # new wheels: rebuild the interfaces against them
+    rm -f "$VENV/.stamp-msgs" "$VENV/.stamp-tf2_msgs"  # new wheels: rebuild the interfaces against them
   fi
 
-  local msg_hash
-  msg_hash=$(_mo2mo_hash $(cd "$MO2MO_ROOT" && find mo2mo_msgs -type f | sort))
-  if _mo2mo_stale msgs "$msg_hash"; then
-    _mo2mo_log "building mo2mo_msgs (mo2mo_msgs/) with CMake"
-    local build="$MO2MO_ROOT/build/mo2mo_msgs"
-    rm -rf "$build" && mkdir -p "$build"
-    (
-      cd "$build"
-      export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
-      cmake "$MO2MO_ROOT/mo2mo_msgs" \
-        -DCMAKE_INSTALL_PREFIX="$VENV" \
-        -DPython3_EXECUTABLE="$VENV/bin/python" \
-        -DBUILD_TESTING=OFF \
-        -DCMAKE_PROJECT_INCLUDE="$MO2MO_ROOT/mo2mo_msgs/cmake/drop_missing_imported_includes.cmake" \
-        > configure.log 2>&1 || { cat configure.log >&2; exit 1; }
-      cmake --build . -j "$(nproc)" > build.log 2>&1 || { tail -50 build.log >&2; exit 1; }
-      cmake --install . > install.log 2>&1 || { cat install.log >&2; exit 1; }
-    )
-    _mo2mo_mark msgs "$msg_hash"
-  fi
+  # the interfaces, each built with CMake into the venv: mo2mo_msgs, and tf2_msgs' TFMessage
+  # (vendor/tf2_msgs: no tf2_msgs wheel exists; its COLCON_IGNORE keeps a workspace's colcon,
+  # rosdep and bloom off it, so a ROS install uses its own tf2_msgs)
+  _mo2mo_interfaces msgs mo2mo_msgs
+  _mo2mo_interfaces tf2_msgs vendor/tf2_msgs
 
   # a colcon workspace holding this repository must not take build/'s generated setup.py for a package
   mkdir -p "$MO2MO_ROOT/build" && touch "$MO2MO_ROOT/build/COLCON_IGNORE"
