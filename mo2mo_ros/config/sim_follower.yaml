@@ -20,4 +20,8 @@
     encoder_noise: 2.0e-7        # [m]
     force_noise: 0.02            # [N]
     sensor_seed: 2               # independent of the leader's (1)
+    # TF and the robot description (robot_description: the installed urdf/brush_robot.urdf, latched)
+    base_position: [0.0, 0.0, 0.0]    # [m] where it stands: world -> follower/base_link on /tf_static
+    world_frame: world           # parent of <namespace>/base_link
+    tf_divisor: 10               # the moving joints on /tf every 10th state (100 Hz at 1 ms), its stamp
     use_sim_time: false

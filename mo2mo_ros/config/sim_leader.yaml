@@ -18,4 +18,8 @@
     encoder_noise: 2.0e-7        # [m] rms white noise added before quantisation
     force_noise: 0.02            # [N] rms white noise on each force component
     sensor_seed: 1               # noise seed (follower: 2), so runs repeat exactly
+    # TF and the robot description (robot_description: the installed urdf/brush_robot.urdf, latched)
+    base_position: [0.0, 0.3, 0.0]    # [m] where it stands: world -> leader/base_link on /tf_static (beside the follower)
+    world_frame: world           # parent of <namespace>/base_link
+    tf_divisor: 10               # the moving joints on /tf every 10th state (100 Hz at 1 ms), its stamp
     use_sim_time: false

@@ -20,3 +20,16 @@ def config_dir() -> Path:
         return Path(get_package_share_directory('mo2mo_ros')) / 'config'
     except Exception:  # noqa: BLE001 - no ament index: fall back to the prefix's share/
         return Path(sys.prefix) / 'share' / 'mo2mo_ros' / 'config'
+
+
+def urdf_path() -> Path:
+    """The robot's URDF (urdf/brush_robot.urdf): the installed share/mo2mo_ros/urdf/ (the ament
+    index's), else the source tree's."""
+    try:  # installed with colcon / ament (setup.sh links the source's urdf/ there)
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory('mo2mo_ros')) / 'urdf' / 'brush_robot.urdf'
+        if installed.is_file():
+            return installed
+    except Exception:  # noqa: BLE001 - no ament index: the source tree's
+        pass
+    return Path(__file__).resolve().parents[2] / 'urdf' / 'brush_robot.urdf'

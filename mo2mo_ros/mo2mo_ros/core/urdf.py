@@ -142,11 +142,16 @@ def _joint(model: mujoco.MjModel, b: int, parent: str, child: str) -> list[str]:
     return lines + ['  </joint>']
 
 
+def link_names(model: mujoco.MjModel) -> list[str]:
+    """The URDF link name of each MJCF body (the world body is BASE_LINK); sites keep theirs."""
+    return [BASE_LINK] + [model.body(b).name or f'body{b}' for b in range(1, model.nbody)]
+
+
 def generate_urdf(model_path: str | None = None) -> str:
     """The URDF text of an MJCF model (default: the brush robot)."""
     path = model_path or default_model_path()
     model = mujoco.MjModel.from_xml_path(str(path))
-    names = [BASE_LINK] + [model.body(b).name or f'body{b}' for b in range(1, model.nbody)]
+    names = link_names(model)
     lines = ['<?xml version="1.0"?>',
              f'<!-- Generated from {Path(path).name} by `generate_urdf` (mo2mo_ros.core.urdf): '
              'do not edit; regenerate. -->',

@@ -31,6 +31,10 @@ CONTROL_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 # Status topics: the last message reaches late subscribers (subscribe with the same profile).
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# tf2's: /tf as tf2_ros.TransformBroadcaster (reliable, volatile, depth 100), /tf_static as its
+# StaticTransformBroadcaster (reliable, transient_local, depth 1: late listeners get it)
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+TF_STATIC_QOS = LATCHED_QOS
 # Timers of watchdogs, stall checks and bounded waits: the wall clock, never sim time.
 STEADY_CLOCK = RosClock(clock_type=ClockType.STEADY_TIME)
 

@@ -8,6 +8,8 @@ Topics (relative names: run it in the /leader or /follower namespace, or remap):
   joint_states    sensor_msgs/JointState         the state as standard interfaces (below)
   external_wrench geometry_msgs/WrenchStamped     the state's external force (below)
   /diagnostics    diagnostic_msgs/DiagnosticArray once a second (below)
+  robot_description std_msgs/String         the installed URDF, latched (below)
+  /tf, /tf_static   tf2_msgs/TFMessage      the robot's frames, prefixed '<namespace>/' (below)
 Services: ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool), ~/step (mo2mo_msgs/StepSimulation)
 
 Lockstep: the state for period k (stamped t_k) is published, then physics advances one control
@@ -46,6 +48,16 @@ URDF's tip link, prefixed with the namespace, e.g. leader/tip, as robot_state_pu
 frame_prefix leader/ names it; axes those of base_link: the gantry does not rotate). Each is
 built and sent only while it has a subscriber.
 
+TF, as robot_state_publisher with frame_prefix '<namespace>/' would send it from the URDF (so a
+robot_state_publisher is not needed, and must not run beside it): robot_description is the
+installed urdf/brush_robot.urdf (latched: transient_local, depth 1); /tf_static (latched) holds
+world_frame -> <namespace>/base_link at base_position (where the robot stands; the leader
+beside the follower by default) and the URDF's fixed joints (z_carriage -> tip); /tf the moving
+joints x, y, z (base_link -> x_carriage -> y_carriage -> z_carriage) at the state's position,
+every tf_divisor-th period, stamped with that state's stamp (sim time), while /tf has a
+subscriber. The chain world -> <namespace>/tip is base_position + the state's position. A loop
+owner (robot_loop, driven) publishes the state itself and sends no /tf yet.
+
 Diagnostics (nodes/diagnostics.py), '<namespace>/sim_robot: lockstep loop' (or 'real-time
 loop'): periods/s, real-time factor, the counts of non-finite inputs (ERROR in the second they
 happen), hand forces beyond the sensor's range (ERROR, likewise), clamped commands (WARN: the
@@ -65,21 +77,26 @@ import math
 import threading
 import time
 
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TransformStamped, WrenchStamped
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
+from tf2_msgs.msg import TFMessage
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
 from mo2mo_ros.core.control import CONTROL_PERIOD
+from mo2mo_ros.core.frames import robot_frames
+from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.core.robot import MujocoRobot
 from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
-from mo2mo_ros.core.urdf import TOOL_FRAME
-from mo2mo_ros.nodes.common import (CONTROL_QOS, STEADY_CLOCK, ReusedClock, ReusedRobotState,
-                                    run_node, time_to_ns)
+from mo2mo_ros.core.urdf import BASE_LINK, TOOL_FRAME
+from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, TF_QOS,
+                                    TF_STATIC_QOS, ReusedClock, ReusedRobotState, run_node,
+                                    time_to_ns)
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
 
@@ -87,6 +104,14 @@ from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
 #: [N] ceiling of max_hand_force (the hand force sensor's range): a human hand on a brush robot
 #: pushes a few N, and the actuators' own limit is 60 N
 MAX_HAND_FORCE_CEILING = 100.0
+
+#: [m] default base_position by role: side by side on the desk, the leader 0.3 m beside the
+#: follower in y (their workspaces are 0.24 m wide), not both at the world origin
+BASE_POSITIONS = {'leader': (0.0, 0.3, 0.0), 'follower': (0.0, 0.0, 0.0)}
+#: [m] bound of each base_position element
+MAX_BASE_OFFSET = 10.0
+#: a tf2 frame id: no leading '/', no spaces
+FRAME_PATTERN = r'[A-Za-z0-9_][A-Za-z0-9_./\-]*'
 
 ROLE = Param('role', 'follower', 'which robot this is: the leader takes the hand wrench, the '
              'follower writes on the paper', choices=('leader', 'follower'))
@@ -139,6 +164,14 @@ def parameters(role: str) -> list[Param]:
               'a force to act on again', **positive),
         Param('max_step_periods', 100000, '~/step refuses more periods than this', 'periods', low=1,
               live=True),
+        Param('base_position', list(BASE_POSITIONS[role]), "where the robot stands: the static "
+              "transform world_frame -> <namespace>/base_link (the gantry's base, not rotated)", 'm',
+              length=3, low=-MAX_BASE_OFFSET, high=MAX_BASE_OFFSET, elements=('x', 'y', 'z'),
+              allowed_note='a robot on a desk'),
+        Param('world_frame', 'world', 'the fixed frame the robot stands in (the parent of '
+              '<namespace>/base_link on /tf_static)', pattern=FRAME_PATTERN),
+        Param('tf_divisor', 10, "send the moving joints on /tf every this many periods (1: every "
+              "state), stamped with that period's state", 'periods', low=1),
     ]
 
 
@@ -215,9 +248,11 @@ class SimRobotNode(Node):
                                        effort=[0.0] * model.njnt)
         self._wrench = WrenchStamped()
         namespace = self.get_namespace().strip('/')
+        self.frame_prefix = f'{namespace}/' if namespace else ''   # robot_state_publisher's
         model.site(TOOL_FRAME)   # the tool frame is the model's (KeyError otherwise)
-        self._wrench.header.frame_id = f'{namespace}/{TOOL_FRAME}' if namespace else TOOL_FRAME
+        self._wrench.header.frame_id = self.frame_prefix + TOOL_FRAME
         self._standard_stamp = None   # the stamp they were last sent for
+        self._start_tf(model, values)
         self.command_sub = None if driven else self.create_subscription(
             RobotCommand, 'command', self.on_command, CONTROL_QOS)
         self.hand_sub = (self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand,
@@ -398,8 +433,65 @@ class SimRobotNode(Node):
             self.clock_pub.publish(self._clock_msg.fill(self.stamp_ns))
         self.last_publish_wall = time.monotonic()
 
+    def _start_tf(self, model, values) -> None:
+        """robot_description (latched, the installed URDF), the fixed frames on /tf_static
+        (latched: world -> base_link where the robot stands, and the URDF's fixed joints) and the
+        moving joints' transforms, sent on /tf by publish_standard."""
+        path = urdf_path()
+        try:
+            description = path.read_text()
+        except OSError as error:
+            raise ParameterError(f'{self.get_fully_qualified_name()}: cannot read the robot '
+                                 f'description {path}: {error}') from None
+        self.tf_divisor = values['tf_divisor']
+        self.world_frame = values['world_frame']
+        self.base_position = values['base_position']
+        self.description_pub = self.create_publisher(String, 'robot_description', LATCHED_QOS)
+        self.description_pub.publish(String(data=description))
+        fixed, self.moving_frames = robot_frames(model)
+        prefix = self.frame_prefix
+        placement = TransformStamped()
+        placement.header.frame_id, placement.child_frame_id = self.world_frame, prefix + BASE_LINK
+        t = placement.transform.translation
+        t.x, t.y, t.z = (float(v) for v in self.base_position)
+        placement.transform.rotation.w = 1.0
+        statics = [placement]
+        for frame in fixed:
+            statics.append(self._transform(prefix + frame.parent, prefix + frame.child,
+                                           *frame.at(0.0)))
+        self.tf_static_pub = self.create_publisher(TFMessage, '/tf_static', TF_STATIC_QOS)
+        self.tf_static_pub.publish(TFMessage(transforms=statics))
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
+        self._tf = TFMessage(transforms=[
+            self._transform(prefix + f.parent, prefix + f.child, *f.at(0.0))
+            for f in self.moving_frames])
+
+    @staticmethod
+    def _transform(parent, child, translation, rotation) -> TransformStamped:
+        msg = TransformStamped()
+        msg.header.frame_id, msg.child_frame_id = parent, child
+        t, r = msg.transform.translation, msg.transform.rotation
+        t.x, t.y, t.z = translation
+        r.x, r.y, r.z, r.w = rotation
+        return msg
+
+    def publish_tf(self, position) -> None:
+        """The moving joints at the state's position, stamped with the state's stamp, every
+        tf_divisor-th period, while /tf has a subscriber."""
+        if (self.stamp_ns // self.period_ns) % self.tf_divisor or not self.tf_pub.get_subscription_count():
+            return
+        sec, nanosec = divmod(self.stamp_ns, 1_000_000_000)
+        for frame, msg in zip(self.moving_frames, self._tf.transforms):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            translation, rotation = frame.at(float(position[frame.joint]))
+            t, r = msg.transform.translation, msg.transform.rotation
+            t.x, t.y, t.z = translation
+            r.x, r.y, r.z, r.w = rotation
+        self.tf_pub.publish(self._tf)
+
     def publish_standard(self, position, velocity, force) -> None:
-        """The state as JointState and WrenchStamped, each only while it has a subscriber."""
+        """The state as JointState, WrenchStamped and TF, each only while it has a subscriber."""
+        self.publish_tf(position)
         if self.joint_state_pub.get_subscription_count():
             msg = self._joint_state
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self.stamp_ns, 1_000_000_000)
