@@ -13,6 +13,10 @@
       - motion/follower
       - motion/virtual_leader
       - /clock
+      - /tf                           # the robots' moving joints (sim_robot, tf_divisor)
+      - /tf_static                    # where each robot stands, fixed joints (latched)
+      - leader/robot_description      # the URDF (latched): Foxglove's 3D panel, RViz
+      - follower/robot_description
     topic_regex: ""                   # also record topics fully matching this (e.g. "/sim/.*")
     exclude_regex: ""                 # never record topics fully matching this
     start_on_launch: false            # record at once into bag_name, labels from custom_data

@@ -14,12 +14,14 @@ from tf2_msgs.msg import TFMessage
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StartRecording, StopRecording
+from mo2mo_ros.core.frames import robot_frames
 from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.nodes.common import LATCHED_QOS
 from mo2mo_ros.nodes.params import ParameterError
 from mo2mo_ros.nodes.recorder import RecorderNode
+from mo2mo_ros.nodes.robot_loop import compose_loop
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
-from mo2mo_ros.testing import wait_until
+from mo2mo_ros.testing import GraphWatch, wait_until
 
 NS = 'tftest/follower'              # a namespace of its own: frames tftest/follower/...
 BASE = [0.5, -0.25, 0.125]          # where this robot stands in the world
@@ -177,3 +179,40 @@ def test_placement_and_tf_parameters_are_checked(ros, name, value, says):
     with pytest.raises(ParameterError) as refused:
         sim(ros, **{name: value})
     assert name in str(refused.value) and says in str(refused.value), str(refused.value)
+
+
+def test_the_composed_robot_loop_sends_the_same_tf(ros, request):
+    """robot_loop owns both sims (driven): it sends their /tf with the states it publishes."""
+    nodes = ros.add_nodes(compose_loop(ros.context, overrides={'robot_loop': {}}))
+    sims = {node.role: node for node in nodes if isinstance(node, SimRobotNode)}
+    probe = ros.node('loop_tf_probe')
+    states, tf = {}, []
+    for role in sims:
+        probe.create_subscription(RobotState, f'/{role}/state', lambda m, role=role: states.setdefault(
+            (role, stamp_ns(m.header)), m), 10000)
+    probe.create_subscription(TFMessage, '/tf', tf.append, 10000)
+    loop = nodes[-1].loop.start()
+    request.addfinalizer(loop.stop)   # before the harness destroys the nodes
+    GraphWatch(probe).wait_ready(60)
+    divisor = sims['follower'].tf_divisor
+    wait_until(lambda: sum(m.transforms[0].child_frame_id.startswith(r + '/') for m in tf
+                           for r in sims) >= 20, 60, what='/tf of both robots from the loop')
+    loop.stop()
+    statics = {r: [t for f in robot_frames(s.robot.model)[0]
+                   for t in [SimRobotNode._transform(f'{r}/{f.parent}', f'{r}/{f.child}', *f.at(0.0))]]
+               for r, s in sims.items()}
+    checked = set()
+    for msg in list(tf):
+        role = msg.transforms[0].child_frame_id.split('/')[0]
+        stamp = stamp_ns(msg.transforms[0].header)
+        assert (stamp // PERIOD_NS) % divisor == 0
+        if (role, stamp) not in states:
+            continue   # the loop outruns this probe: what it took must match, not all of it
+        placement = SimRobotNode._transform('world', f'{role}/base_link',
+                                            tuple(sims[role].base_position), (0.0, 0.0, 0.0, 1.0))
+        tip, _ = chain([placement, *statics[role], *msg.transforms], f'{role}/tip')
+        np.testing.assert_allclose(tip[:3, 3], np.add(sims[role].base_position,
+                                                      states[role, stamp].position), atol=1e-12)
+        checked.add(role)
+    assert checked == {'leader', 'follower'}
+    assert sims['leader'].base_position != sims['follower'].base_position   # not both at the origin

@@ -65,11 +65,14 @@ from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
 
 #: Relative names are the recorder's namespace's (its robot pair's: -r __ns:=/pair2 records
-#: /pair2/leader/state); /clock is global.
+#: /pair2/leader/state); /clock, /tf and /tf_static are global. TF and the robots' descriptions
+#: make the bag alone show both robots moving (Foxglove's 3D panel, RViz over a bag replay).
 DEFAULT_TOPICS = [robot_topic('leader', 'state'), robot_topic('follower', 'state'),
                   robot_topic('leader', 'command'), robot_topic('follower', 'command'),
                   robot_topic('leader', 'hand_wrench'), motion_topic('leader'),
-                  motion_topic('follower'), motion_topic('virtual_leader'), '/clock']
+                  motion_topic('follower'), motion_topic('virtual_leader'), '/clock',
+                  '/tf', '/tf_static', robot_topic('leader', 'robot_description'),
+                  robot_topic('follower', 'robot_description')]
 _BAG_NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.\-]*')  # fullmatch: 'ok\n' is refused
 
 

@@ -14,7 +14,7 @@ in one process, but the control links are not topics: one thread runs, per contr
 with one period (control_period, config/control_period.yaml, which every node reads; a node
 given another is refused at start) and no DDS inside. Every sample is still published with the
 topics and stamps the separate nodes use (/<role>/state, /<role>/command, /motion/*,
-/<role>/joint_states, /<role>/external_wrench, /leader/hand_wrench, /clock) for the recorder and
+/<role>/joint_states, /<role>/external_wrench, /tf, /leader/hand_wrench, /clock) for the recorder and
 other observers, as serialized bytes
 (nodes/raw_messages.py), after the period's write: in lockstep right away, in real time in the
 period's slack (the loop never waits for DDS; a backlog is carried to the next period and counted).
@@ -41,6 +41,7 @@ import time
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 
 from mo2mo_ros.core import paths
 from mo2mo_ros.core.control import ROLES, VIRTUAL_LEADER
@@ -168,7 +169,7 @@ class RobotLoop:
         self.work = deque(maxlen=100_000)       # [s] read -> write of each period
         self._subscribed_check = 0
         self._republished = -math.inf
-        self._standard = {r: (False, False) for r in sims}
+        self._standard = {r: (False, False, False) for r in sims}
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name='robot_loop', daemon=True)
         self.error: BaseException | None = None
@@ -342,10 +343,13 @@ class RobotLoop:
         if self._subscribed_check <= 0:
             self._subscribed_check = 100
             self._standard = {r: (s.joint_state_pub.get_subscription_count() > 0,
-                                  s.wrench_pub.get_subscription_count() > 0)
+                                  s.wrench_pub.get_subscription_count() > 0,
+                                  s.tf_pub.get_subscription_count() > 0)
                               for r, s in self.sims.items()}
         self._subscribed_check -= role == 'follower'
-        joints, wrench = self._standard[role]
+        joints, wrench, tf = self._standard[role]
+        if tf and (msg := sim.tf_message(stamp, reading.position)) is not None:
+            outbox.put(sim.tf_pub, serialize_message(msg))
         if joints:
             outbox.put(sim.joint_state_pub, self.raw_joints[role].pack(
                 stamp, reading.position, reading.velocity, effort))

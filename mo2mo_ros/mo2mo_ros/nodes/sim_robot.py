@@ -56,7 +56,7 @@ beside the follower by default) and the URDF's fixed joints (z_carriage -> tip);
 joints x, y, z (base_link -> x_carriage -> y_carriage -> z_carriage) at the state's position,
 every tf_divisor-th period, stamped with that state's stamp (sim time), while /tf has a
 subscriber. The chain world -> <namespace>/tip is base_position + the state's position. A loop
-owner (robot_loop, driven) publishes the state itself and sends no /tf yet.
+owner (robot_loop, driven) sends the same /tf with the states it publishes (tf_message()).
 
 Diagnostics (nodes/diagnostics.py), '<namespace>/sim_robot: lockstep loop' (or 'real-time
 loop'): periods/s, real-time factor, the counts of non-finite inputs (ERROR in the second they
@@ -475,19 +475,26 @@ class SimRobotNode(Node):
         r.x, r.y, r.z, r.w = rotation
         return msg
 
-    def publish_tf(self, position) -> None:
-        """The moving joints at the state's position, stamped with the state's stamp, every
-        tf_divisor-th period, while /tf has a subscriber."""
-        if (self.stamp_ns // self.period_ns) % self.tf_divisor or not self.tf_pub.get_subscription_count():
-            return
-        sec, nanosec = divmod(self.stamp_ns, 1_000_000_000)
+    def tf_message(self, stamp_ns: int, position) -> TFMessage | None:
+        """The moving joints at the state's position, stamped with the state's stamp, on every
+        tf_divisor-th period (None on the others); one message, refilled."""
+        if (stamp_ns // self.period_ns) % self.tf_divisor:
+            return None
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         for frame, msg in zip(self.moving_frames, self._tf.transforms):
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
             translation, rotation = frame.at(float(position[frame.joint]))
             t, r = msg.transform.translation, msg.transform.rotation
             t.x, t.y, t.z = translation
             r.x, r.y, r.z, r.w = rotation
-        self.tf_pub.publish(self._tf)
+        return self._tf
+
+    def publish_tf(self, position) -> None:
+        """tf_message() on /tf, while it has a subscriber."""
+        if self.tf_pub.get_subscription_count():
+            msg = self.tf_message(self.stamp_ns, position)
+            if msg is not None:
+                self.tf_pub.publish(msg)
 
     def publish_standard(self, position, velocity, force) -> None:
         """The state as JointState, WrenchStamped and TF, each only while it has a subscriber."""
