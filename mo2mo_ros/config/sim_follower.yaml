@@ -23,5 +23,6 @@
     # TF and the robot description (robot_description: the installed urdf/brush_robot.urdf, latched)
     base_position: [0.0, 0.0, 0.0]    # [m] where it stands: world -> follower/base_link on /tf_static
     world_frame: world           # parent of <namespace>/base_link
+    description_prefixed: true   # robot_description's links named <namespace>/<link>, as the TF frames (false: the file as installed)
     tf_divisor: 10               # the moving joints on /tf every 10th state (100 Hz at 1 ms), its stamp
     use_sim_time: false

@@ -21,5 +21,6 @@
     # TF and the robot description (robot_description: the installed urdf/brush_robot.urdf, latched)
     base_position: [0.0, 0.3, 0.0]    # [m] where it stands: world -> leader/base_link on /tf_static (beside the follower)
     world_frame: world           # parent of <namespace>/base_link
+    description_prefixed: true   # robot_description's links named <namespace>/<link>, as the TF frames (false: the file as installed)
     tf_divisor: 10               # the moving joints on /tf every 10th state (100 Hz at 1 ms), its stamp
     use_sim_time: false

@@ -4,6 +4,7 @@ robot_description (latched: a late subscriber gets the installed URDF), /tf_stat
 the state's stamps); the chain world -> <ns>/tip is where the state says the tip is; the real
 recorder writes them to an MCAP bag that rosbags reads back."""
 from pathlib import Path
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.core.frames import robot_frames
 from mo2mo_ros.core.paths import urdf_path
+from mo2mo_ros.core.urdf import prefixed
 from mo2mo_ros.nodes.common import LATCHED_QOS
 from mo2mo_ros.nodes.params import ParameterError
 from mo2mo_ros.nodes.recorder import RecorderNode
@@ -97,11 +99,18 @@ def test_tf_chain_is_the_state_and_the_description_is_latched(ros):
     late.create_subscription(String, f'/{NS}/robot_description', descriptions.append, LATCHED_QOS)
     late.create_subscription(TFMessage, '/tf_static', statics.append, LATCHED_QOS)
     wait_until(lambda: descriptions and statics, 10, what='the latched robot_description and /tf_static')
-    assert descriptions[0].data == urdf_path().read_text()
-    assert '<robot name="brush_robot">' in descriptions[0].data
+    assert descriptions[0].data == prefixed(urdf_path().read_text(), NS + '/')
     fixed = [t for m in statics for t in m.transforms]
     assert {(t.header.frame_id, t.child_frame_id) for t in fixed} == {
         ('world', f'{NS}/base_link'), (f'{NS}/z_carriage', f'{NS}/tip')}
+    # the description's links are the TF frames (description_prefixed): a viewer matches them
+    robot = ET.fromstring(descriptions[0].data)
+    links = {link.get('name') for link in robot.findall('link')}
+    frames = {t.child_frame_id for m in [*statics, *tf] for t in m.transforms
+              if t.child_frame_id.startswith(NS + '/')}
+    assert links == frames == {f'{NS}/{name}' for name in
+                               ('base_link', 'x_carriage', 'y_carriage', 'z_carriage', 'tip')}
+    assert {j.find('child').get('link') for j in robot.findall('joint')} == links - {f'{NS}/base_link'}
 
     ours = [m for m in tf if m.transforms[0].child_frame_id.startswith(NS + '/')]
     stamps = [stamp_ns(m.transforms[0].header) for m in ours]
@@ -122,7 +131,7 @@ def test_tf_chain_is_the_state_and_the_description_is_latched(ros):
 
 
 def test_a_recorded_bag_holds_tf_stamped_as_the_states_and_the_description(ros, tmp_path):
-    robot = sim(ros, tf_divisor=2)
+    robot = sim(ros, tf_divisor=2, description_prefixed=False)
     recorder = ros.add(RecorderNode, parameter_overrides=[Parameter(k, value=v) for k, v in dict(
         output_dir=str(tmp_path), graph_scan_period=0.1, flush_period=0.2,
         topics=[f'{NS}/state', '/tf', '/tf_static', f'{NS}/robot_description']).items()])
@@ -152,7 +161,8 @@ def test_a_recorded_bag_holds_tf_stamped_as_the_states_and_the_description(ros, 
         types = {c.topic: c.msgtype for c in reader.connections}
     assert types['/tf'] == types['/tf_static'] == 'tf2_msgs/msg/TFMessage'
     assert types[f'/{NS}/robot_description'] == 'std_msgs/msg/String'
-    # published before the recording began: in the bag all the same (latched)
+    # published before the recording began: in the bag all the same (latched); the file as
+    # installed (description_prefixed false: robot_state_publisher's frame_prefix convention)
     assert [m.data for m in got[f'/{NS}/robot_description']] == [urdf_path().read_text()]
     fixed = [t for m in got['/tf_static'] for t in m.transforms]
     placement = [t for t in fixed if t.child_frame_id == f'{NS}/base_link']

@@ -19,8 +19,9 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+import re
 import sys
-from xml.sax.saxutils import quoteattr
+from xml.sax.saxutils import quoteattr, unescape
 
 import mujoco
 import numpy as np
@@ -140,6 +141,15 @@ def _joint(model: mujoco.MjModel, b: int, parent: str, child: str) -> list[str]:
     lines.append(f'    <dynamics damping="{_num(model.dof_damping[dof])}" '
                  f'friction="{_num(model.dof_frictionloss[dof])}"/>')
     return lines + ['  </joint>']
+
+
+def prefixed(urdf: str, prefix: str) -> str:
+    """The URDF with every link name (and the joints' parent and child links) prefixed, as TF's
+    frames are by robot_state_publisher's frame_prefix; joint names stay (JointState's)."""
+    if not prefix:
+        return urdf
+    return re.sub(r'(<link name=|<parent link=|<child link=)"([^"]*)"',
+                  lambda m: f'{m.group(1)}{quoteattr(prefix + unescape(m.group(2)))}', urdf)
 
 
 def link_names(model: mujoco.MjModel) -> list[str]:

@@ -50,7 +50,8 @@ built and sent only while it has a subscriber.
 
 TF, as robot_state_publisher with frame_prefix '<namespace>/' would send it from the URDF (so a
 robot_state_publisher is not needed, and must not run beside it): robot_description is the
-installed urdf/brush_robot.urdf (latched: transient_local, depth 1); /tf_static (latched) holds
+installed urdf/brush_robot.urdf (latched: transient_local, depth 1), its link names prefixed as
+the frames are unless description_prefixed is false; /tf_static (latched) holds
 world_frame -> <namespace>/base_link at base_position (where the robot stands; the leader
 beside the follower by default) and the URDF's fixed joints (z_carriage -> tip); /tf the moving
 joints x, y, z (base_link -> x_carriage -> y_carriage -> z_carriage) at the state's position,
@@ -93,7 +94,7 @@ from mo2mo_ros.core.frames import robot_frames
 from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.core.robot import MujocoRobot
 from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
-from mo2mo_ros.core.urdf import BASE_LINK, TOOL_FRAME
+from mo2mo_ros.core.urdf import BASE_LINK, TOOL_FRAME, prefixed
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, TF_QOS,
                                     TF_STATIC_QOS, ReusedClock, ReusedRobotState, run_node,
                                     time_to_ns)
@@ -170,6 +171,11 @@ def parameters(role: str) -> list[Param]:
               allowed_note='a robot on a desk'),
         Param('world_frame', 'world', 'the fixed frame the robot stands in (the parent of '
               '<namespace>/base_link on /tf_static)', pattern=FRAME_PATTERN),
+        Param('description_prefixed', True, "robot_description's link names carry the frame "
+              "prefix '<namespace>/' as the TF frames do (viewers without a TF prefix setting, "
+              'such as Foxglove\'s 3D panel, and tools that look links up in TF match them); '
+              'false: the installed URDF unchanged (robot_state_publisher\'s frame_prefix '
+              "convention: RViz's RobotModel with TF Prefix <namespace>)"),
         Param('tf_divisor', 10, "send the moving joints on /tf every this many periods (1: every "
               "state), stamped with that period's state", 'periods', low=1),
     ]
@@ -447,6 +453,8 @@ class SimRobotNode(Node):
         self.world_frame = values['world_frame']
         self.base_position = values['base_position']
         self.description_pub = self.create_publisher(String, 'robot_description', LATCHED_QOS)
+        if values['description_prefixed']:
+            description = prefixed(description, self.frame_prefix)
         self.description_pub.publish(String(data=description))
         fixed, self.moving_frames = robot_frames(model)
         prefix = self.frame_prefix
