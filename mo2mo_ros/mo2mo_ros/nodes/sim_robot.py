@@ -499,10 +499,9 @@ class SimRobotNode(Node):
 
     def publish_tf(self, position) -> None:
         """tf_message() on /tf, while it has a subscriber."""
-        if self.tf_pub.get_subscription_count():
-            msg = self.tf_message(self.stamp_ns, position)
-            if msg is not None:
-                self.tf_pub.publish(msg)
+        if (self.stamp_ns // self.period_ns) % self.tf_divisor == 0 \
+                and self.tf_pub.get_subscription_count():
+            self.tf_pub.publish(self.tf_message(self.stamp_ns, position))
 
     def publish_standard(self, position, velocity, force) -> None:
         """The state as JointState, WrenchStamped and TF, each only while it has a subscriber."""
