@@ -19,8 +19,9 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+import re
 import sys
-from xml.sax.saxutils import quoteattr
+from xml.sax.saxutils import quoteattr, unescape
 
 import mujoco
 import numpy as np
@@ -142,11 +143,25 @@ def _joint(model: mujoco.MjModel, b: int, parent: str, child: str) -> list[str]:
     return lines + ['  </joint>']
 
 
+def prefixed(urdf: str, prefix: str) -> str:
+    """The URDF with every link name (and the joints' parent and child links) prefixed, as TF's
+    frames are by robot_state_publisher's frame_prefix; joint names stay (JointState's)."""
+    if not prefix:
+        return urdf
+    return re.sub(r'(<link name=|<parent link=|<child link=)"([^"]*)"',
+                  lambda m: f'{m.group(1)}{quoteattr(prefix + unescape(m.group(2)))}', urdf)
+
+
+def link_names(model: mujoco.MjModel) -> list[str]:
+    """The URDF link name of each MJCF body (the world body is BASE_LINK); sites keep theirs."""
+    return [BASE_LINK] + [model.body(b).name or f'body{b}' for b in range(1, model.nbody)]
+
+
 def generate_urdf(model_path: str | None = None) -> str:
     """The URDF text of an MJCF model (default: the brush robot)."""
     path = model_path or default_model_path()
     model = mujoco.MjModel.from_xml_path(str(path))
-    names = [BASE_LINK] + [model.body(b).name or f'body{b}' for b in range(1, model.nbody)]
+    names = link_names(model)
     lines = ['<?xml version="1.0"?>',
              f'<!-- Generated from {Path(path).name} by `generate_urdf` (mo2mo_ros.core.urdf): '
              'do not edit; regenerate. -->',
