@@ -191,14 +191,24 @@ def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
         encoding='utf-8')
     out = tmp_path / 'transfer'
     command = [sys.executable, '-m', 'mo2mo_ros.tools.transfer', '--output-dir', str(out),
-               '--evaluation-config', str(evaluation), '--model', str(tmp_path / 'none')]
+               '--evaluation-config', str(evaluation)]
+    # a --model that is not there is refused before anything starts
+    missing = subprocess.run(command + ['--model', str(tmp_path / 'none')], capture_output=True,
+                             text=True, timeout=600)
+    assert missing.returncode == 2 and 'none' in missing.stdout and 'graph' not in missing.stdout
     run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = queue.Queue()
     threading.Thread(target=lambda: [lines.put(line) for line in run.stdout], daemon=True).start()
-    seen = []
+    seen, waited = [], 0
     try:
         while not any('graph ready' in line for line in seen):
-            seen.append(lines.get(timeout=600))   # bring-up on a busy machine: a hang guard
+            try:
+                seen.append(lines.get(timeout=1))
+            except queue.Empty:   # bring-up on a busy machine: 600 s is a hang guard
+                assert run.poll() is None, 'transfer ended before its graph was ready:\n' + \
+                    ''.join(seen)
+                waited += 1
+                assert waited < 600, ''.join(seen)
         children = _children(run.pid)
         assert len(children) == 3, seen                   # motion_copy_system, recorder, translator
         run.send_signal(signal.SIGINT)
