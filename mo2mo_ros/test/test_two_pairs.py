@@ -20,7 +20,9 @@ from mo2mo_ros.tools.processes import NodeProcess
 
 # namespace -> (character, seed): different strokes, so that a pair writing the other's shows
 PAIRS = {'/': ('ju', 1), '/pair2': ('dai', 2)}
-GLOBAL = {'/clock', '/rosout', '/parameter_events', '/diagnostics'}
+# one of each for the whole system; /tf and /tf_static are one tree whose frames carry the
+# pair's namespace (<ns>/base_link ...), as robot_state_publisher's frame_prefix does
+GLOBAL = {'/clock', '/rosout', '/parameter_events', '/diagnostics', '/tf', '/tf_static'}
 
 
 def name(namespace: str, relative: str) -> str:
