@@ -105,15 +105,17 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
     if config.timeline == 'expert':
         pace = gaussian_smoothed(merged[:, PACE_CHANNEL] * PACE_SCALE,
                                  config.pace_smoothing_s * config.sample_rate_hz)
-        path = physical[:, :2].copy()
-        physical = retime(np.column_stack([physical, arc_length(path)]), pace,
-                          config.sample_rate_hz)
-        if config.path_speed_smoothing_s > 0:   # exact where the brush touches down or lifts
-            touching = ShapeMap.on_paper(physical)
+        if config.path_speed_smoothing_s > 0:   # the arc length replayed with the rest
+            path = physical[:, :2].copy()
+            physical = retime(np.column_stack([physical, arc_length(path)]), pace,
+                              config.sample_rate_hz)
+            touching = ShapeMap.on_paper(physical)   # exact where the brush touches down or lifts
             physical[:, :2] = along_path(path, physical[:, -1],
                                          config.path_speed_smoothing_s * config.sample_rate_hz,
                                          np.flatnonzero(np.diff(touching.astype(int))) + 1)
-        physical = physical[:, :-1]
+            physical = physical[:, :-1]
+        else:
+            physical = retime(physical, pace, config.sample_rate_hz)
     if normaliser.lateral_force is not None:   # config.lateral_force 'dynamics'
         physical = normaliser.lateral_force.apply(physical, config.sample_rate_hz)
     if config.timeline == 'expert':
