@@ -131,7 +131,9 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     assert trial['counterpart'] == 'counterpart_non-expert_u4e00_1001_1'
     for name in (GENERATED, COPIED, FLOOR, FLOOR_AS_WRITTEN):
         assert np.all(np.isfinite(list(trial['ratios'][name].values()))), name
-    assert max(trial['ratios'][FLOOR][a] for a in ('x', 'y')) < 1.0   # an expert of this task
+    # an expert of this task is closer than the non-expert along 一's one horizontal stroke and in
+    # pressure; across it (y) both differ by jitter alone (y 1.17 and 1.24 in two runs, < 1 in others)
+    assert max(trial['ratios'][FLOOR][a] for a in ('x', 'z', 'fz')) < 1.0, trial['ratios'][FLOOR]
     assert set(paired['held_out_gap'][GENERATED]) == {'x', 'y', 'z', 'fx', 'fy', 'fz'}
     report = (out / 'transfer_report.md').read_text(encoding='utf-8')
     assert '## Paired reference' in report and '**gap closed, generated**' in report
