@@ -297,6 +297,24 @@ def test_recover_truncated_bag(tmp_path, typestore):
     assert recover_bag(path).rebuilt_files == []  # idempotent
 
 
+def test_a_bag_is_complete_when_its_writer_closed_it(tmp_path):
+    """console.bag_is_complete (what transfer and the demo keep instead of recording again)
+    reads no message: the metadata's count and the MCAP summary tell a closed bag."""
+    from mo2mo_ros.client.console import bag_is_complete
+    path = tmp_path / 'closed'
+    write_motion(path, make_motion(n=200), custom_data={'skill': 'expert'})
+    assert bag_is_complete(path)
+    assert not bag_is_complete(tmp_path / 'absent')
+    mcap_file, = path.glob('*.mcap')
+    data = mcap_file.read_bytes()
+    mcap_file.write_bytes(data[:-40])          # its footer torn off: the writer never closed it
+    assert not bag_is_complete(path)
+    mcap_file.write_bytes(data)
+    (path / 'metadata.yaml').write_text((path / 'metadata.yaml').read_text().replace(
+        'name: /motion/leader', 'name: /motion/other'))   # no /motion/leader in it
+    assert not bag_is_complete(path)
+
+
 def test_recover_split_bag_keeps_complete_files(tmp_path, typestore):
     path = tmp_path / 'killed_split'
     write_mixed_bag(typestore, path, max_bag_duration_s=0.1)

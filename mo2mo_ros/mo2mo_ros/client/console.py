@@ -28,7 +28,7 @@ from std_srvs.srv import SetBool, Trigger
 from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
-from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
+from mo2mo_ros.core.bag_io import BagError, mcap_is_closed, read_metadata
 from mo2mo_ros.core.progress import progress_bar
 
 
@@ -91,12 +91,18 @@ def protocol(character: str, expert_trials: int, non_expert_trials: int) -> list
 
 
 def bag_is_complete(path: Path) -> bool:
+    """A bag its writer closed: the metadata counts /motion/leader messages and every file it
+    lists ends in an MCAP summary (a recording that was killed has none). Reads no message, so
+    checking the 100 bags of a transfer costs seconds, not minutes."""
     try:
-        read_labels(path)
-        read_motion(path, '/motion/leader')
-        return True
+        info = read_metadata(path)
     except (BagError, OSError):
         return False
+    counts = {t.get('topic_metadata', {}).get('name'): t.get('message_count', 0)
+              for t in info.get('topics_with_message_count') or []}
+    files = info.get('relative_file_paths') or []
+    return bool(counts.get('/motion/leader')) and bool(files) and all(
+        mcap_is_closed(Path(path) / name) for name in files)
 
 
 def graph_name(namespace: str, name: str) -> str:

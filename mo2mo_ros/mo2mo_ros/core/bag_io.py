@@ -989,7 +989,8 @@ def _salvage_records(path: Path):
     return schemas, channels, messages, metadata
 
 
-def _file_is_complete(path: Path) -> bool:
+def mcap_is_closed(path: Path) -> bool:
+    """True when the MCAP file at `path` ends in its summary (its writer closed it)."""
     try:
         with open(path, 'rb') as stream:
             return make_reader(stream).get_summary() is not None
@@ -1032,7 +1033,7 @@ def recover_bag(bag_path) -> RecoveryReport:
     file_rows = []
     recorded: list[str] = []  # metadata.yaml texts of the files' rosbag2 records
     for path in files:
-        if not _file_is_complete(path):
+        if not mcap_is_closed(path):
             _rewrite_salvaged(path)
             rebuilt.append(path.name)
         start = end = count = 0
