@@ -40,6 +40,8 @@ pace_smoothing_s: 0.0        # timeline expert: the generated pace is averaged o
 path_speed_smoothing_s: 0.0  # timeline expert: > 0 replays the x-y along the input's own path at the arc length
                              # the replay reached, averaged over a Gaussian of this std [s]: the path is kept, its
                              # speed smoothed (translate.along_path)
+xy_smoothing_s: 0.0          # > 0: the output's x-y averaged over a Gaussian of this std [s] on its own clock, last
+                             # (an expert's hand passes a corner it runs through round, not in a kink)
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's

@@ -344,6 +344,18 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
     assert nearest.max() <= step and np.abs(own.position[:, :2] - out.position[:len(own), :2]
                                             ).max() > 1e-4
     assert abs(own.duration - out.duration) < 0.1 * out.duration
+    # xy_smoothing_s low-passes the x-y on the output's clock, last: less jerk, the rest as it was,
+    # and no point farther from where it was than the speed times the Gaussian's mean |offset|
+    rounded = Translator(model.netG, model.config.replace(
+        xy_source='input', pace_smoothing_s=0.2, path_speed_smoothing_s=0.1, xy_smoothing_s=0.03),
+        model.normaliser).translate(novice)
+    np.testing.assert_allclose(rounded.channels()[:, 2:], own.channels()[:, 2:], atol=1e-12)
+    at_rate = [m.resampled(timed.sample_rate_hz).position[:, :2] for m in (own, rounded)]
+    jerk = [np.linalg.norm(np.diff(xy, 3, axis=0), axis=1).mean() for xy in at_rate]
+    assert jerk[1] < 0.7 * jerk[0], jerk
+    speed = np.linalg.norm(np.diff(at_rate[0], axis=0), axis=1).max() * timed.sample_rate_hz
+    moved = np.linalg.norm(rounded.position[:, :2] - own.position[:, :2], axis=1).max()
+    assert 0 < moved <= speed * 0.03 * np.sqrt(2 / np.pi) + step
     # the paper's setup stays: timeline input keeps the input's stamps
     plain = Translator.load(train(experts, novices, config.replace(epochs=1, epochs_decay=0),
                                   tmp_path / 'input', progress=False).checkpoint_path)

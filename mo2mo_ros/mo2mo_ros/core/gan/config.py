@@ -47,6 +47,7 @@ class GanConfig:
     xy_source: str
     pace_smoothing_s: float
     path_speed_smoothing_s: float
+    xy_smoothing_s: float
     # normalisation
     position_scaling: str
     position_frame: str
@@ -114,7 +115,8 @@ class GanConfig:
             problems.append("residual_generator must be true, false or 'position'")
         if self.lambda_jerk < 0:
             problems.append('lambda_jerk must be >= 0')
-        for name in ('correction_smoothing_s', 'pace_smoothing_s', 'path_speed_smoothing_s'):
+        for name in ('correction_smoothing_s', 'pace_smoothing_s', 'path_speed_smoothing_s',
+                     'xy_smoothing_s'):
             if getattr(self, name) < 0:
                 problems.append(f'{name} must be >= 0')
         if self.alignment_smoothing_s < 0:
@@ -219,7 +221,7 @@ def default_config_path() -> Path:
 #: Keys that act only when a trained model translates: they may differ from the training run's
 #: (Translator.load(..., overrides)); every other key is fixed by the weights.
 TRANSLATION_KEYS = ('translate_window_step', 'xy_source', 'pace_smoothing_s',
-                    'path_speed_smoothing_s')
+                    'path_speed_smoothing_s', 'xy_smoothing_s')
 
 
 def translation_overrides(config: GanConfig, overrides: dict | None) -> GanConfig:

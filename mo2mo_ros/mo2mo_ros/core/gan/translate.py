@@ -116,6 +116,9 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
             physical = physical[:, :-1]
         else:
             physical = retime(physical, pace, config.sample_rate_hz)
+    if config.xy_smoothing_s > 0:   # on the output's own clock: corners run through come out round
+        physical[:, :2] = gaussian_smoothed(physical[:, :2],
+                                            config.xy_smoothing_s * config.sample_rate_hz)
     if normaliser.lateral_force is not None:   # config.lateral_force 'dynamics'
         physical = normaliser.lateral_force.apply(physical, config.sample_rate_hz)
     if config.timeline == 'expert':
