@@ -72,8 +72,10 @@ def workspace(tmp_path_factory):
     colcon = BIN / 'colcon'
     assert colcon.is_file(), f'no colcon in {BIN}: pip install -r requirements.txt'
     t0 = time.monotonic()
+    # the limit only catches a hang: at load 13 (a clean-clone suite beside three other test runs)
+    # this build of both packages from scratch ran past 900 s
     result = subprocess.run([str(colcon), *command[1:]], cwd=ws, env=env, capture_output=True, text=True,
-                            timeout=900)
+                            timeout=2400)
     seconds = time.monotonic() - t0
     output = result.stdout + result.stderr
     logs = sorted((ws / 'log').glob('latest_build/*/stderr.log'))
