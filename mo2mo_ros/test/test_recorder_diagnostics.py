@@ -13,8 +13,9 @@ import pytest
 from rclpy.parameter import Parameter
 
 from mo2mo_msgs.msg import RobotState
+from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.testing import wait_until
-from test_recorder import recorder, start, state, stop
+from test_recorder import recorder, start, state, stop, typestore  # noqa: F401 (fixture)
 from test_standard_interfaces import DiagnosticsLog, values
 
 NAME = 'recorder: recording'
@@ -114,15 +115,53 @@ def test_recorder_diagnostics_idle_recording_low_disk_and_a_write_error(ros, tmp
     assert last.level == DiagnosticStatus.OK and last.message == 'idle', last.message
 
 
-def test_relative_topics_are_the_recorders_namespace(ros, tmp_path):
+def test_relative_topics_are_the_recorders_namespace(ros, tmp_path, typestore):  # noqa: F811
     """The shipped topics are relative: a recorder started in a robot pair's namespace records
-    that pair's topics (/pair2/leader/state), /clock stays global."""
+    that pair's topics (/pair2/leader/state) and not the root pair's (/leader/state, published
+    alongside), /clock and /tf stay global; the bag, read by rosbags, holds exactly that."""
     import yaml
+    from rosbags.rosbag2 import Reader
+    from rosgraph_msgs.msg import Clock
+    from tf2_msgs.msg import TFMessage
     from mo2mo_ros.nodes.recorder import DEFAULT_TOPICS, RecorderNode
+    from test_recorder import clock
     shipped = yaml.safe_load((Path(__file__).resolve().parents[1] / 'config' / 'recorder.yaml')
                              .read_text())['/**/recorder']['ros__parameters']['topics']
     assert shipped == DEFAULT_TOPICS and 'leader/state' in shipped
     node = ros.add(RecorderNode, cli_args=['--ros-args', '-r', '__ns:=/pair2'],
-                   parameter_overrides=[Parameter('output_dir', value=str(tmp_path))])
+                   parameter_overrides=[Parameter('output_dir', value=str(tmp_path)),
+                                        Parameter('graph_scan_period', value=0.1),
+                                        Parameter('flush_period', value=0.2)])
     assert '/pair2/leader/state' in node.topics and '/pair2/motion/leader' in node.topics
     assert '/clock' in node.topics and not any(t.startswith('/leader') for t in node.topics)
+
+    probe = ros.node('namespaced_recorder_probe')
+    publishers = {topic: probe.create_publisher(kind, topic, 1000) for topic, kind in (
+        ('/pair2/leader/state', RobotState), ('/pair2/motion/leader', RobotState),
+        ('/leader/state', RobotState), ('/motion/leader', RobotState), ('/clock', Clock),
+        ('/tf', TFMessage))}
+    wait_until(lambda: set(publishers) <= set(dict(node.get_topic_names_and_types())),
+               what='the publishers in the recorder graph')
+    request = StartRecording.Request(bag_name='pair2', trial=-1)
+    response = ros.call(probe.create_client(StartRecording, '/pair2/recorder/start'), request)
+    assert response.success, response.message
+    recorded = ('/pair2/leader/state', '/pair2/motion/leader', '/clock', '/tf')
+    for topic in recorded:
+        ros.wait_for_subscribers(probe, topic)
+    for topic in ('/leader/state', '/motion/leader'):    # the root pair's: nobody records them
+        assert probe.get_subscriptions_info_by_topic(topic) == [], topic
+    for i in range(N):
+        for topic, publisher in publishers.items():
+            publisher.publish(clock(i) if topic == '/clock' else TFMessage() if topic == '/tf'
+                              else state(i))
+    wait_until(lambda: sum(node._recording.received.values()) >= len(recorded) * N,
+               what='the recorder to receive every message of its pair')
+    response = ros.call(probe.create_client(StopRecording, '/pair2/recorder/stop'),
+                        StopRecording.Request())
+    assert response.success, response.message
+    with Reader(tmp_path / 'pair2') as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        stamps = [typestore.deserialize_cdr(raw, c.msgtype).header.stamp.nanosec
+                  for c, _, raw in reader.messages() if c.topic == '/pair2/leader/state']
+    assert counts == {topic: N for topic in recorded}, counts
+    assert stamps == [state(i).header.stamp.nanosec for i in range(N)]
