@@ -1,8 +1,10 @@
 """check-driver (tools/check_driver.py) against real drivers over DDS: the MuJoCo sim_robot passes
-every point of docs/driver_contract.md; a driver that answers late, one that publishes millimetres
-and one whose stamp is frozen each fail, naming the point."""
+every point of docs/driver_contract.md; a driver that answers late, one that publishes millimetres,
+one whose stamp is frozen, one whose /tf is frozen and one without /tf each fail, naming the
+point."""
 import time
 
+import pytest
 from rclpy.parameter import Parameter
 
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
@@ -19,6 +21,11 @@ def driver(ros, fault=None):
         node._state_msg.fill = lambda stamp, p, v, f: fill(0, p, v, f)
     elif fault == 'millimetres':
         node._state_msg.fill = lambda stamp, p, v, f: fill(stamp, p * 1e3, v * 1e3, f)
+    elif fault == 'frozen tf':      # the joints' transforms always stamped 0
+        tf_message = node.tf_message
+        node.tf_message = lambda stamp, position: tf_message(0, position)
+    elif fault == 'no tf':
+        node.publish_tf = lambda position: None
     elif fault == 'late':
         publish = node.publish_state
 
@@ -40,7 +47,12 @@ def test_the_mujoco_driver_passes_every_point(ros, capsys):
     driver(ros)
     code, points, out = check(capsys, 200)
     assert code == 0, out
-    assert len(points) >= 14 and set(points.values()) == {'PASS'}, out
+    assert len(points) >= 18 and set(points.values()) == {'PASS'}, out
+    for point in ('robot_description published (latched URDF)',
+                  '/tf_static places follower/base_link under world',
+                  '/tf joint frames stamped like the states, advancing',
+                  "TF frames are robot_description's links, namespaced"):
+        assert points[point] == 'PASS', out
 
 
 def test_a_driver_with_a_frozen_stamp_fails(ros, capsys):
@@ -64,3 +76,16 @@ def test_a_late_driver_fails(ros, capsys):
     assert code == 1, out
     assert points['next state within max latency of its command'] == 'FAIL', out
     assert points['position in metres, within the joint ranges'] == 'PASS', out
+
+
+@pytest.mark.parametrize('fault', ['frozen tf', 'no tf'])
+def test_a_driver_with_a_frozen_or_missing_tf_fails(ros, capsys, fault):
+    driver(ros, fault)
+    code, points, out = check(capsys, 50)
+    assert code == 1, out
+    assert points['/tf joint frames stamped like the states, advancing'] == 'FAIL', out
+    assert points['stamp not frozen'] == 'PASS', out                  # only the TF
+    assert points['/tf_static places follower/base_link under world'] == 'PASS', out
+    # the moving joints' frames are missing from TF without /tf; frozen, they are there
+    frames = "TF frames are robot_description's links, namespaced"
+    assert points[frames] == ('FAIL' if fault == 'no tf' else 'PASS'), out

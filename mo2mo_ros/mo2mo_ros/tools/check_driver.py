@@ -2,6 +2,7 @@
 
     python -m mo2mo_ros.tools.check_driver --role follower [--namespace /follower]
         [--sync-mode lockstep|realtime] [--period 0.001] [--periods 300] [--timeout 10]
+        [--world-frame world]
 
 It plays the controller for a few hundred periods: answers each state on <ns>/state with a
 gravity-compensating command on <ns>/command stamped with the state (a leader also gets a zero
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import sys
 import threading
 import time
+import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 
@@ -44,7 +46,8 @@ class Point:
 class Checker:
     """The controller's side of the contract, on its own rclpy context."""
 
-    def __init__(self, role: str, namespace: str, sync_mode: str, period: float):
+    def __init__(self, role: str, namespace: str, sync_mode: str, period: float,
+                 world_frame: str = 'world'):
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -52,11 +55,15 @@ class Checker:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+        from tf2_msgs.msg import TFMessage
         from mo2mo_msgs.msg import RobotCommand, RobotState
-        from mo2mo_ros.nodes.common import CONTROL_QOS
+        from mo2mo_ros.nodes.common import CONTROL_QOS, LATCHED_QOS, TF_QOS, TF_STATIC_QOS
         self.role, self.sync_mode, self.period = role, sync_mode, period
         self.period_ns = int(round(period * 1e9))
         self.ns = '/' + namespace.strip('/')
+        self.frame_prefix = self.ns.strip('/') + '/'   # its frames: <namespace>/<link>
+        self.world_frame = world_frame
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = Node('check_driver', context=self.context)
@@ -67,6 +74,7 @@ class Checker:
         self.answering = False
         self.lift = False
         self.joint_states, self.wrenches, self.diagnostics = [], [], []
+        self.descriptions, self.tf_static, self.tf = [], [], []   # tf: (arrival, transform)
         self.command_pub = self.node.create_publisher(RobotCommand, f'{self.ns}/command', CONTROL_QOS)
         self.hand_pub = (self.node.create_publisher(WrenchStamped, f'{self.ns}/hand_wrench',
                                                     CONTROL_QOS) if role == 'leader' else None)
@@ -77,6 +85,11 @@ class Checker:
                                       lambda m: self.wrenches.append(m), 1000)
         self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                       lambda m: self.diagnostics.extend(m.status), 100)
+        self.node.create_subscription(String, f'{self.ns}/robot_description',
+                                      lambda m: self.descriptions.append(m.data), LATCHED_QOS)
+        self.node.create_subscription(TFMessage, '/tf_static',
+                                      lambda m: self.tf_static.extend(m.transforms), TF_STATIC_QOS)
+        self.node.create_subscription(TFMessage, '/tf', self.on_tf, TF_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -89,6 +102,11 @@ class Checker:
                 self.executor.spin_once(timeout_sec=0.05)
         except (ExternalShutdownException, Exception):  # noqa: BLE001 - the context went down
             pass
+
+    def on_tf(self, msg) -> None:
+        now = time.monotonic()
+        self.tf.extend((now, t) for t in msg.transforms
+                       if t.child_frame_id.startswith(self.frame_prefix))
 
     def on_state(self, msg) -> None:
         now = time.monotonic()
@@ -247,6 +265,66 @@ def run_checks(checker: Checker, periods: int, timeout: float, max_latency: floa
     mine = [s for s in list(c.diagnostics) if s.hardware_id == c.role]
     points.append(Point('/diagnostics status for the robot', bool(mine),
                         f'{len(mine)} statuses with hardware_id {c.role!r}'))
+    points.extend(tf_points(c, stamps, timeout))
+    return points
+
+
+def _stamp_ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def _links(description: str) -> set[str] | None:
+    """The link names of a URDF, or None when it is not one."""
+    try:
+        root = ElementTree.fromstring(description)
+    except ElementTree.ParseError:
+        return None
+    return {link.get('name') for link in root.iter('link')} if root.tag == 'robot' else None
+
+
+def tf_points(c: Checker, stamps, timeout: float) -> list[Point]:
+    """robot_description (latched), /tf_static placing <ns>/base_link under the world, /tf
+    stamped like the states and advancing, and the frames on TF being the description's links."""
+    points = []
+    prefix, base = c.frame_prefix, c.frame_prefix + 'base_link'
+    # latched: a late subscriber gets them at once; a driver without them waits out timeout
+    c.wait(lambda: c.descriptions and any(t.child_frame_id == base for t in list(c.tf_static)),
+           timeout)
+    links = _links(c.descriptions[-1]) if c.descriptions else None
+    points.append(Point('robot_description published (latched URDF)', bool(links),
+                        f'{c.ns}/robot_description: ' + (
+                            'nothing (transient_local, depth 1)' if not c.descriptions else
+                            'not a URDF' if links is None else f'{len(links)} links')))
+    placed = [t for t in list(c.tf_static) if t.child_frame_id == base]
+    points.append(Point(f'/tf_static places {base} under {c.world_frame}', bool(placed) and all(
+        t.header.frame_id == c.world_frame for t in placed),
+        ', '.join(f'{t.header.frame_id} -> {base} at ({t.transform.translation.x:.3g}, '
+                  f'{t.transform.translation.y:.3g}, {t.transform.translation.z:.3g}) m'
+                  for t in placed[-1:]) or f'no transform to {base} (latched)'))
+    moving = list(c.tf)
+    tf_stamps = [_stamp_ns(t.header) for _, t in moving]
+    # judged over the states seen (a real-time driver's first /tf may precede the first state)
+    seen = [s for s in tf_stamps if len(stamps) and stamps[0] <= s <= stamps[-1]]
+    distinct = sorted(set(seen))
+    state_stamps = set(stamps.tolist())
+    foreign = [s for s in distinct if s not in state_stamps]
+    in_order = all(b >= a for a, b in zip(tf_stamps, tf_stamps[1:]))
+    points.append(Point('/tf joint frames stamped like the states, advancing',
+                        len(distinct) >= 2 and not foreign and in_order,
+                        f'{len(moving)} transforms of {prefix}*, {len(distinct)} distinct stamps '
+                        f'among the states\', {len(foreign)} not a state stamp'
+                        + ('' if in_order else ', going back')))
+    frames = {t.child_frame_id for t in list(c.tf_static) + [t for _, t in moving]
+              if t.child_frame_id.startswith(prefix)}
+    want = None if links is None else {
+        link if link.startswith(prefix) else prefix + link for link in links}
+    missing = sorted((want or set()) - frames)
+    points.append(Point("TF frames are robot_description's links, namespaced",
+                        want is not None and frames == want,
+                        f'TF {sorted(frames)}' + (f'; links without a transform {missing}'
+                                                   if missing else '') + (
+                            f'; not links {sorted(frames - want)}' if want and frames - want
+                            else '')))
     return points
 
 
@@ -270,12 +348,14 @@ def main(argv: list[str] | None = None) -> int:
                         help='control period [s] (default: config/control_period.yaml)')
     parser.add_argument('--periods', type=int, default=300, help='periods to drive (default 300)')
     parser.add_argument('--timeout', type=float, default=10.0, help='[s] for the first state')
+    parser.add_argument('--world-frame', default='world',
+                        help='the parent of <namespace>/base_link on /tf_static (default world)')
     parser.add_argument('--max-latency', type=float, default=0.05,
                         help='[s] lockstep: command -> next state, median (default 0.05, the '
                              "controller's hold_timeout)")
     options = parser.parse_args(argv)
     checker = Checker(options.role, options.namespace or f'/{options.role}', options.sync_mode,
-                      options.period or default_period())
+                      options.period or default_period(), options.world_frame)
     try:
         points = run_checks(checker, options.periods, options.timeout, options.max_latency)
     finally:
