@@ -143,6 +143,7 @@ def test_the_composed_loop_writes_transparently_and_publishes_every_sample(ros, 
     wait_until(lambda: 'robot_loop: composed loop' in diagnostics, 10, what='loop diagnostics')
     values = {v.key: v.value for v in diagnostics['robot_loop: composed loop'].values}
     assert float(values['periods/s']) > 0 and values['sync mode'] == 'lockstep'
+    assert diagnostics['robot_loop: composed loop'].hardware_id == 'leader, follower'
     estop = probe.create_client(Trigger, '/bilateral_controller/estop')
     assert ros.call(estop, Trigger.Request()).success
     assert controller.mode == 'idle' and controller.estopped

@@ -76,8 +76,11 @@ class Report:
 class Diagnostics:
     """A node's /diagnostics: check(report) once per period, published as one status."""
 
-    def __init__(self, node: Node, task: str, check: Callable[[Report], None],
-                 hardware_id: str = '', period: float = PERIOD_S):
+    def __init__(self, node: Node, task: str, check: Callable[[Report], None], *,
+                 hardware_id: str, period: float = PERIOD_S):
+        if not hardware_id:   # rqt_runtime_monitor and the aggregator group by it
+            raise ValueError(f'{node.get_fully_qualified_name()}: {task}: a status needs the '
+                             'hardware it is about (hardware_id)')
         self.name = f'{node.get_fully_qualified_name().lstrip("/")}: {task}'
         self.hardware_id = hardware_id
         self.check = check
@@ -130,7 +133,11 @@ def watch_controller(node) -> Diagnostics:
             report.flag(OK, f'starting: waiting for {node.waiting_for() or "the first periods"}')
         if report.new('saturation hits', node.limit_hits) > 0:
             report.flag(WARN, 'command saturated (force or workspace limit)')
-    # hardware: the robot pair it drives, in its namespace ('/pair2: leader, follower')
+    return Diagnostics(node, 'control loop', check, hardware_id=pair_hardware_id(node, node.robots))
+
+
+def pair_hardware_id(node: Node, robots) -> str:
+    """The hardware of a node that drives robots: the robot pair, in the node's namespace
+    ('leader, follower'; '/pair2: leader, follower')."""
     namespace = node.get_namespace().rstrip('/')
-    return Diagnostics(node, 'control loop', check,
-                       hardware_id=(f'{namespace}: ' if namespace else '') + ', '.join(node.robots))
+    return (f'{namespace}: ' if namespace else '') + ', '.join(robots)

@@ -49,7 +49,7 @@ from mo2mo_ros.core.control_loop import SAFETY_TICK
 from mo2mo_ros.nodes import raw_messages
 from mo2mo_ros.nodes.bilateral_controller import _NodeOutputs
 from mo2mo_ros.nodes.common import STEADY_CLOCK, run_node
-from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
+from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report, pair_hardware_id
 from mo2mo_ros.nodes.motion_copy_system import (compose, file_parameters,
                                                 pair_namespace, ros_args_namespace)
 from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
@@ -399,7 +399,8 @@ class RobotLoopNode(Node):
                               sync_mode=values['sync_mode'],
                               publish_divisor=values['publish_divisor'],
                               gc_periods=values['gc_periods'])
-        self.diagnostics = Diagnostics(self, 'composed loop', self.loop.diagnose)
+        self.diagnostics = Diagnostics(self, 'composed loop', self.loop.diagnose,
+                                       hardware_id=pair_hardware_id(self, sims))
         self.get_logger().info(
             f'robot loop: {values["sync_mode"]}, one period of {self.loop.period * 1e6:g} us for '
             f'{", ".join(sims)}{" and the operator" if operators else ""}, in one thread; every '
