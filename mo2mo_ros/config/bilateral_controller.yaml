@@ -41,4 +41,4 @@
     replay_max_speed: 1.0        # [m/s] a replay faster than this between samples is refused
     replay_max_acceleration: 30.0  # [m/s^2] over 10 ms windows (demo: writing < 5, translation < 15)
     replay_max_duration: 600.0   # [s] a longer trajectory is refused as its bag is read
-    trajectory_topic: /motion/leader
+    trajectory_topic: motion/leader  # in a replayed bag; relative: this namespace's (/pair2/motion/leader)

@@ -3,7 +3,7 @@
   ros__parameters:
     model: ''                    # safetensors checkpoint from `train`; '' = requests name one
     output_dir: output/translations  # translated bags are confined to this folder
-    topic: /motion/leader        # leader trajectory topic read and written
+    topic: motion/leader         # leader trajectory topic read and written; relative: this namespace's
     device: cpu                  # cpu | cuda
     max_duration: 600.0          # [s] a longer recording is refused as it is read (ceiling 1800)
     max_messages: 1200000        # a recording with more messages on topic is refused as it is read (ceiling 2000000)

@@ -251,7 +251,7 @@ def test_controller_and_recorder_refuse_what_they_cannot_apply_and_apply_the_res
         assert_refused(remote, name, value, ['read-only'])
     assert_refused(remote, 'watchdog_periods', 0)
     assert_refused(remote, 'replay_max_force', 0.0, ['replay_max_force = 0.0', 'in (0, 20] N'])
-    assert_refused(remote, 'trajectory_topic', 'relative', ['trajectory_topic'])
+    assert_refused(remote, 'trajectory_topic', 'motion//leader', ['trajectory_topic'])
     assert remote.set('replay_max_force', 5.0).successful
     assert remote.set('watchdog_periods', 300).successful
     wait_until(lambda: controller.replay_limits.max_force == 5.0, 5, what='replay_max_force')

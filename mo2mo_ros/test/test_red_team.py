@@ -325,6 +325,9 @@ def hostile_bags(root: Path) -> dict:
     cases['a corrupt lz4 chunk'] = (lz4, '', 0.0, ['is not a readable MCAP file'])
     good = write_motion(root / 'good', motion)
     cases['a missing topic'] = (good, '/rosout', 0.0, ["has no topic '/rosout'"])
+    # relative: the controller's namespace's (the root here), as a live topic would be
+    cases['a relative topic'] = (good, 'motion/follower', 0.0, ["has no topic '/motion/follower'"])
+    cases['not a topic name'] = (good, 'motion//leader', 0.0, ["'motion//leader' is not a topic name"])
     with BagWriter(root / 'clock') as bag:
         bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock', [qos_profile()])
         bag.write('/clock', b'\x00\x01\x00\x00' + bytes(8), 1)

@@ -163,6 +163,28 @@ def test_translates_a_bag_into_a_replayable_bag(translator, workspace, typestore
     assert labels['source_bag'].endswith('novice')
 
 
+def test_a_translator_in_a_namespace_translates_its_pairs_topic(ros, workspace, typestore):  # noqa: F811
+    """topic is relative (motion/leader): a translator started in /pair2 reads and writes
+    /pair2/motion/leader, what /pair2's recorder records and /pair2's controller replays; a bag
+    of the root pair's /motion/leader is refused naming the topic it looked for."""
+    novice = workspace['novice']
+    pair2_bag = write_motion(workspace['root'] / 'pair2_bags' / 'novice', novice,
+                             topic='/pair2/motion/leader')
+    ros.add(TranslatorNode, cli_args=['--ros-args', '-r', '__ns:=/pair2'], parameter_overrides=[
+        Parameter('model', value=str(workspace['model'])),
+        Parameter('output_dir', value=str(workspace['out']))])
+    client = ros.node('pair2_translator_client').create_client(Translate,
+                                                               '/pair2/translator/translate')
+    answer = ros.call(client, Translate.Request(input_bag=str(pair2_bag), output_bag='pair2'),
+                      timeout=60)
+    assert answer.success, answer.message
+    counts, _ = read_with_rosbags(typestore, workspace['out'] / 'pair2')
+    assert counts == {'/pair2/motion/leader': len(novice)}
+    root_pair = Translate.Request(input_bag=str(workspace['bags'] / 'novice'), output_bag='root')
+    answer = ros.call(client, root_pair, timeout=60)
+    assert not answer.success and "no topic '/pair2/motion/leader'" in answer.message, answer.message
+
+
 @pytest.mark.parametrize('fields, complaint', [
     (dict(input_bag='missing', output_bag='a'), 'no bag'),
     (dict(input_bag='corrupt', output_bag='b'), 'corrupt'),

@@ -60,7 +60,7 @@ from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, Reus
                                     robot_state, robot_topic, run_in_thread, run_node,
                                     time_to_ns, wait_for_condition)
 from mo2mo_ros.nodes.diagnostics import watch_controller
-from mo2mo_ros.nodes.params import Param, declare_parameters, ordered
+from mo2mo_ros.nodes.params import TOPIC_NAME, Param, bag_topic, declare_parameters, ordered
 
 #: [s] longest ease-in a goal or ease_in_duration may ask for (a plan is built per period)
 MAX_EASE_IN = 60.0
@@ -154,8 +154,9 @@ def parameters() -> list[Param]:
         Param('replay_max_duration', 600.0, 'a replayed trajectory longer than this is refused '
               'while its bag is read (judged on the messages read, not the metadata)', 's',
               high=3600.0, live=True, **_POSITIVE),
-        Param('trajectory_topic', '/motion/leader', 'topic of the trajectory in a replayed bag (a '
-              'goal may name its own)', pattern=r'/\S*', live=True),
+        Param('trajectory_topic', motion_topic('leader'), 'topic of the trajectory in a replayed '
+              "bag; relative: in the controller's namespace (a goal may name its own)",
+              pattern=TOPIC_NAME, live=True),
         Param('replay_max_force', 10.0, 'a trajectory force above this on any axis is refused '
               '(writing: 1-3 N)', 'N', high=20.0, live=True, **_POSITIVE),
         Param('replay_max_speed', 1.0, 'a trajectory faster than this between samples is refused',
@@ -401,7 +402,7 @@ class BilateralControllerNode(Node):
         try:
             ease = goal.ease_in_duration if goal.ease_in_duration > 0 else self.ease_in_duration
             self.check_ease_in_duration(ease)
-            topic = goal.topic or self.trajectory_topic
+            topic = bag_topic(self, goal.topic or self.trajectory_topic)
             limits, max_duration = self.replay_limits, self.replay_max_duration
             # reading and checking a bag takes time in proportion to its length: a worker thread
             # does it, so that the hold, watchdog, e-stop and status keep their period meanwhile

@@ -344,3 +344,19 @@ def valid_regex(value: str) -> str | None:
     except re.error as error:
         return f'not a regular expression ({error})'
     return None
+
+
+#: A topic name as a parameter holds it: absolute (/motion/leader) or relative to the node's
+#: namespace (motion/leader: /pair2/motion/leader for a node in /pair2), tokens as ROS names have
+#: them (no ~ or substitutions: the name is the same in every node that reads the parameter)
+TOPIC_NAME = r'/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*'
+
+
+def bag_topic(node, name: str) -> str:
+    """The topic a node means by name in a bag (bags hold the absolute names they recorded):
+    relative names are the node's namespace's, as its live topics are. ValueError names a bad
+    one (a goal's or request's own topic)."""
+    if not re.fullmatch(TOPIC_NAME, name):
+        raise ValueError(f'topic {name!r} is not a topic name (absolute /..., or relative to '
+                         f'the namespace {node.get_namespace()}: letters, digits, _ and /)')
+    return node.resolve_topic_name(name)

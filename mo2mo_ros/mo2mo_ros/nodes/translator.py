@@ -60,8 +60,8 @@ from mo2mo_ros.core.gan import networks
 from mo2mo_ros.core.gan.checkpoint import load_checkpoint, not_a_regular_file
 from mo2mo_ros.core.gan.translate import Translator
 from mo2mo_ros.core.motion import AXES, Motion
-from mo2mo_ros.nodes.common import run_node, wait_for_condition
-from mo2mo_ros.nodes.params import Param, declare_parameters
+from mo2mo_ros.nodes.common import motion_topic, run_node, wait_for_condition
+from mo2mo_ros.nodes.params import TOPIC_NAME, Param, bag_topic, declare_parameters
 
 #: Most samples at the model's rate one request may translate (a checkpoint asking for 1 MHz).
 MAX_MODEL_SAMPLES = 2_000_000
@@ -178,8 +178,8 @@ def parameters() -> list[Param]:
         Param('output_dir', os.environ.get('MO2MO_OUTPUT_DIR', 'output') + '/translations',
               'translated bags are confined to this folder (MO2MO_OUTPUT_DIR sets the default)',
               live=True),
-        Param('topic', '/motion/leader', 'leader trajectory topic read and written', pattern=r'/\S*',
-              live=True),
+        Param('topic', motion_topic('leader'), "leader trajectory topic read and written; "
+              "relative: in the translator's namespace", pattern=TOPIC_NAME, live=True),
         Param('device', 'cpu', 'torch device of the model', pattern=r'cpu|cuda(:[0-9]+)?',
               allowed_note='cpu, cuda or cuda:<index>', check=_device_check),
         Param('max_duration', 600.0, 'a recording whose stamps span longer is refused as it is '
@@ -283,7 +283,7 @@ class TranslatorNode(Node):
                 self.busy.release()
         try:
             with self.lock:  # the limits as they are now: a live set applies from the next one
-                limits = dict(output_dir=self.output_dir, topic=self.topic,
+                limits = dict(output_dir=self.output_dir, topic=bag_topic(self, self.topic),
                               max_duration=self.max_duration, max_messages=self.max_messages,
                               max_input_size=self.max_input_size)
             self.working_on = (request.input_bag, time.monotonic())

@@ -9,8 +9,8 @@ from mo2mo_ros.cli.registry import CliError, Verb
 
 def add_arguments(parser) -> None:
     parser.add_argument('bag', metavar='BAG', type=Path, help='rosbag2 folder of the trajectory')
-    parser.add_argument('--topic', default='', help='trajectory topic in the bag (default: '
-                        '/motion/leader)')
+    parser.add_argument('--topic', default='', help='trajectory topic in the bag, relative: in '
+                        "the controller's namespace (default: its trajectory_topic, motion/leader)")
     parser.add_argument('--ease-in', type=float, default=0.0, metavar='S',
                         help='[s] move to the trajectory start (default: the controller\'s)')
     parser.add_argument('--record', metavar='NAME',
