@@ -196,6 +196,10 @@ class Progress:
         self.bar.close()
 
 
+#: [s] the spinner's longest wait between checks that the console is closing
+SPIN_POLL_S = 0.05
+
+
 @contextmanager
 def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace: str = '/',
             isolate: bool = True, ros_args: list[str] | None = None,
@@ -222,15 +226,23 @@ def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace
     client = GraphClient(name, namespace)
     executor = executor_class()
     executor.add_node(client)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_POLL_S)
+    spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     try:
         yield client
     finally:
-        executor.shutdown()
-        # no thread may still be inside rclpy when the interpreter tears down: a demo once
+        # the spinner stops before the executor does: shutdown() while it waits (rclpy 7.1.6)
+        # drops the guard condition under it ('NoneType' object has no attribute 'handle').
+        # No thread may still be inside rclpy when the interpreter tears down: a demo once
         # ended 'terminate called without an active exception' (SIGABRT) after its report
+        stop.set()
         spinner.join(timeout=10)
+        executor.shutdown()
         client.destroy_node()
         rclpy.try_shutdown()
         for signum, handler in previous.items():
