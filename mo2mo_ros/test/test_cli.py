@@ -130,6 +130,11 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         assert re.search(r'^use_sim_time: ', params.stdout, re.M), params.stdout
         one = mo2mo('params', 'get', '/recorder', 'output_dir')
         assert one.stdout.strip() == f'output_dir: {out / "bags"}', one.stdout + one.stderr
+        # a name the node does not have: rclpy's answer holds no value at all (was: rc 0, silent)
+        two = mo2mo('params', 'get', '/bilateral_controller', 'kp', 'period')
+        assert two.returncode == 1 and 'has no parameter period' in two.stderr, two.stdout + two.stderr
+        two = mo2mo('params', 'get', '/bilateral_controller', 'kp', 'control_period')
+        assert two.stdout.splitlines() == ['kp: 1200.0', 'control_period: 0.001'], two.stdout
 
         # the write's waits run on loop time (GraphWatch.wait); its hang guard scales with the
         # loop's measured speed: 十 takes a few seconds of sim time

@@ -58,6 +58,12 @@ def run(args) -> int:
             listed = client.call(services['list_parameters'], ListParameters.Request())
             names = sorted(listed.result.names)
         answer = client.call(services['get_parameters'], GetParameters.Request(names=names))
+        if len(answer.values) != len(names):   # rclpy answers no value at all when one of the
+            listed = set(client.call(services['list_parameters'],   # names is not declared
+                                     ListParameters.Request()).result.names)
+            raise CliError(f'{node} has no parameter '
+                           f'{", ".join(n for n in names if n not in listed)} (`mo2mo params get '
+                           f'{node}` lists them all)')
     values = {name: parameter_value_to_python(value) for name, value in zip(names, answer.values)}
     missing = [n for n, v in zip(names, answer.values) if v.type == 0]
     if args.action == 'get' and missing and args.rest:
