@@ -79,4 +79,4 @@ def run(args) -> int:
 
 
 VERB = Verb('params', "a node's parameters: get [NAME...], set NAME VALUE, dump (as YAML)",
-            'mo2mo params get /bilateral_controller kp period', run, add_arguments, rank=13)
+            'mo2mo params get /bilateral_controller kp control_period', run, add_arguments, rank=13)
