@@ -17,7 +17,7 @@ import time
 
 import rclpy
 from rclpy.action import ActionClient
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -229,8 +229,11 @@ def console(domain_id: int | None = None, name: str = 'mo2mo_console', namespace
     stop = threading.Event()
 
     def spin() -> None:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_POLL_S)
+        try:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_POLL_S)
+        except ExternalShutdownException:   # Ctrl-C under rclpy's signal handlers
+            pass
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     try:
