@@ -1,7 +1,9 @@
 """live_view: the scene core (ink trail widths, chunks, resets), and the node over real DDS served to a
 real Foxglove WebSocket client (foxglove.sdk.v1 / foxglove.websocket.v1 over a socket: handshake, advertise,
 subscribe, binary message data; the SceneUpdate decoded with the protobuf schema the server
-advertises), whose tips, ink and plots are the states sent; the docs' picture renders."""
+advertises), whose tips, ink and plots are the states sent; the standard topics of a real sim_robot
+relayed as ROS 2 messages (decoded by rosbags from the advertised ros2msg schema), subscribed only while
+watched, the latched ones to a late client; the docs' picture renders."""
 import base64
 import hashlib
 import json
@@ -485,3 +487,137 @@ def test_the_executable_serves_a_client_stops_on_sigint_and_refuses_bad_paramete
                               '-p', 'rate:=0.0'], capture_output=True, text=True, timeout=60)
     assert refused.returncode == 1
     assert 'cannot start' in refused.stderr and 'rate = 0.0' in refused.stderr, refused.stderr
+
+
+# -- the standard topics, relayed ---------------------------------------------------------------------
+PAIR = 'lvpair'                                   # the view's namespace: it serves this pair
+
+
+def cdr_decoder(channel: dict):
+    """Decode a channel's messages from what the server advertises alone (its ros2msg schema),
+    with rosbags, as Foxglove decodes a ROS 2 connection's."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    assert (channel['encoding'], channel['schemaEncoding']) == ('cdr', 'ros2msg'), channel
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(channel['schema'], channel['schemaName']))
+    return lambda data: store.deserialize_cdr(data, channel['schemaName'])
+
+
+def test_a_foxglove_client_gets_the_standard_topics_of_the_views_pair_as_ros2_messages(ros):
+    from mo2mo_msgs.msg import RobotCommand
+    from mo2mo_ros.core.paths import urdf_path
+    from mo2mo_ros.core.urdf import prefixed
+    from mo2mo_ros.nodes.sim_robot import SimRobotNode
+    ns = f'{PAIR}/follower'
+    base = [0.3, -0.2, 0.05]
+    robot = ros.add(SimRobotNode, namespace='/' + ns, parameter_overrides=[
+        Parameter(k, value=v) for k, v in dict(role='follower', home=[0.1, 0.1, 0.02],
+                                               publish_clock=False, base_position=base,
+                                               tf_divisor=1).items()])
+    view = ros.add(LiveViewNode, namespace='/' + PAIR, parameter_overrides=[Parameter('port', value=0)])
+    topics = {f'/{ns}/joint_states': 'sensor_msgs/msg/JointState',
+              f'/{ns}/external_wrench': 'geometry_msgs/msg/WrenchStamped',
+              f'/{PAIR}/leader/joint_states': 'sensor_msgs/msg/JointState',
+              f'/{PAIR}/leader/hand_wrench': 'geometry_msgs/msg/WrenchStamped',
+              f'/{ns}/robot_description': 'std_msgs/msg/String',
+              f'/{PAIR}/leader/robot_description': 'std_msgs/msg/String',
+              '/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
+              '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+    # nothing watches yet: only the latched topics are subscribed, the sim builds no JointState
+    latched = sorted([f'/{ns}/robot_description', f'/{PAIR}/leader/robot_description', '/tf_static'])
+    assert view.relay.subscribed() == latched
+    assert robot.joint_state_pub.get_subscription_count() == 0
+    probe = ros.node('relay_probe')
+    states = {}
+    probe.create_subscription(RobotState, f'/{ns}/state',
+                              lambda m: states.setdefault(m.header.stamp.sec * 10**9
+                                                          + m.header.stamp.nanosec, m), 1000)
+    command = ros.publisher(probe, RobotCommand, f'/{ns}/command')
+
+    client = FoxgloveClient(view.port)
+    try:
+        client.until(lambda kind, op: set(topics) <= set(client.channels) or None,
+                     what='the standard channels advertised')
+        decoders = {}
+        for topic, type_name in topics.items():
+            assert client.channels[topic]['schemaName'] == type_name, client.channels[topic]
+            decoders[topic] = cdr_decoder(client.channels[topic])
+        watched = [f'/{ns}/joint_states', f'/{ns}/external_wrench', f'/{ns}/robot_description',
+                   '/tf', '/tf_static', '/diagnostics']
+        client.send({'op': 'subscribe', 'subscriptions': [
+            {'id': k, 'channelId': client.channels[t]['id']} for k, t in enumerate(watched)]})
+        wait_until(lambda: set(view.relay.subscribed()) == set(watched) | set(latched), 10,
+                   what='the view to subscribe what the client watches')
+        wait_until(lambda: robot.joint_state_pub.get_subscription_count() >= 1
+                   and robot.tf_pub.get_subscription_count() >= 1
+                   and robot.wrench_pub.get_subscription_count() >= 1, 10,
+                   what="the sim's standard publishers to match the view")
+        # drive the sim in lockstep: a command per period, once the state it answers arrived
+        periods = 40
+        for k in range(periods):
+            wait_until(lambda: k * 1_000_000 in states, 10, what=f'the state of period {k}')
+            msg = RobotCommand()
+            msg.header.stamp.nanosec = k * 1_000_000
+            msg.force = [4.0, -3.0, 2.0]
+            command.publish(msg)
+
+        got = {topic: [] for topic in watched}
+
+        def collect(kind, message):
+            if kind == 'binary' and message[0] == 0x01:
+                sub, _log_time = struct.unpack_from('<IQ', message, 1)
+                got[watched[sub]].append(decoders[watched[sub]](message[13:]))
+            done = all(got[t] for t in watched) and any(
+                m.header.stamp.nanosec == (periods - 1) * 1_000_000 for m in got[watched[0]])
+            return done or None
+        client.until(collect, timeout=30, what='each watched topic, joint states up to the last period')
+    finally:
+        client.close()
+    # the joint states are the states, stamp by stamp (BEST_EFFORT: some may be missing)
+    joints = got[f'/{ns}/joint_states']
+    assert len(joints) > periods // 2
+    for m in joints:
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        assert list(m.name) == ['x', 'y', 'z']
+        np.testing.assert_array_equal(m.position, states[stamp].position)
+    for m in got[f'/{ns}/external_wrench']:
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        assert m.header.frame_id == f'{ns}/tip'
+        f = m.wrench.force
+        assert [f.x, f.y, f.z] == list(states[stamp].external_force)
+    # TF: the pair's frames; the static ones place the robot where it stands
+    assert {t.child_frame_id for m in got['/tf'] for t in m.transforms} == {
+        f'{ns}/x_carriage', f'{ns}/y_carriage', f'{ns}/z_carriage'}
+    statics = {t.child_frame_id: t for m in got['/tf_static'] for t in m.transforms}
+    placed = statics[f'{ns}/base_link']
+    assert placed.header.frame_id == 'world'
+    t = placed.transform.translation
+    assert [t.x, t.y, t.z] == base
+    assert got[f'/{ns}/robot_description'][-1].data == prefixed(urdf_path().read_text(), ns + '/')
+    assert any(s.name.startswith(f'{ns}/sim_robot') for m in got['/diagnostics'] for s in m.status)
+
+    # a client that comes later gets the latched ones at once (the sims sent them long ago)
+    late = FoxgloveClient(view.port)
+    try:
+        late.until(lambda kind, op: '/tf_static' in late.channels or None, what='the advertise')
+        wanted = {0: f'/{ns}/robot_description', 1: '/tf_static'}
+        late.send({'op': 'subscribe', 'subscriptions': [
+            {'id': k, 'channelId': late.channels[t]['id']} for k, t in wanted.items()]})
+        seen = {}
+
+        def latched_ones(kind, message):
+            if kind == 'binary' and message[0] == 0x01:
+                sub, _ = struct.unpack_from('<IQ', message, 1)
+                seen[wanted[sub]] = decoders[wanted[sub]](message[13:])
+            return len(seen) == 2 or None
+        late.until(latched_ones, what='the latched topics')
+    finally:
+        late.close()
+    assert seen[f'/{ns}/robot_description'].data == prefixed(urdf_path().read_text(), ns + '/')
+    assert {t.child_frame_id for t in seen['/tf_static'].transforms} == {f'{ns}/base_link',
+                                                                          f'{ns}/tip'}
+    # nobody watches any more: the live topics are unsubscribed, the sim builds no JointState
+    wait_until(lambda: view.relay.subscribed() == latched, 10,
+               what='the view to drop the unwatched subscriptions')
+    wait_until(lambda: robot.joint_state_pub.get_subscription_count() == 0, 10,
+               what='the sim to see no joint_states subscriber')

@@ -9,6 +9,10 @@ relative, so a namespace moves it with its robot pair) and serves, at `rate`:
                      ink/<k> (the follower's ink trail, line strips as wide as the brush under its
                      Fz), paper (the plane z = 0); frame `frame_id`
   /live_view/<robot> JSON {t, x, y, z, fx, fy, fz} per robot, for Plot panels (/live_view/follower.fz)
+and the graph's standard topics as they are (nodes/live_topics.py: <robot>/joint_states,
+<robot>/external_wrench, leader/hand_wrench, <robot>/robot_description, /tf, /tf_static,
+/diagnostics; CDR with their ros2msg definitions, as foxglove_bridge serves them), each
+subscribed only while a client subscribes to it (the latched ones always, resent to a late client).
 The scene is mo2mo_ros.core.live_scene's; this node only feeds it and sends what changed (all of
 it to a client that subscribes). It costs the robot loop nothing noticeable: BEST_EFFORT keep-last
 subscriptions of queue_depth (a publisher never waits for it; states beyond the depth between two
@@ -31,6 +35,7 @@ from mo2mo_ros.core.bag_io import BagError, decode_robot_state
 from mo2mo_ros.core.live_scene import (PLOT_SCHEMA, ROBOTS, STATE_TOPICS, LiveScene,
                                        frame_topic, to_scene_update)
 from mo2mo_ros.nodes.common import STEADY_CLOCK, run_node
+from mo2mo_ros.nodes.live_topics import TopicRelay
 from mo2mo_ros.nodes.params import Param, declare_parameters
 
 
@@ -41,8 +46,8 @@ def parameters() -> list[Param]:
               pattern=r'\S+'),
         Param('port', 8765, 'WebSocket port (0: any free one, logged)', low=0, high=65535),
         Param('rate', 30.0, 'scene and plot updates per second', 'Hz', high=200.0, **positive),
-        Param('queue_depth', 100, 'states kept per robot between two updates (BEST_EFFORT '
-              'keep-last; 1 kHz / rate of them arrive)', 'messages', low=1),
+        Param('queue_depth', 100, 'messages kept per robot state and relayed topic between two '
+              'updates (BEST_EFFORT keep-last; 1 kHz / rate of them arrive)', 'messages', low=1),
         Param('frame_id', 'world', 'frame of the scene entities', pattern=r'\S+'),
         Param('trail_spacing', 0.0005, 'one ink trail point this far from the last', 'm', low=0.0),
         Param('max_trail_points', 20000, 'ink trail kept; beyond it the oldest goes', 'points',
@@ -53,14 +58,25 @@ def parameters() -> list[Param]:
 
 
 class _SubscribeListener(foxglove.ServerListener):
-    """A client subscribing to the scene gets all of it at the next update (server thread)."""
+    """A client subscribing to the scene gets all of it at the next update, one subscribing to a
+    latched topic what it holds (called on the server's thread)."""
 
     def __init__(self, scene_topic: str, event: threading.Event):
         self.scene_topic, self.event = scene_topic, event
+        self._lock = threading.Lock()
+        self._new: set[str] = set()
 
     def on_subscribe(self, client, channel) -> None:
         if channel.topic == self.scene_topic:
             self.event.set()
+        with self._lock:
+            self._new.add(channel.topic)
+
+    def take_new(self) -> set[str]:
+        """The topics subscribed to since the last call."""
+        with self._lock:
+            new, self._new = self._new, set()
+        return new
 
 
 class LiveViewNode(Node):
@@ -80,18 +96,21 @@ class LiveViewNode(Node):
         self.scene_channel = SceneUpdateChannel(scene_topic, context=self._foxglove)
         self.plot_channels = {robot: foxglove.Channel(frame_topic(robot), schema=PLOT_SCHEMA,
                                                       context=self._foxglove) for robot in ROBOTS}
+        self._listener = _SubscribeListener(scene_topic, self._full)
         try:
             self.server = foxglove.start_server(
                 name='mo2mo_ros live_view', host=values['host'], port=values['port'],
-                context=self._foxglove, server_listener=_SubscribeListener(scene_topic, self._full))
+                context=self._foxglove, server_listener=self._listener)
         except Exception as error:  # noqa: BLE001 - the SDK's RuntimeError: a refused start
             raise OSError(f'cannot serve on {values["host"]}:{values["port"]}: {error}') from None
         self.port = self.server.port
-        # The state subscriptions live on a node no executor spins: each update takes what
-        # arrived since the last one, as raw CDR. An executor callback per state (2-3 kHz) cost a
-        # quarter of a core here. Names resolve as this node's would.
+        # The state subscriptions (and the relayed topics') live on a node no executor spins:
+        # each update takes what arrived since the last one, as raw CDR. An executor callback per
+        # state (2-3 kHz) cost a quarter of a core here. Names resolve as this node's would.
         self._taps = Node('_live_view_taps', context=self.context, use_global_arguments=False,
                           enable_rosout=False, start_parameter_services=False)
+        self.relay = TopicRelay(self._taps, self.resolve_topic_name, self._foxglove,
+                                values['queue_depth'])
         qos = QoSProfile(depth=values['queue_depth'], history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
         self._state_subs = {
@@ -101,7 +120,8 @@ class LiveViewNode(Node):
         self.create_timer(1.0 / values['rate'], self._publish, clock=STEADY_CLOCK)
         self.get_logger().info(
             f'live view on ws://{values["host"]}:{self.port} ({scene_topic}, '
-            f'{frame_topic("<robot>")}); Foxglove: {self.server.app_url()}')
+            f'{frame_topic("<robot>")}, {len(self.relay.relays)} standard topics); Foxglove: '
+            f'{self.server.app_url()}')
 
     def _take_states(self) -> None:
         add = self.scene.add_state
@@ -117,6 +137,7 @@ class LiveViewNode(Node):
 
     def _publish(self) -> None:
         self._take_states()
+        self.relay.pump(self._listener.take_new())
         full = self._full.is_set()
         if not (self.scene_channel.has_sinks()
                 or any(c.has_sinks() for c in self.plot_channels.values())):
@@ -138,6 +159,10 @@ class LiveViewNode(Node):
         if server is not None:
             server.stop()
             self.server = None
+        relay = getattr(self, 'relay', None)
+        if relay is not None:
+            relay.close()
+            self.relay = None
         taps = getattr(self, '_taps', None)
         if taps is not None:
             taps.destroy_node()
