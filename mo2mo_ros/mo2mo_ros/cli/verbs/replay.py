@@ -48,6 +48,9 @@ def run(args) -> int:
                 raise CliError(f'replay of {args.bag} refused (is another replay running?)')
             result = client.wait(handle.get_result_async(), args.result_timeout,
                                  'replay result').result
+            progress.close()            # the bar's line is cleared before the result's
+            if result.success:
+                print(result.message)   # the duration, rms position and force errors; then the bag
         except KeyboardInterrupt:
             progress.close()
             if handle is not None and handle.accepted:
@@ -64,7 +67,6 @@ def run(args) -> int:
                 print(f'bag: {stopped.bag_path}')
     if not result.success:
         raise CliError(f'replay failed: {result.message}')
-    print(result.message)     # the trajectory's duration, rms position and force errors
     return 0
 
 
