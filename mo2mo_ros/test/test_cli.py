@@ -1,13 +1,20 @@
 """`mo2mo` as a user drives it: the installed console script, in subprocesses, against a real
-graph that `mo2mo up` started (one process per node, on the test run's private DDS domain);
-its bag read back by rosbags; Ctrl-C (SIGINT) of `up` stops every node process it started.
+graph that `mo2mo up` started (one process per node, on the test run's private DDS domain):
+write and record, train a small model, translate with it, replay the translation (on a
+pseudo-terminal: its progress bar; Ctrl-C cancels); its bags read back by rosbags; Ctrl-C
+(SIGINT) of `up` stops every node process it started.
 Plus the command line's own errors: one line naming the fix, a non-zero exit, no traceback."""
+import fcntl
 import os
 from pathlib import Path
+import pty
 import re
+import select
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 
 import pytest
@@ -16,6 +23,7 @@ from mo2mo_ros.cli.registry import discover, split_ros_args
 from mo2mo_ros.core.bag_io import read_labels
 
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
+from test_transfer import SMALL_GAN
 
 MO2MO = Path(sys.executable).parent / 'mo2mo'
 #: A hang guard of a subprocess that does not wait on the loop [s] (the CLI's own waits fail
@@ -26,6 +34,49 @@ HANG_S = 300
 def mo2mo(*args, timeout=HANG_S) -> subprocess.CompletedProcess:
     return subprocess.run([str(MO2MO), *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
+
+
+class OnTerminal:
+    """A `mo2mo` run with its stdout on a pseudo-terminal, as in a user's shell (progress bars
+    draw on a terminal only); stderr apart. read() takes what it drew so far."""
+
+    def __init__(self, *args):
+        master, slave = pty.openpty()
+        # a terminal's size: tqdm draws no bar on a 0-column one (a pty's default)
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', 30, 100, 0, 0))
+        self.process = subprocess.Popen([str(MO2MO), *map(str, args)], stdout=slave,
+                                        stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                                        text=False)
+        os.close(slave)
+        self.master, self.output = master, ''
+
+    def read(self, wait: float = 0.2) -> str:
+        while select.select([self.master], [], [], wait)[0]:
+            try:
+                data = os.read(self.master, 1 << 16)
+            except OSError:                 # EIO: the process closed the terminal
+                break
+            if not data:
+                break
+            self.output += data.decode(errors='replace')
+            wait = 0.0
+        return self.output
+
+    def progress(self) -> list[int]:
+        """The percentages its bar drew, in order."""
+        return [int(p) for p in re.findall(r'(\d+)%', self.output)]
+
+    def finish(self, timeout: float) -> tuple[int, str, str]:
+        """(exit code, what it wrote on the terminal, stderr), once it ended."""
+        deadline = time.monotonic() + timeout
+        while self.process.poll() is None and time.monotonic() < deadline:
+            self.read()
+        if self.process.poll() is None:
+            self.process.kill()
+        code = self.process.wait()
+        self.read(0.0)
+        os.close(self.master)
+        return code, self.output, self.process.stderr.read().decode()
 
 
 def one_line_error(result: subprocess.CompletedProcess, code: int = 1) -> str:
@@ -152,6 +203,66 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         assert info.returncode == 0, info.stderr
         assert re.search(rf'/motion/leader\s+{counts["/motion/leader"]}\s+mo2mo_msgs/msg/RobotState',
                          info.stdout), info.stdout
+
+        # a non-expert trial, a model trained on the two (the test's small GAN: seconds), the
+        # translation of the non-expert bag with it, its replay: what the README shows
+        write = mo2mo('write', '十', '--skill', 'non-expert', '--seed', '103', '--record',
+                      '--bag', 'cli_non-expert_ju', timeout=HANG_S + 60 / max(rtf, 0.01))
+        assert write.returncode == 0, write.stdout + write.stderr
+        novice = out / 'bags' / 'cli_non-expert_ju'
+        small = [f'{k}={v}' for k, v in SMALL_GAN.items() if k not in ('epochs', 'epochs_decay')]
+        train = mo2mo('train', '--bags', out / 'bags', '--holdout', 0, '--output-dir',
+                      tmp_path / 'gan', '--epochs', SMALL_GAN['epochs'], '--epochs-decay', 0,
+                      '--no-progress', '--set', *small)
+        assert train.returncode == 0, train.stdout + train.stderr
+        assert 'expert: 1 for training' in train.stderr, train.stderr
+        model = Path(re.search(r'model: (\S+)$', train.stdout.strip()).group(1))
+        assert model.is_file(), train.stdout
+
+        translate = mo2mo('translate', novice, '--model', model)
+        assert translate.returncode == 0, translate.stdout + translate.stderr
+        assert f'with {model.name} into ' in translate.stdout, translate.stdout
+        for axis in ('x', 'y', 'z', 'fx', 'fy', 'fz'):
+            assert re.search(rf'^  {axis}( +-?[\d.e+-]+){{5}}$', translate.stdout, re.M), \
+                translate.stdout + translate.stderr
+        found = re.search(r'^bag: (\S+) \((\d+) samples\)$', translate.stdout, re.M)
+        assert found, translate.stdout
+        translation, samples = Path(found.group(1)), int(found.group(2))
+        assert translation.parent == out / 'translations', translation
+        counts, _ = read_with_rosbags(typestore, translation)
+        assert counts == {'/motion/leader': samples}, counts
+
+        # its replay, on a terminal: the bar grows from the action's feedback to the result
+        replay = OnTerminal('replay', translation, '--record', 'cli_replay')
+        duration_s = samples * 0.001 + 10.0     # the trajectory, the ease-in and out: loop time
+        code, shown, errors = replay.finish(HANG_S + duration_s / max(rtf, 0.01))
+        assert code == 0, shown + errors
+        progress = replay.progress()
+        assert progress == sorted(progress) and any(0 < p < 100 for p in progress), shown
+        done = re.search(r'replayed ([\d.]+) s: rms position error \[.*\] mm, rms force error '
+                         r'\[.*\] N', shown)
+        assert done, shown
+        assert shown[done.start() - 1] in '\r\n', shown    # on a line of its own, the bar cleared
+        assert abs(float(done.group(1)) - samples * 0.001) < 0.01, (done.group(0), samples)
+        assert shown.index(done.group(0)) < shown.index(f'bag: {out / "bags" / "cli_replay"}'), shown
+        replayed, _ = read_with_rosbags(typestore, out / 'bags' / 'cli_replay')
+        assert replayed['/motion/virtual_leader'] > samples // 2, replayed
+        assert mo2mo('mode').stdout.strip() == 'idle'        # a replay ends in idle
+
+        # Ctrl-C during a replay cancels its goal: the follower eased out, a clean exit
+        replay = OnTerminal('replay', translation)
+        deadline = time.monotonic() + HANG_S + duration_s / max(rtf, 0.01)
+        while not any(p > 0 for p in replay.progress()) and replay.process.poll() is None \
+                and time.monotonic() < deadline:
+            replay.read()
+        assert replay.process.poll() is None, replay.read()
+        replay.process.send_signal(signal.SIGINT)
+        code, shown, errors = replay.finish(HANG_S + 20.0 / max(rtf, 0.01))
+        assert code == 130, (code, shown, errors)
+        assert 'replay cancelled: eased out and lifted' in shown, shown
+        assert 'Traceback' not in errors, errors
+        assert mo2mo('mode').stdout.strip() == 'idle'
+        assert mo2mo('mode', 'bilateral').returncode == 0
 
         assert mo2mo('mode').stdout.strip() == 'bilateral'
         estop = mo2mo('estop')
