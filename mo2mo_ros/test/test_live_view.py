@@ -567,15 +567,13 @@ def test_a_foxglove_client_gets_the_standard_topics_of_the_views_pair_as_ros2_me
             if kind == 'binary' and message[0] == 0x01:
                 sub, _log_time = struct.unpack_from('<IQ', message, 1)
                 got[watched[sub]].append(decoders[watched[sub]](message[13:]))
-            done = all(got[t] for t in watched) and any(
-                m.header.stamp.nanosec == (periods - 1) * 1_000_000 for m in got[watched[0]])
-            return done or None
-        client.until(collect, timeout=30, what='each watched topic, joint states up to the last period')
+            # BEST_EFFORT: a joint state may be lost, so not waited for one by one
+            return (all(got[t] for t in watched) and len(got[watched[0]]) > periods // 2) or None
+        client.until(collect, timeout=30, what='each watched topic, most joint states')
     finally:
         client.close()
     # the joint states are the states, stamp by stamp (BEST_EFFORT: some may be missing)
     joints = got[f'/{ns}/joint_states']
-    assert len(joints) > periods // 2
     for m in joints:
         stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
         assert list(m.name) == ['x', 'y', 'z']
