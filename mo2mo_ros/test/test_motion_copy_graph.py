@@ -80,7 +80,8 @@ def graph(ros):
             for topic in ('/leader/state', '/follower/state', '/motion/leader',
                           '/motion/virtual_leader')}
     watch.wait_ready(60)
-    wait_until(lambda: len(logs['/follower/state'].rows) > 50, 30, what='lockstep to run')
+    # ready is latched; the probe's own subscriptions may still be discovering (over 30 s at load 15)
+    wait_until(lambda: len(logs['/follower/state'].rows) > 50, 120, what='lockstep to run')
     probe.watch = watch
     return probe, logs
 
