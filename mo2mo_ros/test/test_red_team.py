@@ -170,8 +170,9 @@ def test_a_stalled_follower_gets_the_leader_zero_force_within_100_ms(ros, tmp_pa
         """n leader commands that are not zero force after `since`: both robots heard (in
         lockstep, n periods)."""
         wait_until(lambda: alive() or len([f for t, f in commands['leader'] if t > since
-                                           and f != (0.0, 0.0, 0.0)]) > n, 30,
-                   what=f'{n} leader commands driving it')
+                                           and f != (0.0, 0.0, 0.0)]) > n, 120,
+                   what=f'{n} leader commands driving it')   # a hang guard: in real time at
+        # load 15 the hold (a state later than 50 ms) zeroed most periods and 30 s ran out
     try:
         watch.wait_ready(90, alive=alive)
         driven_after(time.time())
