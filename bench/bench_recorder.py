@@ -3,7 +3,7 @@
     source scripts/setup.sh && python bench/bench_recorder.py [--seconds 3] [--topics 3]
 
 1. Writer alone, offline, the same serialized RobotState bytes (CPU bound):
-   a bare mcap.Writer, bag_io.BagWriter (rosbag2 layout, metadata), bag_io.BagRecording
+   a bare mcap.Writer, core.bag's BagWriter (rosbag2 layout, metadata) and BagRecording
    (BagWriter on its thread behind the queue, what the node uses). Ratio bare / ours.
 2. End to end over DDS: a publisher process sends --topics topics at increasing rates; the
    recorder node (in this process, spun by a SingleThreadedExecutor as `main` does) records;
@@ -37,17 +37,18 @@ def serialized_states(n: int) -> list[bytes]:
 
 def bench_writers(messages: list[bytes], topics: int, folder: Path) -> dict[str, float]:
     from mcap.writer import CompressionType, Writer
-    from mo2mo_ros.core import bag_io
+    from mo2mo_ros.core.bag import (DEFAULT_CHUNK_SIZE, ROBOT_STATE_TYPE, BagRecording, BagWriter,
+                                    message_definition, qos_profile)
     names = [f'/bench/t{k}' for k in range(topics)]
     rates = {}
 
     t0 = time.perf_counter()
     with open(folder / 'bare.mcap', 'wb') as stream:
-        writer = Writer(stream, chunk_size=bag_io.DEFAULT_CHUNK_SIZE,
+        writer = Writer(stream, chunk_size=DEFAULT_CHUNK_SIZE,
                         compression=CompressionType.NONE)
         writer.start(profile='ros2')
-        schema = writer.register_schema(bag_io.ROBOT_STATE_TYPE, 'ros2msg',
-                                        bag_io.message_definition(bag_io.ROBOT_STATE_TYPE).encode())
+        schema = writer.register_schema(ROBOT_STATE_TYPE, 'ros2msg',
+                                        message_definition(ROBOT_STATE_TYPE).encode())
         channels = [writer.register_channel(name, 'cdr', schema) for name in names]
         for i, data in enumerate(messages):
             writer.add_message(channels[i % topics], i * 1000, data, i * 1000, i)
@@ -55,21 +56,21 @@ def bench_writers(messages: list[bytes], topics: int, folder: Path) -> dict[str,
     rates['bare mcap.Writer'] = len(messages) / (time.perf_counter() - t0)
 
     t0 = time.perf_counter()
-    with bag_io.BagWriter(folder / 'bagwriter') as bag:
+    with BagWriter(folder / 'bagwriter') as bag:
         for name in names:
-            bag.add_topic(name, bag_io.ROBOT_STATE_TYPE, [bag_io.qos_profile()])
+            bag.add_topic(name, ROBOT_STATE_TYPE, [qos_profile()])
         for i, data in enumerate(messages):
             bag.write(names[i % topics], data, i * 1000, i * 1000, i)
-    rates['bag_io.BagWriter'] = len(messages) / (time.perf_counter() - t0)
+    rates['BagWriter'] = len(messages) / (time.perf_counter() - t0)
 
     t0 = time.perf_counter()
-    recording = bag_io.BagRecording(folder / 'recording')
+    recording = BagRecording(folder / 'recording')
     for name in names:
-        recording.add_topic(name, bag_io.ROBOT_STATE_TYPE, [bag_io.qos_profile()])
+        recording.add_topic(name, ROBOT_STATE_TYPE, [qos_profile()])
     for i, data in enumerate(messages):
         recording.put(names[i % topics], data, i * 1000, i * 1000, i)
     summary = recording.close()
-    rates['bag_io.BagRecording (queue + thread)'] = len(messages) / (time.perf_counter() - t0)
+    rates['BagRecording (queue + thread)'] = len(messages) / (time.perf_counter() - t0)
     assert summary.messages_written == len(messages), summary.describe()
     return rates
 

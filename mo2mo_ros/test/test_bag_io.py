@@ -16,8 +16,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from mo2mo_ros.core import bag_io
-from mo2mo_ros.core.bag_io import (BagError, BagWriter, qos_profile, read_labels, read_motion,
+from mo2mo_ros.core import bag as bag_io  # the module of the names below
+from mo2mo_ros.core.bag import (BagError, BagWriter, qos_profile, read_labels, read_motion,
                                    recover_bag, write_motion)
 from mo2mo_ros.core.motion import Motion
 
@@ -605,7 +605,7 @@ def _write_motion_in_a_process(path: Path, n: int, env: dict, file_size_limit: i
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the cap fails: EFBIG
             resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
     code = ('import sys, numpy as np\n'
-            'from mo2mo_ros.core.bag_io import write_motion\n'
+            'from mo2mo_ros.core.bag import write_motion\n'
             'from mo2mo_ros.core.motion import Motion\n'
             f't = np.arange({n}) / 1000.0\n'
             'write_motion(sys.argv[1], Motion(t, np.c_[t, t, t], np.c_[t, t, t]))\n')

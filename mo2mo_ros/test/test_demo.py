@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import yaml
 
-from mo2mo_ros.core.bag_io import read_labels, read_motion
+from mo2mo_ros.core.bag import read_labels, read_motion
 from mo2mo_ros.core.calligraphy import ink_stats
 
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)

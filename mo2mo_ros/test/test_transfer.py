@@ -232,7 +232,7 @@ def check_recorded_counterparts(bags, character, trial_bag, trial_seed):
     """Recorded through the graph, each counterpart is labelled as the counterpart of its trial
     and written where its plan puts it (the trial's placement and size): the follower's
     strokes lie along its plan's, not along an ordinary expert trial's of that seed."""
-    from mo2mo_ros.core.bag_io import read_labels, read_motion
+    from mo2mo_ros.core.bag import read_labels, read_motion
     operator = yaml.safe_load((ROOT / 'config' / 'operator.yaml').read_text())
     operator = next(iter(operator.values()))['ros__parameters']
     where = {k: operator[k] for k in ('origin', 'size', 'rest')}

@@ -28,7 +28,7 @@ from std_srvs.srv import SetBool, Trigger
 from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
-from mo2mo_ros.core.bag_io import BagError, mcap_is_closed, read_metadata
+from mo2mo_ros.core.bag import BagError, mcap_is_closed, read_metadata
 from mo2mo_ros.core.progress import progress_bar
 
 

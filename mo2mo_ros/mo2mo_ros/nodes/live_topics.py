@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from mo2mo_ros.core.bag_io import message_definition
+from mo2mo_ros.core.bag import message_definition
 from mo2mo_ros.core.control import LEADER, ROLES
 from mo2mo_ros.nodes.common import LATCHED_QOS, robot_topic
 from mo2mo_ros.nodes.diagnostics import TOPIC as DIAGNOSTICS_TOPIC

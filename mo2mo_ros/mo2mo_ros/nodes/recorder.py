@@ -3,12 +3,12 @@
     ros2 run mo2mo_ros recorder --ros-args --params-file config/recorder.yaml
     # then: ~/start (mo2mo_msgs/srv/StartRecording), ~/stop (mo2mo_msgs/srv/StopRecording)
 
-A thin node over mo2mo_ros.core.bag_io. Why it takes messages itself instead of through an
+A thin node over mo2mo_ros.core.bag. Why it takes messages itself instead of through an
 executor callback: an rclpy executor costs ~80 us per callback, which caps a Python recorder near
 12 k msg/s on these machines; a dedicated thread that waits on its own wait set and drains each
 ready subscription with take_message() handles more than 30 k msg/s. The recording subscriptions
 therefore belong to a callback group that no executor runs (the node's services and timers stay
-on the executor as usual), and the bag is written by a further thread (bag_io.BagRecording) so
+on the executor as usual), and the bag is written by a further thread (core.bag's BagRecording) so
 that neither waits for the disk.
 
 Topics: `topics` (exact names) and/or `topic_regex`, minus `exclude_regex`; a periodic graph scan
@@ -59,7 +59,8 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 from mo2mo_msgs.srv import StartRecording, StopRecording
-from mo2mo_ros.core import bag_io
+from mo2mo_ros.core.bag import (COMPRESSIONS, METADATA_FILE, BagRecording, RecordingSummary,
+                                qos_profile, type_description_hash)
 from mo2mo_ros.nodes.common import motion_topic, report_start_failure, robot_topic
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
@@ -104,7 +105,7 @@ def _bag_above(path: Path) -> Path | None:
     """The nearest existing folder at or above path that is a bag (holds metadata.yaml), if any:
     a new bag there would be written inside another bag's folder."""
     for folder in (path, *path.parents):
-        if (folder / bag_io.METADATA_FILE).is_file():
+        if (folder / METADATA_FILE).is_file():
             return folder
     return None
 
@@ -137,7 +138,7 @@ def parameters() -> list[Param]:
         Param('custom_data', [''], "'key=value' labels for start_on_launch (skill, task, trial)",
               check=_labels_check),
         Param('compression', 'none', 'MCAP chunk compression (applies from the next ~/start)',
-              choices=tuple(sorted(bag_io.COMPRESSIONS)), live=True),
+              choices=tuple(sorted(COMPRESSIONS)), live=True),
         Param('max_bag_duration', 0.0, 'split into <name>_N.mcap files this long; 0 = never (applies '
               'from the next ~/start)', 's', low=0.0, live=True),
         Param('max_bag_size', 0, 'split by size; 0 = never (applies from the next ~/start)', 'bytes',
@@ -177,7 +178,7 @@ def offered_qos(endpoint_qos: QoSProfile) -> dict:
     """An rclpy QoS profile in rosbag2's metadata form."""
     def name(policy) -> str:
         return policy.name.lower()
-    return bag_io.qos_profile(
+    return qos_profile(
         history=name(endpoint_qos.history), depth=endpoint_qos.depth,
         reliability=name(endpoint_qos.reliability), durability=name(endpoint_qos.durability),
         deadline_ns=endpoint_qos.deadline.nanoseconds,
@@ -243,9 +244,9 @@ class RecorderNode(Node):
         self._tap_yield = threading.Event()    # asks the take thread to let go of _tap_lock
         self._taps: dict[str, _TopicTap] = {}
         self._unusable: dict[str, str] = {}    # topic -> why it is not recorded (warned once)
-        self._recording: bag_io.BagRecording | None = None
+        self._recording: BagRecording | None = None
         self._recording_started = 0.0
-        self._bag: bag_io.BagRecording | None = None   # the current or last recording
+        self._bag: BagRecording | None = None   # the current or last recording
         self._earlier = (0, 0)                 # (written, dropped) of the bags before _bag
         self._start_error = ''                 # a ~/start that failed to write (until the next)
         self._running = True
@@ -373,7 +374,7 @@ class RecorderNode(Node):
                                'bag there would be written into that bag\'s folder (set '
                                'output_dir to a folder that is not a bag)'), ''
             try:
-                recording = bag_io.BagRecording(
+                recording = BagRecording(
                     path, flush_period_s=self.flush_period, max_queue=self.max_queue,
                     compression=self.compression, max_bag_duration_s=self.max_bag_duration,
                     max_bag_size_bytes=self.max_bag_size, custom_data=labels or {})
@@ -395,7 +396,7 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording {path} (topics: {topics})')
         return True, f'recording into {path} (topics: {topics})', str(path)
 
-    def stop_recording(self) -> bag_io.RecordingSummary | None:
+    def stop_recording(self) -> RecordingSummary | None:
         with self._lock:
             recording, self._recording = self._recording, None
             if recording is None:
@@ -462,7 +463,7 @@ class RecorderNode(Node):
             msg_class = message_class(type_name)
             endpoints = self.get_publishers_info_by_topic(topic)
             offers = [offered_qos(e.qos_profile) for e in endpoints]
-            type_hash = bag_io.type_description_hash(type_name) or (
+            type_hash = type_description_hash(type_name) or (
                 str(endpoints[0].topic_type_hash) if endpoints else '')
             recording.add_topic(topic, type_name, offers, type_hash)
         except (ImportError, AttributeError, ValueError) as err:

@@ -35,7 +35,7 @@ from mo2mo_ros.client.console import (COUNTERPART, GraphClient, Progress, Trial,
                                       record_trials)
 from mo2mo_ros.client.graph import CONFIG_DIR, Graph
 from mo2mo_ros.client.watch import LoopStalled
-from mo2mo_ros.core.bag_io import BagError, read_labels, read_motion
+from mo2mo_ros.core.bag import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
 
 STEPS = ('record', 'train', 'translate', 'replay', 'unseen', 'report')

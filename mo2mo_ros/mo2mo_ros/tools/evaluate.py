@@ -95,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
-    from ..core.bag_io import find_bags, read_motion
+    from ..core.bag import find_bags, read_motion
     from ..core.gan.translate import Translator
     try:
         bags = []

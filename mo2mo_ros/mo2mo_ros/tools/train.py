@@ -47,8 +47,8 @@ def skill_of(motion: Motion) -> str | None:
 
 
 def load_demonstrations(bags, topic: str = '/motion/leader') -> dict[str, list[Motion]]:
-    """{'expert': [...], 'non-expert': [...]} read with bag_io; unlabelled bags are reported."""
-    from ..core.bag_io import read_motion  # lazy: bag I/O is not needed to train from Motions
+    """{'expert': [...], 'non-expert': [...]} read with core.bag; unlabelled bags are reported."""
+    from ..core.bag import read_motion  # lazy: bag I/O is not needed to train from Motions
     found = {skill: [] for skill in SKILLS}
     for bag in bags:
         motion = read_motion(bag, topic=topic)
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         print('[train] error: --threads must be at least 1', file=sys.stderr)
         return 2
     torch.set_num_threads(args.threads)
-    from ..core.bag_io import find_bags
+    from ..core.bag import find_bags
     try:
         demos = load_demonstrations(find_bags(args.bags), args.topic)
         split = {skill: split_holdout(demos[skill], args.holdout) for skill in SKILLS}

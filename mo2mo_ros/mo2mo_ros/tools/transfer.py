@@ -66,7 +66,7 @@ def _trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=())
 def _motions(bags: Path, trials) -> dict:
     """{character: {'expert': [...], 'non-expert': [...], 'counterparts': {non-expert bag:
     [its counterparts in order]}}} of the recorded trials (leader motions)."""
-    from ..core.bag_io import read_motion
+    from ..core.bag import read_motion
     found = {}
     for trial in trials:
         motion = read_motion(bags / trial.bag_name, '/motion/leader')

@@ -13,7 +13,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from mo2mo_ros.core.bag_io import BagError, read_labels, read_metadata
+    from mo2mo_ros.core.bag import BagError, read_labels, read_metadata
     if args.action == 'recover':
         from mo2mo_ros.tools import bag_recover
         return bag_recover.main([str(args.bag)])
