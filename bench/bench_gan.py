@@ -42,7 +42,8 @@ from mo2mo_ros.core.gan.model import Pix2Pix1d  # noqa: E402
 from mo2mo_ros.core.gan.trainer import resolve_device  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.core.robot_model import HOME  # noqa: E402
-from mo2mo_ros.core.motion import AXES, Motion  # noqa: E402
+from mo2mo_ros.core.motion import Motion  # noqa: E402
+from mo2mo_ros.core.names import AXES, AXIS_LABELS  # noqa: E402
 from mo2mo_ros.core.windowing import MinMax  # noqa: E402
 from mo2mo_ros.tools.transfer import NearestExpertCopy  # noqa: E402
 
@@ -241,7 +242,7 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
     """Train and score each variant (default ABLATION_VARIANTS) on the paper protocol's data;
     Table II on the held-out trials, and the mean ratio over `repeats` draws of the protocol."""
     from mo2mo_ros.core.gan.trainer import train
-    from mo2mo_ros.tools.evaluate import AXIS_LABELS, evaluate_motions, format_table, mean_table
+    from mo2mo_ros.tools.evaluate import evaluate_motions, format_table, mean_table
     draws = protocol_draws(data, repeats)
     (e_train, n_train), (e_held, n_held) = draws[0]
     kind = 'draw(s)' if data in ('ideal', 'recorded-like') else 'cross-validation fold(s)'

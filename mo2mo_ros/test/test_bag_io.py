@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from mo2mo_ros.core import bag as bag_io  # the module of the names below
 from mo2mo_ros.core.bag import (BagError, BagWriter, qos_profile, read_labels, read_motion,
-                                   recover_bag, write_motion)
+                                recover_bag, write_motion)
 from mo2mo_ros.core.motion import Motion
 
 MSG_DEFS = Path(__file__).resolve().parents[2] / 'mo2mo_msgs' / 'msg'   # the sibling package

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from mo2mo_ros.core import dtw
-from mo2mo_ros.core.motion import AXES, Motion
+from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.names import AXES
 
 
 def _stroke(n, rng):

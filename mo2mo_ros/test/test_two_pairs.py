@@ -13,7 +13,7 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.operator_model.features import contact_segments
 from mo2mo_ros.core.paths import config_dir
-from mo2mo_ros.nodes.common import motion_topic, robot_topic
+from mo2mo_ros.core.names import motion_topic, robot_topic
 from mo2mo_ros.nodes.motion_copy_system import COMPONENTS, compose, pair_namespace
 from mo2mo_ros.testing import GraphWatch, wait_until
 from mo2mo_ros.tools.processes import NodeProcess

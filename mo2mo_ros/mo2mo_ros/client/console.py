@@ -29,6 +29,7 @@ from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
 from mo2mo_ros.core.bag import BagError, mcap_is_closed, read_metadata
+from mo2mo_ros.core.names import EXPERT, LEADER_MOTION, NON_EXPERT
 from mo2mo_ros.core.progress import progress_bar
 
 
@@ -48,7 +49,7 @@ class Trial:
 
     def __post_init__(self):
         if self.seed == -1:
-            object.__setattr__(self, 'seed', self.number + (0 if self.skill == 'expert' else 100))
+            object.__setattr__(self, 'seed', self.number + (0 if self.skill == EXPERT else 100))
         if self.counterpart_of is not None and self.counterpart_of.character != self.character:
             raise ValueError(f'the counterpart of {self.counterpart_of.bag_name} writes its '
                              'character')
@@ -78,7 +79,7 @@ class Trial:
         return goal
 
 
-def counterparts(trial: Trial, seeds, skill: str = 'expert') -> list[Trial]:
+def counterparts(trial: Trial, seeds, skill: str = EXPERT) -> list[Trial]:
     """The counterparts of `trial` with these jitter seeds (numbered 1, 2, ...): `skill` writing
     its task (operator_model.TrialTask)."""
     return [Trial(skill, k, trial.character, seed=seed, counterpart_of=trial)
@@ -86,8 +87,8 @@ def counterparts(trial: Trial, seeds, skill: str = 'expert') -> list[Trial]:
 
 
 def protocol(character: str, expert_trials: int, non_expert_trials: int) -> list[Trial]:
-    return ([Trial('expert', k, character) for k in range(1, expert_trials + 1)]
-            + [Trial('non-expert', k, character) for k in range(1, non_expert_trials + 1)])
+    return ([Trial(EXPERT, k, character) for k in range(1, expert_trials + 1)]
+            + [Trial(NON_EXPERT, k, character) for k in range(1, non_expert_trials + 1)])
 
 
 def bag_is_complete(path: Path) -> bool:
@@ -101,7 +102,7 @@ def bag_is_complete(path: Path) -> bool:
     counts = {t.get('topic_metadata', {}).get('name'): t.get('message_count', 0)
               for t in info.get('topics_with_message_count') or []}
     files = info.get('relative_file_paths') or []
-    return bool(counts.get('/motion/leader')) and bool(files) and all(
+    return bool(counts.get(LEADER_MOTION)) and bool(files) and all(
         mcap_is_closed(Path(path) / name) for name in files)
 
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from mo2mo_ros.core.names import ROLES
+
 GRAVITY = 9.81
 #: [s] the control period's default: one period for the whole loop, set by the one parameter
 #: `control_period` (config/control_period.yaml, read by every node of the loop; paper: 100 us)
@@ -134,15 +136,6 @@ class Saturation:
     force: bool = False
     workspace: bool = False
     envelope: bool = False     # a replay's envelope (motion_copy) limited the command
-
-
-LEADER, FOLLOWER = 'leader', 'follower'
-ROLES = (LEADER, FOLLOWER)
-#: the saved motion a replay drives the follower with, recorded and shown as a robot of its own
-VIRTUAL_LEADER = 'virtual_leader'
-#: header.frame_id of the robot loop's RobotState messages: the robot's role, as sim_robot
-#: (/<role>/state) and bilateral_controller (/motion/<role>) stamp them
-ROBOT_FRAMES = (*ROLES, VIRTUAL_LEADER)
 
 
 class BilateralController:

@@ -26,7 +26,8 @@ from typing import Mapping
 
 import numpy as np
 
-from mo2mo_ros.core.control import ROLES, BilateralController
+from mo2mo_ros.core.control import BilateralController
+from mo2mo_ros.core.names import ROLES
 from mo2mo_ros.core.replay import TrajectoryLimits
 
 IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'

@@ -30,7 +30,8 @@ import math
 import numpy as np
 from dtaidistance import dtw as _dtw
 
-from .motion import AXES, Motion
+from .motion import Motion
+from .names import AXES
 
 #: Human-readable statement of the distance, printed beside every table and saved in every JSON.
 DEFINITION = ('DTW distance = sqrt(sum of squared sample differences along the optimal warping '

@@ -26,13 +26,14 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from mo2mo_ros.core.calligraphy import INK_RGB, render_calligraphy
-from mo2mo_ros.core.control import ROBOT_FRAMES
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.names import (AXES, FIGURE_UNITS, FOLLOWER, FORCE_AXES, LEADER, POSITION_AXES,
+                                   ROBOT_FRAMES, VIRTUAL_LEADER, axis_label, motion_topic, robot_topic)
 
 ROBOTS = ROBOT_FRAMES
 #: RobotState topic of each robot (names relative: a namespace moves a whole pair)
-STATE_TOPICS = {'leader': 'leader/state', 'follower': 'follower/state',
-                'virtual_leader': 'motion/virtual_leader'}
+STATE_TOPICS = {LEADER: robot_topic(LEADER, 'state'), FOLLOWER: robot_topic(FOLLOWER, 'state'),
+                VIRTUAL_LEADER: motion_topic(VIRTUAL_LEADER)}
 #: RGBA of each robot's tip and force arrow
 COLORS = {'leader': (0.15, 0.40, 0.95, 0.85), 'follower': (0.95, 0.35, 0.10, 1.0),
           'virtual_leader': (0.15, 0.70, 0.30, 0.6)}
@@ -44,9 +45,9 @@ PAPER_AREA = (0.0, 0.2, 0.0, 0.2)      # (xmin, xmax, ymin, ymax) [m] drawn as p
 PLOT_SCHEMA = {
     'type': 'object', 'title': 'mo2mo_ros live_view sample',
     'properties': {'t': {'type': 'number', 'description': 'state stamp [s]'},
-                   **{k: {'type': 'number', 'description': f'{k} [m]'} for k in ('x', 'y', 'z')},
+                   **{k: {'type': 'number', 'description': f'{k} [m]'} for k in POSITION_AXES},
                    **{k: {'type': 'number', 'description': f'{k} [N], external force'}
-                      for k in ('fx', 'fy', 'fz')}}}
+                      for k in FORCE_AXES}}}
 
 _BRUSH = inspect.signature(render_calligraphy).parameters   # one home for the ink's width model
 
@@ -352,14 +353,15 @@ def render_live_view(frame: SceneFrame, path, plots: Mapping | None = None,
         axis.label.set_color('0.85')
         axis.set_tick_params(colors='0.7', labelsize=7)
         axis.set_pane_color((0.18, 0.19, 0.23, 1.0))
-    ax.set_xlabel('x [m]', labelpad=8)
-    ax.set_ylabel('y [m]', labelpad=8)
-    ax.set_zlabel('z [m]', labelpad=6)
+    ax.set_xlabel(axis_label('x', 'm'), labelpad=8)
+    ax.set_ylabel(axis_label('y', 'm'), labelpad=8)
+    ax.set_zlabel(axis_label('z', 'm'), labelpad=6)
     if frame.tips:
         ax.legend(loc='upper left', fontsize=8, facecolor=(0.2, 0.21, 0.25), labelcolor='0.9')
     ax.set_title(f'{title}: 3D panel, {frame_topic("scene")}', color='0.9', fontsize=10)
     if plots:
-        rows = (('x [mm]', 0, 1e3), ('y [mm]', 1, 1e3), ('z [mm]', 2, 1e3), ('Fz [N]', 5, 1.0))
+        rows = [(axis_label(axis), AXES.index(axis), FIGURE_UNITS[axis][1])
+                for axis in (*POSITION_AXES, 'fz')]
         for row, (label, column, scale) in enumerate(rows):
             panel = fig.add_subplot(grid[row, 1], facecolor=(0.17, 0.18, 0.21))
             for robot, motion in plots.items():

@@ -10,9 +10,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Channel names of Motion.channels(), in order: position x, y, z then force x, y, z.
-AXES = ('x', 'y', 'z', 'fx', 'fy', 'fz')
-
 
 @dataclass
 class Motion:
@@ -41,7 +38,7 @@ class Motion:
         return float(self.t[-1] - self.t[0]) if len(self) else 0.0
 
     def channels(self) -> np.ndarray:
-        """(N, 6) array in AXES order."""
+        """(N, 6) array in core.names.AXES order."""
         return np.concatenate([self.position, self.force], axis=1)
 
     @classmethod

@@ -16,9 +16,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
+from mo2mo_ros.core.names import AXES, FIGURE_UNITS, axis_label  # noqa: E402
+
 #: Channel labels of the waveform figure, in Motion.channels() order, with the display scale.
-_CHANNELS = (('x [mm]', 1e3), ('y [mm]', 1e3), ('z [mm]', 1e3),
-             ('Fx [N]', 1.0), ('Fy [N]', 1.0), ('Fz [N]', 1.0))
+_CHANNELS = tuple((axis_label(axis), FIGURE_UNITS[axis][1]) for axis in AXES)
 
 
 def _as_motion(m):
@@ -78,8 +79,8 @@ def _draw_xy(ax, m, contact_threshold_n: float, title: str | None):
                        np.array([[0.15, 0.3, 0.85, 0.8]]))
     ax.add_collection(LineCollection(segments, colors=colours, linewidths=1.4))
     ax.set_aspect('equal', adjustable='box')
-    ax.set_xlabel('x [mm]')
-    ax.set_ylabel('y [mm]')
+    ax.set_xlabel(axis_label('x'))
+    ax.set_ylabel(axis_label('y'))
     ax.grid(alpha=0.3)
     if title:
         ax.set_title(title)
@@ -162,8 +163,8 @@ def plot_character_preview(character, plan, path, title: str | None = None) -> P
     ax_plan.plot(*xy[~plan.pen_down].T, ',', color=(0.15, 0.3, 0.85, 0.5))
     ax_plan.set_aspect('equal', adjustable='datalim')
     ax_plan.autoscale()
-    ax_plan.set_xlabel('x [mm]')
-    ax_plan.set_ylabel('y [mm]')
+    ax_plan.set_xlabel(axis_label('x'))
+    ax_plan.set_ylabel(axis_label('y'))
     ax_plan.set_title(f'one {plan.profile} trial (seed {plan.seed}): width ~ pressure')
     ax_plan.grid(alpha=0.3)
     if title:
@@ -181,8 +182,8 @@ def plot_trials_overlaid(plans, path, title: str | None = None) -> Path:
         masked = np.where(plan.pen_down[:, None], xy, np.nan)
         ax.plot(*masked.T, lw=1.2, color=plt.cm.tab10(k % 10), label=f'seed {plan.seed}')
     ax.set_aspect('equal', adjustable='datalim')
-    ax.set_xlabel('x [mm]')
-    ax.set_ylabel('y [mm]')
+    ax.set_xlabel(axis_label('x'))
+    ax.set_ylabel(axis_label('y'))
     ax.grid(alpha=0.3)
     ax.legend(loc='lower left', fontsize=7)
     if title:

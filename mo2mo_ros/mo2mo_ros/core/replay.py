@@ -21,9 +21,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.names import POSITION_AXES
 
-
-AXIS_NAMES = ('x', 'y', 'z')
 #: peak speed of a minimum-jerk move over its mean speed (distance / duration)
 MINIMUM_JERK_PEAK_SPEED = 1.875
 #: [s] acceleration is the change of the mean velocity over this, between consecutive windows:
@@ -95,28 +94,28 @@ def check_trajectory(motion: Motion, limits: TrajectoryLimits) -> None:
     def acc_message(i, a):
         where = (', starting from rest' if t[i] - t[0] < 2 * ACCELERATION_WINDOW
                  else ', coming to rest after the last sample' if i == n - 1 else '')
-        return (f'acceleration {AXIS_NAMES[a]} = {acc[i, a]:.4g} m/s^2 (over the {window_ms:g} '
+        return (f'acceleration {POSITION_AXES[a]} = {acc[i, a]:.4g} m/s^2 (over the {window_ms:g} '
                 f'ms up to it{where}) exceeds the replay acceleration limit '
                 f'{limits.max_acceleration:g} m/s^2')
     lo, hi = limits.workspace_min, limits.workspace_max
     # (violations (N, 3), message for sample i on axis a)
     checks = (
         (~np.isfinite(p) | ~np.isfinite(t)[:, None],
-         lambda i, a: f'{AXIS_NAMES[a]} = {p[i, a]} m is not finite'),
+         lambda i, a: f'{POSITION_AXES[a]} = {p[i, a]} m is not finite'),
         (~np.isfinite(f),
-         lambda i, a: f'force {AXIS_NAMES[a]} = {f[i, a]} N is not finite'),
+         lambda i, a: f'force {POSITION_AXES[a]} = {f[i, a]} N is not finite'),
         (p < lo,
-         lambda i, a: (f'{AXIS_NAMES[a]} = {p[i, a]:.4g} m is below the workspace minimum '
+         lambda i, a: (f'{POSITION_AXES[a]} = {p[i, a]:.4g} m is below the workspace minimum '
                        f'{lo[a]:.4g} m' + (' (pressed into the paper deeper than a brush '
                                            'compresses)' if a == 2 else ''))),
         (p > hi,
-         lambda i, a: f'{AXIS_NAMES[a]} = {p[i, a]:.4g} m is above the workspace maximum '
+         lambda i, a: f'{POSITION_AXES[a]} = {p[i, a]:.4g} m is above the workspace maximum '
                       f'{hi[a]:.4g} m'),
         (np.abs(f) > limits.max_force,
-         lambda i, a: f'force {AXIS_NAMES[a]} = {f[i, a]:.4g} N exceeds the replay force limit '
+         lambda i, a: f'force {POSITION_AXES[a]} = {f[i, a]:.4g} N exceeds the replay force limit '
                       f'{limits.max_force:g} N'),
         (np.abs(v) > limits.max_speed,
-         lambda i, a: f'speed {AXIS_NAMES[a]} = {v[i, a]:.4g} m/s (from sample {i - 1}) exceeds '
+         lambda i, a: f'speed {POSITION_AXES[a]} = {v[i, a]:.4g} m/s (from sample {i - 1}) exceeds '
                       f'the replay speed limit {limits.max_speed:g} m/s'),
         (np.abs(acc) > limits.max_acceleration, acc_message),
     )
@@ -142,7 +141,7 @@ def check_ease_in(start_position, trajectory_start, duration: float, limits: Tra
     if np.any(peak > limits.max_speed):
         a = int(np.argmax(peak))
         raise ValueError(
-            f'ease-in of {duration:g} s to the trajectory start needs a speed {AXIS_NAMES[a]} of '
+            f'ease-in of {duration:g} s to the trajectory start needs a speed {POSITION_AXES[a]} of '
             f'{peak[a]:.4g} m/s ({distance[a]:.4g} m away), above the replay speed limit '
             f'{limits.max_speed:g} m/s: give a longer ease_in_duration (at least '
             f'{MINIMUM_JERK_PEAK_SPEED * distance[a] / limits.max_speed + period:.3g} s)')

@@ -18,7 +18,6 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-AXIS_NAMES = ('x', 'y', 'z')
 #: [m] brush tip at start and reset (the sims' home, the operator's rest), as config/ ships it
 HOME = (0.145, 0.055, 0.02)
 # The paper contact's impedance is held flat at this value (solimp d0 = dwidth), so the

@@ -37,6 +37,7 @@ from typing import Callable
 import numpy as np
 
 from .motion import Motion
+from .names import FOLLOWER_MOTION, LEADER_MOTION
 from .operator_model.features import HESITATION_SPEED_FRACTION, TREMOR_BAND_HZ
 from .operator_model.profiles import ENDINGS, Character, find_character
 
@@ -959,10 +960,10 @@ def plot_card(card: SkillCard, path, trials: int = 2, title: str | None = None) 
 #: Bags the demo writes when the follower replays a translation (controller ~/replay): their
 #: 'skill' label is the translation's, so they are told apart by name and read on REPLAY_TOPIC.
 REPLAY_PREFIX = 'replay_'
-REPLAY_TOPIC = '/motion/follower'
+REPLAY_TOPIC = FOLLOWER_MOTION
 
 
-def load_labelled(bags, topic: str = '/motion/leader', label_key: str = 'skill',
+def load_labelled(bags, topic: str = LEADER_MOTION, label_key: str = 'skill',
                   character: str | None = None, replay_topic: str = REPLAY_TOPIC) -> dict:
     """{task: {label: [Motion]}} from bags (folders searched), grouped by the bag's `task` and
     its label_key label ('skill': expert / non-expert / generated; a translation bag is
@@ -997,7 +998,7 @@ def main(argv: list[str] | None = None) -> int:
                         'shape compare with (e.g. expert, counterpart)')
     parser.add_argument('--label-key', default='skill', help='bag label to group by (default: '
                         '%(default)s)')
-    parser.add_argument('--topic', default='/motion/leader', help='default: %(default)s')
+    parser.add_argument('--topic', default=LEADER_MOTION, help='default: %(default)s')
     parser.add_argument('--replay-topic', default=REPLAY_TOPIC,
                         help='topic of replay_* bags (default: %(default)s)')
     parser.add_argument('--trials', type=int, default=2, help='rows of the figure (default: 2)')

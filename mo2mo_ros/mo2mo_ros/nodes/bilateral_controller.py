@@ -6,7 +6,7 @@ state they answer, which is what lockstep simulation waits for). Publishes what 
 motion-copying system saves, /motion/leader and /motion/follower (RobotState: position,
 pseudo-derivative velocity, RFOB force estimate), and during a replay /motion/virtual_leader
 (the saved trajectory sample of each period, without ease-in and ease-out). The names are
-relative (nodes/common.robot_topic, motion_topic): in namespace /pair2 they are
+relative (core/names.robot_topic, motion_topic): in namespace /pair2 they are
 /pair2/leader/state, /pair2/motion/leader, ...
 
 Modes: idle (gravity compensation only: the robots float, zero force otherwise), bilateral
@@ -50,15 +50,15 @@ from mo2mo_msgs.action import Replay
 from mo2mo_msgs.msg import LoopStatus, RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag import read_motion
-from mo2mo_ros.core.control import (ROLES, VIRTUAL_LEADER, BilateralController,
-                                    ControllerConfig)
+from mo2mo_ros.core.control import BilateralController, ControllerConfig
 from mo2mo_ros.core.control_loop import (  # noqa: F401 - the modes, re-exported
     BILATERAL, IDLE, MOTION_COPY, SAFETY_TICK, ControlLoop, Outputs)
+from mo2mo_ros.core.names import (LEADER, POSITION_AXES, ROLES, VIRTUAL_LEADER, motion_topic,
+                                   robot_topic)
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
-                                    ReusedRobotState, motion_topic, ns_to_time, robot_command,
-                                    robot_state, robot_topic, run_in_thread, run_node,
-                                    time_to_ns, wait_for_condition)
+                                    ReusedRobotState, ns_to_time, robot_command, robot_state,
+                                    run_in_thread, run_node, time_to_ns, wait_for_condition)
 from mo2mo_ros.nodes.diagnostics import watch_controller
 from mo2mo_ros.nodes.params import TOPIC_NAME, Param, bag_topic, declare_parameters, ordered
 
@@ -71,7 +71,6 @@ WATCHDOG_RANGE = (0.1, 60.0)
 
 
 _POSITIVE = dict(low=0.0, low_open=True)
-_AXES = ('x', 'y', 'z')
 # ControllerConfig's settings: (description, unit, allowed). Read-only: the observers and the law
 # are built from them at start (their state depends on them), and the replay limits copy the
 # workspace.
@@ -82,20 +81,20 @@ _CONFIG = {
     'kd': ('position D gain (paper Table I)', '1/s', dict(low=0.0)),
     'kf': ('force gain: common-mode acceleration = kf (f_l + f_f) / Mn', '1', dict(low=0.0)),
     'common_mode_damping': ('common-mode damping per axis: keeps the force loop stable on stiff '
-                            'paper', '1/s', dict(low=0.0, length=3, elements=_AXES)),
+                            'paper', '1/s', dict(low=0.0, length=3, elements=POSITION_AXES)),
     'pseudo_derivative_pole': ('g_pd: pseudo-derivative velocity for the PD law', 'rad/s', _POSITIVE),
     'force_filter_pole': ('g_f: RFOB force low-pass', 'rad/s', _POSITIVE),
     'dob_pole': ('DOB cut-off', 'rad/s', _POSITIVE),
     'observer_velocity_pole': ('velocity used inside DOB and RFOB', 'rad/s', _POSITIVE),
     'nominal_mass': ('Mn per axis: moving mass of the gantry stack', 'kg',
-                     dict(length=3, elements=_AXES, **_POSITIVE)),
+                     dict(length=3, elements=POSITION_AXES, **_POSITIVE)),
     'viscous_friction': ('known viscous friction per axis, removed by the RFOB', 'N s/m',
-                         dict(low=0.0, length=3, elements=_AXES)),
+                         dict(low=0.0, length=3, elements=POSITION_AXES)),
     'gravity_axis_mass': ('mass carried against gravity on z', 'kg', dict(low=0.0)),
     'max_force': ('per-axis actuator command saturation', 'N', _POSITIVE),
     'workspace_min': ('lower corner of the workspace: no command pushes the tip further out, '
-                      'and a replay must stay inside', 'm', dict(length=3, elements=_AXES)),
-    'workspace_max': ('upper corner of the workspace', 'm', dict(length=3, elements=_AXES)),
+                      'and a replay must stay inside', 'm', dict(length=3, elements=POSITION_AXES)),
+    'workspace_max': ('upper corner of the workspace', 'm', dict(length=3, elements=POSITION_AXES)),
 }
 
 
@@ -154,7 +153,7 @@ def parameters() -> list[Param]:
         Param('replay_max_duration', 600.0, 'a replayed trajectory longer than this is refused '
               'while its bag is read (judged on the messages read, not the metadata)', 's',
               high=3600.0, live=True, **_POSITIVE),
-        Param('trajectory_topic', motion_topic('leader'), 'topic of the trajectory in a replayed '
+        Param('trajectory_topic', motion_topic(LEADER), 'topic of the trajectory in a replayed '
               "bag; relative: in the controller's namespace (a goal may name its own)",
               pattern=TOPIC_NAME, live=True),
         Param('replay_max_force', 10.0, 'a trajectory force above this on any axis is refused '

@@ -39,20 +39,6 @@ TF_STATIC_QOS = LATCHED_QOS
 STEADY_CLOCK = RosClock(clock_type=ClockType.STEADY_TIME)
 
 
-# The topics of one robot pair, relative to its nodes' namespace: /leader/state, /motion/leader...
-# in the root namespace, /pair2/leader/state, /pair2/motion/leader... for nodes started in /pair2
-# (motion_copy_system --namespace /pair2, or -r __ns:=/pair2 of each executable; the sims in
-# /pair2/leader and /pair2/follower). /clock, /rosout and /diagnostics stay global.
-def robot_topic(role: str, name: str) -> str:
-    """A robot's own topic (state, command, hand_wrench): `name` of sim_robot in namespace role."""
-    return f'{role}/{name}'
-
-
-def motion_topic(name: str) -> str:
-    """What the controller saves: leader, follower, virtual_leader."""
-    return f'motion/{name}'
-
-
 #: The loop's one period (parameter control_period) lives in this file of config/, read by every
 #: node of the loop before its own file (motion_copy_system, robot_loop, the demo's processes)
 PERIOD_FILE = 'control_period.yaml'

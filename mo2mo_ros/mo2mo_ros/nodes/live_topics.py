@@ -31,8 +31,8 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from mo2mo_ros.core.bag import message_definition
-from mo2mo_ros.core.control import LEADER, ROLES
-from mo2mo_ros.nodes.common import LATCHED_QOS, robot_topic
+from mo2mo_ros.core.names import LEADER, ROLES, robot_topic
+from mo2mo_ros.nodes.common import LATCHED_QOS
 from mo2mo_ros.nodes.diagnostics import TOPIC as DIAGNOSTICS_TOPIC
 
 

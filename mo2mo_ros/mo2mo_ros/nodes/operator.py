@@ -2,7 +2,7 @@
 
 Subscribes /leader/state and answers each state with /leader/hand_wrench
 (geometry_msgs/WrenchStamped, same stamp, which lockstep simulation waits for); a re-announced
-state gets the same answer again. The names are relative (nodes/common.robot_topic): in namespace
+state gets the same answer again. The names are relative (core/names.robot_topic): in namespace
 /pair2 they are /pair2/leader/state and /pair2/leader/hand_wrench. The hand is an
 impedance to a planned path (mo2mo_ros.core.operator_model); the plan comes from a character's
 strokes (config/characters.yaml) and a skill profile (config/operator_profiles.yaml).
@@ -31,13 +31,12 @@ from rclpy.task import Future
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
-from mo2mo_ros.core.control import LEADER
+from mo2mo_ros.core.names import LEADER, POSITION_AXES, profile_key, robot_topic
 from mo2mo_ros.core.operator_model.hand import HandImpedance
 from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
 from mo2mo_ros.core.operator_model.profiles import find_character, load_characters, load_profiles
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
-from mo2mo_ros.nodes.common import (CONTROL_QOS, ns_to_time, robot_topic, run_node, time_to_ns,
-                                    wait_for_condition)
+from mo2mo_ros.nodes.common import CONTROL_QOS, ns_to_time, run_node, time_to_ns, wait_for_condition
 from mo2mo_ros.nodes.params import Param, declare_parameters
 
 
@@ -49,12 +48,12 @@ def parameters() -> list[Param]:
         Param('profiles_file', '', "skill profiles; '' = the package's config/operator_profiles.yaml"),
         Param('origin', [0.10, 0.10], 'centre x, y of the character on the paper (applies from the '
               'next ~/write)', 'm', length=2, low=(x_low, y_low), high=(x_high, y_high),
-              elements=('x', 'y'), allowed_note='the joint ranges of brush_robot.xml', live=True),
+              elements=POSITION_AXES[:2], allowed_note='the joint ranges of brush_robot.xml', live=True),
         Param('size', 0.08, 'side of the character box (applies from the next ~/write)', 'm',
               low=0.0, low_open=True, high=x_high - x_low, live=True),
         Param('rest', list(HOME), 'where every trial starts and ends (the hand first '
               'brings the leader there): the same place trial after trial', 'm', length=3,
-              low=(x_low, y_low, z_low), high=(x_high, y_high, z_high), elements=('x', 'y', 'z'),
+              low=(x_low, y_low, z_low), high=(x_high, y_high, z_high), elements=POSITION_AXES,
               allowed_note='the joint ranges of brush_robot.xml', live=True),
         Param('hold_between_trials', True, 'hold the leader still between writings (false: let go)',
               live=True),
@@ -146,15 +145,11 @@ class OperatorNode(Node):
             force = impedance.force(position, np.zeros(3), 0.0, x, v)
         return force
 
-    def profile_name(self, skill: str) -> str:
-        """Bag labels say non-expert, profile keys non_expert: accept both."""
-        return skill.replace('-', '_')
-
     def on_write_goal(self, goal) -> GoalResponse:
         problem = None
-        if self.profile_name(goal.skill) not in self.profiles:
+        if profile_key(goal.skill) not in self.profiles:
             problem = f'unknown skill {goal.skill!r} (have {sorted(self.profiles)})'
-        elif goal.task_skill and self.profile_name(goal.task_skill) not in self.profiles:
+        elif goal.task_skill and profile_key(goal.task_skill) not in self.profiles:
             problem = (f'unknown task_skill {goal.task_skill!r} of a counterpart '
                        f'(have {sorted(self.profiles)})')
         elif self.plan is not None or self.writing is not None:
@@ -180,9 +175,9 @@ class OperatorNode(Node):
             return WriteCharacter.Result(success=False, message=message)
         with self.lock:
             start = self.leader_position.copy()
-        profile = self.profiles[self.profile_name(goal.skill)]
+        profile = self.profiles[profile_key(goal.skill)]
         character = find_character(goal.character, self.characters)
-        task = (trial_task(character, self.profiles[self.profile_name(goal.task_skill)],
+        task = (trial_task(character, self.profiles[profile_key(goal.task_skill)],
                            goal.task_seed, self.size) if goal.task_skill else None)
         plan = plan_writing(character, profile, seed=goal.seed, origin=self.origin,
                             size=self.size, rest=self.rest, start=start, task=task)

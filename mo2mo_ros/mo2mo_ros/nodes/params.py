@@ -30,6 +30,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
+from mo2mo_ros.core.names import POSITION_AXES
+
 INT64_MIN, INT64_MAX = -2 ** 63, 2 ** 63 - 1
 
 #: A check of several parameters together: values by name -> the problem, or None.
@@ -331,7 +333,7 @@ def ordered(low_name: str, high_name: str, unit: str = '') -> CrossCheck:
             return None
         bad = [i for i, (a, b) in enumerate(zip(low, high)) if not a < b]
         if bad:
-            axes = ', '.join('xyz'[i] if len(low) == 3 else str(i) for i in bad)
+            axes = ', '.join(POSITION_AXES[i] if len(low) == 3 else str(i) for i in bad)
             return (f'{low_name} = {list(low)} must be below {high_name} = {list(high)} on every '
                     f'axis{" [" + unit + "]" if unit else ""} (not on {axes})')
         return None

@@ -61,7 +61,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.core.bag import (COMPRESSIONS, METADATA_FILE, BagRecording, RecordingSummary,
                                 qos_profile, type_description_hash)
-from mo2mo_ros.nodes.common import motion_topic, report_start_failure, robot_topic
+from mo2mo_ros.core.names import motion_topic, robot_topic
+from mo2mo_ros.nodes.common import report_start_failure
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
 

@@ -44,7 +44,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 
 from mo2mo_ros.core import paths
-from mo2mo_ros.core.control import ROLES, VIRTUAL_LEADER
+from mo2mo_ros.core.names import ROLES, VIRTUAL_LEADER
 from mo2mo_ros.core.control_loop import SAFETY_TICK
 from mo2mo_ros.nodes import raw_messages
 from mo2mo_ros.nodes.bilateral_controller import _NodeOutputs

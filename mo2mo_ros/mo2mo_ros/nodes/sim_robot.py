@@ -91,6 +91,7 @@ from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
 from mo2mo_ros.core.control import CONTROL_PERIOD
 from mo2mo_ros.core.frames import robot_frames
+from mo2mo_ros.core.names import POSITION_AXES
 from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.core.robot import MujocoRobot
 from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
@@ -139,7 +140,7 @@ def parameters(role: str) -> list[Param]:
               choices=('command', 'hand')),
         Param('home', list(HOME), 'brush tip position x, y, z at start and at ~/reset', 'm',
               length=3, low=(x_low, y_low, z_low), high=(x_high, y_high, z_high),
-              elements=('x', 'y', 'z'), allowed_note='the joint ranges of brush_robot.xml'),
+              elements=POSITION_AXES, allowed_note='the joint ranges of brush_robot.xml'),
         Param('paper_stiffness', 1000.0, 'paper contact stiffness: brush bristles + paper + desk '
               '(follower; modelled and tested 300..10000)', 'N/m', **positive),
         Param('paper_damping', 10.0, 'paper contact damping (follower)', 'N s/m', low=0.0),
@@ -167,7 +168,7 @@ def parameters(role: str) -> list[Param]:
               live=True),
         Param('base_position', list(BASE_POSITIONS[role]), "where the robot stands: the static "
               "transform world_frame -> <namespace>/base_link (the gantry's base, not rotated)", 'm',
-              length=3, low=-MAX_BASE_OFFSET, high=MAX_BASE_OFFSET, elements=('x', 'y', 'z'),
+              length=3, low=-MAX_BASE_OFFSET, high=MAX_BASE_OFFSET, elements=POSITION_AXES,
               allowed_note='a robot on a desk'),
         Param('world_frame', 'world', 'the fixed frame the robot stands in (the parent of '
               '<namespace>/base_link on /tf_static)', pattern=FRAME_PATTERN),

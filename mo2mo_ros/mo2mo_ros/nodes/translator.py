@@ -54,13 +54,14 @@ import torch
 from mo2mo_msgs.msg import AxisSummary
 from mo2mo_msgs.srv import Translate
 from mo2mo_ros.core.bag import (METADATA_FILE, read_labels, read_metadata, read_motion,
-                                   write_motion)
+                                write_motion)
 from mo2mo_ros.core.dtw import axis_distance
 from mo2mo_ros.core.gan import networks
 from mo2mo_ros.core.gan.checkpoint import load_checkpoint, not_a_regular_file
 from mo2mo_ros.core.gan.translate import Translator
-from mo2mo_ros.core.motion import AXES, Motion
-from mo2mo_ros.nodes.common import motion_topic, run_node, wait_for_condition
+from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.names import AXES, LEADER, motion_topic
+from mo2mo_ros.nodes.common import run_node, wait_for_condition
 from mo2mo_ros.nodes.params import TOPIC_NAME, Param, bag_topic, declare_parameters
 
 #: Most samples at the model's rate one request may translate (a checkpoint asking for 1 MHz).
@@ -178,7 +179,7 @@ def parameters() -> list[Param]:
         Param('output_dir', os.environ.get('MO2MO_OUTPUT_DIR', 'output') + '/translations',
               'translated bags are confined to this folder (MO2MO_OUTPUT_DIR sets the default)',
               live=True),
-        Param('topic', motion_topic('leader'), "leader trajectory topic read and written; "
+        Param('topic', motion_topic(LEADER), "leader trajectory topic read and written; "
               "relative: in the translator's namespace", pattern=TOPIC_NAME, live=True),
         Param('device', 'cpu', 'torch device of the model', pattern=r'cpu|cuda(:[0-9]+)?',
               allowed_note='cpu, cuda or cuda:<index>', check=_device_check),

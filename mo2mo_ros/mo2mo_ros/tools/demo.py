@@ -37,6 +37,8 @@ from mo2mo_ros.client.graph import CONFIG_DIR, Graph
 from mo2mo_ros.client.watch import LoopStalled
 from mo2mo_ros.core.bag import BagError, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.names import (AXES, AXIS_LABELS, EXPERT, FOLLOWER_MOTION, FOLLOWER_STATE,
+                                   NON_EXPERT, VIRTUAL_LEADER_MOTION, profile_key)
 
 STEPS = ('record', 'train', 'translate', 'replay', 'unseen', 'report')
 
@@ -143,8 +145,8 @@ def unseen_character(client: GraphClient, out: Path, name: str, model: Path, red
     evaluation = load_evaluation_config()
     seeds = evaluation['evaluation_seeds']
     character = key(find_character(name))
-    expert = Trial('expert', 1, character, seed=seeds['expert'][0])
-    novice = Trial('non-expert', 1, character, seed=seeds['non_expert'][0])
+    expert = Trial(EXPERT, 1, character, seed=seeds[profile_key(EXPERT)][0])
+    novice = Trial(NON_EXPERT, 1, character, seed=seeds[profile_key(NON_EXPERT)][0])
     paired = counterparts(novice, evaluation['counterpart_seeds'][:2])
     if record_trials(client, [expert, novice], out / 'bags', redo):
         redo = True
@@ -175,24 +177,24 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     figures = out / 'figures'
     figures.mkdir(parents=True, exist_ok=True)
     bags = out / 'bags'
-    expert = next(t for t in reversed(trials) if t.skill == 'expert')
-    novice = next(t for t in reversed(trials) if t.skill == 'non-expert')
+    expert = next(t for t in reversed(trials) if t.skill == EXPERT)
+    novice = next(t for t in reversed(trials) if t.skill == NON_EXPERT)
     leader = {'non-expert': read_motion(bags / novice.bag_name),
               'expert': read_motion(bags / expert.bag_name),
               'generated': read_motion(generated)}
     # The robot's replay: the follower during the replayed trajectory (ease-in/out cut off),
     # compared with what the follower did while the expert wrote: follower against follower,
     # since a leader's force also carries the hand's push on both robots' masses.
-    virtual = read_motion(replay_bag, '/motion/virtual_leader')
-    replayed = read_motion(replay_bag, '/motion/follower')
+    virtual = read_motion(replay_bag, VIRTUAL_LEADER_MOTION)
+    replayed = read_motion(replay_bag, FOLLOWER_MOTION)
     offset = (virtual.labels['start_stamp_ns'] - replayed.labels['start_stamp_ns']) * 1e-9
     inside = (replayed.t >= offset - 1e-9) & (replayed.t <= offset + virtual.duration + 1e-9)
     replay_motion = Motion(replayed.t[inside] - offset, replayed.position[inside],
                            replayed.force[inside])
     table = dtw_table(leader['expert'], {'non-expert': leader['non-expert'],
                                          'generated': leader['generated']})
-    replay_table = dtw_table(read_motion(bags / expert.bag_name, '/motion/follower'),
-                             {'non-expert': read_motion(bags / novice.bag_name, '/motion/follower'),
+    replay_table = dtw_table(read_motion(bags / expert.bag_name, FOLLOWER_MOTION),
+                             {'non-expert': read_motion(bags / novice.bag_name, FOLLOWER_MOTION),
                               'replay': replay_motion})
     table['distances']['replay (follower)'] = replay_table['distances']['replay']
     table['ratios']['replay (follower)'] = replay_table['ratios']['replay']
@@ -204,12 +206,12 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     (out / 'dtw_table.txt').write_text(table_text + '\n')
 
     shown = {name: pressing_force(m) for name, m in leader.items()}
-    plot_waveforms(shown, figures / 'waveforms.png', title='leader motion: x, y, z, Fx, Fy, Fz')
+    plot_waveforms(shown, figures / 'waveforms.png', title='leader motion: ' + ', '.join(AXIS_LABELS[a] for a in AXES))
     plot_xy_trajectories(shown, figures / 'xy_trajectories.png',
                          title='x-y trajectory, red where Fz > 0.1 N')
-    follower_paths = {'non-expert': read_motion(bags / novice.bag_name, '/follower/state'),
-                      'expert': read_motion(bags / expert.bag_name, '/follower/state'),
-                      'robot replay of the translation': read_motion(replay_bag, '/follower/state')}
+    follower_paths = {'non-expert': read_motion(bags / novice.bag_name, FOLLOWER_STATE),
+                      'expert': read_motion(bags / expert.bag_name, FOLLOWER_STATE),
+                      'robot replay of the translation': read_motion(replay_bag, FOLLOWER_STATE)}
     ink = calligraphy_table(follower_paths, figures, 'calligraphy_')
 
     unseen_lines = []
@@ -218,8 +220,8 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     replay_result = json.loads((out / 'replay_result.json').read_text())
     lines = [
         '# mo2mo_ros demo report', '',
-        f'Character `{trials[0].character}`; {sum(t.skill == "expert" for t in trials)} expert and '
-        f'{sum(t.skill == "non-expert" for t in trials)} non-expert trials recorded in bilateral '
+        f'Character `{trials[0].character}`; {sum(t.skill == EXPERT for t in trials)} expert and '
+        f'{sum(t.skill == NON_EXPERT for t in trials)} non-expert trials recorded in bilateral '
         f'mode; held out: `{expert.bag_name}`, `{novice.bag_name}`.',
         f'Model: `{model}` (sha256 `{file_sha256(model)[:16]}`).', '',
         '## Table II: DTW distance to the held-out expert', '', '```', table_text, '```', '',
@@ -272,9 +274,9 @@ def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list
                        'generated': read_motion(unseen['generated'])})
     (out / f'dtw_table_{character}.json').write_text(json.dumps(table, indent=1))
     paired_lines = _paired_unseen(out, unseen, model)
-    paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, '/follower/state'),
-             'expert': read_motion(bags / unseen['expert'].bag_name, '/follower/state'),
-             'robot': read_motion(unseen['replay'], '/follower/state')}
+    paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, FOLLOWER_STATE),
+             'expert': read_motion(bags / unseen['expert'].bag_name, FOLLOWER_STATE),
+             'robot': read_motion(unseen['replay'], FOLLOWER_STATE)}
     return [f'## A character the model never saw: {unseen["glyph"]} (`{character}`)', '',
             'Task from the input, skill from the model: one non-expert trial of a character '
             'absent from training, translated and written by the follower (one trial each: '
@@ -289,7 +291,6 @@ def _paired_unseen(out: Path, unseen: dict, model: Path) -> list[str]:
     (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
     counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
     from mo2mo_ros.core.gan.translate import Translator
-    from mo2mo_ros.tools.scoring import AXIS_LABELS
     from mo2mo_ros.tools.scoring import FLOOR, FLOOR_AS_WRITTEN, gap_closed, score_trials
     if not unseen.get('counterparts'):
         return []
@@ -303,7 +304,7 @@ def _paired_unseen(out: Path, unseen: dict, model: Path) -> list[str]:
                           extra={'generated': read_motion(unseen['generated'])},
                           counterparts={novice.labels['bag']: own})['paired']
     (out / f'dtw_table_paired_{unseen["character"]}.json').write_text(json.dumps(table, indent=1))
-    axes = list(AXIS_LABELS)
+    axes = AXES
     ratios = table['ratios']
 
     def row(label, values):
@@ -385,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
                 if trained:
                     redo.update(STEPS[STEPS.index('translate'):])
                 timings['train'] = time.monotonic() - t
-                heldout = next(t for t in reversed(trials) if t.skill == 'non-expert')
+                heldout = next(t for t in reversed(trials) if t.skill == NON_EXPERT)
                 t = time.monotonic()
                 generated = translate_heldout(client, out, heldout, model, 'translate' in redo)
                 client.pause_simulation(False)

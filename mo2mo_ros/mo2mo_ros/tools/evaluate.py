@@ -29,7 +29,8 @@ from pathlib import Path
 
 
 from ..core.motion import Motion
-from .scoring import (AXIS_LABELS, BASELINE, PAPER_RATIOS, PAPER_TABLE_II,  # noqa: F401
+from ..core.names import AXIS_LABELS, EXPERT, FOLLOWER_MOTION, LEADER_MOTION, NON_EXPERT
+from .scoring import (BASELINE, PAPER_RATIOS, PAPER_TABLE_II,  # noqa: F401
                       TARGET_RATIO, dtw_table, floor_for, format_table, mean_over_characters,
                       mean_table, score_trials, summarise_paired)
 from .train import skill_of, strip_ros_args
@@ -84,10 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--model', required=True, help='checkpoint (.safetensors)')
     parser.add_argument('--bags', nargs='+', help='held-out bags (or folders of bags)')
     parser.add_argument('--split', help="train's split.json: use its held-out bags")
-    parser.add_argument('--topic', default='/motion/leader', help='default: %(default)s')
+    parser.add_argument('--topic', default=LEADER_MOTION, help='default: %(default)s')
     parser.add_argument('--replay', help='bag recorded while the follower replayed the '
                         'generated motion: adds a "replay" column (one non-expert trial only)')
-    parser.add_argument('--replay-topic', default='/motion/follower', help='default: %(default)s')
+    parser.add_argument('--replay-topic', default=FOLLOWER_MOTION, help='default: %(default)s')
     parser.add_argument('--output', help='JSON path (default: evaluation.json beside the model)')
     parser.add_argument('--device', default='cpu')
     return parser
@@ -110,8 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         for bag in dict.fromkeys(bags):
             motions.append(read_motion(bag, topic=args.topic))
             motions[-1].labels['bag'] = Path(bag).name   # what a counterpart names its trial by
-        experts = [m for m in motions if skill_of(m) == 'expert']
-        novices = [m for m in motions if skill_of(m) == 'non-expert']
+        experts = [m for m in motions if skill_of(m) == EXPERT]
+        novices = [m for m in motions if skill_of(m) == NON_EXPERT]
         if not experts or not novices:
             raise ValueError(f'need held-out expert and non-expert bags (got {len(experts)} '
                              f'expert, {len(novices)} non-expert)')

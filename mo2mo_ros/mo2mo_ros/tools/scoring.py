@@ -13,7 +13,8 @@ import numpy as np
 import yaml
 
 from ..core import dtw
-from ..core.motion import AXES, Motion
+from ..core.motion import Motion
+from ..core.names import AXES, AXIS_LABELS, NON_EXPERT, SKILLS, profile_key
 from ..core.translation import MotionTranslator
 
 
@@ -25,8 +26,7 @@ PAPER_TABLE_II = {
 PAPER_RATIOS = {axis: PAPER_TABLE_II['generated'][axis] / PAPER_TABLE_II['non-expert'][axis]
                 for axis in AXES}
 TARGET_RATIO = 0.70
-BASELINE = 'non-expert'
-AXIS_LABELS = {'x': 'x', 'y': 'y', 'z': 'z', 'fx': 'Fx', 'fy': 'Fy', 'fz': 'Fz'}
+BASELINE = NON_EXPERT
 
 
 def dtw_table(expert: Motion, candidates: dict, rate_hz: float | None = 100.0,
@@ -132,8 +132,8 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
         if key not in data:
             raise ValueError(f'{path}: missing {key!r}')
     for key in ('training_seeds', 'evaluation_seeds'):
-        if set(data[key]) != {'expert', 'non_expert'}:
-            raise ValueError(f'{path}: {key} needs expert and non_expert seed lists')
+        if set(data[key]) != {profile_key(s) for s in SKILLS}:
+            raise ValueError(f'{path}: {key} needs {" and ".join(map(profile_key, SKILLS))} seed lists')
     from ..core.kanjivg import elements
     from ..core.operator_model.profiles import find_character
     parts = {name: elements(find_character(name).glyph)
@@ -143,8 +143,9 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
         if shared:
             raise ValueError(f'{path}: held-out {name} shares {"".join(sorted(shared))} with the '
                              'training characters')
-    used = set(data['training_seeds']['expert']) | set(data['training_seeds']['non_expert'])
-    if used & (set(data['evaluation_seeds']['expert']) | set(data['evaluation_seeds']['non_expert'])):
+    def seeds_of(key: str) -> set:
+        return {seed for skill in SKILLS for seed in data[key][profile_key(skill)]}
+    if seeds_of('training_seeds') & seeds_of('evaluation_seeds'):
         raise ValueError(f'{path}: evaluation seeds must be disjoint from training seeds')
     seeds = data.setdefault('counterpart_seeds', [1, 2])
     if len(seeds) < 1 or len(set(seeds)) != len(seeds):

@@ -21,8 +21,7 @@ import torch
 from ..core.gan.config import GanConfig, load_config, parse_overrides
 from ..core.gan.trainer import TrainResult, train
 from ..core.motion import Motion
-
-SKILLS = ('expert', 'non-expert')
+from ..core.names import LEADER_MOTION, SKILLS, skill_of_label
 
 
 def strip_ros_args(argv: list[str]) -> list[str]:
@@ -40,13 +39,10 @@ def strip_ros_args(argv: list[str]) -> list[str]:
 
 def skill_of(motion: Motion) -> str | None:
     """'expert' / 'non-expert' from the labels, tolerant of spelling ('non_expert', 'Novice')."""
-    skill = str(motion.labels.get('skill', '')).strip().lower().replace('_', '-').replace(' ', '-')
-    if skill in ('non-expert', 'nonexpert', 'novice', 'beginner'):
-        return 'non-expert'
-    return 'expert' if skill == 'expert' else None
+    return skill_of_label(motion.labels.get('skill'))
 
 
-def load_demonstrations(bags, topic: str = '/motion/leader') -> dict[str, list[Motion]]:
+def load_demonstrations(bags, topic: str = LEADER_MOTION) -> dict[str, list[Motion]]:
     """{'expert': [...], 'non-expert': [...]} read with core.bag; unlabelled bags are reported."""
     from ..core.bag import read_motion  # lazy: bag I/O is not needed to train from Motions
     found = {skill: [] for skill in SKILLS}
@@ -105,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--resume', nargs='?', const=True, default=None, metavar='CHECKPOINT',
                         help='continue from CHECKPOINT, or from the output dir\'s last one')
     parser.add_argument('--device', help='auto | cpu | cuda | cuda:N (default: from the config)')
-    parser.add_argument('--topic', default='/motion/leader',
+    parser.add_argument('--topic', default=LEADER_MOTION,
                         help='RobotState topic holding the demonstration (default: %(default)s)')
     parser.add_argument('--holdout', type=int, default=1,
                         help='last trials of each skill kept out for evaluation (default: 1)')

@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .scoring import (ANOTHER_EXPERT, AXIS_LABELS, BASELINE, COPIED, FLOOR,  # noqa: F401
+from ..core.names import LEADER_MOTION, NON_EXPERT, SKILLS, profile_key
+from .scoring import (ANOTHER_EXPERT, BASELINE, COPIED, FLOOR,  # noqa: F401
                       FLOOR_AS_WRITTEN, GENERATED, TARGET_EACH, TARGET_GAP_EACH, TARGET_GAP_MEAN,
                       TARGET_MEAN, UPPER, NearestExpertCopy, dtw_table, epochs_for, floor_for,
                       format_paired_report, format_report, gap_closed, load_evaluation_config,
@@ -54,11 +55,11 @@ def _trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=())
     out = []
     for name in characters:
         character = key(find_character(name))
-        for skill, profile in (('expert', 'expert'), ('non-expert', 'non_expert')):
-            for k, seed in enumerate(seeds[profile]):
+        for skill in SKILLS:
+            for k, seed in enumerate(seeds[profile_key(skill)]):
                 trial = Trial(skill, number_from + k, character, seed=seed)
                 out.append(trial)
-                if skill == 'non-expert':
+                if skill == NON_EXPERT:
                     out += counterparts(trial, counterpart_seeds)
     return out
 
@@ -69,7 +70,7 @@ def _motions(bags: Path, trials) -> dict:
     from ..core.bag import read_motion
     found = {}
     for trial in trials:
-        motion = read_motion(bags / trial.bag_name, '/motion/leader')
+        motion = read_motion(bags / trial.bag_name, LEADER_MOTION)
         motion.labels['bag'] = trial.bag_name
         own = found.setdefault(trial.character,
                                {'expert': [], 'non-expert': [], 'counterparts': {}})

@@ -5,12 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from mo2mo_ros.cli.registry import CliError, Verb
+from mo2mo_ros.core.names import LEADER, motion_topic
 
 
 def add_arguments(parser) -> None:
     parser.add_argument('bag', metavar='BAG', type=Path, help='rosbag2 folder of the trajectory')
     parser.add_argument('--topic', default='', help='trajectory topic in the bag, relative: in '
-                        "the controller's namespace (default: its trajectory_topic, motion/leader)")
+                        "the controller's namespace (default: its trajectory_topic, "
+                        f"{motion_topic(LEADER)})")
     parser.add_argument('--ease-in', type=float, default=0.0, metavar='S',
                         help='[s] move to the trajectory start (default: the controller\'s)')
     parser.add_argument('--record', metavar='NAME',

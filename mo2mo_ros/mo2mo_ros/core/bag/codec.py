@@ -7,7 +7,7 @@ import struct
 import numpy as np
 
 from mo2mo_ros.core.bag.errors import BagError
-from mo2mo_ros.core.control import ROBOT_FRAMES
+from mo2mo_ros.core.names import ROBOT_FRAMES
 
 ROBOT_STATE_TYPE = 'mo2mo_msgs/msg/RobotState'
 _HEADER = struct.Struct('<iII')  # after the 4-byte encapsulation header: sec, nanosec, strlen

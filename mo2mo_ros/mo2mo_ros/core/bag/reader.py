@@ -13,6 +13,7 @@ from mo2mo_ros.core.bag.codec import ROBOT_STATE_TYPE, decode_frame_id, decode_r
 from mo2mo_ros.core.bag.errors import BagError
 from mo2mo_ros.core.bag.metadata import METADATA_FILE, read_labels, read_metadata, topic_names
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.names import LEADER_MOTION
 
 #: labels read_motion adds from the bag itself (not custom_data: write_motion leaves them out)
 READ_LABELS = ('bag', 'topic', 'start_stamp_ns', 'start_time_ns', 'frame_id')
@@ -65,7 +66,7 @@ def iter_bag_messages(bag_path, topics: Iterable[str] | None = None
                            f'if its recorder was killed, run: bag_recover {bag_path}') from None
 
 
-def read_motion(bag_path, topic: str = '/motion/leader', rate_hz: float | None = None, *,
+def read_motion(bag_path, topic: str = LEADER_MOTION, rate_hz: float | None = None, *,
                 max_duration: float | None = None, max_messages: int | None = None) -> Motion:
     """A demonstration's motion (position, external force) on one RobotState topic of a bag.
 

@@ -16,6 +16,7 @@ from mo2mo_ros.core.bag.errors import BagError
 from mo2mo_ros.core.bag.metadata import build_metadata, dump_yaml, qos_profile, write_metadata_file
 from mo2mo_ros.core.bag.reader import READ_LABELS
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.names import LEADER_MOTION
 
 COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
                 'lz4': CompressionType.LZ4}
@@ -243,7 +244,7 @@ class BagWriter:
         write_metadata_file(self.path, self._metadata())
 
 
-def write_motion(bag_path, motion: Motion, topic: str = '/motion/leader',
+def write_motion(bag_path, motion: Motion, topic: str = LEADER_MOTION,
                  custom_data: dict | None = None, compression: str = 'none', *,
                  start_time_ns: int = 0, frame_id: str | None = None) -> Path:
     """Write a motion as RobotState messages (velocity by finite differences) into a new bag.

@@ -13,11 +13,12 @@ from pathlib import Path
 
 import yaml
 
+from ..names import POSITION_AXES
+
 SCALINGS = ('input', 'dataset')
 NORMS = ('batch', 'instance', 'none')
 PAIRINGS = ('nearest', 'all')
 UPSAMPLINGS = ('transpose', 'linear')
-POSITION_AXES = ('x', 'y', 'z')
 POSITION_FRAMES = ('absolute', 'window')
 SHAPE_CORRECTIONS = ('none', 'affine')
 FORCE_FRAMES = ('paper', 'stroke')

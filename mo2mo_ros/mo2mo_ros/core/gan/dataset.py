@@ -24,7 +24,8 @@ import torch
 from torch.utils.data import Dataset
 
 from .. import dtw
-from ..motion import AXES, Motion
+from ..motion import Motion
+from ..names import AXES
 from ..windowing import MIN_SPAN, MinMax, cut_windows, gaussian_smoothed, window_anchors
 from .config import GanConfig
 from .dynamics import LateralForce

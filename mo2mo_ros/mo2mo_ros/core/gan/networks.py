@@ -1,7 +1,7 @@
 """Generator, discriminator and GAN loss of the 1-D Pix2Pix, after
 junyanz/pytorch-CycleGAN-and-pix2pix models/networks.py with Conv2d -> Conv1d over time.
 
-Tensors are (batch, channels, time); channels follow mo2mo_ros.core.motion.AXES
+Tensors are (batch, channels, time); channels follow mo2mo_ros.core.names.AXES
 (x, y, z, fx, fy, fz), each normalised to [0, 1], then with config.timeline 'expert' the pace
 (PACE_CHANNEL, see dataset.pace_of).
 """
