@@ -48,8 +48,15 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
         'non-expert_u5fc3_1'
     assert read_labels(bags['non-expert_u5fc3_1'])['task'] == 'u5fc3'
     for name in ('expert_ju_2', 'non-expert_ju_1'):
-        counts, _ = read_with_rosbags(typestore, bags[name])   # an independent reader
+        counts, got = read_with_rosbags(typestore, bags[name])   # an independent reader
         assert counts['/motion/leader'] > 3000 and counts['/follower/state'] > 3000
+        # what Foxglove's 3D panel needs from the bag alone: both URDFs, where each robot
+        # stands (world -> <robot>/base_link) and the joints moving
+        assert counts['/leader/robot_description'] == counts['/follower/robot_description'] == 1
+        placed = {t.child_frame_id: t.header.frame_id
+                  for _, m in got['/tf_static'] for t in m.transforms}
+        assert placed.get('leader/base_link') == placed.get('follower/base_link') == 'world', placed
+        assert counts['/tf'] > 100, counts
         skill, trial = name.rsplit('_', 2)[0], int(name[-1])
         assert read_labels(bags[name])['skill'] == skill and read_labels(bags[name])['trial'] == trial
     generated = read_motion(out / 'translations' / 'generated_ju')
