@@ -538,7 +538,7 @@ def bench_work_alone(period: float, seconds: float):
 
 
 def bench_robot_loop(period: float, seconds: float, procs: Processes, sync_mode='lockstep',
-                     observer=True, divisor=1):
+                     observer=True, divisor=1, priority=0):
     """robot_loop in this process (no operator: as (b)), every sample published; with a
     separate observer process subscribed to OBSERVED, whose counts say what reached it."""
     import json
@@ -553,7 +553,8 @@ def bench_robot_loop(period: float, seconds: float, procs: Processes, sync_mode=
     sim = {'control_period': period, 'home': list(HOME)}
     nodes = compose_loop(ctx, operator=False, overrides={
         'leader': sim, 'follower': sim, 'controller': {'control_period': period},
-        'robot_loop': {'sync_mode': sync_mode, 'publish_divisor': divisor}})
+        'robot_loop': {'sync_mode': sync_mode, 'publish_divisor': divisor,
+                       'thread_priority': priority}})
     loop = nodes[-1].loop
     ex = EventsExecutor(context=ctx)
     for n in nodes:
@@ -615,6 +616,7 @@ def bench_robot_loop(period: float, seconds: float, procs: Processes, sync_mode=
         row['late_p99_us'] = percentile([x * 1e6 for x in lateness], 99)
         row['late_max_us'] = max(lateness) * 1e6 if lateness else float('nan')
         row['overruns'] = overruns
+        row['name'] += f', {loop.scheduling}'
     return row
 
 
@@ -657,6 +659,9 @@ def main() -> None:
                         help='window of the real-time rows (robot_loop at 1 kHz)')
     parser.add_argument('--busy', type=int, default=2,
                         help='busy processes beside the second real-time row (0: no such row)')
+    parser.add_argument('--priorities', type=int, nargs='+', default=[0, 50],
+                        help="robot_loop thread_priority of the real-time rows, each run alone and "
+                        'beside the busy processes (0: the normal scheduler)')
     options = parser.parse_args()
 
     from mo2mo_ros.testing import isolated_ros_environment
@@ -700,21 +705,25 @@ def main() -> None:
             composed.append(bench_robot_loop(1e-4, options.seconds, procs, observer=False))
         realtime = []
         if 'realtime' not in options.skip:
-            print(f'(e) robot_loop real time, 1 ms, {options.rt_seconds:g} s ...', flush=True)
-            load_rt = os.getloadavg()[0]
-            row = bench_robot_loop(1e-3, options.rt_seconds, procs, sync_mode='realtime')
-            row['load'] = load_rt
-            realtime.append(row)
-            if options.busy:
-                busy = Busy(options.busy)
-                try:
-                    time.sleep(2.0)
-                    row = bench_robot_loop(1e-3, options.rt_seconds, procs, sync_mode='realtime')
-                    row['name'] += f' + {options.busy} busy processes'
-                    row['load'] = os.getloadavg()[0]
-                    realtime.append(row)
-                finally:
-                    busy.close()
+            for priority in options.priorities:
+                print(f'(e) robot_loop real time, 1 ms, {options.rt_seconds:g} s, thread_priority '
+                      f'{priority} ...', flush=True)
+                load_rt = os.getloadavg()[0]
+                row = bench_robot_loop(1e-3, options.rt_seconds, procs, sync_mode='realtime',
+                                       priority=priority)
+                row['load'] = load_rt
+                realtime.append(row)
+                if options.busy:
+                    busy = Busy(options.busy)
+                    try:
+                        time.sleep(2.0)
+                        row = bench_robot_loop(1e-3, options.rt_seconds, procs,
+                                               sync_mode='realtime', priority=priority)
+                        row['name'] += f' + {options.busy} busy processes'
+                        row['load'] = os.getloadavg()[0]
+                        realtime.append(row)
+                    finally:
+                        busy.close()
     finally:
         procs.close()
 
@@ -800,14 +809,22 @@ def main() -> None:
                   f'{target["rate"] * 1e-4:.2f}')
     if realtime:
         print('\n(e) real time, robot_loop at 1 kHz (steady clock, own thread, gc out of the loop)')
-        print(f'   {"":52s} {"load":>5s} {"periods/s":>9s} {"missed":>8s} {"jitter p99":>10s} '
+        print(f'   {"":72s} {"load":>5s} {"periods/s":>9s} {"missed":>8s} {"jitter p99":>10s} '
               f'{"late p99":>9s} {"late max":>9s} {"overruns":>8s}')
         for r in realtime:
-            print(f'   {r["name"]:52s} {r["load"]:5.1f} {r["rate"]:9.0f} {r["missed"] * 100:7.2f}% '
+            print(f'   {r["name"]:72s} {r["load"]:5.1f} {r["rate"]:9.0f} {r["missed"] * 100:7.2f}% '
                   f'{r["jitter_p99_us"]:8.0f}us {r["late_p99_us"]:7.0f}us {r["late_max_us"]:7.0f}us '
                   f'{r["overruns"]:8d}{"  !! " + r["note"] if r["note"] else ""}')
         print('   missed: deadlines skipped / (periods run + skipped); jitter: |change of the start '
               'lateness between consecutive periods|; late: period start - its deadline')
+        for r in realtime:
+            busy = 'busy' in r['name']
+            bound = 1.0 if busy else 0.1
+            verdict = 'met' if r['missed'] * 100 <= bound else 'NOT met'
+            if not busy:
+                verdict += (', jitter p99 <= 200 us: ' +
+                            ('met' if r['jitter_p99_us'] <= 200 else 'NOT met'))
+            print(f'   target, {r["name"]}: missed <= {bound:g} %: {verdict}')
     print(f'\n   total {time.monotonic() - t_start:.0f} s')
 
 

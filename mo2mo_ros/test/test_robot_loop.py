@@ -3,7 +3,12 @@ in the loop), and every sample still reaches observers over DDS with the separat
 and stamps; the nodes' services and actions keep working (write, e-stop); real time never runs
 ahead of the steady clock and reports what it missed. Also: the raw messages it publishes are
 the messages rclpy would serialize."""
+import os
+import shutil
 import struct
+import subprocess
+import sys
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -16,7 +21,7 @@ from geometry_msgs.msg import WrenchStamped
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_ros.nodes import raw_messages
-from mo2mo_ros.nodes.robot_loop import compose_loop
+from mo2mo_ros.nodes.robot_loop import compose_loop, raise_thread_priority
 from mo2mo_ros.testing import GraphWatch, wait_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -179,7 +184,20 @@ def test_real_time_never_runs_ahead_of_the_steady_clock_and_reports_what_it_miss
     wait_until(lambda: 'robot_loop: composed loop' in diagnostics and 'missed periods' in {
         v.key for v in diagnostics['robot_loop: composed loop'].values}, 10,
         what='real-time diagnostics')
+    # the loop thread runs under SCHED_FIFO at thread_priority (config: 50) where the OS allows
+    # it, and says which on /diagnostics either way
+    values = {v.key: v.value for v in diagnostics['robot_loop: composed loop'].values}
+    assert values['scheduling'] == loop.scheduling
+    # (the process's other Python threads one level below, so that none holds the GIL the loop
+    # waits for while pre-empted by a busy neighbour; restored when the loop stops)
+    if loop.scheduling == 'SCHED_FIFO 50':
+        assert policy(loop.thread.native_id) == (os.SCHED_FIFO, 50)
+        assert policy(threading.get_native_id()) == (os.SCHED_FIFO, 49)
+    else:
+        assert loop.scheduling == 'normal (SCHED_FIFO 50 refused)'
+        assert policy(loop.thread.native_id) == (os.SCHED_OTHER, 0)
     loop.stop()
+    assert policy(threading.get_native_id()) == (os.SCHED_OTHER, 0)
     assert loop.error is None and not loop.thread.is_alive()
     wall_periods = (loop.stopped_at - loop.started_at) / loop.period
     assert abs(loop.periods + loop.missed - wall_periods) <= 2 + 1e-3 * wall_periods, (
@@ -193,3 +211,41 @@ def test_robot_loop_yaml_equals_the_code_defaults():
     path = Path(__file__).resolve().parents[1] / 'config' / 'robot_loop.yaml'
     (section,) = yaml.safe_load(path.read_text()).values()
     assert section['ros__parameters'] == {p.name: p.default for p in parameters()}
+
+
+def policy(tid: int) -> tuple[int, int]:
+    """A thread's scheduling policy (without the reset-on-fork flag) and priority."""
+    return (os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK,
+            os.sched_getparam(tid).sched_priority)
+
+
+def test_thread_priority_is_the_calling_threads_and_a_refusal_is_said():
+    got = {}
+
+    def raise_it():
+        got['problem'] = raise_thread_priority(30)
+        got['policy'] = policy(0)
+        got['process'] = subprocess.run(   # what it starts runs under the normal scheduler
+            [sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))'],
+            capture_output=True, text=True, timeout=120, check=True).stdout.strip()
+        child = threading.Thread(target=lambda: got.update(thread=policy(0)))
+        child.start()
+        child.join()
+    thread = threading.Thread(target=raise_it)
+    thread.start()
+    thread.join()
+    if got['problem'] is None:
+        assert got['policy'] == (os.SCHED_FIFO, 30)
+        assert got['thread'] == (os.SCHED_OTHER, 0) and got['process'] == str(os.SCHED_OTHER)
+    else:
+        assert 'CAP_SYS_NICE' in got['problem'] and got['policy'] == (os.SCHED_OTHER, 0)
+    assert policy(0) == (os.SCHED_OTHER, 0)    # this thread's left as it was
+    assert raise_thread_priority(0) is None
+    if got['problem'] is None and shutil.which('setpriv'):
+        # refused without CAP_SYS_NICE (a process started without it): said, nothing raised
+        out = subprocess.run(
+            ['setpriv', '--bounding-set', '-sys_nice', '--inh-caps', '-sys_nice',
+             sys.executable, '-c', 'from mo2mo_ros.nodes.robot_loop import raise_thread_priority;'
+             ' print(raise_thread_priority(50))'],
+            capture_output=True, text=True, timeout=120, check=True)
+        assert 'CAP_SYS_NICE' in out.stdout and 'chrt -f 50' in out.stdout, out

@@ -23,7 +23,8 @@ Parameters (node robot_loop, config/robot_loop.yaml): sync_mode lockstep (as fas
 allows, sim time the clock) or realtime (one period per period of the steady clock: gc kept
 out of the loop (frozen at start, a young-generation collection in a period's slack every
 gc_periods, the middle one every 100 x gc_periods), overruns and missed periods counted and
-reported on /diagnostics, never silent);
+reported on /diagnostics, never silent; the loop thread under SCHED_FIFO at thread_priority
+where the OS allows it);
 publish_divisor (1: every sample; n: every n-th period's samples, a lighter recording).
 The services of the nodes are served by the executor's thread meanwhile, under each node's lock.
 docs/robot_loop.md ("One loop owner") says more.
@@ -34,6 +35,7 @@ import argparse
 from collections import deque
 import gc
 import math
+import os
 from pathlib import Path
 import sys
 import threading
@@ -74,7 +76,76 @@ def parameters() -> list[Param]:
         Param('gc_periods', 100, 'realtime: a young-generation garbage collection in the slack '
               'of every n-th period (automatic collection is off while the loop runs)', 'periods',
               low=1),
+        Param('thread_priority', 50, "realtime: the loop thread's SCHED_FIFO priority, as "
+              "ros2_control's controller_manager (0: the normal scheduler; refused by the OS "
+              'without CAP_SYS_NICE or an rtprio limit: said, and the loop runs unraised)',
+              low=0, high=99),
     ]
+
+
+def raise_thread_priority(priority: int, tid: int = 0) -> str | None:
+    """Put thread `tid` (0: the calling one) under SCHED_FIFO at `priority` (1-99), its children
+    (threads and processes it starts) back under the normal scheduler (SCHED_RESET_ON_FORK);
+    None when done (or 0 asked), else why not."""
+    if priority <= 0:
+        return None
+    if not hasattr(os, 'sched_setscheduler'):
+        return 'this OS has no SCHED_FIFO (os.sched_setscheduler)'
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
+                              os.sched_param(priority))
+    except OSError as error:
+        return (f'{error.strerror or error}: give the process CAP_SYS_NICE or an rtprio limit '
+                f'>= {priority} (/etc/security/limits.conf), or run it under chrt -f {priority}')
+    return None
+
+
+class RealtimeScheduling:
+    """While the real-time loop runs: the loop thread under SCHED_FIFO at `priority`, and the
+    process's other Python threads at `priority - 1`; restored on exit.
+
+    A FIFO thread runs before every normal one the moment it wakes, so a busy neighbour cannot
+    hold the loop off. But the loop needs the GIL, and a normal thread of this process that holds
+    it (the executor's, serving a service or a timer) can be pre-empted by that neighbour while
+    it does: the loop then waits for a thread that waits for the neighbour (priority inversion).
+    One level below, those threads run when the loop sleeps and are not pre-empted by normal
+    processes. They sleep when idle, as the loop does for most of its period; the kernel keeps
+    5 % of each second for the rest of the machine (sched_rt_runtime_us)."""
+
+    def __init__(self, priority: int):
+        self.priority = priority
+        self.saved: dict[int, tuple[int, int]] = {}   # native thread id -> (policy, priority)
+        self.problem: str | None = None
+        self.description = 'normal'
+
+    def __enter__(self) -> 'RealtimeScheduling':
+        if self.priority <= 0:
+            return self
+        me = threading.get_native_id()
+        others = [t.native_id for t in threading.enumerate()
+                  if t.native_id is not None and t.native_id != me]
+        for tid, priority in [(me, self.priority)] + [(t, self.priority - 1) for t in others]:
+            try:
+                saved = (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)
+            except OSError:
+                continue   # the thread ended meanwhile
+            if priority > 0 and (problem := raise_thread_priority(priority, tid)) is not None:
+                if tid == me:
+                    self.problem = problem
+                    self.description = f'normal (SCHED_FIFO {self.priority} refused)'
+                    return self
+                continue
+            self.saved[tid] = saved
+        self.description = f'SCHED_FIFO {self.priority}'
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for tid, (policy, priority) in self.saved.items():
+            try:
+                os.sched_setscheduler(tid, policy, os.sched_param(priority))
+            except OSError:
+                pass   # ended meanwhile
+        self.saved.clear()
 
 
 class Outbox:
@@ -128,7 +199,8 @@ class RobotLoop:
     """The loop owner: one thread, one period, read -> update -> write (module docstring)."""
 
     def __init__(self, owner: Node, sims: dict, controller, operator=None,
-                 sync_mode: str = 'lockstep', publish_divisor: int = 1, gc_periods: int = 100):
+                 sync_mode: str = 'lockstep', publish_divisor: int = 1, gc_periods: int = 100,
+                 thread_priority: int = 0):
         self.owner, self.sims, self.controller, self.operator = owner, sims, controller, operator
         self.period = controller.config.period
         for role, sim in sims.items():
@@ -140,6 +212,8 @@ class RobotLoop:
         self.realtime = sync_mode == 'realtime'
         self.publish_divisor = publish_divisor
         self.gc_periods = gc_periods
+        self.thread_priority = thread_priority
+        self.scheduling = 'normal'   # realtime: what the loop thread got ('SCHED_FIFO 50', ...)
         self.answers: dict = {}
         self.publishing = True
         self.outbox = Outbox()
@@ -226,6 +300,15 @@ class RobotLoop:
             self.outbox.flush()
 
     def _run_realtime(self) -> None:
+        with RealtimeScheduling(self.thread_priority) as scheduling:
+            self.scheduling = scheduling.description
+            if scheduling.problem:
+                self.owner.get_logger().warning(
+                    f'robot loop: thread_priority {self.thread_priority} not set, the loop runs '
+                    f'at normal priority: {scheduling.problem}')
+            self._realtime_periods()
+
+    def _realtime_periods(self) -> None:
         period, clock, stop = self.period, time.perf_counter, self._stop
         gc_was_enabled = gc.isenabled()
         gc.disable()   # a full collection stops every thread: only young ones, in the slack
@@ -368,6 +451,7 @@ class RobotLoop:
         if self.error is not None:
             report.flag(ERROR, f'loop stopped: {self.error}')
         if self.realtime:
+            report.add('scheduling', self.scheduling)
             late = list(self.lateness)[-1000:]
             if late:
                 report.add('start lateness p99 [us]', _percentile(late, 99) * 1e6)
@@ -398,7 +482,8 @@ class RobotLoopNode(Node):
         self.loop = RobotLoop(self, sims, controller, operators[0] if operators else None,
                               sync_mode=values['sync_mode'],
                               publish_divisor=values['publish_divisor'],
-                              gc_periods=values['gc_periods'])
+                              gc_periods=values['gc_periods'],
+                              thread_priority=values['thread_priority'])
         self.diagnostics = Diagnostics(self, 'composed loop', self.loop.diagnose,
                                        hardware_id=pair_hardware_id(self, sims))
         self.get_logger().info(
