@@ -271,6 +271,48 @@ def test_killed_recorder(ros, tmp_path, how):
                                   [state(i).position for i in range(len(motion))])
 
 
+def test_a_recorder_the_scheduler_stops_for_half_a_second_loses_nothing(ros, tmp_path):
+    """The samples' writers (nodes/common.SAMPLE_QOS, as the sims and the controller publish)
+    keep 2 s for a reader that falls behind: the recorder process stopped (SIGSTOP) for 0.5 s
+    mid-recording, as a busy machine's scheduler once left it for 100-160 ms (a bag lost 276
+    samples with the loop's depth of 100), gets every sample once it runs again."""
+    from mo2mo_ros.nodes.common import CONTROL_QOS, SAMPLE_QOS
+    process = _recorder_process(tmp_path, 'stopped')
+    try:
+        probe = ros.node('probe')
+        publisher = probe.create_publisher(RobotState, '/leader/state', SAMPLE_QOS)
+        ros.wait_for_subscribers(probe, '/leader/state', timeout=20.0)
+        wait_until(lambda: (tmp_path / 'stopped' / 'metadata.yaml').exists(),
+                   what='the bag to be created')
+        i, sent = 0, {}
+        for phase in ('before', 'stopped', 'after'):
+            if phase == 'stopped':
+                process.send_signal(signal.SIGSTOP)
+            t0, i0 = time.monotonic(), i
+            while time.monotonic() - t0 < 0.5:
+                publisher.publish(state(i))
+                i += 1
+                time.sleep(0.0005)
+            sent[phase] = i - i0
+            if phase == 'stopped':
+                process.send_signal(signal.SIGCONT)
+        # while it was stopped: more than the loop's subscription depth, less than the writer's
+        assert CONTROL_QOS.depth < sent['stopped'] < SAMPLE_QOS.depth, sent
+        # the writer resends what the stopped reader missed when its heartbeat says what it
+        # holds (Fast DDS: every 3 s); 1 s after SIGCONT 871 of 2,083 were still missing
+        time.sleep(7.0)
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGCONT)
+            process.kill()
+    assert process.returncode == 0, output
+    motion = read_motion(tmp_path / 'stopped', '/leader/state')
+    assert len(motion) == i, (len(motion), i, output[-2000:])
+    np.testing.assert_array_equal(motion.position, [state(k).position for k in range(i)])
+
+
 HOSTILE_LABELS = {'a: b': 'x', 'new\nline': 'v', '- x': '{x}', '{x}': '[y]', '#k': '#v',
                   'true': 'true', 'emoji': '😀 ✍️ 𝄞', 'null': '~', '': ''}
 

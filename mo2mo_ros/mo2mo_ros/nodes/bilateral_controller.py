@@ -56,7 +56,7 @@ from mo2mo_ros.core.control_loop import (  # noqa: F401 - the modes, re-exported
 from mo2mo_ros.core.names import (LEADER, POSITION_AXES, ROLES, VIRTUAL_LEADER, motion_topic,
                                    robot_topic)
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
-from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, ReusedRobotCommand,
+from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, STEADY_CLOCK, ReusedRobotCommand,
                                     ReusedRobotState, ns_to_time, robot_command, robot_state,
                                     run_in_thread, run_node, time_to_ns, wait_for_condition)
 from mo2mo_ros.nodes.diagnostics import watch_controller
@@ -251,15 +251,15 @@ class BilateralControllerNode(Node):
         self.resolve = Future.set_result
 
         self.command_pubs = {r: self.create_publisher(RobotCommand, robot_topic(r, 'command'),
-                                                      CONTROL_QOS) for r in ROLES}
-        self.motion_pubs = {r: self.create_publisher(RobotState, motion_topic(r), CONTROL_QOS)
+                                                      SAMPLE_QOS) for r in ROLES}
+        self.motion_pubs = {r: self.create_publisher(RobotState, motion_topic(r), SAMPLE_QOS)
                             for r in ROLES}
         # refilled each period; each holds the answer to last_stamp, re-sent as is when asked again
         self._command_msgs = {r: ReusedRobotCommand() for r in ROLES}
         self._motion_msgs = {r: ReusedRobotState(r) for r in ROLES}
         # the saved trajectory as replayed (ease-in/out excluded): aligns a replay with its source
         self.virtual_leader_pub = self.create_publisher(RobotState, motion_topic(VIRTUAL_LEADER),
-                                                        CONTROL_QOS)
+                                                        SAMPLE_QOS)
         self.status_pub = self.create_publisher(LoopStatus, '~/status', LATCHED_QOS)
         self._status = None
         self.diagnostics = watch_controller(self)   # /diagnostics, 1 Hz (nodes/diagnostics.py)

@@ -36,7 +36,7 @@ from mo2mo_ros.core.operator_model.hand import HandImpedance
 from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
 from mo2mo_ros.core.operator_model.profiles import find_character, load_characters, load_profiles
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
-from mo2mo_ros.nodes.common import CONTROL_QOS, ns_to_time, run_node, time_to_ns, wait_for_condition
+from mo2mo_ros.nodes.common import CONTROL_QOS, SAMPLE_QOS, ns_to_time, run_node, time_to_ns, wait_for_condition
 from mo2mo_ros.nodes.params import Param, declare_parameters
 
 
@@ -99,7 +99,7 @@ class OperatorNode(Node):
         self.wrench.header.frame_id = LEADER
 
         self.wrench_pub = self.create_publisher(WrenchStamped, robot_topic(LEADER, 'hand_wrench'),
-                                                CONTROL_QOS)
+                                                SAMPLE_QOS)
         self.state_sub = None if driven else self.create_subscription(
             RobotState, robot_topic(LEADER, 'state'), self.on_leader_state, CONTROL_QOS)
         self.state_topic = self.resolve_topic_name(robot_topic(LEADER, 'state'))

@@ -96,7 +96,7 @@ from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.core.robot import MujocoRobot
 from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
 from mo2mo_ros.core.urdf import BASE_LINK, TOOL_FRAME, prefixed
-from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, STEADY_CLOCK, TF_QOS,
+from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, STEADY_CLOCK, TF_QOS,
                                     TF_STATIC_QOS, ReusedClock, ReusedRobotState, run_node,
                                     time_to_ns)
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
@@ -243,8 +243,9 @@ class SimRobotNode(Node):
         self.stall_reported = False
         self.timed_out = False
 
-        self.state_pub = self.create_publisher(RobotState, 'state', CONTROL_QOS)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if publish_clock else None
+        self.state_pub = self.create_publisher(RobotState, 'state', SAMPLE_QOS)
+        self.clock_pub = (self.create_publisher(Clock, '/clock', SAMPLE_QOS) if publish_clock
+                          else None)
         self._state_msg = ReusedRobotState(self.frame_id)
         self._clock_msg = ReusedClock()
         # the state as standard interfaces (RViz, robot_state_publisher, plotting tools)
