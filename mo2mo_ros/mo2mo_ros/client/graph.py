@@ -1,7 +1,8 @@
 """The motion-copying graph brought up as node processes, from its description (nodes/layout.py).
 
 `mo2mo up`, the demo and transfer start the graph from GRAPH: the robot loop (the two sims,
-bilateral_controller, operator), composed in one motion_copy_system process or one process each,
+bilateral_controller, operator), composed in one robot_loop process (one thread owns the period:
+nodes/robot_loop.py) or one process each,
 and the recorder, translator and (on request) live_view, each with its parameters file from the
 config folder, started as `ros2 run` starts them (tools/processes.NodeProcess).
 """
@@ -26,7 +27,7 @@ class Graph:
     """The node processes of the motion-copying system, stopped with SIGINT on exit.
 
     out: logs go to out/logs, bags to out/bags, translations to out/translations;
-    separate: one process per robot-loop node instead of one motion_copy_system;
+    separate: one process per robot-loop node instead of one robot_loop process;
     nodes: the specs to start (select_nodes()); namespace: the graph's (every node's under it);
     overrides: {node name: {parameter: value}} on top of its parameters file."""
 
@@ -65,8 +66,7 @@ class Graph:
                 if self.namespace != '/':
                     args += ['--namespace', self.namespace]
                 self.processes.append(NodeProcess(
-                    'motion_copy_system', [], self.out / 'logs' / 'motion_copy_system.log',
-                    args=args))
+                    'robot_loop', [], self.out / 'logs' / 'robot_loop.log', args=args))
             for spec in self.nodes:
                 if not (composed and spec.robot_loop):
                     self._start(spec)

@@ -1,6 +1,6 @@
 """The motion-copying graph described once: each node's executable, parameters file and
-namespace. client/graph.py brings it up (`mo2mo up`, the demo, transfer); motion_copy_system
-composes its robot loop from it. ROS-free: what the graph is, not how it runs."""
+namespace. client/graph.py brings it up (`mo2mo up`, the demo, transfer); robot_loop and
+motion_copy_system compose its robot loop from it. ROS-free: what the graph is, not how it runs."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,7 +12,7 @@ class NodeSpec:
     executable: str      # of package mo2mo_ros
     params_file: str     # in the config folder
     namespace: str = '/'           # within the graph's namespace
-    robot_loop: bool = False       # one of the nodes motion_copy_system composes
+    robot_loop: bool = False       # one of the nodes robot_loop / motion_copy_system compose
     output: str = ''               # its output_dir: this folder under the graph's output folder
     default: bool = True           # started when no --nodes is given
 
@@ -22,7 +22,7 @@ class NodeSpec:
         return graph if self.namespace == '/' else graph.rstrip('/') + self.namespace
 
 
-#: The nodes of the graph, in start order; motion_copy_system composes the robot_loop ones.
+#: The nodes of the graph, in start order; robot_loop composes the robot_loop ones.
 GRAPH = (
     NodeSpec('leader', 'sim_robot', 'sim_leader.yaml', '/leader', robot_loop=True),
     NodeSpec('follower', 'sim_robot', 'sim_follower.yaml', '/follower', robot_loop=True),
