@@ -212,7 +212,7 @@ def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
                 waited += 1
                 assert waited < 600, ''.join(seen)
         children = _children(run.pid)
-        assert len(children) == 3, seen                   # robot_loop, recorder, translator
+        assert len(children) == 3, seen                   # motion_copy_system, recorder, translator
         run.send_signal(signal.SIGINT)
         code = run.wait(timeout=300)
     finally:

@@ -1,8 +1,7 @@
 """The motion-copying graph brought up as node processes, from its description (nodes/layout.py).
 
 `mo2mo up`, the demo and transfer start the graph from GRAPH: the robot loop (the two sims,
-bilateral_controller, operator), composed in one robot_loop process (one thread owns the period:
-nodes/robot_loop.py) or one process each,
+bilateral_controller, operator), composed in one motion_copy_system process or one process each,
 and the recorder, translator and (on request) live_view, each with its parameters file from the
 config folder, started as `ros2 run` starts them (tools/processes.NodeProcess).
 """
@@ -27,9 +26,14 @@ class Graph:
     """The node processes of the motion-copying system, stopped with SIGINT on exit.
 
     out: logs go to out/logs, bags to out/bags, translations to out/translations;
-    separate: one process per robot-loop node instead of one robot_loop process;
+    separate: one process per robot-loop node instead of one composed process;
     nodes: the specs to start (select_nodes()); namespace: the graph's (every node's under it);
     overrides: {node name: {parameter: value}} on top of its parameters file."""
+
+    #: the executable that composes the robot loop's nodes: motion_copy_system (the nodes over
+    #: DDS in one process) or robot_loop (one thread owning the period). robot_loop recorded the
+    #: protocol's trials 1.6-1.7x slower here (docs/robot_loop.md), so the graph keeps the first
+    composed_executable = 'motion_copy_system'
 
     def __init__(self, out: Path, config_dir: Path = CONFIG_DIR, separate: bool = False,
                  live_view: bool = False, nodes=None, namespace: str = '/',
@@ -66,7 +70,8 @@ class Graph:
                 if self.namespace != '/':
                     args += ['--namespace', self.namespace]
                 self.processes.append(NodeProcess(
-                    'robot_loop', [], self.out / 'logs' / 'robot_loop.log', args=args))
+                    self.composed_executable, [],
+                    self.out / 'logs' / f'{self.composed_executable}.log', args=args))
             for spec in self.nodes:
                 if not (composed and spec.robot_loop):
                     self._start(spec)

@@ -22,7 +22,8 @@ class NodeSpec:
         return graph if self.namespace == '/' else graph.rstrip('/') + self.namespace
 
 
-#: The nodes of the graph, in start order; robot_loop composes the robot_loop ones.
+#: The nodes of the graph, in start order; motion_copy_system (or robot_loop) composes the
+#: robot_loop ones.
 GRAPH = (
     NodeSpec('leader', 'sim_robot', 'sim_leader.yaml', '/leader', robot_loop=True),
     NodeSpec('follower', 'sim_robot', 'sim_follower.yaml', '/follower', robot_loop=True),

@@ -23,8 +23,8 @@ def add_arguments(parser) -> None:
                         help=f'start only these ({", ".join(NODE_NAMES)}; default: all but '
                              'live_view)')
     parser.add_argument('--composed', action='store_true',
-                        help='the robot loop (sims, controller, operator) in one robot_loop '
-                             'process (one thread owns the period)')
+                        help='the robot loop (sims, controller, operator) in one '
+                             'motion_copy_system process')
     parser.add_argument('--live-view', action='store_true',
                         help='also live_view (Foxglove: ws://127.0.0.1:8765)')
     parser.add_argument('--model', type=Path,
