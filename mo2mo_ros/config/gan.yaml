@@ -25,6 +25,10 @@ time_warp: 0.15              # beyond the paper: every epoch, each training pair
 augment_rotation_deg: 0      # > 0: every epoch each training pair is also turned on the paper by a random
                              # angle within +-this (x-y and Fx-Fy together), so the model meets stroke
                              # directions the training characters lack; 0 = as recorded
+augment_shift_m: 0.0         # > 0: every epoch each training pair is also moved on the paper by one random x-y
+                             # offset (uniform within +-this [m], kept inside the dataset's position bounds),
+                             # expert and non-expert together, so G cannot tell a stroke by where it lies: the
+                             # recipe's G keys its lateral force on that (docs/translation.md); 0 = as recorded
 timeline: input              # input: the translation keeps the input's clock (paper: sample i of the output is
                              # sample i of the input); expert: G also generates the expert's pace (the rate of
                              # the expert's clock along the DTW pairing path) and the output is replayed on

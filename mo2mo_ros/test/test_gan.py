@@ -550,6 +550,50 @@ def test_rotation_augmentation_turns_positions_and_lateral_forces_together(confi
     assert abs(turn_a) <= np.radians(40.0)
 
 
+def test_shift_augmentation_moves_each_pair_as_one_within_the_dataset_bounds(config, demos):
+    """augment_shift_m > 0: every epoch each training pair is moved on the paper by one random
+    x-y offset, the same for the non-expert and its aligned expert (so the correction G learns,
+    expert minus non-expert, is kept), z and force untouched, never beyond the dataset's
+    position bounds; with 0 (and no rotation or warp) rewarp leaves the windows as they were."""
+    experts, novices = demos
+    still = build_paired_dataset(experts, novices, config.replace(time_warp=0.0))
+    unmoved = still.inputs.clone()
+    still.rewarp(np.random.default_rng(5))
+    assert torch.equal(still.inputs, unmoved)
+    dataset = build_paired_dataset(experts, novices,
+                                   config.replace(augment_shift_m=0.02, time_warp=0.0))
+    inputs, targets = dataset.inputs.clone(), dataset.targets.clone()
+    dataset.rewarp(np.random.default_rng(5))
+    moved_a, moved_b = dataset.inputs - inputs, dataset.targets - targets
+    # x, y of every window moved by one offset, the expert's as the non-expert's; the rest kept
+    assert moved_a[:, :2].abs().amax() > 0.01
+    spread = moved_a[:, :2] - moved_a[:, :2].mean(dim=2, keepdim=True)
+    assert spread.abs().amax() < 1e-5
+    torch.testing.assert_close(moved_b[:, :2], moved_a[:, :2], atol=1e-5, rtol=0)
+    assert torch.equal(dataset.inputs[:, 2:], inputs[:, 2:])
+    assert torch.equal(dataset.targets[:, 2:], targets[:, 2:])
+    # pairs differ in their offset (one draw each), each within +-augment_shift_m in metres
+    span = torch.as_tensor(dataset.normaliser.dataset_bounds.high[:2]
+                           - dataset.normaliser.dataset_bounds.low[:2], dtype=torch.float32)
+    metres = moved_a[:, :2, 0] * span
+    assert metres.abs().amax() <= 0.02 + 1e-6
+    assert len({tuple(np.round(m.numpy(), 6)) for m in metres}) > 1
+    # a shift far larger than the paper is clipped at the bounds: still inside [0, 1]
+    novice, master = dataset.physical[0]
+    wide = build_paired_dataset(experts, novices,
+                                config.replace(augment_shift_m=5.0, time_warp=0.0))
+    origin = wide.normaliser.stats_for(novice).normalise(novice)[:, :2]
+    moved = []
+    for seed in range(4):
+        a, b = wide._moved(novice, master, np.random.default_rng(seed))
+        for channels in (a, b):
+            assert channels[:, :2].min() >= -1e-9 and channels[:, :2].max() <= 1 + 1e-9
+        moved.append(np.abs(a[:, :2] - origin).max())
+    assert max(moved) > 0.05
+    with pytest.raises(ValueError, match='augment_shift_m'):
+        config.replace(augment_shift_m=-0.01)
+
+
 # --- training -------------------------------------------------------------------------------
 
 def test_jerk_loss_holds_the_generated_paths_third_difference_to_the_targets(config, demos):

@@ -170,6 +170,7 @@ def load_checkpoint(path, device: str | torch.device = 'cpu') -> Checkpoint:
         config_data.setdefault('position_frame', 'absolute')
         config_data.setdefault('shape_correction', 'none')
         config_data.setdefault('augment_rotation_deg', 0.0)
+        config_data.setdefault('augment_shift_m', 0.0)
         config_data.setdefault('timeline', 'input')
         config_data.setdefault('lateral_force', 'generated')
         config_data.setdefault('generator', 'unet')

@@ -43,6 +43,7 @@ class GanConfig:
     trim_idle_s: float | None
     time_warp: float
     augment_rotation_deg: float
+    augment_shift_m: float
     timeline: str
     lateral_force: str
     xy_source: str
@@ -124,6 +125,8 @@ class GanConfig:
             problems.append('alignment_smoothing_s must be >= 0')
         if not 0.0 <= self.augment_rotation_deg <= 180.0:
             problems.append('augment_rotation_deg must be in [0, 180]')
+        if self.augment_shift_m < 0:
+            problems.append('augment_shift_m must be >= 0')
         if not 0.0 <= self.time_warp <= 1.0:
             problems.append('time_warp must be in [0, 1]')
         if not 0.0 <= self.dataset_range_quantile < 0.5:

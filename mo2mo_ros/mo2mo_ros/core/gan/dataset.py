@@ -445,8 +445,9 @@ class PairedWindowDataset(Dataset):
         that pace, unlike the shape, is not what tells it where in the character it is. The
         expert's pace along a warped non-expert is its pace there times the warp's slope."""
         sequences = self.sequences
-        if self.config.augment_rotation_deg > 0 and self.physical is not None:
-            sequences = [self._rotated(a, b, rng) for a, b in self.physical]
+        if self.physical is not None and (self.config.augment_rotation_deg > 0
+                                          or self.config.augment_shift_m > 0):
+            sequences = [self._moved(a, b, rng) for a, b in self.physical]
         if self.config.time_warp <= 0:
             self._cut(sequences, self.paces)
             return
@@ -465,11 +466,43 @@ class PairedWindowDataset(Dataset):
             paces.append(pace)
         self._cut(warped, None if self.paces is None else paces)
 
-    def _rotated(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
+    def _moved(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
+        """A pair turned (config.augment_rotation_deg, _rotated), then shifted
+        (config.augment_shift_m, _shifted), each when > 0; normalised."""
+        if self.config.augment_rotation_deg > 0:
+            novice, master = self._rotated(novice, master, rng, normalised=False)
+        if self.config.augment_shift_m > 0:
+            novice, master = self._shifted(novice, master, rng)
+        return tuple(self.normaliser.stats_for(c).normalise(c) for c in (novice, master))
+
+    def _shifted(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
+        """A pair moved on the paper by one random x-y offset, uniform within
+        +-config.augment_shift_m on each axis, the same for both (physical units). Where the
+        positions are scaled by the dataset's bounds (position_scaling 'dataset') the offset is
+        clipped so that the pair stays within them: the generator's sigmoid output could not
+        reach a target beyond them. A generator that sees absolute x-y otherwise learns where
+        the training characters' strokes lie, and keys their force on it."""
+        offset = rng.uniform(-1, 1, 2) * self.config.augment_shift_m
+        bounds = self.normaliser.dataset_bounds
+        if bounds is not None and self.normaliser.modes[0] == 'dataset':
+            both = np.concatenate([novice[:, :2], master[:, :2]])
+            low = np.minimum(bounds.low[:2] - both.min(axis=0), 0.0)
+            high = np.maximum(bounds.high[:2] - both.max(axis=0), 0.0)
+            offset = np.clip(offset, low, high)
+        out = []
+        for channels in (novice, master):
+            c = np.array(channels, dtype=float)
+            c[:, :2] += offset
+            out.append(c)
+        return out[0], out[1]
+
+    def _rotated(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator,
+                 normalised: bool = True):
         """A pair turned on the paper by one random angle (uniform within
         config.augment_rotation_deg) about the non-expert's character centre: x-y positions and
         the lateral forces Fx, Fy turn together (friction and the hand's push follow the
-        motion), so strokes of 永 come in directions its five strokes never had. Normalised."""
+        motion), so strokes of 永 come in directions its five strokes never had. Normalised
+        (physical units with normalised=False)."""
         angle = np.radians(rng.uniform(-1, 1) * self.config.augment_rotation_deg)
         turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
         centre = ShapeMap.centre(novice)
@@ -479,7 +512,7 @@ class PairedWindowDataset(Dataset):
             c[:, :2] = centre + (c[:, :2] - centre) @ turn.T
             if self.normaliser.force_frame == 'paper':   # in the stroke's frame they stay
                 c[:, 3:5] = c[:, 3:5] @ turn.T
-            out.append(self.normaliser.stats_for(c).normalise(c))
+            out.append(self.normaliser.stats_for(c).normalise(c) if normalised else c)
         return out[0], out[1]
 
     def __len__(self):

@@ -153,7 +153,7 @@ def train(expert: list[Motion], non_expert: list[Motion], config: GanConfig, out
     windows_seen, seconds_training = 0, 0.0
 
     for epoch in range(start_epoch, total):
-        if config.time_warp > 0 or config.augment_rotation_deg > 0:
+        if config.time_warp > 0 or config.augment_rotation_deg > 0 or config.augment_shift_m > 0:
             # seeded by (seed, epoch), so a resumed run warps its epochs as an uninterrupted one
             dataset.rewarp(np.random.default_rng([config.seed, epoch]))
         sums = {name: 0.0 for name in LOSS_NAMES}
