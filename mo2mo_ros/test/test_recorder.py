@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -281,6 +281,14 @@ def test_a_recorder_the_scheduler_stops_for_half_a_second_loses_nothing(ros, tmp
     try:
         probe = ros.node('probe')
         publisher = probe.create_publisher(RobotState, '/leader/state', SAMPLE_QOS)
+        received = {}
+
+        def on_diagnostics(msg):
+            for status in msg.status:
+                values = {v.key: v.value for v in status.values}
+                if status.name.startswith('recorder') and 'messages received' in values:
+                    received['count'] = int(values['messages received'])
+        probe.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         ros.wait_for_subscribers(probe, '/leader/state', timeout=20.0)
         wait_until(lambda: (tmp_path / 'stopped' / 'metadata.yaml').exists(),
                    what='the bag to be created')
@@ -299,8 +307,9 @@ def test_a_recorder_the_scheduler_stops_for_half_a_second_loses_nothing(ros, tmp
         # while it was stopped: more than the loop's subscription depth, less than the writer's
         assert CONTROL_QOS.depth < sent['stopped'] < SAMPLE_QOS.depth, sent
         # the writer resends what the stopped reader missed when its heartbeat says what it
-        # holds (Fast DDS: every 3 s); 1 s after SIGCONT 871 of 2,083 were still missing
-        time.sleep(7.0)
+        # holds (Fast DDS: every 3 s; 1 s after SIGCONT 871 of 2,083 were still missing): until
+        # the recorder's /diagnostics count them all (120 s: a hang guard on a busy machine)
+        wait_until(lambda: received.get('count') == i, 120, what=f'the recorder to receive {i}')
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=60)
     finally:

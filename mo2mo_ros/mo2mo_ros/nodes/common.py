@@ -28,11 +28,8 @@ from mo2mo_msgs.msg import RobotCommand, RobotState
 # Every period's message matters in lockstep: reliable, and deep enough to never drop one.
 CONTROL_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
-# Publishers of the per-period samples (state, command, motion, hand wrench, /clock): the same, but
-# a writer 2 s deep at 1 kHz. A reliable writer forgets a sample once `depth` newer ones are sent,
-# acknowledged or not, so a reader that falls behind for longer (the recorder in a process the
-# scheduler left waiting 100-160 ms on a busy machine) lost it before reception: 276 of 7,075
-# samples of a bag once, with depth 100. The subscriptions of the loop keep CONTROL_QOS.
+# Publishers of the per-period samples (state, command, motion, hand wrench, /clock): a writer 2 s
+# deep at 1 kHz, so a reader that falls behind (the recorder) loses nothing; docs/driver_contract.md
 SAMPLE_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
 # Status topics: the last message reaches late subscribers (subscribe with the same profile).
