@@ -43,7 +43,6 @@ import weakref
 import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from mo2mo_msgs.action import Replay
@@ -57,8 +56,8 @@ from mo2mo_ros.core.names import (LEADER, POSITION_AXES, ROLES, VIRTUAL_LEADER, 
                                    robot_topic)
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, STEADY_CLOCK, ReusedRobotCommand,
-                                    ReusedRobotState, ns_to_time, robot_command, robot_state,
-                                    run_in_thread, run_node, time_to_ns, wait_for_condition)
+                                    GoalAnswers, ReusedRobotState, in_thread, ns_to_time,
+                                    robot_command, robot_state, run_node, time_to_ns, when)
 from mo2mo_ros.nodes.diagnostics import watch_controller
 from mo2mo_ros.nodes.params import TOPIC_NAME, Param, bag_topic, declare_parameters, ordered
 
@@ -240,15 +239,16 @@ class BilateralControllerNode(Node):
         self.trajectory_topic = values['trajectory_topic']
         self.replay_max_duration = values['replay_max_duration']
 
-        # Callbacks never block (the replay action is a coroutine the control loop resolves), so
+        # Callbacks never block (a replay goal is answered when the control loop ends it), so
         # one thread serves all; the lock (above) guards the same state when hosted on a
         # multithreaded executor (in-process tests may use one).
         self.replay_goal = None           # the running replay's goal handle
-        self.replay_finished = None       # Future resolved by the control loop
+        self.replay_plan = None           # ... and its plan (core/replay.py)
         self.replay_reserved = False      # a replay goal is accepted: no other until it ends
-        # how replay_finished is resolved: at once here; a composed loop thread resolves it on
-        # the executor's thread instead (nodes/robot_loop.py)
-        self.resolve = Future.set_result
+        # how the end of a replay reaches the executor's thread: called at once here (the state
+        # callbacks are on it); a composed loop thread defers it instead (nodes/robot_loop.py)
+        self.resolve = lambda end, *args: end(*args)
+        self.answers = GoalAnswers()
 
         self.command_pubs = {r: self.create_publisher(RobotCommand, robot_topic(r, 'command'),
                                                       SAMPLE_QOS) for r in ROLES}
@@ -277,7 +277,8 @@ class BilateralControllerNode(Node):
             self.create_timer(SAFETY_TICK, self.check_watchdog, clock=STEADY_CLOCK)
         self.replay_server = ActionServer(
             self, Replay, '~/replay', execute_callback=self.execute_replay,
-            goal_callback=self.on_replay_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+            goal_callback=self.on_replay_goal, handle_accepted_callback=self.on_replay_accepted,
+            cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.set_mode(initial_mode)
         self.publish_status()
         self.get_logger().info(
@@ -385,66 +386,70 @@ class BilateralControllerNode(Node):
             self.replay_reserved = True
         return GoalResponse.ACCEPT
 
-    async def execute_replay(self, goal_handle):
-        """Set the plan up, then wait (without blocking the executor) for the control loop,
-        which steps the plan, publishes feedback and resolves replay_finished. The reservation
-        taken when the goal was accepted is released however this ends."""
-        try:
-            return await self._execute_replay(goal_handle)
-        finally:
-            with self.lock:
-                self.replay_reserved = False
-
-    async def _execute_replay(self, goal_handle):
+    def on_replay_accepted(self, goal_handle) -> None:
+        """Read and check the bag in a worker thread (that takes time in proportion to its
+        length: the hold, watchdog, e-stop and status keep their period meanwhile), wait for a
+        follower state, then start the plan, which the control loop steps, with feedback, until
+        it ends (replay_ended). Anything refused before the start answers the goal: nothing moved."""
         goal = goal_handle.request
-        result = Replay.Result()
         try:
             ease = goal.ease_in_duration if goal.ease_in_duration > 0 else self.ease_in_duration
             self.check_ease_in_duration(ease)
             topic = bag_topic(self, goal.topic or self.trajectory_topic)
-            limits, max_duration = self.replay_limits, self.replay_max_duration
-            # reading and checking a bag takes time in proportion to its length: a worker thread
-            # does it, so that the hold, watchdog, e-stop and status keep their period meanwhile
-            prepared = await run_in_thread(self, lambda: prepare_trajectory(
-                read_motion(goal.trajectory_bag, topic=topic, max_duration=max_duration),
-                self.config.period, limits))
-            if not await wait_for_condition(self, lambda: self.law.follower.position is not None,
-                                            self.peer_timeout):
+        except ValueError as error:
+            self.refuse_replay(goal_handle, error)
+            return
+        limits, max_duration = self.replay_limits, self.replay_max_duration
+        in_thread(self, lambda: prepare_trajectory(
+            read_motion(goal.trajectory_bag, topic=topic, max_duration=max_duration),
+            self.config.period, limits),
+            lambda ok, prepared: self.replay_read(goal_handle, ease, limits, ok, prepared))
+
+    def replay_read(self, goal_handle, ease, limits, ok: bool, prepared) -> None:
+        if not ok:
+            self.refuse_replay(goal_handle, prepared)
+            return
+        when(self, lambda: self.law.follower.position is not None, self.peer_timeout,
+             lambda known: self.start_replay(goal_handle, ease, limits, prepared, known))
+
+    def start_replay(self, goal_handle, ease, limits, prepared, follower_known: bool) -> None:
+        try:
+            if not follower_known:
                 raise ValueError(f'no follower state on {self.loop.state_names["follower"]} '
                                  f'within {self.peer_timeout:g} s: is the follower sim_robot running?')
             with self.lock:
                 if goal_handle.is_cancel_requested:
-                    goal_handle.canceled()
-                    result.message = 'replay cancelled before it started: nothing moved'
-                    self.get_logger().info(result.message)
-                    return result
+                    message = 'replay cancelled before it started: nothing moved'
+                    self.get_logger().info(message)
+                    self.answers.answer(goal_handle, 'canceled', Replay.Result(message=message))
+                    return
                 if self.estopped:
                     raise ValueError('e-stop engaged while the trajectory was read: nothing moved')
                 if limits != self.replay_limits:   # lowered (or raised) while it was read
                     prepared = prepare_trajectory(prepared, self.config.period, self.replay_limits)
                 plan = self.validated_replay_plan(prepared, self.law.follower.position, ease,
                                                   prepared=True)
-                self.replay_goal = goal_handle
-                self.replay_finished = Future()
+                self.replay_goal, self.replay_plan = goal_handle, plan
                 self.loop.start_replay(plan)
-            motion = prepared
-        except (ValueError, OSError) as error:
-            goal_handle.abort()
-            result.success = False
-            result.message = f'cannot replay {goal.trajectory_bag!r}: {error}'
-            self.get_logger().error(result.message)
-            return result
-        except Exception as error:  # noqa: BLE001 - last resort: the goal is answered, logged
-            goal_handle.abort()
-            result.success = False
-            result.message = (f'cannot replay {goal.trajectory_bag!r}: unexpected '
-                              f'{type(error).__name__}: {error}')
-            self.get_logger().error(f'{result.message}\n{traceback.format_exc()}')
-            return result
+        except Exception as error:  # noqa: BLE001 - answered and logged; the node serves on
+            self.refuse_replay(goal_handle, error)
+            return
+        self.get_logger().info(f'replaying {goal_handle.request.trajectory_bag} '
+                               f'({prepared.duration:.2f} s)')
 
-        self.get_logger().info(f'replaying {goal.trajectory_bag} ({motion.duration:.2f} s)')
-        outcome = await self.replay_finished
+    def refuse_replay(self, goal_handle, error: BaseException) -> None:
+        bag = goal_handle.request.trajectory_bag
+        if isinstance(error, (ValueError, OSError)):
+            message = f'cannot replay {bag!r}: {error}'
+            self.get_logger().error(message)
+        else:   # last resort: a bug, said with its traceback
+            message = f'cannot replay {bag!r}: unexpected {type(error).__name__}: {error}'
+            self.get_logger().error(f'{message}\n{"".join(traceback.format_exception(error))}')
+        self.answers.answer(goal_handle, 'abort', Replay.Result(success=False, message=message))
 
+    def end_replay(self, goal_handle, plan, outcome: str) -> None:
+        """On the executor's thread: answer the replay goal the loop ended."""
+        result = Replay.Result()
         rms_position, rms_force = plan.rms_errors()
         result.rms_position_error = rms_position
         result.rms_force_error = rms_force
@@ -452,14 +457,11 @@ class BilateralControllerNode(Node):
         played = min(plan.index, plan.trajectory_end) - plan.trajectory_start
         result.duration = max(played, 0) * self.config.period
         if outcome == 'cancelled':
-            goal_handle.canceled()
-            result.message = 'replay cancelled: eased out and lifted'
+            state, result.message = 'canceled', 'replay cancelled: eased out and lifted'
         elif outcome == 'interrupted':
-            goal_handle.abort()
-            result.message = 'replay interrupted by e-stop or watchdog'
+            state, result.message = 'abort', 'replay interrupted by e-stop or watchdog'
         else:
-            goal_handle.succeed()
-            result.success = True
+            state, result.success = 'succeed', True
             result.message = (f'replayed {result.duration:.2f} s: rms position error '
                               f'{np.round(rms_position * 1e3, 3).tolist()} mm, rms force error '
                               f'{np.round(rms_force, 3).tolist()} N')
@@ -468,7 +470,14 @@ class BilateralControllerNode(Node):
                                    f'{plan.limited_periods}, force limited in '
                                    f'{plan.enveloped_periods} periods')
         self.get_logger().info(result.message)
-        return result
+        self.answers.answer(goal_handle, state, result)
+
+    def execute_replay(self, goal_handle):
+        """The answer of a replay goal that has ended (self.answers): the reservation taken when
+        the goal was accepted is released however it ended."""
+        with self.lock:
+            self.replay_reserved = False
+        return self.answers.execute(goal_handle)
 
     @staticmethod
     def check_ease_in_duration(ease_in: float) -> None:
@@ -507,9 +516,10 @@ class BilateralControllerNode(Node):
         goal_handle.publish_feedback(feedback)
 
     def replay_ended(self, outcome: str) -> None:
-        self.replay_goal = None
-        if not self.replay_finished.done():
-            self.resolve(self.replay_finished, outcome)
+        goal_handle, plan = self.replay_goal, self.replay_plan
+        self.replay_goal = self.replay_plan = None
+        if goal_handle is not None:
+            self.resolve(self.end_replay, goal_handle, plan, outcome)
 
 
 class _NodeOutputs(Outputs):

@@ -203,25 +203,64 @@ class ReusedClock:
         return self.msg
 
 
-async def run_in_thread(node, work: Callable[[], Any], period: float = 0.01):
-    """In a coroutine callback: run work() in a worker thread and return its result (or raise
-    its exception) without blocking the executor, whose timers and services go on meanwhile.
-    The executor's own thread sees the outcome (polled every period s, as wait_for_condition
-    does), so this works on any executor."""
+def in_thread(node, work: Callable[[], Any], then: Callable[[bool, Any], None],
+              period: float = 0.01) -> None:
+    """Run work() in a worker thread without blocking the executor, whose timers and services
+    go on meanwhile; then(True, result) or then(False, exception) follows on the executor's
+    thread (polled every period s, as when() does)."""
     outcome = []
 
     def run():
         try:
             outcome.append((True, work()))
-        except BaseException as error:  # noqa: BLE001 - handed to the awaiting coroutine
+        except BaseException as error:  # noqa: BLE001 - handed to then()
             outcome.append((False, error))
-    worker = threading.Thread(target=run, name=f'{node.get_name()}-worker', daemon=True)
-    worker.start()
-    await wait_for_condition(node, lambda: bool(outcome), math.inf, period)
-    ok, value = outcome[0]
-    if not ok:
-        raise value
-    return value
+    threading.Thread(target=run, name=f'{node.get_name()}-worker', daemon=True).start()
+    when(node, lambda: bool(outcome), math.inf, lambda _: then(*outcome[0]), period)
+
+
+def when(node, condition: Callable[[], bool], timeout: float, then: Callable[[bool], None],
+         period: float = 0.01) -> None:
+    """Call then(condition()) on the executor's thread once condition() holds, or after timeout
+    s: a timer, not a coroutine. rclpy Jazzy's EventsExecutor busy-waits while a coroutine
+    awaits (ros2/rclpy#1405), which took a core for the whole of each writing (docs/robot_loop.md).
+
+    Polls on the wall clock (sim time stands still while peers are missing)."""
+    if condition():
+        then(True)
+        return
+    deadline = time.monotonic() + timeout
+    timer = None
+
+    def poll():
+        held = condition()
+        if held or time.monotonic() > deadline:
+            node.destroy_timer(timer)
+            then(held)
+    timer = node.create_timer(period, poll, clock=STEADY_CLOCK)
+
+
+class GoalAnswers:
+    """Action goals answered from a callback, without a coroutine that awaits the work.
+
+    The server's handle_accepted_callback starts the work and keeps the goal handle; whoever
+    ends the work calls answer() on the executor's thread, and the server's execute_callback
+    (this object's execute) sets the goal's final state and returns its result at once. So the
+    goal is ACCEPTED (not EXECUTING) while the work runs: an awaiting execute coroutine would
+    keep rclpy Jazzy's EventsExecutor busy for as long (when())."""
+
+    def __init__(self):
+        self._answers = {}
+
+    def answer(self, goal_handle, state: str, result) -> None:
+        """End goal_handle: state 'succeed', 'abort' or 'canceled', with result."""
+        self._answers[bytes(goal_handle.goal_id.uuid)] = (state, result)
+        goal_handle.execute()
+
+    def execute(self, goal_handle):
+        state, result = self._answers.pop(bytes(goal_handle.goal_id.uuid))
+        getattr(goal_handle, state)()
+        return result
 
 
 async def wait_for_condition(node, condition: Callable[[], bool], timeout: float,

@@ -27,7 +27,6 @@ from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.task import Future
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
@@ -36,7 +35,7 @@ from mo2mo_ros.core.operator_model.hand import HandImpedance
 from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
 from mo2mo_ros.core.operator_model.profiles import find_character, load_characters, load_profiles
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
-from mo2mo_ros.nodes.common import CONTROL_QOS, SAMPLE_QOS, ns_to_time, run_node, time_to_ns, wait_for_condition
+from mo2mo_ros.nodes.common import CONTROL_QOS, SAMPLE_QOS, GoalAnswers, ns_to_time, run_node, time_to_ns, when
 from mo2mo_ros.nodes.params import Param, declare_parameters
 
 
@@ -83,10 +82,10 @@ class OperatorNode(Node):
         self.profiles = load_profiles(profiles_file or None)
 
         self.feedback_periods = 50
-        # how a writing's Future is resolved: at once here; a composed loop thread resolves it
-        # on the executor's thread instead (nodes/robot_loop.py)
-        self.resolve = Future.set_result
-        self.writing = None   # (goal_handle, Future resolved by on_leader_state) while writing
+        # how the end of a writing reaches the executor's thread: called at once here (the state
+        # callback is on it); a composed loop thread defers it instead (nodes/robot_loop.py)
+        self.resolve = lambda end, *args: end(*args)
+        self.writing = None   # the write goal's handle, from its acceptance to its end
         self.periods = 0
         self.plan = None
         self.hand = None
@@ -103,9 +102,11 @@ class OperatorNode(Node):
         self.state_sub = None if driven else self.create_subscription(
             RobotState, robot_topic(LEADER, 'state'), self.on_leader_state, CONTROL_QOS)
         self.state_topic = self.resolve_topic_name(robot_topic(LEADER, 'state'))
+        self.answers = GoalAnswers()
         self.write_server = ActionServer(
-            self, WriteCharacter, '~/write', execute_callback=self.execute_write,
-            goal_callback=self.on_write_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+            self, WriteCharacter, '~/write', execute_callback=self.answers.execute,
+            goal_callback=self.on_write_goal, handle_accepted_callback=self.on_write_accepted,
+            cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.get_logger().info(
             f'operator ready: characters {sorted(self.characters)}, skills {sorted(self.profiles)}')
 
@@ -164,50 +165,62 @@ class OperatorNode(Node):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    async def execute_write(self, goal_handle):
+    def on_write_accepted(self, goal_handle) -> None:
+        """A write goal: planned once a leader state is known (within peer_timeout), written by
+        the loop's periods (hand_force), answered when its plan ends (track_writing)."""
+        with self.lock:
+            self.writing = goal_handle   # from now on any other goal is 'already writing'
+        when(self, lambda: self.leader_position is not None, self.peer_timeout,
+             lambda known: self.start_writing(goal_handle, known))
+
+    def start_writing(self, goal_handle, leader_known: bool) -> None:
         goal = goal_handle.request
-        if not await wait_for_condition(self, lambda: self.leader_position is not None,
-                                        self.peer_timeout):
-            goal_handle.abort()
-            message = (f'no leader state on {self.state_topic} within '
-                       f'{self.peer_timeout:g} s: is the leader sim_robot running?')
+        try:
+            if not leader_known:
+                raise ValueError(f'no leader state on {self.state_topic} within '
+                                 f'{self.peer_timeout:g} s: is the leader sim_robot running?')
+            with self.lock:
+                start = self.leader_position.copy()
+            profile = self.profiles[profile_key(goal.skill)]
+            character = find_character(goal.character, self.characters)
+            task = (trial_task(character, self.profiles[profile_key(goal.task_skill)],
+                               goal.task_seed, self.size) if goal.task_skill else None)
+            plan = plan_writing(character, profile, seed=goal.seed, origin=self.origin,
+                                size=self.size, rest=self.rest, start=start, task=task)
+        except Exception as error:  # noqa: BLE001 - the goal is answered, the node serves on
+            message = str(error) if isinstance(error, (ValueError, KeyError)) else (
+                f'unexpected {type(error).__name__}: {error}')
             self.get_logger().error(f'write failed: {message}')
-            return WriteCharacter.Result(success=False, message=message)
+            with self.lock:
+                self.writing = None
+            self.answers.answer(goal_handle, 'abort',
+                                WriteCharacter.Result(success=False, message=message))
+            return
         with self.lock:
-            start = self.leader_position.copy()
-        profile = self.profiles[profile_key(goal.skill)]
-        character = find_character(goal.character, self.characters)
-        task = (trial_task(character, self.profiles[profile_key(goal.task_skill)],
-                           goal.task_seed, self.size) if goal.task_skill else None)
-        plan = plan_writing(character, profile, seed=goal.seed, origin=self.origin,
-                            size=self.size, rest=self.rest, start=start, task=task)
-        hand = HandImpedance.from_profile(profile)
-        finished = Future()
-        with self.lock:
-            self.plan, self.hand, self.plan_start_ns, self.plan_time = plan, hand, None, 0.0
+            self.plan, self.hand, self.plan_start_ns, self.plan_time = (
+                plan, HandImpedance.from_profile(profile), None, 0.0)
             self.periods = 0
-            self.writing = (goal_handle, finished)
         what = (f', the counterpart of {goal.task_skill} trial {goal.task_seed}'
                 if goal.task_skill else '')
         self.get_logger().info(f'writing {goal.character!r} as {goal.skill}, seed {goal.seed}'
                                f'{what}: {plan.duration:.2f} s planned')
-        outcome = await finished
-        elapsed = plan.duration if outcome == 'done' else self.plan_time
+
+    def end_writing(self, goal_handle, outcome: str, elapsed: float) -> None:
+        """On the executor's thread: answer the write goal ('done' or 'cancelled')."""
         result = WriteCharacter.Result()
         result.duration = float(elapsed)
         if outcome == 'cancelled':
-            goal_handle.canceled()
-            result.message = 'writing cancelled'
+            state, result.message = 'canceled', 'writing cancelled'
         else:
-            goal_handle.succeed()
-            result.success = True
-            result.message = f'wrote {goal.character!r} as {goal.skill} in {elapsed:.2f} s'
+            state, result.success = 'succeed', True
+            result.message = f'wrote {goal_handle.request.character!r} as ' \
+                             f'{goal_handle.request.skill} in {elapsed:.2f} s'
         self.get_logger().info(result.message)
-        return result
+        self.answers.answer(goal_handle, state, result)
 
     def track_writing(self) -> None:
         """Per period while writing: feedback, cancel, and the end of the plan."""
-        goal_handle, finished = self.writing
+        goal_handle = self.writing
         plan = self.plan
         outcome = None
         if self.plan_time >= plan.duration:
@@ -223,10 +236,11 @@ class OperatorNode(Node):
                                         if s.start_index <= index < s.end_index), '')
                 goal_handle.publish_feedback(feedback)
         if outcome:
+            elapsed = plan.duration if outcome == 'done' else self.plan_time
             self.plan = None
             self.writing = None
             self.hold = (self.leader_position.copy(), self.hand) if self.hold_between_trials else None
-            self.resolve(finished, outcome)
+            self.resolve(self.end_writing, goal_handle, outcome, elapsed)
 
 
 def main(args=None):

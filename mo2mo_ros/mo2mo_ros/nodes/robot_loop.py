@@ -228,13 +228,13 @@ class RobotLoop:
                            for r, s in sims.items()}
         self.raw_hand = raw_messages.wrench_stamped('leader')
         controller.loop.out = _DirectOutputs(controller, self)
-        # Futures (a replay's, a writing's) are resolved on the executor's thread, polled every
+        # the end of a replay or a writing is answered on the executor's thread, polled every
         # 10 ms (rclpy's EventsExecutor has no guard conditions)
         self._deferred = deque()
         owner.create_timer(0.01, self._run_deferred, clock=STEADY_CLOCK)
-        controller.resolve = self.defer_result
+        controller.resolve = self.defer
         if operator is not None:
-            operator.resolve = self.defer_result
+            operator.resolve = self.defer
         # what the loop measured (read by /diagnostics and the bench)
         self.periods = 0              # periods run (both robots read; some may have waited)
         self.overruns = 0             # realtime: periods whose work ended after their deadline
@@ -250,14 +250,14 @@ class RobotLoop:
         self.started_at = self.stopped_at = None   # [s] monotonic: the real-time loop's span
 
     # --- executor side -----------------------------------------------------------------------
-    def defer_result(self, future, value) -> None:
-        self._deferred.append((future, value))
+    def defer(self, call, *args) -> None:
+        """From the loop's thread: call(*args) on the executor's thread."""
+        self._deferred.append((call, args))
 
     def _run_deferred(self) -> None:
         while self._deferred:
-            future, value = self._deferred.popleft()
-            if not future.done():
-                future.set_result(value)
+            call, args = self._deferred.popleft()
+            call(*args)
 
     def start(self) -> 'RobotLoop':
         # Python hands the GIL to a waiting thread every switch interval (5 ms by default): with
