@@ -322,6 +322,55 @@ def test_a_recorder_the_scheduler_stops_for_half_a_second_loses_nothing(ros, tmp
     np.testing.assert_array_equal(motion.position, [state(k).position for k in range(i)])
 
 
+def test_a_stop_with_until_keeps_the_tail_a_stalled_recorder_had_not_received(ros, tmp_path):
+    """~/stop with `until` (as every client sends it: console.stop_request) stops only once what
+    was published before the request has arrived. The recorder process is stopped (SIGSTOP) for
+    the last 0.4 s of a trial, as a busy machine's scheduler may leave it just as the trial ends;
+    the publisher goes on after it (as the loop holds the robots between trials), and the stop is
+    sent the moment the recorder runs again. A stop at once cut such a tail (a counterpart bag of
+    the transfer test ended 0.7 s early, mid-stroke)."""
+    import threading
+    from mo2mo_ros.client.console import stop_request
+    from mo2mo_ros.nodes.common import SAMPLE_QOS
+    process = _recorder_process(tmp_path, 'tail')
+    try:
+        probe = ros.node('probe')
+        publisher = probe.create_publisher(RobotState, '/leader/state', SAMPLE_QOS)
+        ros.wait_for_subscribers(probe, '/leader/state', timeout=20.0)
+        wait_until(lambda: (tmp_path / 'tail' / 'metadata.yaml').exists(),
+                   what='the bag to be created')
+        count, stop_holding = [0], threading.Event()
+
+        def publish_for(seconds):
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < seconds and not stop_holding.is_set():
+                publisher.publish(state(count[0]))
+                count[0] += 1
+                time.sleep(0.0005)
+        publish_for(0.3)
+        process.send_signal(signal.SIGSTOP)
+        publish_for(0.4)
+        request = stop_request()       # the trial ends: everything before this must be kept
+        trial = count[0]
+        holding = threading.Thread(target=publish_for, args=(120.0,), daemon=True)
+        holding.start()
+        process.send_signal(signal.SIGCONT)
+        answer = ros.call(probe.create_client(StopRecording, '/recorder/stop'), request, 120.0)
+        stop_holding.set()
+        holding.join()
+        assert answer.success, answer.message
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGCONT)
+            process.kill()
+    motion = read_motion(tmp_path / 'tail', '/leader/state')
+    assert len(motion) >= trial, (len(motion), trial, answer.message, output[-2000:])
+    np.testing.assert_array_equal(motion.position[:trial],
+                                  [state(k).position for k in range(trial)])
+
+
 HOSTILE_LABELS = {'a: b': 'x', 'new\nline': 'v', '- x': '{x}', '{x}': '[y]', '#k': '#v',
                   'true': 'true', 'emoji': '😀 ✍️ 𝄞', 'null': '~', '': ''}
 

@@ -263,6 +263,19 @@ def set_bilateral(client: GraphClient) -> None:
         raise RuntimeError(f'cannot enter bilateral mode: {answer.message}')
 
 
+#: [s] how long a stop waits for what was published before it to reach the recorder: a stalled
+#: reader's samples come back with the writer's next heartbeat (Fast DDS: every 3 s)
+STOP_TAIL_TIMEOUT = 10.0
+
+
+def stop_request() -> StopRecording.Request:
+    """~/stop once what was published until now has reached the recorder (its `until`): a
+    recorder behind a fast loop would otherwise cut the tail of the trial that just ended."""
+    request = StopRecording.Request(timeout=STOP_TAIL_TIMEOUT)
+    request.until.sec, request.until.nanosec = divmod(time.time_ns(), 1_000_000_000)
+    return request
+
+
 def write_trial(client: GraphClient, trial: Trial, label: str, bag_name: str | None = None,
                 say=log):
     """The operator writes `trial`; recorded into the recorder's bag_name when one is given.
@@ -284,7 +297,7 @@ def write_trial(client: GraphClient, trial: Trial, label: str, bag_name: str | N
     finally:
         progress.close()
         if bag_name is not None:
-            stopped = client.call(client.stop_recording, StopRecording.Request())
+            stopped = client.call(client.stop_recording, stop_request())
     if not result.success:
         raise RuntimeError(f'writing failed: {result.message}')
     if stopped is not None and not stopped.success:

@@ -2,6 +2,8 @@
 
     ros2 run mo2mo_ros recorder --ros-args --params-file config/recorder.yaml
     # then: ~/start (mo2mo_msgs/srv/StartRecording), ~/stop (mo2mo_msgs/srv/StopRecording)
+    # ~/stop with `until` (clients: the time they ask) stops once what was published before it
+    # has arrived, as a recorder behind a fast loop would otherwise cut the bag's tail
 
 A thin node over mo2mo_ros.core.bag. Why it takes messages itself instead of through an
 executor callback: an rclpy executor costs ~80 us per callback, which caps a Python recorder near
@@ -40,6 +42,7 @@ reason, until the next ~/start succeeds.
 from __future__ import annotations
 
 import importlib
+import math
 import re
 import socket
 import shutil
@@ -194,17 +197,26 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
+#: ~/stop with `until`: topics with fewer messages (a latched description, static transforms) are
+#: not waited for; [s] the wait when the request gives no timeout, and the longest it may ask
+TAIL_MIN_MESSAGES = 10
+DEFAULT_TAIL_TIMEOUT = 5.0
+MAX_TAIL_TIMEOUT = 60.0
+
+
 class _TopicTap:
     """One recorded topic: its subscription and the counters of its sequence-number check."""
 
     __slots__ = ('name', 'type', 'subscription', 'last_sequence', 'sequence_gaps',
-                 'single_publisher')
+                 'single_publisher', 'count', 'last_source_ns')
 
     def __init__(self, name, type_name, subscription):
         self.name, self.type, self.subscription = name, type_name, subscription
         self.last_sequence = None
         self.sequence_gaps = 0
         self.single_publisher = True
+        self.count = 0              # messages taken
+        self.last_source_ns = 0     # [ns] the last one's DDS source timestamp
 
 
 class RecorderNode(Node):
@@ -250,6 +262,7 @@ class RecorderNode(Node):
         self._bag: BagRecording | None = None   # the current or last recording
         self._earlier = (0, 0)                 # (written, dropped) of the bags before _bag
         self._start_error = ''                 # a ~/start that failed to write (until the next)
+        self._tail_report = ''                 # the last ~/stop's topics short of its `until`
         self._running = True
         self._group = _TakenByRecorderThread()
         self._wake = GuardCondition(None, None, context=self.context)
@@ -332,7 +345,15 @@ class RecorderNode(Node):
 
     def _on_stop(self, request, response):
         try:
-            summary = self.stop_recording()
+            until_ns = request.until.sec * 1_000_000_000 + request.until.nanosec
+            timeout = request.timeout if request.timeout > 0 else DEFAULT_TAIL_TIMEOUT
+            if not math.isfinite(timeout) or timeout > MAX_TAIL_TIMEOUT:
+                response.success = False
+                response.message = (f'timeout {request.timeout:g} s: at most '
+                                    f'{MAX_TAIL_TIMEOUT:g} s (0 = {DEFAULT_TAIL_TIMEOUT:g} s)')
+                return response
+            short = self.wait_for_tail(until_ns, timeout) if until_ns else []
+            summary = self.stop_recording(short)
         except Exception as err:  # noqa: BLE001 - last resort: a request never kills the node
             response.success, response.message = False, self._failure('stop', err)
             return response
@@ -340,7 +361,8 @@ class RecorderNode(Node):
             response.success, response.message = False, 'not recording'
             return response
         response.success = not summary.error
-        response.message = summary.describe() + self._gap_report() + self._missing_report(summary)
+        response.message = (summary.describe() + self._gap_report()
+                            + self._missing_report(summary) + self._tail_report)
         response.bag_path = str(summary.bag_path)
         response.messages_received = summary.messages_received
         response.messages_written = summary.messages_written
@@ -397,7 +419,24 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording {path} (topics: {topics})')
         return True, f'recording into {path} (topics: {topics})', str(path)
 
-    def stop_recording(self) -> RecordingSummary | None:
+    def wait_for_tail(self, until_ns: int, timeout: float) -> list[str]:
+        """Wait (blocking this callback; the take thread goes on) until every topic being
+        sampled (TAIL_MIN_MESSAGES or more taken) has taken a message published at or after
+        until_ns, or timeout s; returns the topics still short of it. DDS delivers a reliable
+        writer's samples in order, so what was published before until_ns is then in the bag or
+        lost for good (counted as sequence gaps)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                taps = list(self._taps.values()) if self._recording is not None else []
+            short = sorted(t.name for t in taps
+                           if t.count >= TAIL_MIN_MESSAGES and t.last_source_ns < until_ns)
+            if not short or time.monotonic() >= deadline:
+                return short
+            time.sleep(0.005)
+
+    def stop_recording(self, short: list[str] = ()) -> RecordingSummary | None:
+        """Close the bag; short: topics that had not reached the stop's `until` (said)."""
         with self._lock:
             recording, self._recording = self._recording, None
             if recording is None:
@@ -412,9 +451,11 @@ class RecorderNode(Node):
                         pass
         self._last_taps = taps
         summary = recording.close()
-        self._log(bool(summary.messages_dropped or summary.error),
+        self._tail_report = (f'; stopped before a message published after the stop request '
+                             f'arrived on: {", ".join(short)}' if short else '')
+        self._log(bool(summary.messages_dropped or summary.error or short),
                   'stopped: ' + summary.describe() + self._gap_report()
-                  + self._missing_report(summary))
+                  + self._missing_report(summary) + self._tail_report)
         return summary
 
     def _missing_report(self, summary) -> str:
@@ -545,6 +586,8 @@ class RecorderNode(Node):
                     and sequence > tap.last_sequence + 1:
                 tap.sequence_gaps += sequence - tap.last_sequence - 1
             tap.last_sequence = sequence
+            tap.count += 1
+            tap.last_source_ns = info['source_timestamp']
             # log time as rosbag2: reception (ROS time under use_sim_time); publish: source stamp
             received = clock.now().nanoseconds if clock else info['received_timestamp']
             put(tap.name, data, received, info['source_timestamp'], sequence)

@@ -4,7 +4,7 @@
          [--epochs N --epochs-decay M] [--redo record train translate replay report]
 
 1. bring up the graph as `ros2 run` starts it: the robot loop (leader and follower sim_robot,
-   bilateral_controller, operator) composed in one motion_copy_system process, or one process
+   bilateral_controller, operator) composed in one robot_loop process, or one process
    each with --separate-processes; recorder and translator (parameters from config/); wait
    for the controller's ~/status to say ready;
 2. record demonstrations in bilateral mode, one labelled bag per trial (the paper's protocol:
@@ -29,10 +29,10 @@ import time
 import numpy as np
 
 from mo2mo_msgs.action import Replay
-from mo2mo_msgs.srv import StartRecording, StopRecording, Translate
+from mo2mo_msgs.srv import StartRecording, Translate
 from mo2mo_ros.client.console import (COUNTERPART, GraphClient, Progress, Trial,  # noqa: F401
                                       bag_is_complete, console, counterparts, protocol,
-                                      record_trials)
+                                      record_trials, stop_request)
 from mo2mo_ros.client.graph import CONFIG_DIR, Graph
 from mo2mo_ros.client.watch import LoopStalled
 from mo2mo_ros.core.bag import BagError, read_labels, read_motion
@@ -123,7 +123,7 @@ def replay_translation(client: GraphClient, out: Path, generated: Path, redo: bo
                                    timeout=900, on_feedback=progress)
     finally:
         progress.close()
-        client.call(client.stop_recording, StopRecording.Request())
+        client.call(client.stop_recording, stop_request())
     if not result.success:
         raise RuntimeError(f'replay failed: {result.message}')
     log(f'replay: {result.message}')
@@ -340,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
                              'random private one, so two demos on a machine never mix)')
     parser.add_argument('--separate-processes', action='store_true',
                         help='run each node of the robot loop in its own process instead of '
-                             'composed in one motion_copy_system process')
+                             'composed in one robot_loop process')
     parser.add_argument('--live-view', action='store_true',
                         help='watch in Foxglove: ws://127.0.0.1:8765 (config/live_view.yaml)')
     parser.add_argument('--unseen', default='心',

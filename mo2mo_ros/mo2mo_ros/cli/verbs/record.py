@@ -17,7 +17,8 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from diagnostic_msgs.msg import KeyValue
-    from mo2mo_msgs.srv import StartRecording, StopRecording
+    from mo2mo_msgs.srv import StartRecording
+    from mo2mo_ros.client.console import stop_request
 
     from mo2mo_ros.cli.ros import session, wait_for
     if args.action == 'start' and not args.bag:
@@ -38,7 +39,7 @@ def run(args) -> int:
                 bag_name=args.bag, skill=args.skill, task=args.task, trial=args.trial,
                 labels=labels))
         else:
-            answer = client.call(service, StopRecording.Request())
+            answer = client.call(service, stop_request())
     if not answer.success:
         raise CliError(f'recorder: {answer.message}')
     print(answer.message)

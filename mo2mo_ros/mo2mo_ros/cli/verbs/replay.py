@@ -23,10 +23,10 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from mo2mo_msgs.action import Replay
-    from mo2mo_msgs.srv import StartRecording, StopRecording
+    from mo2mo_msgs.srv import StartRecording
 
     from mo2mo_ros.cli.ros import session, wait_for, wait_status
-    from mo2mo_ros.client.console import Progress
+    from mo2mo_ros.client.console import Progress, stop_request
     if not (args.bag / 'metadata.yaml').is_file():
         raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
     goal = Replay.Goal(trajectory_bag=str(args.bag.resolve()), topic=args.topic,
@@ -65,7 +65,7 @@ def run(args) -> int:
         finally:
             progress.close()
             if args.record:
-                stopped = client.call(client.stop_recording, StopRecording.Request())
+                stopped = client.call(client.stop_recording, stop_request())
                 print(f'bag: {stopped.bag_path}')
     if not result.success:
         raise CliError(f'replay failed: {result.message}')
