@@ -1,7 +1,7 @@
 """The motion-copying graph brought up as node processes, from its description (nodes/layout.py).
 
 `mo2mo up`, the demo and transfer start the graph from GRAPH: the robot loop (the two sims,
-bilateral_controller, operator), composed in one motion_copy_system process or one process each,
+bilateral_controller, operator), composed in one robot_loop process or one process each,
 and the recorder, translator and (on request) live_view, each with its parameters file from the
 config folder, started as `ros2 run` starts them (tools/processes.NodeProcess).
 """
@@ -30,10 +30,10 @@ class Graph:
     nodes: the specs to start (select_nodes()); namespace: the graph's (every node's under it);
     overrides: {node name: {parameter: value}} on top of its parameters file."""
 
-    #: the executable that composes the robot loop's nodes: motion_copy_system (the nodes over
-    #: DDS in one process) or robot_loop (one thread owning the period). robot_loop recorded the
-    #: protocol's trials 1.6-1.7x slower here (docs/robot_loop.md), so the graph keeps the first
-    composed_executable = 'motion_copy_system'
+    #: the executable that composes the robot loop's nodes: robot_loop (one thread owning the
+    #: period, no DDS inside the loop) or motion_copy_system (the same nodes over DDS in one
+    #: process); robot_loop records the protocol's trials 1.5x faster (docs/robot_loop.md)
+    composed_executable = 'robot_loop'
 
     def __init__(self, out: Path, config_dir: Path = CONFIG_DIR, separate: bool = False,
                  live_view: bool = False, nodes=None, namespace: str = '/',

@@ -24,7 +24,7 @@ def add_arguments(parser) -> None:
                              'live_view)')
     parser.add_argument('--composed', action='store_true',
                         help='the robot loop (sims, controller, operator) in one '
-                             'motion_copy_system process')
+                             'robot_loop process (one thread owns the period)')
     parser.add_argument('--live-view', action='store_true',
                         help='also live_view (Foxglove: ws://127.0.0.1:8765)')
     parser.add_argument('--model', type=Path,
