@@ -130,7 +130,7 @@ def bench_dtw(length: int, repeats: int):
 #: of every channel, one discriminator, one L1 weight, a plain (non-residual) U-Net, and the
 #: nearest expert as the only target, aligned in steps, windows of the recorded pace.
 PAPER_DATA = dict(pairing='nearest', time_warp=0.0, alignment_smoothing_s=0.0,
-                  upsampling='transpose')
+                  upsampling='transpose', correction_smoothing_s=0.0, xy_smoothing_s=0.0)
 ABLATION_VARIANTS = {
     'paper-like': dict(force_aware=False, residual_generator=False, position_scaling='input',
                        **PAPER_DATA),

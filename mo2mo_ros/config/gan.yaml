@@ -44,8 +44,8 @@ pace_smoothing_s: 0.0        # timeline expert: the generated pace is averaged o
 path_speed_smoothing_s: 0.0  # timeline expert: > 0 replays the x-y along the input's own path at the arc length
                              # the replay reached, averaged over a Gaussian of this std [s]: the path is kept, its
                              # speed smoothed (translate.along_path)
-xy_smoothing_s: 0.0          # > 0: the output's x-y averaged over a Gaussian of this std [s] on its own clock, last
-                             # (an expert's hand passes a corner it runs through round, not in a kink)
+xy_smoothing_s: 0.02         # > 0: the output's x-y averaged over a Gaussian of this std [s] on its own clock, last
+                             # (an expert's hand passes a corner it runs through round, not in a kink); 0 = the paper
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's
@@ -96,9 +96,9 @@ residual_generator: true     # beyond the paper: G outputs sigmoid(logit(input) 
                              # character's lateral force on a new one: Fx 1.38 -> 1.26 of the
                              # non-expert's on unseen characters, and better on 永 too, in
                              # bench/bench_transfer.py); 'position': x, y, z only; false: paper
-correction_smoothing_s: 0.0  # beyond the paper: > 0 low-passes the x, y, z correction of a residual generator over
+correction_smoothing_s: 0.05 # beyond the paper: > 0 low-passes the x, y, z correction of a residual generator over
                              # a Gaussian of this std [s] before it is added (networks.CorrectionFilter1d): the
-                             # generator moves a stroke, it cannot wiggle it; 0 = as generated
+                             # generator moves a stroke, it cannot wiggle it; 0 = as generated (the paper)
 
 # --- optimisation -----------------------------------------------------------------------------
 epochs: 40                   # epochs at the initial learning rate

@@ -72,7 +72,8 @@ def test_generator_and_discriminator_shapes(config):
 def test_residual_generator_starts_as_the_identity(config):
     x = 0.1 + 0.8 * torch.rand(2, 6, 64)
     residual = networks.define_G(config.replace(residual_generator=True)).eval()
-    plain = networks.define_G(config.replace(residual_generator=False)).eval()
+    plain = networks.define_G(config.replace(residual_generator=False,
+                                              correction_smoothing_s=0.0)).eval()
     assert (residual(x) - x).abs().max() < 0.05          # learns a correction of the input
     assert (plain(x) - 0.5).abs().max() < 0.05           # paper: rebuilds from sigmoid(~0)
     assert (plain(x) - x).abs().max() > 0.3
@@ -88,7 +89,8 @@ def test_generators_by_name_behind_one_translator_interface(tmp_path, config, de
     resnet = networks.define_G(config.replace(generator='resnet', residual_generator=True)).eval()
     assert isinstance(resnet, networks.ResnetGenerator1d)
     assert resnet(x).shape == x.shape and (resnet(x) - x).abs().max() < 0.05   # identity start
-    plain = networks.define_G(config.replace(generator='resnet', residual_generator=False))
+    plain = networks.define_G(config.replace(generator='resnet', residual_generator=False,
+                                              correction_smoothing_s=0.0))
     assert 0 <= plain(x).min() and plain(x).max() <= 1
     with pytest.raises(ValueError, match='generator must be one of'):
         config.replace(generator='transformer')
@@ -336,13 +338,13 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
     # xy_source 'input': the path is the input's, replayed on the expert's clock (every sample
     # on the input's 100 Hz polyline); a smoothed pace replays it as long as the pace says
     own = Translator(model.netG, model.config.replace(xy_source='input', pace_smoothing_s=0.2,
-                                                      path_speed_smoothing_s=0.1),
+                                                      path_speed_smoothing_s=0.1, xy_smoothing_s=0.0),
                      model.normaliser).translate(novice)
     path = novice.resampled(timed.sample_rate_hz).position[:, :2]
     step = np.linalg.norm(np.diff(path, axis=0), axis=1).max()
     nearest = np.linalg.norm(own.position[:, None, :2] - path[None], axis=2).min(axis=1)
-    assert nearest.max() <= step and np.abs(own.position[:, :2] - out.position[:len(own), :2]
-                                            ).max() > 1e-4
+    n = min(len(own), len(out))
+    assert nearest.max() <= step and np.abs(own.position[:n, :2] - out.position[:n, :2]).max() > 1e-4
     assert abs(own.duration - out.duration) < 0.1 * out.duration
     # xy_smoothing_s low-passes the x-y on the output's clock, last: less jerk, the rest as it was,
     # and no point farther from where it was than the speed times the Gaussian's mean |offset|
@@ -361,7 +363,7 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
                                   tmp_path / 'input', progress=False).checkpoint_path)
     generated = plain.translate(novice)
     assert generated.t.tolist() == novice.t.tolist()
-    kept = Translator(plain.netG, plain.config.replace(xy_source='input'),
+    kept = Translator(plain.netG, plain.config.replace(xy_source='input', xy_smoothing_s=0.0),
                       plain.normaliser).translate(novice)   # the input's x-y, G's z and force
     np.testing.assert_allclose(kept.position[:, :2], novice.resampled(timed.sample_rate_hz)
                                .at_times(novice.t).position[:, :2], atol=1e-12)
@@ -511,7 +513,8 @@ def test_a_smoothed_correction_moves_a_path_without_wiggling_it(config):
     assert out[:, :3, 20:-20].abs().max() < 1e-3 and torch.equal(out[:, 3:], wiggle[:, 3:])
     constant = torch.full((1, 6, 200), 0.3)
     assert torch.allclose(smooth(constant), constant)
-    plain, filtered = define_G(config), define_G(config.replace(correction_smoothing_s=0.05))
+    plain = define_G(config.replace(correction_smoothing_s=0.0))
+    filtered = define_G(config.replace(correction_smoothing_s=0.05))
     assert isinstance(filtered.correction_filter, CorrectionFilter1d)
     assert plain.state_dict().keys() == filtered.state_dict().keys()
     filtered.load_state_dict(plain.state_dict())
