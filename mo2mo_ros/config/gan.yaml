@@ -46,6 +46,10 @@ path_speed_smoothing_s: 0.0  # timeline expert: > 0 replays the x-y along the in
                              # speed smoothed (translate.along_path)
 xy_smoothing_s: 0.0          # > 0: the output's x-y averaged over a Gaussian of this std [s] on its own clock, last
                              # (an expert's hand passes a corner it runs through round, not in a kink)
+stroke_features: none        # none: the generator sees the motion only (paper); phase: also, as input channels
+                             # computed from the input alone (core/gan/stroke_features), the contact and the
+                             # phase within the stroke (0 at touchdown, 1 at the lift); phase_ending: and the
+                             # ending the stroke is meant to have (tome / hane / harai, from its geometry)
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the
                              # non-expert (pairing itself is always on x, y as in the paper). [x, y]
                              # leaves touchdown / press-in / lift (x-y still) unaligned: the expert's

@@ -180,6 +180,7 @@ def load_checkpoint(path, device: str | torch.device = 'cpu') -> Checkpoint:
         config_data.setdefault('pace_smoothing_s', 0.0)
         config_data.setdefault('path_speed_smoothing_s', 0.0)
         config_data.setdefault('xy_smoothing_s', 0.0)
+        config_data.setdefault('stroke_features', 'none')
         config = config_from_dict(config_data)
         normaliser = Normaliser.from_dict(json.loads(metadata['normaliser']))
         epoch = int(metadata['epoch'])

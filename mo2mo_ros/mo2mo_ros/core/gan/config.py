@@ -25,6 +25,8 @@ FORCE_FRAMES = ('paper', 'stroke')
 TIMELINES = ('input', 'expert')
 LATERAL_FORCES = ('generated', 'dynamics')
 XY_SOURCES = ('generated', 'input')
+#: stroke_features.FEATURE_CHANNELS' names (config must not import the skill card)
+STROKE_FEATURES = ('none', 'phase', 'phase_ending')
 #: networks.GENERATORS' names (config must not import torch)
 GENERATOR_NAMES = ('unet', 'resnet')
 
@@ -50,6 +52,7 @@ class GanConfig:
     pace_smoothing_s: float
     path_speed_smoothing_s: float
     xy_smoothing_s: float
+    stroke_features: str
     # normalisation
     position_scaling: str
     position_frame: str
@@ -109,6 +112,7 @@ class GanConfig:
                    'position_frame': POSITION_FRAMES, 'shape_correction': SHAPE_CORRECTIONS,
                    'force_frame': FORCE_FRAMES, 'timeline': TIMELINES,
                    'generator': GENERATOR_NAMES, 'lateral_force': LATERAL_FORCES, 'xy_source': XY_SOURCES,
+                   'stroke_features': STROKE_FEATURES,
                    'upsampling': UPSAMPLINGS, 'pairing': PAIRINGS, 'norm': NORMS}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:

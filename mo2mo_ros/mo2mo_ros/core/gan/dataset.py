@@ -29,6 +29,7 @@ from ..names import AXES
 from ..windowing import MIN_SPAN, MinMax, cut_windows, gaussian_smoothed, window_anchors
 from .config import GanConfig
 from .dynamics import LateralForce
+from .stroke_features import stroke_features
 
 
 #: A sample is on the paper (for ShapeMap) when its z is within this of the motion's lowest z [m]:
@@ -402,32 +403,38 @@ def resample_at(channels: np.ndarray, positions: np.ndarray) -> np.ndarray:
 class PairedWindowDataset(Dataset):
     """Windows A (non-expert) and B (aligned expert), float32 tensors (W, C, n) in [0, 1]:
     C = 6, or 7 with `paces` (config.timeline 'expert': A carries the identity pace, B the
-    expert's, see pace_of).
+    expert's, see pace_of); A also carries `features` (config.stroke_features: per pair (N, K)
+    conditioning channels of the non-expert, stroke_features), B does not.
 
     Keeps the full normalised pairs (`sequences`) so that `rewarp` can cut a fresh set of
     windows from randomly time-warped copies (config.time_warp, beyond the paper).
     """
 
     def __init__(self, sequences: list[tuple[np.ndarray, np.ndarray]], pairs: list[Pair],
-                 normaliser: Normaliser, config: GanConfig, physical=None, paces=None):
+                 normaliser: Normaliser, config: GanConfig, physical=None, paces=None,
+                 features=None):
         self.sequences = sequences  # (non-expert, aligned expert) (N, 6) arrays, one per pair
         self.physical = physical    # the same in physical units (for rotated copies)
         self.paces = paces          # the expert's pace along each pair's non-expert, or None
+        self.features = features    # conditioning channels of each pair's non-expert, or None
         self.pairs = pairs
         self.normaliser = normaliser
         self.config = config
-        self._cut(sequences, paces)
+        self._cut(sequences, paces, features)
 
-    def _cut(self, sequences, paces=None):
+    def _cut(self, sequences, paces=None, features=None):
         inputs, targets, sources = [], [], []
         paces = paces if paces is not None else [None] * len(sequences)
-        for (a, b), pace, pair in zip(sequences, paces, self.pairs):
+        features = features if features is not None else [None] * len(sequences)
+        for (a, b), pace, feature, pair in zip(sequences, paces, features, self.pairs):
             if pace is not None:   # the generator is given the identity pace (translate)
                 a, b = with_pace(a, np.ones(len(a))), with_pace(b, pace)
+            if feature is not None:   # conditioning only: never a target
+                a = np.column_stack([a, feature])
             windows_a, _ = cut_windows(a, self.config.window, self.config.train_window_step)
             windows_b, _ = cut_windows(b, self.config.window, self.config.train_window_step)
             anchors = window_anchors(windows_a, self.config.position_frame)
-            windows_a, windows_b = windows_a - anchors, windows_b - anchors
+            windows_a, windows_b = windows_a - anchors, windows_b - anchors[..., :b.shape[1]]
             inputs.append(windows_a)
             targets.append(windows_b)
             sources += [pair.non_expert_index] * len(windows_a)
@@ -448,12 +455,16 @@ class PairedWindowDataset(Dataset):
         if self.physical is not None and (self.config.augment_rotation_deg > 0
                                           or self.config.augment_shift_m > 0):
             sequences = [self._moved(a, b, rng) for a, b in self.physical]
+        # the conditioning channels are the unmoved input's (a stroke's contacts and phase do not
+        # change with where it lies; its ending's directions would turn with
+        # augment_rotation_deg, which the recipe leaves at 0)
         if self.config.time_warp <= 0:
-            self._cut(sequences, self.paces)
+            self._cut(sequences, self.paces, self.features)
             return
-        warped, paces = [], []
+        warped, paces, features = [], [], []
         for k, (a, b) in enumerate(sequences):
             pace = None if self.paces is None else self.paces[k]
+            feature = None if self.features is None else self.features[k]
             positions = random_time_warp(len(a), self.config.time_warp,
                                          self.config.sample_rate_hz, rng)
             if len(positions) < self.config.window:  # warped shorter than a window: as is
@@ -463,8 +474,12 @@ class PairedWindowDataset(Dataset):
                 if pace is not None:
                     pace = np.clip(np.interp(positions, np.arange(len(pace)), pace)
                                    * np.gradient(positions), 0.0, PACE_SCALE)
+                if feature is not None:
+                    feature = resample_at(feature, positions)
             paces.append(pace)
-        self._cut(warped, None if self.paces is None else paces)
+            features.append(feature)
+        self._cut(warped, None if self.paces is None else paces,
+                  None if self.features is None else features)
 
     def _moved(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
         """A pair turned (config.augment_rotation_deg, _rotated), then shifted
@@ -556,15 +571,17 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
     if config.lateral_force == 'dynamics' and normaliser.lateral_force is None:
         normaliser.lateral_force = LateralForce.fit([m.channels() for m in expert],
                                                     config.sample_rate_hz)
-    sequences, prepared = [], []
+    sequences, prepared, features = [], [], []
     for novice, master in physical:
         novice = normaliser.prepare_input(novice)
         master = normaliser.prepare_target(master, novice)
         prepared.append((novice, master))
         sequences.append((normaliser.stats_for(novice).normalise(novice),
                           normaliser.stats_for(master).normalise(master)))
+        features.append(stroke_features(novice, config.sample_rate_hz, config.stroke_features))
     return PairedWindowDataset(sequences, pairs, normaliser, config, prepared,
-                               paces if config.timeline == 'expert' else None)
+                               paces if config.timeline == 'expert' else None,
+                               features if config.stroke_features != 'none' else None)
 
 
 def _describe(motion: Motion) -> str:

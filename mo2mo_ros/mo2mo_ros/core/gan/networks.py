@@ -3,7 +3,8 @@ junyanz/pytorch-CycleGAN-and-pix2pix models/networks.py with Conv2d -> Conv1d ov
 
 Tensors are (batch, channels, time); channels follow mo2mo_ros.core.names.AXES
 (x, y, z, fx, fy, fz), each normalised to [0, 1], then with config.timeline 'expert' the pace
-(PACE_CHANNEL, see dataset.pace_of).
+(PACE_CHANNEL, see dataset.pace_of); the generator's input (and D's condition) may carry
+conditioning channels after those (config.stroke_features), which are not generated.
 """
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import math
 
 import torch
 from torch import nn
+
+from .stroke_features import feature_count
 
 POSITION_CHANNELS = (0, 1, 2)
 #: Inputs of a residual generator are clamped to [eps, 1 - eps] before the logit (|logit| < 6.9).
@@ -23,7 +26,14 @@ PACE_CHANNEL = 6
 
 
 def channel_count(config) -> int:
+    """The channels the generator generates (and D judges)."""
     return 7 if config.timeline == 'expert' else 6
+
+
+def input_channel_count(config) -> int:
+    """The generator's input channels: channel_count and the conditioning channels
+    (config.stroke_features, stroke_features.FEATURE_CHANNELS)."""
+    return channel_count(config) + feature_count(config.stroke_features)
 
 
 def position_channels(config) -> tuple:
@@ -136,7 +146,8 @@ class UnetGenerator1d(nn.Module):
     then learns the *correction* from non-expert to expert; with weights near zero at
     initialisation the generator starts as the identity, so it starts as close to the expert as
     the non-expert is, instead of having to rebuild millimetre-accurate position from scratch.
-    Needs input_nc == output_nc. residual may also be a tuple of channel indices: only those
+    The first output_nc input channels are the ones corrected; any after them condition only
+    (input_nc >= output_nc). residual may also be a tuple of channel indices: only those
     are residual (e.g. position, POSITION_CHANNELS), the others are a plain sigmoid output.
     """
 
@@ -146,8 +157,8 @@ class UnetGenerator1d(nn.Module):
         super().__init__()
         if num_downs < 2:
             raise ValueError('the U-Net needs at least 2 levels')
-        if residual and input_nc != output_nc:
-            raise ValueError('a residual generator needs as many output as input channels')
+        if residual and input_nc < output_nc:
+            raise ValueError('a residual generator needs at least as many input as output channels')
         self.num_downs = num_downs
         if residual is True:
             residual = tuple(range(output_nc))
@@ -179,7 +190,8 @@ class UnetGenerator1d(nn.Module):
         pad = (-length) % multiple
         padded = nn.functional.pad(x, (0, pad), mode='replicate') if pad else x
         out = self.model(padded)[..., :length]
-        return (residual_output(x, self.correction_filter(out), self.residual_mask)
+        return (residual_output(x[:, :out.shape[1]], self.correction_filter(out),
+                                self.residual_mask)
                 if self.residual else out)
 
 
@@ -226,8 +238,8 @@ class ResnetGenerator1d(nn.Module):
                  blocks=6, residual=(), upsampling='transpose',
                  correction_filter: nn.Module | None = None):
         super().__init__()
-        if residual and input_nc != output_nc:
-            raise ValueError('a residual generator needs as many output as input channels')
+        if residual and input_nc < output_nc:
+            raise ValueError('a residual generator needs at least as many input as output channels')
         self.residual = tuple(range(output_nc)) if residual is True else tuple(residual or ())
         mask = torch.zeros(1, output_nc, 1, dtype=torch.bool)
         mask[:, list(self.residual)] = True
@@ -255,7 +267,8 @@ class ResnetGenerator1d(nn.Module):
         pad = (-length) % 4
         padded = nn.functional.pad(x, (0, pad), mode='replicate') if pad else x
         out = self.model(padded)[..., :length]
-        return (residual_output(x, self.correction_filter(out), self.residual_mask)
+        return (residual_output(x[:, :out.shape[1]], self.correction_filter(out),
+                                self.residual_mask)
                 if self.residual else torch.sigmoid(out))
 
 
@@ -359,29 +372,31 @@ def correction_filter(config, nc: int) -> nn.Module | None:
     return CorrectionFilter1d(nc, channels, sigma) if sigma > 0.5 and channels else None
 
 
-def _unet(config, nc: int) -> nn.Module:
-    return UnetGenerator1d(nc, nc, config.unet_levels, config.ngf, get_norm_layer(config.norm),
+def _unet(config, nc_in: int, nc: int) -> nn.Module:
+    return UnetGenerator1d(nc_in, nc, config.unet_levels, config.ngf, get_norm_layer(config.norm),
                            config.dropout, config.dropout_levels, config.kernel_size,
                            config.leaky_slope, residual=residual_channels(config),
                            upsampling=config.upsampling,
                            correction_filter=correction_filter(config, nc))
 
 
-def _resnet(config, nc: int) -> nn.Module:
-    return ResnetGenerator1d(nc, nc, config.ngf, get_norm_layer(config.norm), config.dropout,
+def _resnet(config, nc_in: int, nc: int) -> nn.Module:
+    return ResnetGenerator1d(nc_in, nc, config.ngf, get_norm_layer(config.norm), config.dropout,
                              residual=residual_channels(config), upsampling=config.upsampling,
                              correction_filter=correction_filter(config, nc))
 
 
 #: Generators by name (config.generator), as pix2pix's define_G: one line to add one, a builder
-#: (config, channels) -> module mapping (batch, channels, n) in [0, 1] onto the same shape.
+#: (config, input channels, output channels) -> module mapping (batch, input channels, n) in
+#: [0, 1] onto (batch, output channels, n).
 GENERATORS = {'unet': _unet, 'resnet': _resnet}
 
 
 def define_G(config) -> nn.Module:
     if config.generator not in GENERATORS:
         raise ValueError(f'unknown generator {config.generator!r}; known: {sorted(GENERATORS)}')
-    return init_weights(GENERATORS[config.generator](config, channel_count(config)),
+    return init_weights(GENERATORS[config.generator](config, input_channel_count(config),
+                                                          channel_count(config)),
                         config.init_gain)
 
 
@@ -389,7 +404,7 @@ def define_D(config) -> ConditionalDiscriminator1d:
     position = position_channels(config)
     heads = (position, FORCE_CHANNELS) if config.effective_split_discriminator \
         else (position + FORCE_CHANNELS,)
-    net = ConditionalDiscriminator1d(channel_count(config), heads, ndf=config.ndf, n_layers=config.n_layers_d,
+    net = ConditionalDiscriminator1d(input_channel_count(config), heads, ndf=config.ndf, n_layers=config.n_layers_d,
                                      norm_layer=get_norm_layer(config.norm),
                                      kernel_size=config.kernel_size,
                                      leaky_slope=config.leaky_slope)

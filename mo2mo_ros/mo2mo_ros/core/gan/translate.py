@@ -19,6 +19,7 @@ from ..windowing import cut_windows, gaussian_smoothed, merge_windows, window_an
 from .config import GanConfig, translation_overrides
 from .dataset import PACE_SCALE, Normaliser, ShapeMap, resample_at, with_pace
 from .networks import PACE_CHANNEL
+from .stroke_features import stroke_features
 
 #: Windows per generator call: bounds memory for long recordings without slowing short ones.
 GENERATOR_BATCH = 64
@@ -85,9 +86,14 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
     normalised = stats.normalise(prepared)
     if config.timeline == 'expert':   # the identity pace, as in training (dataset.with_pace)
         normalised = with_pace(normalised, np.ones(len(normalised)))
+    generated_nc = normalised.shape[1]
+    if config.stroke_features != 'none':   # conditioning channels of the input (as in training)
+        normalised = np.column_stack([normalised, stroke_features(
+            prepared, config.sample_rate_hz, config.stroke_features)])
     windows, starts = cut_windows(normalised, config.window, step)
     anchors = window_anchors(windows, config.position_frame)
     windows = windows - anchors
+    anchors = anchors[..., :generated_nc]
     device = next(netG.parameters()).device
     generated = []
     with torch.inference_mode():
