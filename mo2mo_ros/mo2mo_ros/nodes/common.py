@@ -55,11 +55,12 @@ def run_node(node_class, args=None, executor_class=None, started=None, stopping=
     """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly.
 
     node_class: a Node class, or a callable returning a list of nodes (a composed process).
-    One thread: no node callback blocks (long actions are coroutines resolved by the control
-    loop), and rclpy's MultiThreadedExecutor costs ~2 ms per control period here. The default
-    executor is rclpy's EventsExecutor: no wait set rebuilt per callback, 1.7x the lockstep
-    periods/s of the SingleThreadedExecutor across processes and 2.4x composed (nodes are added
-    before it spins: adding one from another thread while it spins deadlocks).
+    One thread: no node callback blocks (a long action's goal is answered when the control
+    loop ends it: GoalAnswers), and rclpy's MultiThreadedExecutor costs ~2 ms per control
+    period here. The default executor is rclpy's EventsExecutor: no wait set rebuilt per
+    callback, 1.7x the lockstep periods/s of the SingleThreadedExecutor across processes and
+    2.4x composed (nodes are added before it spins: adding one from another thread while it
+    spins deadlocks).
 
     Ctrl-C and SIGTERM only raise a flag, seen within STOP_POLL_S (the wait is bounded so that
     Python gets to run its handler at all). rclpy's own handler ends in a KeyboardInterrupt
