@@ -48,6 +48,10 @@ def destroy_node(node: Node) -> None:
     node.destroy_node()
 
 
+#: [s] the longest the harness's spin thread takes to see close()
+SPIN_POLL_S = 0.05
+
+
 class NodeHarness:
     """Nodes on one executor spinning in a background thread, with its own rclpy context."""
 
@@ -57,12 +61,17 @@ class NodeHarness:
         # one thread, as the nodes run in their own processes (see nodes/common.run_node)
         self.executor = executor or SingleThreadedExecutor(context=self.context)
         self._nodes: list[Node] = []
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name='node-harness', daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
+        # spin_once until close() says stop, so that the executor is shut down only once it no
+        # longer spins: shut down under a spinning thread, rclpy's SingleThreadedExecutor may
+        # still run a handler it made before, which then triggers its destroyed guard condition
         try:
-            self.executor.spin()
+            while not self._stop.is_set() and self.context.ok():
+                self.executor.spin_once(timeout_sec=SPIN_POLL_S)
         except rclpy.executors.ExternalShutdownException:
             pass
 
@@ -110,8 +119,9 @@ class NodeHarness:
     def close(self) -> None:
         # stop spinning first: a callback running on the executor thread must not meet a
         # publisher destroyed under it
-        self.executor.shutdown(timeout_sec=5.0)
+        self._stop.set()
         self._thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=5.0)
         for node in reversed(self._nodes):
             destroy_node(node)
         self._nodes.clear()
