@@ -230,6 +230,13 @@ def _recorder_process(tmp_path, bag_name, *extra):
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
+def _kill_if_running(process) -> None:
+    """A recorder process a failed test left behind, stopped (SIGSTOP) or not."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGCONT)
+        process.kill()
+
+
 def _publish_until_recorded(ros, bag_folder: Path, seconds: float):
     probe = ros.node('probe')
     publisher = probe.create_publisher(RobotState, '/leader/state', 1000)
@@ -253,8 +260,7 @@ def test_killed_recorder(ros, tmp_path, how):
         process.send_signal(signal.SIGKILL if how == 'SIGKILL' else signal.SIGINT)
         output, _ = process.communicate(timeout=10)
     finally:
-        if process.poll() is None:
-            process.kill()
+        _kill_if_running(process)
     bag = tmp_path / 'killed'
     if how == 'SIGINT':
         assert process.returncode == 0, output
@@ -313,9 +319,7 @@ def test_a_recorder_the_scheduler_stops_for_half_a_second_loses_nothing(ros, tmp
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=60)
     finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGCONT)
-            process.kill()
+        _kill_if_running(process)
     assert process.returncode == 0, output
     motion = read_motion(tmp_path / 'stopped', '/leader/state')
     assert len(motion) == i, (len(motion), i, output[-2000:])
@@ -362,9 +366,7 @@ def test_a_stop_with_until_keeps_the_tail_a_stalled_recorder_had_not_received(ro
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=60)
     finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGCONT)
-            process.kill()
+        _kill_if_running(process)
     motion = read_motion(tmp_path / 'tail', '/leader/state')
     assert len(motion) >= trial, (len(motion), trial, answer.message, output[-2000:])
     np.testing.assert_array_equal(motion.position[:trial],

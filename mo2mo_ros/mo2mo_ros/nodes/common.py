@@ -266,20 +266,9 @@ class GoalAnswers:
 
 async def wait_for_condition(node, condition: Callable[[], bool], timeout: float,
                              period: float = 0.01) -> bool:
-    """In a coroutine callback: wait, without blocking the executor, until condition() holds.
-
-    Polls on the wall clock (sim time stands still while peers are missing); False after
-    timeout s."""
-    if condition():
-        return True
+    """In a coroutine callback: wait, without blocking the executor, until condition() holds
+    (polled by when()); False after timeout s. For an executor that sleeps while a coroutine
+    awaits (the translator's SingleThreadedExecutor), not the EventsExecutor."""
     done = Future()
-    deadline = time.monotonic() + timeout
-
-    def poll():
-        if not done.done() and (condition() or time.monotonic() > deadline):
-            done.set_result(condition())
-    timer = node.create_timer(period, poll, clock=STEADY_CLOCK)
-    try:
-        return await done
-    finally:
-        node.destroy_timer(timer)
+    when(node, condition, timeout, done.set_result, period)
+    return await done

@@ -204,6 +204,11 @@ DEFAULT_TAIL_TIMEOUT = 5.0
 MAX_TAIL_TIMEOUT = 60.0
 
 
+def _tail_report(short) -> str:
+    return (f'; stopped before a message published after the stop request arrived on: '
+            f'{", ".join(short)}' if short else '')
+
+
 class _TopicTap:
     """One recorded topic: its subscription and the counters of its sequence-number check."""
 
@@ -262,7 +267,6 @@ class RecorderNode(Node):
         self._bag: BagRecording | None = None   # the current or last recording
         self._earlier = (0, 0)                 # (written, dropped) of the bags before _bag
         self._start_error = ''                 # a ~/start that failed to write (until the next)
-        self._tail_report = ''                 # the last ~/stop's topics short of its `until`
         self._running = True
         self._group = _TakenByRecorderThread()
         self._wake = GuardCondition(None, None, context=self.context)
@@ -362,7 +366,7 @@ class RecorderNode(Node):
             return response
         response.success = not summary.error
         response.message = (summary.describe() + self._gap_report()
-                            + self._missing_report(summary) + self._tail_report)
+                            + self._missing_report(summary) + _tail_report(short))
         response.bag_path = str(summary.bag_path)
         response.messages_received = summary.messages_received
         response.messages_written = summary.messages_written
@@ -451,11 +455,9 @@ class RecorderNode(Node):
                         pass
         self._last_taps = taps
         summary = recording.close()
-        self._tail_report = (f'; stopped before a message published after the stop request '
-                             f'arrived on: {", ".join(short)}' if short else '')
         self._log(bool(summary.messages_dropped or summary.error or short),
                   'stopped: ' + summary.describe() + self._gap_report()
-                  + self._missing_report(summary) + self._tail_report)
+                  + self._missing_report(summary) + _tail_report(short))
         return summary
 
     def _missing_report(self, summary) -> str:
