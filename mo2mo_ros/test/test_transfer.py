@@ -13,7 +13,9 @@ import yaml
 
 from mo2mo_ros.core.gan.config import load_config
 from mo2mo_ros.core.operator_model.planner import plan_counterpart, plan_writing
+from mo2mo_ros.core.names import AXES
 from mo2mo_ros.tools.evaluate import BASELINE
+from mo2mo_ros.tools.scoring import gap_interval
 from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, FLOOR, FLOOR_AS_WRITTEN, GENERATED,
                                       NearestExpertCopy, epochs_for, format_paired_report,
                                       format_report, gap_closed, load_evaluation_config,
@@ -321,6 +323,36 @@ def test_paired_scores_against_the_counterpart_with_the_second_as_floor():
     report = format_paired_report(summary)
     assert '**gap closed, generated** | 0.00 |' in report and 'r, second counterpart (floor)' in report
     assert 'no held-out character below 0.3: not met' in report
+
+
+def test_gap_interval_is_a_seeded_bootstrap_over_the_characters_and_pairs_two_candidates():
+    """gap_interval: a candidate as close on every character has a point interval at its gap; one
+    that is as close on average but varies has a wide one around it; the paired difference of two
+    candidates cancels what the characters share; the report shows the generated one's."""
+    def table(distances, novice='n'):
+        return {'distances': {BASELINE: dict.fromkeys(AXES, 1.0),
+                              **{k: dict.fromkeys(AXES, v) for k, v in distances.items()}},
+                'ratios': {k: dict.fromkeys(AXES, v) for k, v in distances.items()},
+                'non_expert': novice}
+    per_character = {f'c{k}': [table({FLOOR: 0.5, 'steady': 0.75, 'better': 0.65,
+                                      GENERATED: 0.5 if k % 2 else 1.0}, f'c{k}#1')]
+                     for k in range(10)}
+    summary = summarise_paired(per_character, held_out=list(per_character))
+    interval = summary['held_out_gap_interval']
+    assert interval['steady']['x'] == pytest.approx((0.5, 0.5))
+    assert summary['held_out_gap'][GENERATED]['x'] == pytest.approx(0.5)
+    low, high = interval[GENERATED]['x']
+    assert low < 0.3 and high > 0.7, (low, high)
+    characters = summary['characters']
+    paired = gap_interval(characters, ['better', GENERATED], FLOOR, minus='steady')
+    assert paired['better']['fz'] == pytest.approx((0.2, 0.2))   # the same 0.1 of r everywhere
+    assert paired[GENERATED]['fz'][0] < 0 < paired[GENERATED]['fz'][1]
+    assert gap_interval(characters, [GENERATED], FLOOR) == gap_interval(characters, [GENERATED],
+                                                                        FLOOR)   # seeded
+    assert 'steady' not in gap_interval({**characters, 'c99': {FLOOR: characters['c0'][FLOOR]}},
+                                        ['steady'], FLOOR)   # missing on a character: none
+    assert '| gap closed, generated: 95% interval over the characters (bootstrap) |' \
+        in format_paired_report(summary)
 
 
 def test_gap_closed():

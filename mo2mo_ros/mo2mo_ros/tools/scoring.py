@@ -273,13 +273,56 @@ def gap_closed(ratio: float, floor: float) -> float:
     return (1 - ratio) / (1 - floor) if floor < 1 else float('nan')
 
 
+#: gap_interval: resamples of the characters, their seed, and the interval's coverage
+INTERVAL_DRAWS, INTERVAL_SEED, INTERVAL_LEVEL = 2000, 0, 0.95
+
+
+def gap_interval(characters: dict, names, floor: str, minus: str | None = None,
+                 level: float = INTERVAL_LEVEL) -> dict:
+    """{name: {axis: (low, high)}}: the central `level` interval of each candidate's mean gap
+    closed over bootstrap resamples of the characters (summarise's {character: {candidate:
+    {'mean': ratios}}}; INTERVAL_DRAWS resamples with replacement, seeded by INTERVAL_SEED, the
+    same resamples for every candidate). Each resample's gap is held_out_gap's: from its mean
+    ratio and mean floor. `minus`: the interval of each name's gap minus that candidate's, on the
+    same resamples (paired: what the characters share cancels), so two translations scored on the
+    same trials are told apart. With one trial on each of ten characters a difference smaller than
+    this is not told from the characters drawn. Only the characters holding the floor count, and
+    a candidate missing from any of them gets no interval; one character gives a point."""
+    chars = [c for c in characters if floor in characters[c]]
+    rng = np.random.default_rng(INTERVAL_SEED)
+    draws = rng.integers(0, max(len(chars), 1), (INTERVAL_DRAWS, len(chars)))
+
+    def resampled(name):
+        if not chars or any(name not in characters[c] for c in chars):
+            return None
+        ratio = np.array([[characters[c][name]['mean'][a] for a in AXES] for c in chars])
+        low = np.array([[characters[c][floor]['mean'][a] for a in AXES] for c in chars])
+        r, f = ratio[draws].mean(axis=1), low[draws].mean(axis=1)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            return np.where(f < 1, (1 - r) / (1 - f), np.nan)
+    base = resampled(minus) if minus is not None else 0.0
+    out = {}
+    for name in names:
+        gaps = resampled(name)
+        if gaps is None or base is None:
+            continue
+        gaps = gaps - base
+        tail = 50 * (1 - level)
+        with np.errstate(all='ignore'):
+            bounds = np.array([[np.nanpercentile(g, p) if np.isfinite(g).any() else np.nan
+                                for g in gaps.T] for p in (tail, 100 - tail)])
+        out[name] = {a: (float(bounds[0, k]), float(bounds[1, k])) for k, a in enumerate(AXES)}
+    return out
+
+
 def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOOR) -> dict:
     """summarise() of the paired tables, with 'gap_closed': {character: {candidate: {axis:
-    share}}} from each character's mean ratios and FLOOR's, and 'held_out_gap' from the
-    held-out means; verdict against TARGET_GAP_MEAN / TARGET_GAP_EACH, worst character and
-    trial per axis. `floor`: FLOOR for translations on the input's timeline, FLOOR_AS_WRITTEN
-    for those on the expert's (GanConfig.timeline), whose length is the expert's: DTW distance
-    sums along the path, so a floor of the input's length would flatter them."""
+    share}}} from each character's mean ratios and FLOOR's, 'held_out_gap' from the
+    held-out means, 'held_out_gap_interval' its bootstrap interval (gap_interval); verdict
+    against TARGET_GAP_MEAN / TARGET_GAP_EACH, worst character and trial per axis. `floor`:
+    FLOOR for translations on the input's timeline, FLOOR_AS_WRITTEN for those on the expert's
+    (GanConfig.timeline), whose length is the expert's: DTW distance sums along the path, so a
+    floor of the input's length would flatter them."""
     summary = summarise({c: t for c, t in per_character.items() if t}, held_out)
     summary.pop('verdict')
     summary['targets'] = {'gap_mean': TARGET_GAP_MEAN, 'gap_each': TARGET_GAP_EACH}
@@ -303,6 +346,8 @@ def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOO
         summary['held_out_gap'][name] = {a: gap_closed(
             np.mean([summary['characters'][c][name]['mean'][a] for c in having]),
             np.mean([summary['characters'][c][floor]['mean'][a] for c in having])) for a in AXES}
+    summary['held_out_gap_interval'] = gap_interval(
+        {c: summary['characters'][c] for c in held}, summary['held_out_gap'], floor)
     training = [c for c in summary['characters'] if c not in held]
     if training and all(n in summary['characters'][c] for c in training
                         for n in (GENERATED, COPIED)):
@@ -414,6 +459,11 @@ def format_paired_report(summary: dict) -> str:
     for name, gaps in summary['held_out_gap'].items():
         lines.append(row(f'**gap closed, {name}**' if name == GENERATED
                          else f'gap closed, {name}', gaps))
+    interval = summary.get('held_out_gap_interval', {}).get(GENERATED)
+    if interval and count > 1:
+        lines.append(f'| gap closed, generated: {INTERVAL_LEVEL:.0%} interval over the characters '
+                     '(bootstrap) | ' + ' | '.join(f'{cell(interval[a][0])} to {cell(interval[a][1])}'
+                                                  for a in AXES) + ' |')
     verdict = summary.get('verdict') or {}
     if verdict:
         worst = verdict['worst']
