@@ -33,7 +33,7 @@ from mo2mo_ros.core.operator_model.profiles import find_character  # noqa: E402
 from mo2mo_ros.tools.characters import key  # noqa: E402
 from mo2mo_ros.tools.scoring import (GENERATED, floor_for, gap_closed,  # noqa: E402
                                      load_evaluation_config, score_trials, summarise_paired)
-from mo2mo_ros.tools.transfer import _motions, _trials  # noqa: E402
+from mo2mo_ros.tools.transfer import recorded_motions, transfer_trials  # noqa: E402
 
 
 class MovedInput:
@@ -62,11 +62,11 @@ def main(argv=None) -> int:
     model = Translator.load(args.model, overrides=parse_overrides(args.set))
     evaluation = load_evaluation_config(args.evaluation_config)
     held_out = [key(find_character(c)) for c in evaluation['held_out_characters']]
-    trials = [t for t in _trials(evaluation['training_characters'] + evaluation['held_out_characters'],
+    trials = [t for t in transfer_trials(evaluation['training_characters'] + evaluation['held_out_characters'],
                                  evaluation['evaluation_seeds'], number_from=1001,
                                  counterpart_seeds=evaluation['counterpart_seeds'])
               if t.skill == NON_EXPERT or t.counterpart_of is not None]
-    recorded = _motions(args.bags, trials)
+    recorded = recorded_motions(args.bags, trials)
     translators = {GENERATED: model}
     for d in args.shift:
         translators[f'input moved {d * 100:g} cm in x'] = MovedInput(model, (d, 0.0))

@@ -298,9 +298,9 @@ def test_recover_truncated_bag(tmp_path, typestore):
 
 
 def test_a_bag_is_complete_when_its_writer_closed_it(tmp_path):
-    """console.bag_is_complete (what transfer and the demo keep instead of recording again)
+    """core.bag.bag_is_complete (what transfer and the demo keep instead of recording again)
     reads no message: the metadata's count and the MCAP summary tell a closed bag."""
-    from mo2mo_ros.client.console import bag_is_complete
+    from mo2mo_ros.core.bag import bag_is_complete
     path = tmp_path / 'closed'
     write_motion(path, make_motion(n=200), custom_data={'skill': 'expert'})
     assert bag_is_complete(path)

@@ -28,8 +28,8 @@ from std_srvs.srv import SetBool, Trigger
 from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
-from mo2mo_ros.core.bag import BagError, mcap_is_closed, read_metadata
-from mo2mo_ros.core.names import EXPERT, LEADER_MOTION, NON_EXPERT
+from mo2mo_ros.core.bag import bag_is_complete
+from mo2mo_ros.core.names import EXPERT, NON_EXPERT
 from mo2mo_ros.core.progress import progress_bar
 
 
@@ -89,21 +89,6 @@ def counterparts(trial: Trial, seeds, skill: str = EXPERT) -> list[Trial]:
 def protocol(character: str, expert_trials: int, non_expert_trials: int) -> list[Trial]:
     return ([Trial(EXPERT, k, character) for k in range(1, expert_trials + 1)]
             + [Trial(NON_EXPERT, k, character) for k in range(1, non_expert_trials + 1)])
-
-
-def bag_is_complete(path: Path) -> bool:
-    """A bag its writer closed: the metadata counts /motion/leader messages and every file it
-    lists ends in an MCAP summary (a recording that was killed has none). Reads no message, so
-    checking the 100 bags of a transfer costs seconds, not minutes."""
-    try:
-        info = read_metadata(path)
-    except (BagError, OSError):
-        return False
-    counts = {t.get('topic_metadata', {}).get('name'): t.get('message_count', 0)
-              for t in info.get('topics_with_message_count') or []}
-    files = info.get('relative_file_paths') or []
-    return bool(counts.get(LEADER_MOTION)) and bool(files) and all(
-        mcap_is_closed(Path(path) / name) for name in files)
 
 
 def graph_name(namespace: str, name: str) -> str:

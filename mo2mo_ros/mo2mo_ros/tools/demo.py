@@ -31,11 +31,11 @@ import numpy as np
 from mo2mo_msgs.action import Replay
 from mo2mo_msgs.srv import StartRecording, Translate
 from mo2mo_ros.client.console import (COUNTERPART, GraphClient, Progress, Trial,  # noqa: F401
-                                      bag_is_complete, console, counterparts, protocol,
-                                      record_trials, stop_request)
+                                      console, counterparts, protocol, record_trials,
+                                      stop_request)
 from mo2mo_ros.client.graph import CONFIG_DIR, Graph
 from mo2mo_ros.client.watch import LoopStalled
-from mo2mo_ros.core.bag import BagError, read_labels, read_motion
+from mo2mo_ros.core.bag import BagError, bag_is_complete, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import (AXES, AXIS_LABELS, EXPERT, FOLLOWER_MOTION, FOLLOWER_STATE,
                                    NON_EXPERT, VIRTUAL_LEADER_MOTION, profile_key)

@@ -46,7 +46,7 @@ from .scoring import (ANOTHER_EXPERT, BASELINE, COPIED, FLOOR,  # noqa: F401
 # The command: record through the graph, train, score
 # ----------------------------------------------------------------------------------------------
 
-def _trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=()):
+def transfer_trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=()):
     """The trials of `characters` with these seeds; with counterpart_seeds, each non-expert
     trial followed by its counterparts."""
     from .characters import key
@@ -64,7 +64,7 @@ def _trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=())
     return out
 
 
-def _motions(bags: Path, trials) -> dict:
+def recorded_motions(bags: Path, trials) -> dict:
     """{character: {'expert': [...], 'non-expert': [...], 'counterparts': {non-expert bag:
     [its counterparts in order]}}} of the recorded trials (leader motions)."""
     from ..core.bag import read_motion
@@ -180,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     training = evaluation['training_characters']
     held_out = [key(find_character(c)) for c in evaluation['held_out_characters']]
     upper = held_out[:args.upper]
-    train_trials = _trials(training + upper, evaluation['training_seeds'])
-    eval_trials = _trials(training + evaluation['held_out_characters'],
+    train_trials = transfer_trials(training + upper, evaluation['training_seeds'])
+    eval_trials = transfer_trials(training + evaluation['held_out_characters'],
                           evaluation['evaluation_seeds'], number_from=1001,
                           counterpart_seeds=evaluation['counterpart_seeds'])
     t_start = time.monotonic()
@@ -203,8 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         log(f'failed: {error}')
         return 1
 
-    recorded_train = _motions(out / 'bags', train_trials)
-    recorded_eval = _motions(out / 'bags', eval_trials)
+    recorded_train = recorded_motions(out / 'bags', train_trials)
+    recorded_eval = recorded_motions(out / 'bags', eval_trials)
     def trained(characters, folder):
         experts = [m for c in characters for m in recorded_train[c]['expert']]
         novices = [m for c in characters for m in recorded_train[c]['non-expert']]

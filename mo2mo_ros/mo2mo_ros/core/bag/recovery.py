@@ -1,4 +1,5 @@
-"""Recovery of a bag whose writer was killed (bag_recover)."""
+"""Recovery of a bag whose writer was killed (bag_recover), and telling one from a closed bag
+(mcap_is_closed, bag_is_complete)."""
 from __future__ import annotations
 
 import os
@@ -19,6 +20,7 @@ from mo2mo_ros.core.bag.metadata import (METADATA_FILE, ROS_DISTRO, _unlink_quie
                                          build_metadata, parse_metadata, read_metadata,
                                          write_metadata_file)
 from mo2mo_ros.core.bag.writer import DEFAULT_CHUNK_SIZE
+from mo2mo_ros.core.names import LEADER_MOTION
 
 
 @dataclass
@@ -65,6 +67,21 @@ def mcap_is_closed(path: Path) -> bool:
             return make_reader(stream).get_summary() is not None
     except Exception:  # noqa: BLE001
         return False
+
+
+def bag_is_complete(path: Path, topic: str = LEADER_MOTION) -> bool:
+    """A bag its writer closed: the metadata counts messages on `topic` and every file it lists
+    ends in an MCAP summary (a recording that was killed has none). Reads no message, so
+    checking the 100 bags of a transfer costs seconds, not minutes."""
+    try:
+        info = read_metadata(path)
+    except (BagError, OSError):
+        return False
+    counts = {t.get('topic_metadata', {}).get('name'): t.get('message_count', 0)
+              for t in info.get('topics_with_message_count') or []}
+    files = info.get('relative_file_paths') or []
+    return bool(counts.get(topic)) and bool(files) and all(
+        mcap_is_closed(Path(path) / name) for name in files)
 
 
 def _split_index(name: str) -> int:
