@@ -88,6 +88,11 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
     assert 'Table II' in report and 'calligraphy_robot.png' in report
     assert 'never saw' in report and 'unseen_u5fc3_robot.png' in report
     assert '**gap closed, generated**' in report
+    # and its skill card: the three labels measured, the teacher's figure drawn
+    assert '### Skill card of 心' in report and '(figures/skill_card_u5fc3.png)' in report
+    assert (out / 'figures' / 'skill_card_u5fc3.png').stat().st_size > 10_000
+    card = report.split('### Skill card of 心')[1]
+    assert all(f'| {label} |' in card for label in ('non-expert', 'generated', 'counterpart'))
     assert (out / 'gan' / 'loss_curves.png').is_file()
     # the model is trained on the protocol's bags, named one by one: not on the folder, which
     # also holds the unseen character's (a retrained model would have seen it)

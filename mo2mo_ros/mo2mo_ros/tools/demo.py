@@ -283,7 +283,29 @@ def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list
             'for the mean over the held-out set, run `transfer`).', '', '```',
             format_table(table, title=f'Table II on {character}'), '```', '',
             *paired_lines,
-            *calligraphy_table(paths, figures, f'unseen_{character}_'), '']
+            *calligraphy_table(paths, figures, f'unseen_{character}_'), '',
+            *_unseen_card(out, unseen, figures)]
+
+
+def _unseen_card(out: Path, unseen: dict, figures: Path) -> list[str]:
+    """The unseen character's skill card (core/skill_card, measured from the leader motions
+    alone): its non-expert trial, the translation and the first counterpart as the reference;
+    figures/skill_card_<character>.png, the figure a teacher reads."""
+    from mo2mo_ros.core.skill_card import format_card, plot_card, skill_card
+    if not unseen.get('counterparts'):
+        return []
+    bags, character = out / 'bags', unseen['character']
+    card = skill_card({'non-expert': [read_motion(bags / unseen['non-expert'].bag_name)],
+                       'generated': [read_motion(unseen['generated'])],
+                       'counterpart': [read_motion(bags / unseen['counterparts'][0].bag_name)]},
+                      character, reference_label='counterpart')
+    name = f'skill_card_{character}.png'
+    plot_card(card, figures / name, title=f'{character}: non-expert, translation, counterpart')
+    return [f'### Skill card of {unseen["glyph"]}', '',
+            'Measured from the motions alone (docs/skill_card.md): the ending recognised at each '
+            'lift against the character\'s, contacts, hesitations, blots, pressure shape, '
+            'duration, smoothness; the counterpart is the reference of the versus columns.', '',
+            format_card(card), '', f'![skill card](figures/{name})', '']
 
 
 def _paired_unseen(out: Path, unseen: dict, model: Path) -> list[str]:
