@@ -295,9 +295,14 @@ def _unseen_card(out: Path, unseen: dict, figures: Path) -> list[str]:
     if not unseen.get('counterparts'):
         return []
     bags, character = out / 'bags', unseen['character']
-    card = skill_card({'non-expert': [read_motion(bags / unseen['non-expert'].bag_name)],
-                       'generated': [read_motion(unseen['generated'])],
-                       'counterpart': [read_motion(bags / unseen['counterparts'][0].bag_name)]},
+
+    def motion(path: Path) -> Motion:
+        read = read_motion(path)
+        read.labels['bag'] = path.name   # the figure's panel titles name the bag, not its path
+        return read
+    card = skill_card({'non-expert': [motion(bags / unseen['non-expert'].bag_name)],
+                       'generated': [motion(Path(unseen['generated']))],
+                       'counterpart': [motion(bags / unseen['counterparts'][0].bag_name)]},
                       character, reference_label='counterpart')
     name = f'skill_card_{character}.png'
     plot_card(card, figures / name, title=f'{character}: non-expert, translation, counterpart')
