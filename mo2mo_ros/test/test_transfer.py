@@ -250,9 +250,14 @@ def check_recorded_counterparts(bags, character, trial_bag, trial_seed):
             'counterpart_of': trial_bag, 'task_skill': 'non-expert',
             'task_seed': str(trial_seed), 'seed': str(k)}
         follower = read_motion(bag, '/follower/state')
-        written = follower.position[follower.position[:, 2] < 0.0, :2][::5]
+        on_paper = follower.position[:, 2] < 0.0
+        written = follower.position[on_paper, :2][::5]
         plan = plan_counterpart(character, 'non_expert', trial_seed, k, **where)
-        assert follower.duration == pytest.approx(plan.duration, abs=1.0)
+        # written at the counterpart's pace: from the first touchdown to the last lift as long
+        # as its plan (in sim time; the bag's own length adds the hold before and after, which
+        # grows with the wall time the goal and the stop take on a busy machine)
+        span = np.ptp(follower.t[on_paper])
+        assert span == pytest.approx(np.ptp(plan.t[plan.pen_down]), abs=0.3), span
         own, other = apart(written, plan), apart(written, ordinary)
         assert own < 0.001 and own < 0.5 * other, (own, other)
 
