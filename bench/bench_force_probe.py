@@ -62,9 +62,10 @@ def main(argv=None) -> int:
     model = Translator.load(args.model, overrides=parse_overrides(args.set))
     evaluation = load_evaluation_config(args.evaluation_config)
     held_out = [key(find_character(c)) for c in evaluation['held_out_characters']]
-    trials = [t for t in transfer_trials(evaluation['training_characters'] + evaluation['held_out_characters'],
-                                 evaluation['evaluation_seeds'], number_from=1001,
-                                 counterpart_seeds=evaluation['counterpart_seeds'])
+    characters = evaluation['training_characters'] + evaluation['held_out_characters']
+    trials = [t for t in transfer_trials(characters, evaluation['evaluation_seeds'],
+                                         number_from=1001,
+                                         counterpart_seeds=evaluation['counterpart_seeds'])
               if t.skill == NON_EXPERT or t.counterpart_of is not None]
     recorded = recorded_motions(args.bags, trials)
     translators = {GENERATED: model}

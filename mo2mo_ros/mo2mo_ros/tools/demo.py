@@ -264,16 +264,24 @@ def calligraphy_table(paths: dict, figures: Path, prefix: str) -> list[str]:
 
 
 def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list[str]:
-    """Report lines for the unseen character: its Table II, the paired reference and its
-    calligraphy."""
+    """Report lines for the unseen character: its Table II, the paired reference, its
+    calligraphy and its skill card."""
     from mo2mo_ros.tools.scoring import dtw_table, format_table
     bags = out / 'bags'
     character = unseen['character']
-    table = dtw_table(read_motion(bags / unseen['expert'].bag_name),
-                      {'non-expert': read_motion(bags / unseen['non-expert'].bag_name),
-                       'generated': read_motion(unseen['generated'])})
+
+    def leader(path: Path) -> Motion:   # labelled with its bag's name (scoring, figure titles)
+        motion = read_motion(path)
+        motion.labels['bag'] = path.name
+        return motion
+    motions = {'expert': leader(bags / unseen['expert'].bag_name),
+               'non-expert': leader(bags / unseen['non-expert'].bag_name),
+               'generated': leader(Path(unseen['generated'])),
+               'counterparts': [leader(bags / t.bag_name) for t in unseen.get('counterparts', [])]}
+    table = dtw_table(motions['expert'], {'non-expert': motions['non-expert'],
+                                          'generated': motions['generated']})
     (out / f'dtw_table_{character}.json').write_text(json.dumps(table, indent=1))
-    paired_lines = _paired_unseen(out, unseen, model)
+    paired_lines = _paired_unseen(out, character, motions, model)
     paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, FOLLOWER_STATE),
              'expert': read_motion(bags / unseen['expert'].bag_name, FOLLOWER_STATE),
              'robot': read_motion(unseen['replay'], FOLLOWER_STATE)}
@@ -284,53 +292,42 @@ def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list
             format_table(table, title=f'Table II on {character}'), '```', '',
             *paired_lines,
             *calligraphy_table(paths, figures, f'unseen_{character}_'), '',
-            *_unseen_card(out, unseen, figures)]
+            *_unseen_card(character, unseen['glyph'], motions, figures)]
 
 
-def _unseen_card(out: Path, unseen: dict, figures: Path) -> list[str]:
+def _unseen_card(character: str, glyph: str, motions: dict, figures: Path) -> list[str]:
     """The unseen character's skill card (core/skill_card, measured from the leader motions
     alone): its non-expert trial, the translation and the first counterpart as the reference;
     figures/skill_card_<character>.png, the figure a teacher reads."""
     from mo2mo_ros.core.skill_card import format_card, plot_card, skill_card
-    if not unseen.get('counterparts'):
+    if not motions['counterparts']:
         return []
-    bags, character = out / 'bags', unseen['character']
-
-    def motion(path: Path) -> Motion:
-        read = read_motion(path)
-        read.labels['bag'] = path.name   # the figure's panel titles name the bag, not its path
-        return read
-    card = skill_card({'non-expert': [motion(bags / unseen['non-expert'].bag_name)],
-                       'generated': [motion(Path(unseen['generated']))],
-                       'counterpart': [motion(bags / unseen['counterparts'][0].bag_name)]},
+    card = skill_card({'non-expert': [motions['non-expert']],
+                       'generated': [motions['generated']],
+                       'counterpart': [motions['counterparts'][0]]},
                       character, reference_label='counterpart')
     name = f'skill_card_{character}.png'
     plot_card(card, figures / name, title=f'{character}: non-expert, translation, counterpart')
-    return [f'### Skill card of {unseen["glyph"]}', '',
+    return [f'### Skill card of {glyph}', '',
             'Measured from the motions alone (docs/skill_card.md): the ending recognised at each '
             'lift against the character\'s, contacts, hesitations, blots, pressure shape, '
             'duration, smoothness; the counterpart is the reference of the versus columns.', '',
             format_card(card), '', f'![skill card](figures/{name})', '']
 
 
-def _paired_unseen(out: Path, unseen: dict, model: Path) -> list[str]:
+def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> list[str]:
     """The unseen character's translation against the counterpart of its non-expert trial
     (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
     counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
     from mo2mo_ros.core.gan.translate import Translator
     from mo2mo_ros.tools.scoring import FLOOR, FLOOR_AS_WRITTEN, gap_closed, score_trials
-    if not unseen.get('counterparts'):
+    if not motions['counterparts']:
         return []
-    bags = out / 'bags'
-    novice = read_motion(bags / unseen['non-expert'].bag_name)
-    novice.labels['bag'] = unseen['non-expert'].bag_name
-    own = [read_motion(bags / t.bag_name) for t in unseen['counterparts']]
-    for trial, motion in zip(unseen['counterparts'], own):
-        motion.labels['bag'] = trial.bag_name
+    novice, own = motions['non-expert'], motions['counterparts']
     table, = score_trials({}, [], [novice], 100.0, Translator.load(model).config,
-                          extra={'generated': read_motion(unseen['generated'])},
+                          extra={'generated': motions['generated']},
                           counterparts={novice.labels['bag']: own})['paired']
-    (out / f'dtw_table_paired_{unseen["character"]}.json').write_text(json.dumps(table, indent=1))
+    (out / f'dtw_table_paired_{character}.json').write_text(json.dumps(table, indent=1))
     axes = AXES
     ratios = table['ratios']
 

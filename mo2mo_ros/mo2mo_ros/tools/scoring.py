@@ -8,6 +8,7 @@ its targets are described in `evaluate` and `transfer`'s headers and docs/.
 from __future__ import annotations
 
 from pathlib import Path
+import warnings
 
 import numpy as np
 import yaml
@@ -301,17 +302,16 @@ def gap_interval(characters: dict, names, floor: str, minus: str | None = None,
         with np.errstate(divide='ignore', invalid='ignore'):
             return np.where(f < 1, (1 - r) / (1 - f), np.nan)
     base = resampled(minus) if minus is not None else 0.0
+    tail = 50 * (1 - level)
     out = {}
     for name in names:
         gaps = resampled(name)
         if gaps is None or base is None:
             continue
-        gaps = gaps - base
-        tail = 50 * (1 - level)
-        with np.errstate(all='ignore'):
-            bounds = np.array([[np.nanpercentile(g, p) if np.isfinite(g).any() else np.nan
-                                for g in gaps.T] for p in (tail, 100 - tail)])
-        out[name] = {a: (float(bounds[0, k]), float(bounds[1, k])) for k, a in enumerate(AXES)}
+        with warnings.catch_warnings():   # an axis with no gap to close in any resample: NaN
+            warnings.simplefilter('ignore', RuntimeWarning)
+            low, high = np.nanpercentile(gaps - base, [tail, 100 - tail], axis=0)
+        out[name] = {a: (float(low[k]), float(high[k])) for k, a in enumerate(AXES)}
     return out
 
 

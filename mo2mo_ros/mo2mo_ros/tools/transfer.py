@@ -182,8 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     upper = held_out[:args.upper]
     train_trials = transfer_trials(training + upper, evaluation['training_seeds'])
     eval_trials = transfer_trials(training + evaluation['held_out_characters'],
-                          evaluation['evaluation_seeds'], number_from=1001,
-                          counterpart_seeds=evaluation['counterpart_seeds'])
+                                  evaluation['evaluation_seeds'], number_from=1001,
+                                  counterpart_seeds=evaluation['counterpart_seeds'])
     t_start = time.monotonic()
     trials = train_trials + eval_trials
     try:
