@@ -547,7 +547,8 @@ def test_recover_on_a_full_disk_changes_nothing_and_says_so(tmp_path, typestore,
     assert {p.name: p.read_bytes() for p in path.iterdir()} == before
 
     _full_disk_at(path / 'metadata.yaml.tmp')  # the files fit, metadata.yaml does not
-    with pytest.raises(BagError, match=r'No space left on device.*\(killed_1.mcap\).*rerun'):
+    with pytest.raises(BagError, match=r'No space left on device.*\(killed_1.mcap; '
+                       r'originals kept as killed_1.mcap.orig\).*rerun'):
         recover_bag(path)
     assert not (path / 'metadata.yaml.tmp').exists()
     assert (path / 'metadata.yaml').read_bytes() == before['metadata.yaml']
@@ -555,8 +556,11 @@ def test_recover_on_a_full_disk_changes_nothing_and_says_so(tmp_path, typestore,
     report = recover_bag(path)  # room again: the rebuilt file is kept, metadata.yaml follows
     assert report.rebuilt_files == [] and 300 <= report.messages < 600
     assert read_labels(path) == {'skill': 'non-expert', 'task': 'ei', 'trial': 7}
-    assert sorted(p.name for p in path.iterdir()) == ['killed_0.mcap', 'killed_1.mcap',
-                                                      'metadata.yaml']
+    assert sorted(p.name for p in path.iterdir()) == [   # the originals kept, byte for byte
+        'killed_0.mcap', 'killed_1.mcap', 'killed_1.mcap.orig', 'metadata.yaml',
+        'metadata.yaml.orig']
+    assert (path / 'killed_1.mcap.orig').read_bytes() == before['killed_1.mcap']
+    assert (path / 'metadata.yaml.orig').read_bytes() == before['metadata.yaml']
 
 
 def test_recover_with_unreadable_metadata_keeps_the_labels(tmp_path, typestore):
@@ -567,7 +571,7 @@ def test_recover_with_unreadable_metadata_keeps_the_labels(tmp_path, typestore):
     (path / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed')
     recover_bag(path)
     assert read_labels(path) == {'skill': 'non-expert', 'task': 'ei', 'trial': 7}
-    assert (path / 'metadata.yaml.unreadable').read_text().endswith('[unclosed')
+    assert (path / 'metadata.yaml.orig').read_text().endswith('[unclosed')  # kept
     counts, got = read_with_rosbags(typestore, path)
     assert counts['/leader/state'] >= 100 and len(got['/leader/state']) == counts['/leader/state']
 

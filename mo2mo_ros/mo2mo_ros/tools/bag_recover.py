@@ -2,11 +2,14 @@
 
     bag_recover <bag folder> [<bag folder> ...]
 
-Rewrites every MCAP file of the folder that has no valid summary from the records it holds up to
-its torn tail, and rebuilds metadata.yaml from the files' contents (custom_data kept from the
-metadata.yaml the recorder wrote at start). A complete bag is left as it is. A failure (a full
-disk) leaves the bag as it was, without temporary files, and says what to do. Exit status 0 when
-every bag was recovered, 1 otherwise. `--ros-args ...` is ignored, so `ros2 run` works.
+Rebuilds every MCAP file of the folder that has no valid summary (or whose leading magic was
+overwritten) from the records it holds up to its torn tail, and rebuilds metadata.yaml from the
+files' contents (custom_data kept from the metadata.yaml the recorder wrote at start). Loses no
+byte: every file it replaces is kept beside it as <name>.orig. A complete bag is left as it is.
+Refused, every file left as it was and no temporary file behind: a .mcap file that is not MCAP,
+a bag from which 0 messages can be recovered, a failure (a full disk); the error says what to
+do. Exit status 0 when every bag was recovered, 1 otherwise. `--ros-args ...` is ignored, so
+`ros2 run` works.
 """
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
 """mo2mo bag info|recover: a rosbag2 folder's metadata (topics, counts, duration, labels), read
-here; recover: tools/bag_recover (a bag whose recorder was killed)."""
+here; recover: tools/bag_recover (a bag whose recorder was killed; the files it replaces are
+kept as <name>.orig, a file that is not MCAP or a bag with nothing to recover is refused)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,7 +9,9 @@ from mo2mo_ros.cli.registry import CliError, Verb
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument('action', choices=('info', 'recover'))
+    parser.add_argument('action', choices=('info', 'recover'),
+                        help='info: what the bag holds; recover: rebuild the torn MCAP files of '
+                             'a killed recording (each original kept as <name>.orig)')
     parser.add_argument('bag', metavar='BAG', type=Path, help='rosbag2 folder')
 
 
