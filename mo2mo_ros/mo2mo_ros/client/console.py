@@ -3,6 +3,12 @@ the trials it records, and a progress bar for an action's feedback.
 
 Shared by `mo2mo` (mo2mo_ros/cli), the demo and transfer. Over ROS only: it serves any graph
 that offers the same interfaces (a real robot pair's too); namespace: the graph's.
+
+What the console starts it owns: Ctrl-C or SIGTERM (KeyboardInterrupt, under
+console(ros_signal_handlers=False)) during a goal cancels it and waits, bounded and saying so,
+for its end and for both robots at rest (stop_goal), then raises GoalInterrupted; a recording
+whose goal did not succeed is stopped through the recorder's ~/abandon, its bag labelled cut
+short (core.bag.cut_short_reason), so that a resumed run records that trial again.
 """
 from __future__ import annotations
 
@@ -20,16 +26,20 @@ from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from action_msgs.msg import GoalStatus
 
 from diagnostic_msgs.msg import KeyValue
 from mo2mo_msgs.action import Replay, WriteCharacter
+from mo2mo_msgs.msg import RobotState
 from mo2mo_msgs.srv import SetMode, StartRecording, StopRecording, Translate
 from std_srvs.srv import SetBool, Trigger
 from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
-from mo2mo_ros.core.bag import bag_is_complete
-from mo2mo_ros.core.names import EXPERT, NON_EXPERT
+from mo2mo_ros.core.bag import bag_cut_short, bag_is_complete
+from mo2mo_ros.core.names import EXPERT, NON_EXPERT, ROLES, robot_topic
 from mo2mo_ros.core.progress import progress_bar
 
 
@@ -97,6 +107,19 @@ def graph_name(namespace: str, name: str) -> str:
     return ('/' + namespace.strip('/')).rstrip('/') + '/' + name
 
 
+#: [s of loop time] after an interrupt: the longest wait for the cancel's answer and for the
+#: goal's end (the operator ends a cancelled writing within 50 periods, the controller eases a
+#: replay out: seconds), then for the robots at rest (REST_TIMEOUT), then for the recorder's
+#: ~/abandon (ABANDON_TIMEOUT)
+CANCEL_TIMEOUT = 30.0
+REST_TIMEOUT = 15.0
+ABANDON_TIMEOUT = 10.0
+#: [m/s], [s] at rest: every axis of each robot slower than REST_SPEED for REST_HOLD_S of its
+#: state stamps (encoder noise differentiated is ~0.1 mm/s; a hand still writing, 10-100 mm/s)
+REST_SPEED = 0.002
+REST_HOLD_S = 0.3
+
+
 class GraphClient(Node):
     """The operator's console: service and action calls into the graph in `namespace`."""
 
@@ -109,6 +132,8 @@ class GraphClient(Node):
         self.estop = self.create_client(Trigger, at('bilateral_controller/estop'))
         self.start_recording = self.create_client(StartRecording, at('recorder/start'))
         self.stop_recording = self.create_client(StopRecording, at('recorder/stop'))
+        # stops a recording whose trial did not end: its bag is labelled cut short
+        self.abandon_recording = self.create_client(StopRecording, at('recorder/abandon'))
         self.translate_client = self.create_client(Translate, at('translator/translate'))
         self.pause_clients = [self.create_client(SetBool, at(f'{role}/sim_robot/pause'))
                               for role in ('leader', 'follower')]
@@ -125,7 +150,8 @@ class GraphClient(Node):
         status = self.watch.wait_ready(timeout, alive=self.alive)
         log(f'graph ready: {status.message}')
         self.wait_for(timeout, self.set_mode, self.start_recording, self.stop_recording,
-                      self.translate_client, *self.pause_clients, self.write, self.replay)
+                      self.abandon_recording, self.translate_client, *self.pause_clients,
+                      self.write, self.replay)
 
     def wait_for(self, timeout: float, *clients) -> None:
         """Until every service client and action client has matched its server; TimeoutError
@@ -159,12 +185,117 @@ class GraphClient(Node):
     def call(self, client, request, timeout: float = 60.0):
         return self.wait(client.call_async(request), timeout, client.srv_name)
 
-    def run_action(self, client, goal, timeout: float, on_feedback=None):
-        handle = self.watch.send_goal(client, goal, 30, alive=self.alive,
-                                      feedback_callback=on_feedback)
+    def run_action(self, client, goal, timeout: float, on_feedback=None, *, what: str = 'goal',
+                   say=None, goal_timeout: float = 30.0, refused: str | None = None):
+        """The result of an action goal (within timeout [s of loop time]). Ctrl-C / SIGTERM
+        while it runs (KeyboardInterrupt) cancels it and waits for its end and the robots at
+        rest (stop_goal, saying so with say, default log), then raises GoalInterrupted; one
+        while the goal is being sent is held until its answer (at most goal_timeout [s]), so
+        that no goal runs on unowned. RuntimeError(refused, default 'goal refused: ...') if the
+        server refuses it."""
+        say = say or log
+        try:
+            with interrupts_held() as pending:
+                handle = self.watch.send_goal(client, goal, goal_timeout, alive=self.alive,
+                                              feedback_callback=on_feedback)
+        except Exception:
+            if pending:
+                raise KeyboardInterrupt(pending[0]) from None
+            raise
         if not handle.accepted:
-            raise RuntimeError(f'goal refused: {goal}')
-        return self.wait(handle.get_result_async(), timeout, 'action result').result
+            if pending:
+                raise KeyboardInterrupt(pending[0])
+            raise RuntimeError(refused or f'goal refused: {goal}')
+        result = handle.get_result_async()
+        try:
+            if pending:
+                raise KeyboardInterrupt(pending[0])
+            return self.wait(result, timeout, f'the result of the {what}').result
+        except KeyboardInterrupt:
+            whole = stop_goal(self, handle, result, what, say)
+            raise GoalInterrupted(what, whole) from None
+
+    def wait_at_rest(self, timeout: float = REST_TIMEOUT, roles=ROLES) -> None:
+        """Until every robot's state (its velocity) says it is at rest: each axis slower than
+        REST_SPEED for REST_HOLD_S of the states' stamps; TimeoutError after timeout [s of loop
+        time] (client.wait: a stall or a dead process fails it sooner)."""
+        future, lock, runs = Future(), threading.Lock(), {}
+
+        def on_state(role: str, msg: RobotState) -> None:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            slow = all(abs(v) < REST_SPEED for v in msg.velocity)
+            with lock:
+                since, _ = runs.get(role, (None, None))
+                runs[role] = ((stamp if since is None else since) if slow else None, stamp)
+                if len(runs) == len(roles) and all(
+                        since is not None and (last - since) * 1e-9 >= REST_HOLD_S
+                        for since, last in runs.values()) and not future.done():
+                    future.set_result(True)
+        subscriptions = [self.create_subscription(
+            RobotState, graph_name(self.namespace, robot_topic(role, 'state')),
+            lambda msg, role=role: on_state(role, msg), 100) for role in roles]
+        try:
+            self.wait(future, timeout, f'the robots at rest (every axis below '
+                      f'{REST_SPEED * 1e3:g} mm/s for {REST_HOLD_S:g} s)')
+        finally:
+            for subscription in subscriptions:
+                self.destroy_subscription(subscription)
+
+
+class GoalInterrupted(KeyboardInterrupt):
+    """Ctrl-C / SIGTERM during a goal, which was then cancelled (stop_goal); whole: the goal
+    had succeeded before the cancel reached it (its result is whole all the same)."""
+
+    def __init__(self, what: str, whole: bool):
+        super().__init__(f'{what} interrupted')
+        self.what, self.whole = what, whole
+
+
+@contextmanager
+def interrupts_held():
+    """Ctrl-C / SIGTERM inside are held, not raised: the list it yields collects them (the
+    caller acts on them after the block). On the main thread only (elsewhere: a no-op)."""
+    pending: list[str] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield pending
+        return
+    def hold(signum, frame):
+        pending.append(f'signal {signum}')
+    previous = {signum: signal.signal(signum, hold) for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield pending
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def stop_goal(client: 'GraphClient', handle, result_future, what: str = 'goal', say=log) -> bool:
+    """After an interrupt: cancel the goal of handle, wait for its end (result_future: its
+    get_result_async) and for the robots at rest, each within its timeout of loop time, saying
+    what it waits for and what came of it. Ctrl-C again stops the waiting (said). Returns
+    whether the goal had succeeded before the cancel reached it."""
+    say(f'interrupted: cancelling the {what}, then waiting for the robots to come to rest (at '
+        f'most {CANCEL_TIMEOUT + REST_TIMEOUT:.0f} s of loop time; Ctrl-C again: stop waiting)')
+    t0 = time.monotonic()
+    whole = False
+    try:
+        answer = client.wait(handle.cancel_goal_async(), CANCEL_TIMEOUT, f'the cancel of the {what}')
+        if answer.return_code not in (answer.ERROR_NONE, answer.ERROR_GOAL_TERMINATED):
+            say(f'the cancel of the {what} was refused (code {answer.return_code}); waiting for '
+                'its end all the same')
+        ended = client.wait(result_future, CANCEL_TIMEOUT, f'the end of the cancelled {what}')
+        whole = ended.status == GoalStatus.STATUS_SUCCEEDED
+        say(ended.result.message or f'{what} ended (status {ended.status})')
+        client.wait_at_rest()
+        say(f'the robots are at rest, {time.monotonic() - t0:.1f} s after the interrupt')
+    except KeyboardInterrupt:
+        say('interrupted again: stopped waiting; the robots may still move (mo2mo estop stops '
+            'them)')
+    except (RuntimeError, TimeoutError) as error:   # LoopStalled, a dead node process
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        say(f'could not see the {what} end and the robots at rest: {first}; check them '
+            '(mo2mo status; mo2mo estop stops them)')
+    return whole
 
 
 class Progress:
@@ -180,6 +311,13 @@ class Progress:
 
     def close(self) -> None:
         self.bar.close()
+
+    def clearing(self, say):
+        """say, once the bar's line is cleared (a message never lands inside the bar)."""
+        def said(text: str) -> None:
+            self.close()
+            say(text)
+        return said
 
 
 #: [s] the spinner's longest wait between checks that the console is closing
@@ -261,28 +399,62 @@ def stop_request() -> StopRecording.Request:
     return request
 
 
+def finish_recording(client: GraphClient, whole: bool, say=log):
+    """Stop the running recording; its StopRecording answer (None if none came). whole: its
+    trial ended (~/stop, its tail kept: stop_request). Else it was cut short: ~/abandon, at
+    once, the bag labelled so; an interrupt meanwhile is held until the recorder answers (at most
+    ABANDON_TIMEOUT of loop time: a recording left running would refuse the next trial's start),
+    and a failure is said, not raised (the caller is failing already)."""
+    if whole:
+        return client.call(client.stop_recording, stop_request())
+    try:
+        with interrupts_held():
+            answer = client.call(client.abandon_recording, StopRecording.Request(),
+                                 timeout=ABANDON_TIMEOUT)
+    except (RuntimeError, TimeoutError) as error:
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        say(f'could not stop the recording cut short ({first}): its bag holds no whole trial; '
+            'delete it (or: mo2mo record stop)')
+        return None
+    say(f'bag {answer.bag_path}: cut short, labelled complete: false (no reader takes it for a '
+        'trial)' if answer.success else f'recorder: {answer.message}')
+    return answer
+
+
 def write_trial(client: GraphClient, trial: Trial, label: str, bag_name: str | None = None,
                 say=log):
     """The operator writes `trial`; recorded into the recorder's bag_name when one is given.
     Returns (the action's result, the recorder's StartRecording and StopRecording answers or
-    None). Raises RuntimeError with the refusal of either."""
+    None). Raises RuntimeError with the refusal of either. A writing that does not succeed
+    (failed, timed out, interrupted: GoalInterrupted after stop_goal) leaves its bag labelled
+    cut short."""
     started = stopped = None
     if bag_name is not None:
         labels = trial.labels()
         request = StartRecording.Request(
             bag_name=bag_name, skill=labels.pop('skill'), task=trial.character,
             trial=trial.number, labels=[KeyValue(key=k, value=v) for k, v in labels.items()])
-        started = client.call(client.start_recording, request)
+        with interrupts_held() as pending:   # a recording started is a recording owned
+            started = client.call(client.start_recording, request)
         if not started.success:
             raise RuntimeError(f'recorder refused {bag_name}: {started.message}')
+        if pending:
+            finish_recording(client, False, say)
+            raise KeyboardInterrupt(pending[0])
     t0 = time.monotonic()
     progress = Progress(label)
+    whole = False
     try:
-        result = client.run_action(client.write, trial.goal(), timeout=600, on_feedback=progress)
+        result = client.run_action(client.write, trial.goal(), timeout=600, on_feedback=progress,
+                                   what=f'writing of {label}', say=progress.clearing(say))
+        whole = result.success
+    except GoalInterrupted as interrupted:
+        whole = interrupted.whole      # it had ended before the cancel: the trial is whole
+        raise
     finally:
         progress.close()
         if bag_name is not None:
-            stopped = client.call(client.stop_recording, stop_request())
+            stopped = finish_recording(client, whole, say)
     if not result.success:
         raise RuntimeError(f'writing failed: {result.message}')
     if stopped is not None and not stopped.success:
@@ -310,8 +482,10 @@ def record_trials(client: GraphClient, trials: list[Trial], bags: Path, redo: bo
         if path.exists() and bag_is_complete(path) and not redo:
             log(f'[{index}/{len(trials)}] {trial.bag_name}: recorded already, kept')
             continue
-        if path.exists():
-            shutil.rmtree(path)  # incomplete (interrupted) or --redo: record it again
+        if path.exists():  # incomplete (cut short, a recorder killed) or --redo: record it again
+            why = bag_cut_short(path) or ('--redo' if redo else 'not closed by its recorder')
+            log(f'[{index}/{len(trials)}] {trial.bag_name}: {why}: recording it again')
+            shutil.rmtree(path)
         write_trial(client, trial, f'[{index}/{len(trials)}] {trial.bag_name}', trial.bag_name)
         recorded += 1
     return recorded

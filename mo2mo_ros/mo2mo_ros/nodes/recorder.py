@@ -4,6 +4,9 @@
     # then: ~/start (mo2mo_msgs/srv/StartRecording), ~/stop (mo2mo_msgs/srv/StopRecording)
     # ~/stop with `until` (clients: the time they ask) stops once what was published before it
     # has arrived, as a recorder behind a fast loop would otherwise cut the bag's tail
+    # ~/abandon (StopRecording, the same fields): stop a recording whose trial did not end (its
+    # client was interrupted): the bag is labelled cut short (custom_data complete: "false",
+    # interrupted: <why>; core.bag.cut_short_reason), so that no reader takes it for a trial
 
 A thin node over mo2mo_ros.core.bag. Why it takes messages itself instead of through an
 executor callback: an rclpy executor costs ~80 us per callback, which caps a Python recorder near
@@ -21,10 +24,16 @@ Drops are never silent: per topic it counts messages received, written, dropped 
 queue, and gaps in the publisher's sequence numbers (a lower bound of what DDS lost, counted on
 topics with a single publisher).
 
+A bag cut short is labelled so (complete: "false", interrupted: <why>): stopped through
+~/abandon, or the recorder shut down (SIGINT, SIGTERM) while a recording that ~/start began was
+running (one started by start_on_launch ends at shutdown: that is its stop). core.bag's
+bag_is_complete says False for it, train and evaluate skip it.
+
 ~/start refuses, saying why: a recording already running, a bag that exists, a bag_name that
 is not one plain folder name (letters, digits, _ . -: no '/', no newline), an output_dir inside
 another bag's folder (a bag in a bag), and custom labels that are the request's own fields
-(skill, task, trial: set those fields) or given twice.
+(skill, task, trial: set those fields), the recorder's own (complete, interrupted), or given
+twice.
 
 Parameters are described and range-checked (parameters() below): queue_depth <= 0, a
 flush_period <= 0, a compression it does not know, a bad regex, ... stop the node with a message
@@ -62,8 +71,9 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 from mo2mo_msgs.srv import StartRecording, StopRecording
-from mo2mo_ros.core.bag import (COMPRESSIONS, METADATA_FILE, BagRecording, RecordingSummary,
-                                qos_profile, type_description_hash)
+from mo2mo_ros.core.bag import (COMPLETE_LABEL, COMPRESSIONS, INTERRUPTED_LABEL, METADATA_FILE,
+                                BagRecording, RecordingSummary, cut_short_labels, qos_profile,
+                                type_description_hash)
 from mo2mo_ros.core.names import motion_topic, robot_topic
 from mo2mo_ros.nodes.common import report_start_failure
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
@@ -90,6 +100,12 @@ def _bag_name_check(value: str) -> str | None:
 #: StartRecording's own label fields: a custom label of the same name would silently replace
 #: the request's (a custom `skill` turned an expert recording into whatever it said)
 REQUEST_LABELS = ('skill', 'task', 'trial')
+#: The recorder's own labels: a bag cut short says so (~/abandon, a shutdown mid-recording)
+OWN_LABELS = (COMPLETE_LABEL, INTERRUPTED_LABEL)
+#: why a recording that ~/start began and the recorder's shutdown ended is cut short
+SHUTDOWN_CUT = 'the recorder shut down before ~/stop'
+#: why one that ~/abandon ended is
+ABANDONED_CUT = 'stopped by ~/abandon before its trial ended (its client was interrupted)'
 
 
 def _custom_labels_problem(labels) -> str | None:
@@ -99,6 +115,10 @@ def _custom_labels_problem(labels) -> str | None:
     if taken:
         return (f'custom label(s) {taken} are fields of the request: set '
                 f'{", ".join(taken)} of StartRecording itself, not in labels')
+    own = sorted({key for key in keys if key in OWN_LABELS})
+    if own:
+        return (f'custom label(s) {own} are the recorder\'s own: it sets them on a bag cut '
+                'short (~/abandon); leave them out')
     twice = sorted({key for key in keys if keys.count(key) > 1})
     if twice:
         return f'custom label(s) {twice} given more than once'
@@ -209,6 +229,10 @@ def _tail_report(short) -> str:
             f'{", ".join(short)}' if short else '')
 
 
+def _cut_report(cut_short: str) -> str:
+    return f'; labelled cut short ({COMPLETE_LABEL}: false): {cut_short}' if cut_short else ''
+
+
 class _TopicTap:
     """One recorded topic: its subscription and the counters of its sequence-number check."""
 
@@ -264,6 +288,7 @@ class RecorderNode(Node):
         self._unusable: dict[str, str] = {}    # topic -> why it is not recorded (warned once)
         self._recording: BagRecording | None = None
         self._recording_started = 0.0
+        self._ends_with_stop = False           # begun by ~/start: a shutdown cuts it short
         self._bag: BagRecording | None = None   # the current or last recording
         self._earlier = (0, 0)                 # (written, dropped) of the bags before _bag
         self._start_error = ''                 # a ~/start that failed to write (until the next)
@@ -276,6 +301,7 @@ class RecorderNode(Node):
 
         self.create_service(StartRecording, '~/start', self._on_start)
         self.create_service(StopRecording, '~/stop', self._on_stop)
+        self.create_service(StopRecording, '~/abandon', self._on_abandon)
         self.create_timer(self.graph_scan_period, self._scan_graph)
         self.create_timer(self.status_period, self._log_status)
         # hardware: the machine whose disk it writes
@@ -284,11 +310,12 @@ class RecorderNode(Node):
         selection = ', '.join(self.topics) + (f' + regex {self.topic_regex}'
                                               if self.topic_regex else '')
         self.get_logger().info(f'ready to record {selection} into {self.output_dir} '
-                               f'(compression {self.compression}); services ~/start, ~/stop')
+                               f'(compression {self.compression}); services ~/start, ~/stop, '
+                               '~/abandon')
 
         if start_on_launch:
             labels = dict(item.split('=', 1) for item in custom_data if '=' in item)
-            ok, message, _ = self.start_recording(bag_name, labels)
+            ok, message, _ = self.start_recording(bag_name, labels, ends_with_stop=False)
             if not ok:
                 raise RuntimeError(message)
 
@@ -342,12 +369,15 @@ class RecorderNode(Node):
         labels.update({kv.key: kv.value for kv in request.labels})
         try:
             response.success, response.message, response.bag_path = self.start_recording(
-                request.bag_name, labels)
+                request.bag_name, labels, ends_with_stop=True)
         except Exception as err:  # noqa: BLE001 - last resort: a request never kills the node
             response.success, response.message = False, self._failure('start', err)
         return response
 
-    def _on_stop(self, request, response):
+    def _on_abandon(self, request, response):
+        return self._on_stop(request, response, cut_short=ABANDONED_CUT)
+
+    def _on_stop(self, request, response, cut_short: str = ''):
         try:
             until_ns = request.until.sec * 1_000_000_000 + request.until.nanosec
             timeout = request.timeout if request.timeout > 0 else DEFAULT_TAIL_TIMEOUT
@@ -357,7 +387,7 @@ class RecorderNode(Node):
                                     f'{MAX_TAIL_TIMEOUT:g} s (0 = {DEFAULT_TAIL_TIMEOUT:g} s)')
                 return response
             short = self.wait_for_tail(until_ns, timeout) if until_ns else []
-            summary = self.stop_recording(short)
+            summary = self.stop_recording(short, cut_short)
         except Exception as err:  # noqa: BLE001 - last resort: a request never kills the node
             response.success, response.message = False, self._failure('stop', err)
             return response
@@ -366,7 +396,8 @@ class RecorderNode(Node):
             return response
         response.success = not summary.error
         response.message = (summary.describe() + self._gap_report()
-                            + self._missing_report(summary) + _tail_report(short))
+                            + self._missing_report(summary) + _tail_report(short)
+                            + _cut_report(cut_short))
         response.bag_path = str(summary.bag_path)
         response.messages_received = summary.messages_received
         response.messages_written = summary.messages_written
@@ -384,9 +415,11 @@ class RecorderNode(Node):
             self.get_logger().info(text)
 
     # -- recording ------------------------------------------------------------------------------
-    def start_recording(self, bag_name: str = '', labels: dict | None = None
-                        ) -> tuple[bool, str, str]:
-        """(success, message, bag_path). Refuses a running recording or an existing bag."""
+    def start_recording(self, bag_name: str = '', labels: dict | None = None,
+                        ends_with_stop: bool = True) -> tuple[bool, str, str]:
+        """(success, message, bag_path). Refuses a running recording or an existing bag.
+        ends_with_stop: a recording a ~/stop ends (a shutdown before it labels the bag cut
+        short); False for start_on_launch, which the shutdown ends."""
         with self._lock:
             if self._recording is not None:
                 return False, f'already recording into {self._recording.path}', ''
@@ -416,6 +449,7 @@ class RecorderNode(Node):
                                  dropped + _total(self._bag.dropped))
             self._recording, self._bag, self._start_error = recording, recording, ''
             self._recording_started = time.monotonic()
+            self._ends_with_stop = ends_with_stop
             self._unusable.clear()
         self._scan_graph()  # subscribe now to what exists, rather than at the next scan
         self._wait_for_matches(timeout=1.0)
@@ -439,12 +473,16 @@ class RecorderNode(Node):
                 return short
             time.sleep(0.005)
 
-    def stop_recording(self, short: list[str] = ()) -> RecordingSummary | None:
-        """Close the bag; short: topics that had not reached the stop's `until` (said)."""
+    def stop_recording(self, short: list[str] = (), cut_short: str = '') -> RecordingSummary | None:
+        """Close the bag; short: topics that had not reached the stop's `until` (said);
+        cut_short: why its trial did not end (the bag is labelled so: cut_short_labels)."""
         with self._lock:
             recording, self._recording = self._recording, None
             if recording is None:
                 return None
+            if cut_short:   # a new dict: a split writing the metadata meanwhile reads the old
+                recording.writer.custom_data = {**recording.writer.custom_data,
+                                                **cut_short_labels(cut_short)}
             taps = list(self._taps.values())
             with self._paused_take_thread():  # the take thread holds no handle meanwhile
                 self._taps = {}
@@ -455,9 +493,9 @@ class RecorderNode(Node):
                         pass
         self._last_taps = taps
         summary = recording.close()
-        self._log(bool(summary.messages_dropped or summary.error or short),
+        self._log(bool(summary.messages_dropped or summary.error or short or cut_short),
                   'stopped: ' + summary.describe() + self._gap_report()
-                  + self._missing_report(summary) + _tail_report(short))
+                  + self._missing_report(summary) + _tail_report(short) + _cut_report(cut_short))
         return summary
 
     def _missing_report(self, summary) -> str:
@@ -656,7 +694,8 @@ class RecorderNode(Node):
     def close(self) -> None:
         """Close the bag (if recording) and stop the take thread; safe to call twice."""
         try:
-            self.stop_recording()
+            # a trial ~/start began and no ~/stop ended did not end: its bag says so
+            self.stop_recording(cut_short=SHUTDOWN_CUT if self._ends_with_stop else '')
         finally:
             self._running = False
             try:

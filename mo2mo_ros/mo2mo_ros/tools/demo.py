@@ -30,12 +30,12 @@ import numpy as np
 
 from mo2mo_msgs.action import Replay
 from mo2mo_msgs.srv import StartRecording, Translate
-from mo2mo_ros.client.console import (COUNTERPART, GraphClient, Progress, Trial,  # noqa: F401
-                                      console, counterparts, protocol, record_trials,
-                                      stop_request)
+from mo2mo_ros.client.console import (COUNTERPART, GoalInterrupted, GraphClient,  # noqa: F401
+                                      Progress, Trial, console, counterparts, finish_recording,
+                                      interrupts_held, protocol, record_trials)
 from mo2mo_ros.client.graph import CONFIG_DIR, Graph
 from mo2mo_ros.client.watch import LoopStalled
-from mo2mo_ros.core.bag import BagError, bag_is_complete, read_labels, read_motion
+from mo2mo_ros.core.bag import BagError, bag_cut_short, bag_is_complete, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import (AXES, AXIS_LABELS, EXPERT, FOLLOWER_MOTION, FOLLOWER_STATE,
                                    NON_EXPERT, VIRTUAL_LEADER_MOTION, profile_key)
@@ -108,22 +108,37 @@ def replay_translation(client: GraphClient, out: Path, generated: Path, redo: bo
                        result_file: str = 'replay_result.json') -> Path:
     name = 'replay_' + generated.name
     path = out / 'bags' / name
-    if path.exists() and not redo:
+    # kept only whole: a replay that did not end (Ctrl-C, a failure) left a bag cut short
+    if path.exists() and bag_is_complete(path, FOLLOWER_MOTION) and (out / result_file).exists() \
+            and not redo:
         log(f'replay: {path} exists, kept')
         return path
     if path.exists():
+        log(f'replay: {path}: ' + (bag_cut_short(path) or ('--redo' if redo else 'incomplete'))
+            + ': replaying again')
         shutil.rmtree(path)
-    started = client.call(client.start_recording, StartRecording.Request(
-        bag_name=name, skill='generated', task=read_labels(generated).get('task', ''), trial=-1))
+    with interrupts_held() as pending:   # a recording started is a recording owned
+        started = client.call(client.start_recording, StartRecording.Request(
+            bag_name=name, skill='generated', task=read_labels(generated).get('task', ''),
+            trial=-1))
     if not started.success:
         raise RuntimeError(f'recorder refused {name}: {started.message}')
+    if pending:
+        finish_recording(client, False)
+        raise KeyboardInterrupt(pending[0])
     progress = Progress('replay')
+    whole = False
     try:
         result = client.run_action(client.replay, Replay.Goal(trajectory_bag=str(generated)),
-                                   timeout=900, on_feedback=progress)
+                                   timeout=900, on_feedback=progress, what='replay',
+                                   say=progress.clearing(log))
+        whole = result.success
+    except GoalInterrupted as interrupted:
+        whole = interrupted.whole
+        raise
     finally:
         progress.close()
-        client.call(client.stop_recording, stop_request())
+        finish_recording(client, whole)
     if not result.success:
         raise RuntimeError(f'replay failed: {result.message}')
     log(f'replay: {result.message}')
@@ -426,7 +441,8 @@ def main(argv: list[str] | None = None) -> int:
             report = write_report(out, trials, generated, replay_bag, model, argv, unseen)
             timings['report'] = time.monotonic() - t
         except KeyboardInterrupt:
-            log('interrupted: finished steps are kept; run the same command to resume')
+            log('interrupted: finished steps are kept (a trial or replay cut short is labelled '
+                'so and done again); run the same command to resume')
             return 130
         except (RuntimeError, TimeoutError, LoopStalled, subprocess.CalledProcessError, BagError) as error:
             log(f'failed: {error}')

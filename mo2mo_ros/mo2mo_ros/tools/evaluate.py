@@ -96,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
-    from ..core.bag import find_bags, read_motion
+    from ..core.bag import cut_short_reason, find_bags, read_motion
     from ..core.gan.translate import Translator
     try:
         bags = []
@@ -109,7 +109,11 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError('give held-out bags with --bags or --split')
         motions = []
         for bag in dict.fromkeys(bags):
-            motions.append(read_motion(bag, topic=args.topic))
+            motion = read_motion(bag, topic=args.topic)
+            if why := cut_short_reason(motion.labels):   # its trial never ended
+                print(f'[evaluate] skipping {bag}: {why}', file=sys.stderr)
+                continue
+            motions.append(motion)
             motions[-1].labels['bag'] = Path(bag).name   # what a counterpart names its trial by
         experts = [m for m in motions if skill_of(m) == EXPERT]
         novices = [m for m in motions if skill_of(m) == NON_EXPERT]

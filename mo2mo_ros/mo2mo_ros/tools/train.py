@@ -44,10 +44,13 @@ def skill_of(motion: Motion) -> str | None:
 
 def load_demonstrations(bags, topic: str = LEADER_MOTION) -> dict[str, list[Motion]]:
     """{'expert': [...], 'non-expert': [...]} read with core.bag; unlabelled bags are reported."""
-    from ..core.bag import read_motion  # lazy: bag I/O is not needed to train from Motions
+    from ..core.bag import cut_short_reason, read_motion  # lazy: not needed to train from Motions
     found = {skill: [] for skill in SKILLS}
     for bag in bags:
         motion = read_motion(bag, topic=topic)
+        if why := cut_short_reason(motion.labels):   # its trial never ended: no demonstration
+            print(f'[train] skipping {bag}: {why}', file=sys.stderr)
+            continue
         skill = skill_of(motion)
         if skill is None:
             print(f'[train] skipping {bag}: custom_data skill={motion.labels.get("skill")!r} '

@@ -197,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
                     client.wait_ready(graph)
                     record_trials(client, trials, out / 'bags', redo=False)
     except KeyboardInterrupt:
-        log('interrupted: recorded bags are kept; run the same command to resume')
+        log('interrupted: recorded bags are kept (a trial cut short is labelled so and recorded '
+            'again); run the same command to resume')
         return 130
     except (RuntimeError, TimeoutError, LoopStalled) as error:
         log(f'failed: {error}')

@@ -1,11 +1,27 @@
 """mo2mo replay: the controller's ~/replay action (motion copy of a bag's leader trajectory),
-with a progress bar from its feedback; Ctrl-C cancels the goal."""
+with a progress bar from its feedback. Ctrl-C (or SIGTERM) cancels the goal and waits, saying
+so, for the controller to ease the follower out and both robots to rest; a --record bag of a
+replay that did not end is labelled cut short (complete: false); exit 130."""
 from __future__ import annotations
 
+import argparse
+import math
 from pathlib import Path
 
 from mo2mo_ros.cli.registry import CliError, Verb
 from mo2mo_ros.core.names import LEADER, motion_topic
+
+
+def finite_seconds(text: str) -> float:
+    """--ease-in: a finite duration >= 0 (0: the controller's); NaN, inf or < 0 refused."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(
+            f'{text} s: give a finite duration >= 0 (0: the controller\'s ease_in_duration)')
+    return value
 
 
 def add_arguments(parser) -> None:
@@ -13,8 +29,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--topic', default='', help='trajectory topic in the bag, relative: in '
                         "the controller's namespace (default: its trajectory_topic, "
                         f"{motion_topic(LEADER)})")
-    parser.add_argument('--ease-in', type=float, default=0.0, metavar='S',
-                        help='[s] move to the trajectory start (default: the controller\'s)')
+    parser.add_argument('--ease-in', type=finite_seconds, default=0.0, metavar='S',
+                        help='[s] move to the trajectory start, finite, >= 0 (default 0: the '
+                             "controller's ease_in_duration)")
     parser.add_argument('--record', metavar='NAME',
                         help="also record the replay into the recorder's bag NAME")
     parser.add_argument('--result-timeout', type=float, default=900.0, metavar='S',
@@ -26,47 +43,50 @@ def run(args) -> int:
     from mo2mo_msgs.srv import StartRecording
 
     from mo2mo_ros.cli.ros import session, wait_for, wait_status
-    from mo2mo_ros.client.console import Progress, stop_request
+    from mo2mo_ros.client.console import (GoalInterrupted, Progress, finish_recording,
+                                          interrupts_held)
     if not (args.bag / 'metadata.yaml').is_file():
         raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
     goal = Replay.Goal(trajectory_bag=str(args.bag.resolve()), topic=args.topic,
                        ease_in_duration=args.ease_in)
     with session(args, 'replay') as client:
         wait_status(args, client)
-        servers = [client.replay] + ([client.start_recording, client.stop_recording]
-                                     if args.record else [])
+        servers = [client.replay] + ([client.start_recording, client.stop_recording,
+                                      client.abandon_recording] if args.record else [])
         wait_for(args, client, *servers)
         if args.record:
-            started = client.call(client.start_recording, StartRecording.Request(
-                bag_name=args.record, skill='generated', task='', trial=-1))
+            with interrupts_held() as pending:   # a recording started is a recording owned
+                started = client.call(client.start_recording, StartRecording.Request(
+                    bag_name=args.record, skill='generated', task='', trial=-1))
             if not started.success:
                 raise CliError(f'recorder refused {args.record}: {started.message}')
+            if pending:
+                finish_recording(client, False, print)
+                raise KeyboardInterrupt(pending[0])
         progress = Progress(f'replay {args.bag.name}')
-        handle = None
+        whole = False
         try:
-            handle = client.watch.send_goal(client.replay, goal, args.timeout,
-                                            feedback_callback=progress)
-            if not handle.accepted:
-                raise CliError(f'replay of {args.bag} refused (is another replay running?)')
-            result = client.wait(handle.get_result_async(), args.result_timeout,
-                                 'replay result').result
+            result = client.run_action(
+                client.replay, goal, args.result_timeout, on_feedback=progress,
+                what=f'replay of {args.bag.name}', say=progress.clearing(print), goal_timeout=args.timeout,
+                refused=f'replay of {args.bag} refused (is another replay running, or the '
+                        'e-stop latched? mo2mo status)')
             progress.close()            # the bar's line is cleared before the result's
+            whole = result.success
             if result.success:
                 print(result.message)   # the duration, rms position and force errors; then the bag
-        except KeyboardInterrupt:
-            progress.close()
-            if handle is not None and handle.accepted:
-                client.wait(handle.cancel_goal_async(), args.timeout, 'cancel')
-                # the controller eases the follower out (lifts, rests), then ends the goal
-                ended = client.wait(handle.get_result_async(), args.result_timeout,
-                                    'replay result after the cancel').result
-                print(ended.message)
-            return 130
+        except GoalInterrupted as interrupted:
+            whole = interrupted.whole
+            raise
+        except RuntimeError as error:   # refused, a stall: one line
+            raise CliError((str(error).strip().splitlines() or [type(error).__name__])[0]) \
+                from None
         finally:
             progress.close()
             if args.record:
-                stopped = client.call(client.stop_recording, stop_request())
-                print(f'bag: {stopped.bag_path}')
+                stopped = finish_recording(client, whole, print)
+                if stopped is not None and whole:
+                    print(f'bag: {stopped.bag_path}')
     if not result.success:
         raise CliError(f'replay failed: {result.message}')
     return 0

@@ -1,5 +1,10 @@
 """mo2mo write: the operator writes one character with the leader (bilateral mode), as the
-demo records a trial; with --record the recorder takes it into a labelled bag."""
+demo records a trial; with --record the recorder takes it into a labelled bag.
+
+Ctrl-C (or SIGTERM) cancels the writing and waits, saying so, for the robots to come to rest;
+a bag of a writing that did not end is labelled cut short (complete: false), so that no reader
+takes it for a trial; exit 130. A refusal of the controller (an e-stop latched) or the operator
+is one line, exit 1."""
 from __future__ import annotations
 
 import time
@@ -50,11 +55,16 @@ def run(args) -> int:
         wait_status(args, client)
         servers = [client.set_mode, client.write]
         if args.record:
-            servers += [client.start_recording, client.stop_recording]
+            servers += [client.start_recording, client.stop_recording, client.abandon_recording]
         wait_for(args, client, *servers)
-        set_bilateral(client)
-        result, started, stopped = write_trial(client, trial, f'{args.character} ({args.skill}, '
-                                               f'seed {trial.seed})', bag, say=print)
+        try:
+            set_bilateral(client)
+            result, started, stopped = write_trial(
+                client, trial, f'{args.character} ({args.skill}, seed {trial.seed})', bag,
+                say=print)
+        except RuntimeError as error:   # the controller's or the operator's refusal, a stall
+            raise CliError((str(error).strip().splitlines() or [type(error).__name__])[0]) \
+                from None
     if started is not None:
         print(f'bag: {stopped.bag_path or started.bag_path}')
     return 0

@@ -232,6 +232,36 @@ def read_labels(bag_path) -> dict:
     return labels
 
 
+# --------------------------------------------------------------------------------------------
+# A bag cut short: the recording ended before its trial did
+# --------------------------------------------------------------------------------------------
+
+#: custom_data of a bag whose recording ended before its trial did (its client was interrupted
+#: and stopped it through the recorder's ~/abandon, or the recorder shut down before the ~/stop
+#: of a recording that ~/start began): `complete: "false"` and `interrupted: <why>`. A whole
+#: bag has neither. Such a bag is never a trial: bag_is_complete says False (a resumed
+#: transfer or demo records it again) and train / evaluate skip it, saying why.
+COMPLETE_LABEL = 'complete'
+INTERRUPTED_LABEL = 'interrupted'
+
+
+def cut_short_labels(why: str) -> dict[str, str]:
+    """The labels that mark a bag cut short (COMPLETE_LABEL), saying why."""
+    return {COMPLETE_LABEL: 'false', INTERRUPTED_LABEL: why or 'cut short'}
+
+
+def cut_short_reason(labels) -> str | None:
+    """Why a bag with these labels (its custom_data, or a Motion's labels) holds no whole trial,
+    or None for a whole one. Anything but no label or `complete: true` is cut short."""
+    labels = labels or {}
+    complete = labels.get(COMPLETE_LABEL)
+    why = str(labels.get(INTERRUPTED_LABEL) or '').strip()
+    if not why and (complete is None or str(complete).strip().lower() == 'true'):
+        return None
+    return (f'cut short ({why})' if why
+            else f'labelled {COMPLETE_LABEL}: {complete!s:.40} (not a whole trial)')
+
+
 def topic_names(bag_path) -> dict[str, str]:
     """{topic: type} from metadata.yaml."""
     return {t['topic_metadata']['name']: t['topic_metadata']['type']
