@@ -4,6 +4,7 @@
     python bench/bench_transfer.py --set position_frame=absolute residual_generator=position
     python bench/bench_transfer.py --characters 心 木 --epochs 10 --epochs-decay 5
     python bench/bench_transfer.py --oracle --no-model     # what a perfect shape correction reaches
+    python bench/bench_transfer.py --no-model --characters 手 人   # the references alone
 
 The `transfer` command's protocol (config/evaluation.yaml: train on the training characters,
 score on characters never trained with the nearest training expert copied as the no-model
@@ -13,6 +14,11 @@ tuning_characters by default, never its held-out ones (those judge the targets, 
 --seeds tuning (default) uses seeds of its own, neither the training nor the evaluation seeds of
 config/evaluation.yaml, so what is tuned here is judged by `transfer` on characters and trials
 never looked at.
+
+Every run also scores the ideal expert (scoring.IDEAL_EXPERT, IdealExpert below) as the ceiling
+row: the counterpart's task planned with the expert's systematic skill and every random skill
+term at zero. The floor of the gap closed is one random expert trial of the task, so the ideal
+expert closes more than 1 of the gap, and 1 means "as close as another expert trial".
 """
 from __future__ import annotations
 
@@ -33,8 +39,10 @@ from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: 
 from mo2mo_ros.core.gan.config import load_config, parse_overrides  # noqa: E402
 from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
-from mo2mo_ros.core.operator_model.planner import plan_counterpart, plan_writing  # noqa: E402
+from mo2mo_ros.core.operator_model.planner import (plan_counterpart, plan_writing,  # noqa: E402
+                                                   trial_task)
 from mo2mo_ros.core.operator_model.profiles import find_character, load_profiles  # noqa: E402
+from mo2mo_ros.tools.scoring import IDEAL_EXPERT  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
                                       epochs_for, floor_for, format_paired_report, format_report,
                                       load_evaluation_config, score_trials, skill_cards,
@@ -42,12 +50,25 @@ from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # n
 
 TUNING_SEEDS = {'expert': [7001, 7002], 'non_expert': [7101, 7102]}
 #: The non-expert's shape errors that are the same in every trial (config/operator_profiles.yaml),
-#: and those of its trial-to-trial variation
+#: and those of its trial-to-trial variation that are skill (operator_model.TrialTask: how
+#: consistently a writer proportions and slants a character is skill)
 SYSTEMATIC_SHAPE = ('width_factor', 'height_factor', 'slant', 'harai_length_factor',
                     'hane_length_factor')
-RANDOM_SHAPE = ('jitter', 'scale_cv', 'trial_offset_m', 'trial_aspect_cv', 'trial_slant_sd')
+RANDOM_SHAPE = ('jitter', 'trial_aspect_cv', 'trial_slant_sd')
+#: The shape keys whose draws TrialTask defines as task (the trial's scale and placement): an
+#: oracle or reference that changed them would write another task than the trial's counterpart
+TASK_SHAPE = ('scale_cv', 'trial_offset_m')
 ORACLE_SYSTEMATIC = 'oracle: systematic shape corrected'
 ORACLE_BOTH = 'oracle: ... and as consistent as the expert'
+#: Every random skill term of a profile, {section: {key: its value when the term is off}}: shape
+#: jitter, trial aspect and slant, pace variation and unevenness, pressure noise and trial
+#: level, tremor, and the hover pause's spread (its range shrunk to its middle, in
+#: ideal_expert_profile). The task terms (TASK_SHAPE) are not among them: a counterpart takes
+#: those from the trial it writes.
+RANDOM_SKILL = {'shape': {'jitter': 0.0, 'trial_aspect_cv': 0.0, 'trial_slant_sd': 0.0},
+                'pace': {'trial_pace_cv': 0.0, 'unevenness_cv': 0.0},
+                'pressure': {'noise_n': 0.0, 'trial_level_cv': 0.0},
+                'tremor': {'amplitude_m': 0.0, 'force_amplitude_n': 0.0}}
 
 
 def trials(character: str, profile: str, seeds) -> list:
@@ -80,9 +101,17 @@ class ShapeOracle:
     """Not a translator but a bound on one: the same non-expert trial (character, seed, so the
     same random draws) planned again with the expert's values of some shape keys. With
     SYSTEMATIC_SHAPE it is a translation that corrects every systematic error of the shape
-    perfectly and takes the rest, this trial's own placement, size and jitter, from the input."""
+    perfectly and takes the rest, this trial's own placement, size and jitter, from the input;
+    with RANDOM_SHAPE too, its trial-to-trial jitter, aspect and slant are the expert's. The task
+    (TrialTask: the trial's scale and placement, TASK_SHAPE) is always the input's: a key of
+    TASK_SHAPE is refused, since the oracle would then write another task than the counterpart
+    it is scored against."""
 
     def __init__(self, keys):
+        task = [k for k in keys if k in TASK_SHAPE]
+        if task:
+            raise ValueError(f'ShapeOracle keys {task} are task (operator_model.TrialTask: the '
+                             "trial's scale and placement), not skill: leave them out of keys")
         profiles = load_profiles()
         novice, expert = profiles['non_expert'], profiles['expert']
         self.profile = dataclasses.replace(
@@ -92,6 +121,37 @@ class ShapeOracle:
         plan = plan_writing(motion.labels['task'], self.profile, seed=int(motion.labels['trial']),
                             origin=DEMO_ORIGIN, size=DEMO_SIZE, rest=DEMO_REST)
         return recorded_like(plan)
+
+
+def ideal_expert_profile(expert=None):
+    """The expert's profile (config/operator_profiles.yaml's 'expert', or `expert`) with every
+    random skill term off (RANDOM_SKILL; the hover pause its range's middle): its systematic
+    skill only. Planned as a counterpart (plan_writing's `task`), it writes the same trial
+    whatever its jitter seed."""
+    expert = load_profiles()['expert'] if expert is None else expert
+    sections = {section: {**getattr(expert, section), **values}
+                for section, values in RANDOM_SKILL.items()}
+    low, high = expert.pace['hover_pause_s']
+    sections['pace']['hover_pause_s'] = [(low + high) / 2] * 2
+    return dataclasses.replace(expert, **sections)
+
+
+class IdealExpert:
+    """The ceiling reference (scoring.IDEAL_EXPERT), not a translator: the counterpart's task
+    of the input trial (trial_task of its character and seed: scale and placement) planned with
+    ideal_expert_profile, recorded-like. It reads only the input's labels (task, trial)."""
+
+    def __init__(self, trial_profile: str = 'non_expert', jitter_seed: int = 1):
+        self.profile = ideal_expert_profile()
+        self.trial_profile, self.jitter_seed = trial_profile, jitter_seed
+
+    def plan(self, character: str, seed: int):
+        task = trial_task(character, self.trial_profile, seed, DEMO_SIZE)
+        return plan_writing(character, self.profile, self.jitter_seed, origin=DEMO_ORIGIN,
+                            size=DEMO_SIZE, rest=DEMO_REST, task=task)
+
+    def translate(self, motion):
+        return recorded_like(self.plan(motion.labels['task'], int(motion.labels['trial'])))
 
 
 def main(argv=None) -> int:
@@ -133,6 +193,7 @@ def main(argv=None) -> int:
     if args.oracle:
         translators[ORACLE_SYSTEMATIC] = ShapeOracle(SYSTEMATIC_SHAPE)
         translators[ORACLE_BOTH] = ShapeOracle(SYSTEMATIC_SHAPE + RANDOM_SHAPE)
+    translators[IDEAL_EXPERT] = IdealExpert()   # the ceiling row
     per_character, paired, recorded = {}, {}, {}
     for character in [find_character(c).name for c in training] + held:
         novices = trials(character, 'non_expert', seeds['non_expert'])

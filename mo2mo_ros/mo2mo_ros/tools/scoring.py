@@ -117,9 +117,25 @@ GENERATED, COPIED, UPPER = 'generated', 'copied expert', 'trained on it'
 ANOTHER_EXPERT = 'another expert trial'
 #: The floor of the paired metric: the second counterpart (another jitter seed) aligned onto the
 #: input's timeline as the translations are (a translation that keeps the input's timeline
-#: and wrote what an expert writes of this task could reach it), and as it was written.
+#: and wrote what an expert writes of this task could reach it), and as it was written. It is
+#: ONE random expert trial of the task, not the best one: a share of the gap of 1 means "as close
+#: as another expert trial", and an expert's ideal trial of the task (IDEAL_EXPERT) goes past it.
 FLOOR = 'second counterpart'
 FLOOR_AS_WRITTEN = 'second counterpart, as written'
+#: The ceiling reference (a construction, not a translator): the counterpart's task planned with
+#: the expert's systematic skill and every random skill term at zero (bench_transfer's
+#: ideal_expert_profile). Its gap closed is above 1 where the floor is an ordinary expert trial.
+IDEAL_EXPERT = 'ideal expert (ceiling)'
+#: What a gap share means, said where it is defined and printed (gap_closed, the paired report).
+FLOOR_MEANING = ('the floor is one random second counterpart (another expert trial of this task, '
+                 'another jitter seed), so a share of 1 means "as close as another expert trial", '
+                 'not the best an expert can do: an ideal expert trial of the task closes more '
+                 'than 1')
+#: The headline share (held_out_gap) and its interval (gap_interval) are this one quotient.
+GAP_DEFINITION = ('gap closed (the held-out headline) = (1 - mean r) / (1 - mean floor), r and the '
+                  'floor each the mean over the held-out characters of the per-character ratio: '
+                  'the share of the mean gap, not the mean of the per-character shares (one '
+                  'character whose floor is near 1 would swing that mean without bound)')
 
 
 def load_evaluation_config(path: str | Path | None = None) -> dict:
@@ -270,7 +286,12 @@ def floor_for(config) -> str:
 def gap_closed(ratio: float, floor: float) -> float:
     """Share of the gap between the non-expert (ratio 1) and the floor that a ratio closes,
     (1 - ratio) / (1 - floor): 1 at the floor, 0 at the non-expert, < 0 farther than it; NaN
-    where the floor is not below 1 (no gap to close)."""
+    where the floor is not below 1 (no gap to close: summarise_paired counts such a character as
+    failing the each-character target, never drops it).
+
+    The floor is one random second counterpart (another expert trial of the same task), not the
+    best trial an expert could write: a share of 1 means "as close as another expert trial", and
+    more than 1 is reachable (an ideal expert of the task, IDEAL_EXPERT, closes more)."""
     return (1 - ratio) / (1 - floor) if floor < 1 else float('nan')
 
 
@@ -283,8 +304,9 @@ def gap_interval(characters: dict, names, floor: str, minus: str | None = None,
     """{name: {axis: (low, high)}}: the central `level` interval of each candidate's mean gap
     closed over bootstrap resamples of the characters (summarise's {character: {candidate:
     {'mean': ratios}}}; INTERVAL_DRAWS resamples with replacement, seeded by INTERVAL_SEED, the
-    same resamples for every candidate). Each resample's gap is held_out_gap's: from its mean
-    ratio and mean floor. `minus`: the interval of each name's gap minus that candidate's, on the
+    same resamples for every candidate). Each resample's gap is held_out_gap's (GAP_DEFINITION):
+    (1 - mean r) / (1 - mean floor) over the resampled characters, never a mean of per-character
+    shares, so the interval is the headline's. `minus`: the interval of each name's gap minus that candidate's, on the
     same resamples (paired: what the characters share cancels), so two translations scored on the
     same trials are told apart. With one trial on each of ten characters a difference smaller than
     this is not told from the characters drawn. Only the characters holding the floor count, and
@@ -317,16 +339,29 @@ def gap_interval(characters: dict, names, floor: str, minus: str | None = None,
 
 def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOOR) -> dict:
     """summarise() of the paired tables, with 'gap_closed': {character: {candidate: {axis:
-    share}}} from each character's mean ratios and FLOOR's, 'held_out_gap' from the
-    held-out means, 'held_out_gap_interval' its bootstrap interval (gap_interval); verdict
-    against TARGET_GAP_MEAN / TARGET_GAP_EACH, worst character and trial per axis. `floor`:
-    FLOOR for translations on the input's timeline, FLOOR_AS_WRITTEN for those on the expert's
-    (GanConfig.timeline), whose length is the expert's: DTW distance sums along the path, so a
-    floor of the input's length would flatter them."""
+    share}}} from each character's mean ratios and FLOOR's (NaN where the floor is not below 1),
+    'held_out_gap' the headline share of each candidate (GAP_DEFINITION: (1 - mean r) / (1 -
+    mean floor) over the held-out characters), 'held_out_gap_of_shares' the mean of the finite
+    per-character shares beside it (for comparison, not the headline; 'held_out_no_gap' names
+    the characters left out of it), 'held_out_gap_interval' the headline's bootstrap interval
+    (gap_interval, the same quotient on each resample), 'held_out_ceiling_share' with an
+    IDEAL_EXPERT candidate: (1 - mean r) / (1 - mean r of the ideal expert), the share of the
+    ceiling reached. A share of 1 is the floor's: one random expert trial of the task, not the
+    best (FLOOR_MEANING).
+
+    Verdict against TARGET_GAP_MEAN / TARGET_GAP_EACH with the worst character and trial per
+    axis and 'failing' {axis: [held-out characters]}: below TARGET_GAP_EACH, or with no gap to
+    close (floor >= 1: counted as failing, never dropped), or held out but with no paired trial
+    scored ('held_out_unscored'). `floor`: FLOOR for translations on the input's timeline,
+    FLOOR_AS_WRITTEN for those on the expert's (GanConfig.timeline), whose length is the
+    expert's: DTW distance sums along the path, so a floor of the input's length would flatter
+    them."""
     summary = summarise({c: t for c, t in per_character.items() if t}, held_out)
     summary.pop('verdict')
     summary['targets'] = {'gap_mean': TARGET_GAP_MEAN, 'gap_each': TARGET_GAP_EACH}
     summary['floor'] = floor
+    summary['gap_definition'] = GAP_DEFINITION
+    summary['floor_meaning'] = FLOOR_MEANING
 
     def gaps(ratios: dict) -> dict:
         if floor not in ratios:
@@ -336,16 +371,34 @@ def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOO
     summary['gap_closed'] = {c: gaps({n: v['mean'] for n, v in r.items() if n != 'distances'})
                              for c, r in summary['characters'].items()}
     held = summary['held_out']
-    # each candidate's mean gap: its mean ratio and the floor's over the characters it has
-    summary['held_out_gap'] = {}
+    unscored = summary['held_out_unscored'] = [c for c in dict.fromkeys(held_out)
+                                               if c not in held]
+    # each candidate's headline gap (GAP_DEFINITION): its mean ratio and the floor's over the
+    # characters it has, and beside it the mean of its finite per-character shares
+    summary['held_out_gap'], summary['held_out_gap_of_shares'] = {}, {}
+    summary['held_out_no_gap'] = {}
+    mean_r = {}
     for name in summary['held_out_mean']:
         having = [c for c in held if name in summary['characters'][c]
                   and floor in summary['characters'][c]]
         if name in (FLOOR, FLOOR_AS_WRITTEN) or not having:
             continue
+        mean_r[name] = {a: float(np.mean([summary['characters'][c][name]['mean'][a]
+                                          for c in having])) for a in AXES}
         summary['held_out_gap'][name] = {a: gap_closed(
-            np.mean([summary['characters'][c][name]['mean'][a] for c in having]),
+            mean_r[name][a],
             np.mean([summary['characters'][c][floor]['mean'][a] for c in having])) for a in AXES}
+        shares = {a: [summary['gap_closed'][c][name][a] for c in having] for a in AXES}
+        summary['held_out_gap_of_shares'][name] = {
+            a: float(np.mean([v for v in shares[a] if not np.isnan(v)]))
+            if any(not np.isnan(v) for v in shares[a]) else float('nan') for a in AXES}
+        summary['held_out_no_gap'][name] = {a: [c for c, v in zip(having, shares[a])
+                                                if np.isnan(v)] for a in AXES}
+    if IDEAL_EXPERT in mean_r:
+        ceiling = mean_r[IDEAL_EXPERT]
+        summary['held_out_ceiling_share'] = {
+            name: {a: (1 - r[a]) / (1 - ceiling[a]) if ceiling[a] < 1 else float('nan')
+                   for a in AXES} for name, r in mean_r.items() if name != IDEAL_EXPERT}
     summary['held_out_gap_interval'] = gap_interval(
         {c: summary['characters'][c] for c in held}, summary['held_out_gap'], floor)
     training = [c for c in summary['characters'] if c not in held]
@@ -357,21 +410,28 @@ def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOO
                                                 'of': len(training) * len(AXES)}
     verdict = {}
     if GENERATED in summary['held_out_gap'] and held:
-        worst = {}
-        def share(c, a):   # a character with no gap to close on an axis is not the worst
-            value = summary['gap_closed'][c][GENERATED][a]
-            return float('inf') if np.isnan(value) else value
+        judged = held + unscored
+
+        def share(c, a):
+            """The character's share, -inf where it has none (floor >= 1, no floor or no
+            generated, not scored): such a character fails the target, it is never dropped."""
+            value = summary['gap_closed'].get(c, {}).get(GENERATED, {}).get(a, float('nan'))
+            return float('-inf') if np.isnan(value) else value
+        worst, failing = {}, {}
         for a in AXES:
-            character = min(held, key=lambda c: share(c, a))
-            trial = max((t for c in held for t in per_character[c]),
-                        key=lambda t: t['ratios'][GENERATED][a])
+            character = min(judged, key=lambda c: share(c, a))
+            scored = [t for c in held for t in per_character[c] if GENERATED in t['ratios']]
+            trial = max(scored, key=lambda t: t['ratios'][GENERATED][a])
+            value = share(character, a)
             worst[a] = {'character': character,
-                        'gap_closed': summary['gap_closed'][character][GENERATED][a],
+                        'gap_closed': value if np.isfinite(value) else float('nan'),
+                        'why': _why_failing(summary, character, a),
                         'trial': trial['non_expert'], 'ratio': trial['ratios'][GENERATED][a]}
+            failing[a] = [c for c in judged if share(c, a) < TARGET_GAP_EACH]
         mean = summary['held_out_gap'][GENERATED]
         verdict = {'mean_ok': all(v >= TARGET_GAP_MEAN for v in mean.values()),
-                   'each_ok': all(w['gap_closed'] >= TARGET_GAP_EACH for w in worst.values()),
-                   'worst': worst}
+                   'each_ok': not any(failing.values()),
+                   'worst': worst, 'failing': failing, 'judged': len(judged)}
     summary['verdict'] = verdict
     return summary
 
@@ -430,7 +490,10 @@ def format_report(summary: dict, training: list[str], title: str = 'Transfer') -
 
 
 def format_paired_report(summary: dict) -> str:
-    """The paired section of the report (summarise_paired's summary)."""
+    """The paired section of the report (summarise_paired's summary). It says how the headline
+    share is defined (GAP_DEFINITION) and what a share of 1 means (FLOOR_MEANING), and its
+    per-character table keeps every character: one with no gap to close on an axis shows
+    'no gap' there, a held-out one with no paired trial a row of '-'."""
     def cell(value):
         return '-' if value is None or np.isnan(value) else f'{value:.2f}'
 
@@ -438,7 +501,10 @@ def format_paired_report(summary: dict) -> str:
         return f'| {label} | ' + ' | '.join(cell(values[a]) for a in AXES) + ' |'
     axes = ' | '.join(AXIS_LABELS[a] for a in AXES)
     held, characters = summary['held_out'], summary['characters']
+    unscored = summary.get('held_out_unscored', [])
+    floor = summary.get('floor', FLOOR)
     count = len(held)
+    ceiling = summary.get('held_out_ceiling_share', {})
     lines = ['## Paired reference: every candidate against the counterpart', '',
              'The counterpart is the expert writing this very trial\'s task (its placement and '
              'size, operator_model.TrialTask) with its own skill and jitter. r = d(candidate, '
@@ -446,14 +512,26 @@ def format_paired_report(summary: dict) -> str:
              'per character, then the mean over characters); the floor is the second '
              'counterpart (another jitter seed), ' + (
                  'as written (the translation runs on the expert\'s timeline)'
-                 if summary.get('floor') == FLOOR_AS_WRITTEN else
+                 if floor == FLOOR_AS_WRITTEN else
                  'on the input\'s timeline, as translations are') +
-             '; gap closed = (1 - r) / (1 - floor).', '',
-             f'### Mean over {count} held-out characters', '', f'| | {axes} |',
+             '; per character, gap closed = (1 - r) / (1 - floor).', '',
+             f'How to read it: {GAP_DEFINITION}; its {INTERVAL_LEVEL:.0%} interval resamples '
+             'the characters (bootstrap) and takes the same quotient on each resample '
+             '(scoring.gap_interval). The mean of the per-character shares is printed beside it '
+             f'for comparison only. Note: {FLOOR_MEANING}.'
+             + (f' The {IDEAL_EXPERT} row is that ideal trial (the counterpart\'s task, the '
+                'expert\'s systematic skill, every random skill term at zero); share of the '
+                'ceiling = (1 - mean r) / (1 - mean r of the ideal expert).' if ceiling else '')
+             + f' A held-out character with no gap to close on an axis (floor >= 1), or with no '
+             f'paired trial, counts as failing the each-character target (below '
+             f'{TARGET_GAP_EACH}), never dropped.', '',
+             f'### Mean over {count} held-out characters'
+             + (f' ({len(unscored)} more held out with no paired trial: {" ".join(unscored)})'
+                if unscored else ''), '', f'| | {axes} |',
              '|---|' + '---|' * len(AXES)]
     for name, ratios in summary['held_out_mean'].items():
         having = sum(name in characters[c] for c in held)
-        label = (f'r, {name}' + (' (floor)' if name == summary.get('floor', FLOOR) else '')
+        label = (f'r, {name}' + (' (floor)' if name == floor else '')
                  + (f' ({having} of {count})' if having != count else ''))
         lines.append(row(label, ratios))
     for name, gaps in summary['held_out_gap'].items():
@@ -464,31 +542,77 @@ def format_paired_report(summary: dict) -> str:
         lines.append(f'| gap closed, generated: {INTERVAL_LEVEL:.0%} interval over the characters '
                      '(bootstrap) | ' + ' | '.join(f'{cell(interval[a][0])} to {cell(interval[a][1])}'
                                                   for a in AXES) + ' |')
+    shares = summary.get('held_out_gap_of_shares', {}).get(GENERATED)
+    if shares and count > 1:
+        left_out = summary.get('held_out_no_gap', {}).get(GENERATED, {})
+        note = ', '.join(f'{AXIS_LABELS[a]} {len(left_out[a])}' for a in AXES if left_out.get(a))
+        lines.append(row('generated: mean of the per-character shares (not the headline'
+                         + (f'; without the characters with no gap: {note}' if note else '')
+                         + ')', shares))
+    for name, values in ceiling.items():
+        lines.append(row(f'**share of the ceiling, {name}**' if name == GENERATED
+                         else f'share of the ceiling, {name}', values))
     verdict = summary.get('verdict') or {}
     if verdict:
         worst = verdict['worst']
         lines.append('| worst held-out character (gap closed, generated) | ' + ' | '.join(
-            f"{cell(worst[a]['gap_closed'])} {worst[a]['character']}" for a in AXES) + ' |')
+            f"{cell(worst[a]['gap_closed']) if worst[a].get('why') is None else worst[a]['why']}"
+            f" {worst[a]['character']}" for a in AXES) + ' |')
         lines.append('| worst held-out trial (r, generated) | ' + ' | '.join(
             f"{cell(worst[a]['ratio'])} `{worst[a]['trial']}`" for a in AXES) + ' |')
     lines += ['', '### Generated, per character: r | gap closed', '',
               f'| character | {axes} | gap: {axes} |', '|---|' + '---|' * (2 * len(AXES))]
-    for character, result in characters.items():
-        if GENERATED not in result:
-            continue
-        mark = '' if character in held else ' (training character, fresh seeds)'
-        gap = summary['gap_closed'].get(character, {}).get(GENERATED) or dict.fromkeys(AXES)
-        lines.append(row(f'{character}{mark}', result[GENERATED]['mean'])
-                     + ' ' + ' | '.join(cell(gap[a]) for a in AXES) + ' |')
+    blank, no_gap = dict.fromkeys(AXES), False
+    for character in list(characters) + unscored:
+        result = characters.get(character, {})
+        mark = '' if character in held + unscored else ' (training character, fresh seeds)'
+        if character in unscored:
+            mark += ' (held out, no paired trial scored)'
+        elif GENERATED not in result:
+            mark += ' (no generated candidate)'
+        gap = summary['gap_closed'].get(character, {}).get(GENERATED) or blank
+        gap_cells = ['no gap' if gap[a] is not None and np.isnan(gap[a]) else cell(gap[a])
+                     for a in AXES]
+        no_gap = no_gap or 'no gap' in gap_cells
+        lines.append(row(f'{character}{mark}', result.get(GENERATED, {}).get('mean') or blank)
+                     + ' ' + ' | '.join(gap_cells) + ' |')
     lines.append('')
+    if no_gap:
+        lines += ['no gap: on that axis the floor is no closer to the counterpart than the '
+                  'non-expert (floor >= 1), so the share is undefined; a held-out character '
+                  'counts as failing there.', '']
     if verdict:
+        failing = verdict.get('failing', {})
+        detail = ''
+        if failing:
+            detail = (f" (failing, of {verdict.get('judged', count)}: "
+                      + ', '.join(f'{AXIS_LABELS[a]} {len(failing[a])}' for a in AXES))
+            named = [f"{AXIS_LABELS[a]} {c} ({why})" for a in AXES for c in failing[a]
+                     if c not in unscored for why in [_why_failing(summary, c, a)] if why]
+            named += [f'{c} (not scored, every axis)' for c in unscored]
+            detail += ('; counted as failing without a share: ' + ', '.join(named)
+                       if named else '') + ')'
         lines.append(f"Targets (generated, paired): gap closed >= {TARGET_GAP_MEAN} on every "
                      f"axis of the held-out mean: {'met' if verdict['mean_ok'] else 'not met'}; "
                      f"no held-out character below {TARGET_GAP_EACH}: "
-                     f"{'met' if verdict['each_ok'] else 'not met'}.")
+                     f"{'met' if verdict['each_ok'] else 'not met'}{detail}.")
     closer = summary.get('training_closer_than_copy')
     if closer:
         lines.append(f"Training characters, fresh seeds: the model closer to the counterpart "
                      f"than the copied training expert on {closer['closer']} of {closer['of']} "
                      f"character-axes (target: all).")
     return '\n'.join(lines) + '\n'
+
+
+def _why_failing(summary: dict, character: str, axis: str) -> str | None:
+    """Why a held-out character has no share of the gap on `axis`, so counts as failing (None:
+    it has one): not scored, no floor, not translated, or its floor >= 1 (no gap to close)."""
+    if character in summary.get('held_out_unscored', []):
+        return 'not scored'
+    result = summary['characters'][character]
+    if summary.get('floor', FLOOR) not in result:
+        return 'no floor'
+    if GENERATED not in result:
+        return 'not translated'
+    value = summary['gap_closed'][character][GENERATED][axis]
+    return 'floor >= 1' if np.isnan(value) else None

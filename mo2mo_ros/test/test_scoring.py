@@ -1,0 +1,156 @@
+"""The paired scoring mended (issue 28, "What to build" 5): a character with no gap to close fails
+the each-character target instead of dropping out of it; the headline share's definition is said
+in the report, with the mean of the per-character shares beside it and the interval the
+headline's; the bench's shape oracle keeps every task term of the trial (operator_model
+.TrialTask); a share of 1 is said to be one random expert trial's, with the ideal expert as the
+ceiling. ROS-free: synthetic ratio tables, and the planner's task draws."""
+import math
+from pathlib import Path
+import sys
+
+import numpy as np
+import pytest
+
+from mo2mo_ros.core.names import AXES
+from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
+from mo2mo_ros.core.operator_model.profiles import load_profiles
+from mo2mo_ros.tools.scoring import (BASELINE, FLOOR, GENERATED, IDEAL_EXPERT,
+                                     format_paired_report, gap_closed, gap_interval,
+                                     summarise_paired)
+
+BENCH = Path(__file__).resolve().parents[2] / 'bench'
+
+
+def table(ratios: dict, novice: str = 'n') -> dict:
+    """A paired table of one trial: {candidate: a ratio on every axis, or {axis: ratio}}, the
+    non-expert at distance 1 (so the mean table's ratios are these values)."""
+    per_axis = {name: (dict(value) if isinstance(value, dict) else dict.fromkeys(AXES, value))
+                for name, value in ratios.items()}
+    return {'distances': {BASELINE: dict.fromkeys(AXES, 1.0), **per_axis},
+            'ratios': per_axis, 'non_expert': novice}
+
+
+def characters(count: int, **ratios) -> dict:
+    return {f'c{k}': [table(ratios, f'c{k}#1')] for k in range(count)}
+
+
+def test_a_character_whose_floor_is_not_below_one_fails_instead_of_dropping_out():
+    """Defect 1: the floor >= 1 on x gives that character a NaN share; the worst-character
+    verdict treated NaN as +inf, so "no character below 0.3" was met with it in the set."""
+    per_character = characters(4, **{FLOOR: 0.5, GENERATED: 0.6})        # each closes 0.8
+    per_character['bad'] = [table({FLOOR: {**dict.fromkeys(AXES, 0.5), 'x': 1.2},
+                                   GENERATED: 0.6}, 'bad#1')]
+    summary = summarise_paired(per_character, held_out=list(per_character))
+    assert math.isnan(summary['gap_closed']['bad'][GENERATED]['x'])      # undefined, as before
+    verdict = summary['verdict']
+    assert not verdict['each_ok']
+    assert verdict['failing']['x'] == ['bad'] and verdict['failing']['y'] == []
+    worst = verdict['worst']['x']
+    assert worst['character'] == 'bad' and worst['why'] == 'floor >= 1'
+    assert math.isnan(worst['gap_closed'])
+    assert verdict['worst']['y']['gap_closed'] == pytest.approx(0.8)
+    report = format_paired_report(summary)
+    assert 'no held-out character below 0.3: not met' in report
+    assert 'x bad (floor >= 1)' in report and '| floor >= 1 bad |' in report
+    # the per-character table keeps it, with 'no gap' where its share is undefined
+    assert '| bad | 0.60 |' in report and '| no gap | 0.80 |' in report
+    # a held-out character with no paired trial at all fails too, and keeps its row
+    missing = summarise_paired(characters(3, **{FLOOR: 0.5, GENERATED: 0.6}),
+                               held_out=['c0', 'c1', 'c2', 'gone'])
+    assert missing['held_out_unscored'] == ['gone'] and not missing['verdict']['each_ok']
+    assert all(missing['verdict']['failing'][a] == ['gone'] for a in AXES)
+    assert '| gone (held out, no paired trial scored) | - |' in format_paired_report(missing)
+    # and with every floor below 1 and every share >= 0.3, the target is met
+    good = summarise_paired(characters(3, **{FLOOR: 0.5, GENERATED: 0.6}), ['c0', 'c1', 'c2'])
+    assert good['verdict']['each_ok'] and good['verdict']['mean_ok']
+
+
+def test_the_headline_share_is_defined_in_the_report_and_its_interval_is_the_same_quotient():
+    """Defect 2: the headline is (1 - mean r) / (1 - mean floor) over the characters; the
+    report says so, prints the mean of the per-character shares beside it, and the bootstrap
+    interval is of the headline's quotient, not of that mean."""
+    per_character = characters(9, **{FLOOR: 0.5, GENERATED: 0.75})       # each closes 0.5
+    per_character['near'] = [table({FLOOR: 0.95, GENERATED: 0.5}, 'near#1')]   # closes 10
+    summary = summarise_paired(per_character, held_out=list(per_character))
+    headline = summary['held_out_gap'][GENERATED]['x']
+    assert headline == pytest.approx((1 - 0.725) / (1 - 0.545))         # 0.60
+    shares = summary['held_out_gap_of_shares'][GENERATED]['x']
+    assert shares == pytest.approx((9 * 0.5 + 10) / 10)                  # 1.45
+    low, high = summary['held_out_gap_interval'][GENERATED]['x']
+    assert low <= headline <= high and high < shares
+    assert summary['gap_definition'].startswith('gap closed (the held-out headline) = '
+                                                '(1 - mean r) / (1 - mean floor)')
+    report = format_paired_report(summary)
+    assert '(1 - mean r) / (1 - mean floor)' in report
+    assert 'not the mean of the per-character shares' in report
+    assert '| generated: mean of the per-character shares (not the headline) | 1.45 |' in report
+    assert '| **gap closed, generated** | 0.60 |' in report
+    # the interval is computed from the same table by gap_interval (the headline's quotient)
+    assert gap_interval({c: summary['characters'][c] for c in per_character}, [GENERATED],
+                        FLOOR)[GENERATED]['x'] == (low, high)
+
+
+@pytest.fixture(scope='module')
+def bench_transfer():
+    sys.path.insert(0, str(BENCH))
+    try:
+        import bench_transfer
+    finally:
+        sys.path.remove(str(BENCH))
+    return bench_transfer
+
+
+@pytest.mark.parametrize('character, seed', [('ei', 7101), ('u624b', 7102), ('ju', 9101)])
+def test_the_shape_oracle_keeps_every_task_term_of_the_trial(bench_transfer, character, seed):
+    """Defect 3: the both-oracle took the expert's scale_cv and trial_offset_m, which TrialTask
+    defines as task: its scale and placement were not the trial's, so it wrote another task
+    than the counterpart it is scored against. Now it keeps them, and refuses them as keys."""
+    size = bench_transfer.DEMO_SIZE
+    own = trial_task(character, 'non_expert', seed, size)
+    novice = load_profiles()['non_expert'].shape
+    for keys in (bench_transfer.SYSTEMATIC_SHAPE,
+                 bench_transfer.SYSTEMATIC_SHAPE + bench_transfer.RANDOM_SHAPE):
+        oracle = bench_transfer.ShapeOracle(keys)
+        assert trial_task(character, oracle.profile, seed, size) == own, keys
+        assert all(oracle.profile.shape[k] == novice[k] for k in ('scale_cv', 'trial_offset_m'))
+    assert set(bench_transfer.TASK_SHAPE) == {'scale_cv', 'trial_offset_m'}
+    both = bench_transfer.ShapeOracle(bench_transfer.SYSTEMATIC_SHAPE + bench_transfer.RANDOM_SHAPE)
+    expert = load_profiles()['expert'].shape
+    assert all(both.profile.shape[k] == expert[k] for k in bench_transfer.RANDOM_SHAPE)
+    with pytest.raises(ValueError, match='scale_cv.*task'):
+        bench_transfer.ShapeOracle(bench_transfer.SYSTEMATIC_SHAPE + ('scale_cv',))
+
+
+def test_a_share_of_one_is_said_to_be_another_expert_trial_and_the_ideal_expert_is_the_ceiling(
+        bench_transfer):
+    """Defect 5: the floor is one random second counterpart, so a share of 1 is "as close as
+    another expert trial", not the best. Said in gap_closed and in the report; the bench's
+    ideal expert (the counterpart's task, the expert's systematic skill, every random skill term
+    off) is the ceiling row, with the share of the ceiling reached."""
+    assert 'as close as another expert trial' in gap_closed.__doc__
+    summary = summarise_paired(characters(3, **{FLOOR: 0.5, GENERATED: 0.75, IDEAL_EXPERT: 0.25}),
+                               ['c0', 'c1', 'c2'])
+    assert summary['held_out_gap'][IDEAL_EXPERT]['x'] == pytest.approx(1.5)   # past the floor
+    assert summary['held_out_ceiling_share'][GENERATED]['x'] == pytest.approx(1 / 3)
+    report = format_paired_report(summary)
+    assert 'a share of 1 means "as close as another expert trial"' in report
+    assert f'| gap closed, {IDEAL_EXPERT} | 1.50 |' in report
+    assert '| **share of the ceiling, generated** | 0.33 |' in report
+
+    # the construction: every random skill term off, the systematic skill and the task kept
+    ideal = bench_transfer.ideal_expert_profile()
+    expert = load_profiles()['expert']
+    for section, values in bench_transfer.RANDOM_SKILL.items():
+        assert all(getattr(ideal, section)[k] == 0.0 for k in values), section
+    for key in bench_transfer.SYSTEMATIC_SHAPE:
+        assert ideal.shape[key] == expert.shape[key]
+    assert ideal.impedance == expert.impedance and ideal.endings == expert.endings
+    reference = bench_transfer.IdealExpert(jitter_seed=1).plan('ju', 7101)
+    other = bench_transfer.IdealExpert(jitter_seed=5).plan('ju', 7101)
+    np.testing.assert_array_equal(reference.position, other.position)   # no random term left
+    np.testing.assert_array_equal(reference.press_force, other.press_force)
+    assert reference.counterpart_of == trial_task('ju', 'non_expert', 7101, bench_transfer.DEMO_SIZE)
+    counterpart = plan_writing('ju', 'expert', 1, origin=bench_transfer.DEMO_ORIGIN,
+                               size=bench_transfer.DEMO_SIZE, rest=bench_transfer.DEMO_REST,
+                               task=reference.counterpart_of)
+    assert not np.array_equal(counterpart.position, reference.position)  # jitter: the expert's
