@@ -23,6 +23,13 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
+from mo2mo_ros.tools import claims
+from mo2mo_ros.tools.processes import watch_parent
+
+# A node process started by NodeProcess (`mo2mo up`, the demo, tests) stops when its parent is
+# gone, however the parent ended: here, at import, so that every node executable does (the
+# recorder's main() as run_node()'s), from its first moment
+watch_parent()
 
 
 # Every period's message matters in lockstep: reliable, and deep enough to never drop one.
@@ -50,6 +57,45 @@ PERIOD_FILE = 'control_period.yaml'
 #: Longest a node takes to notice Ctrl-C / SIGTERM while it has nothing else to do.
 STOP_POLL_S = 0.1
 
+class GraphTaken(ValueError):
+    """A node of this one's name (or /clock's publisher) already runs on the domain."""
+
+
+def check_graph_free(nodes, started_at: float, process_claims: 'claims.Claims') -> None:
+    """Refuse (GraphTaken) a start where another process runs a node of one of these names in
+    the domain (or publishes /clock, where one of them does): at once where it is of this host
+    (its claim), else as the graph shows it within claims.graph_look_s() of started_at
+    (monotonic; `mo2mo up` looked already and sets it 0 for its nodes)."""
+    if not nodes or not claims.claims_apply():
+        return
+    domain = claims.domain_id()
+    names = [node.get_fully_qualified_name() for node in nodes]
+    clocks = sum(1 for node in nodes for pub in node.publishers if pub.topic_name == claims.CLOCK)
+    taken = process_claims.take(domain, names + ([claims.CLOCK] if clocks else []))
+    if taken:
+        name, pid = next(iter(taken.items()))
+        raise GraphTaken(claims.refusal(name, domain, claims.describe_pid(pid)))
+    probe = nodes[0]
+
+    def seen():
+        counts = {}
+        for name, namespace in probe.get_node_names_and_namespaces():
+            full = namespace.rstrip('/') + '/' + name
+            counts[full] = counts.get(full, 0) + 1
+        found = {name for name in names if counts.get(name, 0) > 1}
+        if clocks and probe.count_publishers(claims.CLOCK) > clocks:
+            found.add(claims.CLOCK)
+        return found
+    look = claims.graph_look_s()
+    if look == 0:
+        return
+    found = claims.confirmed(seen, started_at + look, claims.GRAPH_CONFIRM_S)
+    if found:
+        process_claims.release()
+        name = sorted(found)[0]
+        raise GraphTaken(claims.refusal(name, domain, 'seen on the graph, another host or '
+                                        'a process that claims nothing'))
+
 
 def run_node(node_class, args=None, executor_class=None, started=None, stopping=None) -> None:
     """The body of every node's main(): spin until Ctrl-C / SIGTERM, then shut down cleanly.
@@ -62,7 +108,11 @@ def run_node(node_class, args=None, executor_class=None, started=None, stopping=
     2.4x composed (nodes are added before it spins: adding one from another thread while it
     spins deadlocks).
 
-    Ctrl-C and SIGTERM only raise a flag, seen within STOP_POLL_S (the wait is bounded so that
+    Before they spin, the nodes claim their names on the domain (check_graph_free): a second
+    graph's node, or a second controller / robot loop / operator started with `ros2 run` on a
+    domain and namespace that already have one, is refused, naming the one there.
+
+    Ctrl-C, SIGTERM and SIGHUP only raise a flag, seen within STOP_POLL_S (the wait is bounded so that
     Python gets to run its handler at all). rclpy's own handler ends in a KeyboardInterrupt
     wherever Python happens to be; inside rclpy's C++ message take that surfaced as
     "RuntimeError: Unable to convert call argument" and an exit status of 1.
@@ -74,24 +124,29 @@ def run_node(node_class, args=None, executor_class=None, started=None, stopping=
     its constructor) is said as "[FATAL] [<program>]: cannot start: <why>" on stderr and the
     process exits 1 (SystemExit); an unexpected exception also prints its traceback.
     """
+    started_at = time.monotonic()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop_requested = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, lambda number, frame: stop_requested.append(number))
-    nodes = []
+    nodes, made_nodes = [], []
     if executor_class is None:
         from rclpy.experimental import EventsExecutor as executor_class
     executor = executor_class()
     refused = None
+    process_claims = claims.Claims()
     try:
         try:
             made = node_class()
+            made_nodes = list(made) if isinstance(made, (list, tuple)) else [made]
+            # one graph per domain and namespace: before the nodes spin (serve, publish)
+            check_graph_free(made_nodes, started_at, process_claims)
+            nodes = made_nodes
         except ExternalShutdownException:
             raise
         except Exception as error:  # noqa: BLE001 - said below, then exit 1
             refused = error
         else:
-            nodes = list(made) if isinstance(made, (list, tuple)) else [made]
             for node in nodes:
                 executor.add_node(node)
             # what start-up made (modules, nodes, the simulator) lives as long as the process: out
@@ -108,11 +163,12 @@ def run_node(node_class, args=None, executor_class=None, started=None, stopping=
         if stopping is not None and nodes:
             stopping(nodes)
         executor.shutdown(timeout_sec=1.0)
-        for node in reversed(nodes):
+        for node in reversed(nodes or made_nodes):
             node.destroy_node()
         if refused is not None:
             report_start_failure(refused)
         rclpy.try_shutdown()
+        process_claims.release()
     if refused is not None:
         raise SystemExit(1)
 

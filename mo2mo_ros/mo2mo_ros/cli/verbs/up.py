@@ -1,5 +1,10 @@
 """mo2mo up: the whole graph (client/graph.py GRAPH), one process per node or composed, until
-Ctrl-C, which stops every node process (SIGINT, as Ctrl-C stops a node) and waits for it."""
+Ctrl-C, which stops every node process (SIGINT, as Ctrl-C stops a node) and waits for it.
+
+SIGTERM and SIGHUP (the terminal closed) stop it as Ctrl-C does; SIGKILL cannot be caught, so its
+node processes watch it (tools/processes.py: a pipe whose end only up holds) and stop themselves.
+One graph per domain and namespace: before starting, up refuses (exit 1) where a node of its graph
+already runs on ROS_DOMAIN_ID in --ns (claimed on this host, or seen on the graph), naming it."""
 from __future__ import annotations
 
 import os
@@ -8,7 +13,8 @@ import signal
 import time
 
 from mo2mo_ros.cli.registry import CliError, Verb
-from mo2mo_ros.client.graph import CONFIG_DIR, NODE_NAMES, select_nodes
+from mo2mo_ros.client.graph import CONFIG_DIR, NODE_NAMES, Graph, select_nodes
+from mo2mo_ros.tools import claims
 
 #: How often up looks whether its node processes still run [s]
 CHECK_S = 0.2
@@ -35,30 +41,83 @@ def add_arguments(parser) -> None:
 
 
 def say(message: str) -> None:
-    print(f'[mo2mo up {time.strftime("%H:%M:%S")}] {message}', flush=True)
+    try:
+        print(f'[mo2mo up {time.strftime("%H:%M:%S")}] {message}', flush=True)
+    except (OSError, ValueError):   # the terminal is gone (SIGHUP): stop the graph all the same
+        pass
+
+
+def graph_names(nodes, namespace: str) -> list[str]:
+    """The fully qualified names the graph's nodes take (and /clock, which its follower
+    publishes)."""
+    names = [spec.remapped_namespace(namespace).rstrip('/') + '/' + spec.executable
+             for spec in nodes]
+    if any(spec.name == 'follower' for spec in nodes):
+        names.append(claims.CLOCK)
+    return names
+
+
+def refuse_if_taken(names, probe) -> None:
+    """CliError naming the first of names another graph runs on this domain: its claim on this
+    host at once, else what probe's node sees on the graph within claims.graph_look_s()."""
+    if not claims.claims_apply():
+        return
+    domain = claims.domain_id()
+    held = claims.holders(domain, names)
+    if held:
+        name, pid = next(iter(held.items()))
+        raise CliError(claims.refusal(name, domain, claims.describe_pid(pid)))
+    if probe is None:
+        return
+    nodes = set(names) - {claims.CLOCK}
+
+    def seen():
+        found = {namespace.rstrip('/') + '/' + name
+                 for name, namespace in probe.node.get_node_names_and_namespaces()} & nodes
+        if claims.CLOCK in names and probe.node.count_publishers(claims.CLOCK):
+            found.add(claims.CLOCK)
+        return found
+    found = claims.confirmed(seen, probe.started_at + claims.graph_look_s(),
+                             claims.GRAPH_CONFIRM_S)
+    if found:
+        raise CliError(claims.refusal(sorted(found)[0], domain, 'seen on the graph'))
+    # up looked: its nodes only claim their names (no second look of their own)
+    os.environ[claims.GRAPH_LOOK_ENV] = '0'
 
 
 def run(args) -> int:
-    from mo2mo_ros.client.graph import Graph
     if not (args.config_dir / 'bilateral_controller.yaml').is_file():
         raise CliError(f'no parameters files in {args.config_dir} (--config-dir)')
     if args.model is not None and not args.model.is_file():
         raise CliError(f'no checkpoint {args.model} (--model)')
     nodes = select_nodes(args.nodes, live_view=args.live_view)
     overrides = {'translator': {'model': str(args.model.resolve())}} if args.model else {}
-    # Ctrl-C (SIGINT) and SIGTERM both end the wait below; the nodes are stopped by Graph
+    # Ctrl-C (SIGINT), SIGTERM and SIGHUP (the terminal closed) end the wait below; the nodes
+    # are stopped by Graph, in order
     stop = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, lambda number, frame: stop.append(number))
-    say(f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, namespace {"/" + args.ns.strip("/")}'
+    namespace = '/' + args.ns.strip('/')
+    watch = _Watch(args, status=any(s.name == 'controller' for s in nodes))
+    try:
+        refuse_if_taken(graph_names(nodes, namespace), watch)
+    except BaseException:
+        watch.close()
+        raise
+    if stop:
+        watch.close()
+        return 130
+    say(f'ROS_DOMAIN_ID={claims.domain_id()}, namespace {namespace}'
         f', nodes: {", ".join(s.name for s in nodes)}')
     code = 0
     graph = Graph(args.output_dir.resolve(), args.config_dir, separate=not args.composed,
                   nodes=nodes, namespace=args.ns, overrides=overrides, say=say)
+    if watch.watch is None:
+        watch.close()
+        watch = None
     with graph:
         for process in graph.processes:
             say(f'started {process.name} (pid {process.process.pid}), log {process.log_path}')
-        watch = _Watch(args) if any(s.name == 'controller' for s in nodes) else None
         started, warned = time.monotonic(), False
         try:
             while not stop:
@@ -88,9 +147,10 @@ def run(args) -> int:
 
 
 class _Watch:
-    """The controller's latched ~/status, followed from a node of up's own."""
+    """A node of up's own: the graph it looks at before starting (refuse_if_taken), then (status)
+    the controller's latched ~/status, which it follows."""
 
-    def __init__(self, args):
+    def __init__(self, args, status: bool = True):
         import threading
 
         import rclpy
@@ -98,11 +158,12 @@ class _Watch:
         from rclpy.signals import SignalHandlerOptions
 
         from mo2mo_ros.client.watch import GraphWatch
+        self.started_at = time.monotonic()
         self.context = rclpy.Context()
         rclpy.init(args=['mo2mo', *args.ros_args], context=self.context,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f'mo2mo_up_{os.getpid()}', context=self.context)
-        self.watch = GraphWatch(self.node, args.ns)
+        self.watch = GraphWatch(self.node, args.ns) if status else None
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
