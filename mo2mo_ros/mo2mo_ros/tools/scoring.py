@@ -560,10 +560,12 @@ def format_paired_report(summary: dict) -> str:
             f" {worst[a]['character']}" for a in AXES) + ' |')
         lines.append('| worst held-out trial (r, generated) | ' + ' | '.join(
             f"{cell(worst[a]['ratio'])} `{worst[a]['trial']}`" for a in AXES) + ' |')
-    lines += ['', '### Generated, per character: r | gap closed', '',
-              f'| character | {axes} | gap: {axes} |', '|---|' + '---|' * (2 * len(AXES))]
+    translated = any(GENERATED in result for result in characters.values())
+    if translated:   # (a run with no model, bench_transfer --no-model, has no such table)
+        lines += ['', '### Generated, per character: r | gap closed', '',
+                  f'| character | {axes} | gap: {axes} |', '|---|' + '---|' * (2 * len(AXES))]
     blank, no_gap = dict.fromkeys(AXES), False
-    for character in list(characters) + unscored:
+    for character in (list(characters) + unscored if translated else []):
         result = characters.get(character, {})
         mark = '' if character in held + unscored else ' (training character, fresh seeds)'
         if character in unscored:
