@@ -9,12 +9,28 @@ $ROS_DOMAIN_ID (as every ROS 2 tool finds it), in the namespace --ns.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from mo2mo_ros.cli.registry import CliError, Verb, discover, split_ros_args
 
 #: What a verb may raise for what the user can fix: said in one line, exit 1, no traceback.
 USER_ERRORS = (CliError, TimeoutError, RuntimeError, ValueError, OSError)
+#: [s] the longest --timeout taken: a day (a wait has to end)
+MAX_TIMEOUT_S = 86_400.0
+
+
+def seconds(text: str, most: float = MAX_TIMEOUT_S) -> float:
+    """An argparse type: a wait in seconds, finite, > 0 and at most `most`. nan, inf, 0 and
+    negative waits are refused (a NaN deadline never passes: the wait would last forever)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not (math.isfinite(value) and 0 < value <= most):
+        raise argparse.ArgumentTypeError(
+            f'{text} s is not a wait: give a number of seconds > 0 and at most {most:g}')
+    return value
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -32,9 +48,10 @@ def build_parser(verbs: list[Verb]) -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument('--ns', default='/', metavar='NAMESPACE',
                         help="the graph's namespace (mo2mo up --ns; default: %(default)s)")
-    common.add_argument('--timeout', type=float, default=20.0, metavar='S',
+    common.add_argument('--timeout', type=seconds, default=20.0, metavar='S',
                         help='longest wait for a node, service or action server of the graph '
-                             'to be discovered (default: %(default)s s)')
+                             f'to be discovered, > 0 and at most {MAX_TIMEOUT_S:g} s '
+                             '(default: %(default)s s)')
     subparsers = parser.add_subparsers(dest='verb', metavar='VERB', parser_class=OneLineParser,
                                        help='one of the verbs below; mo2mo VERB --help for its options')
     for verb in verbs:

@@ -8,7 +8,44 @@ def add_arguments(parser) -> None:
     parser.add_argument('action', choices=('get', 'set', 'dump'))
     parser.add_argument('node', metavar='NODE', help='e.g. /bilateral_controller (or relative to --ns)')
     parser.add_argument('rest', nargs='*', metavar='NAME [VALUE]',
-                        help='get: names (default: all); set: NAME VALUE (VALUE as YAML)')
+                        help='get: names (default: all); set: NAME VALUE (VALUE as YAML; on a '
+                             'double parameter an integer or a number such as 10, 1e9 or -3 is '
+                             'converted to a double, and on a double array a list of integers '
+                             'to doubles; anything else on them is refused naming the type)')
+
+
+#: rcl_interfaces/msg/ParameterType values (the message's constants, without importing ROS)
+PARAMETER_TYPES = {0: 'not set', 1: 'bool', 2: 'integer', 3: 'double', 4: 'string',
+                   5: 'byte array', 6: 'bool array', 7: 'integer array', 8: 'double array',
+                   9: 'string array'}
+_INTEGER, _DOUBLE, _STRING, _INTEGER_ARRAY, _DOUBLE_ARRAY = 2, 3, 4, 7, 8
+
+
+def converted(name: str, text: str, value, declared: int):
+    """The rcl_interfaces ParameterValue `value` (get_parameter_value(text): VALUE as YAML) as
+    set on a parameter declared as `declared` (a ParameterType; 0 when unknown or dynamically
+    typed: `value` as it is). On a double: an integer (10) or a number YAML reads as a string
+    (1e9, 1E-3) becomes that double; on a double array: integers become doubles. Anything else
+    on a double or a double array raises ValueError naming the type; other types are left to
+    the node, which refuses a wrong one with its reason."""
+    if declared == _DOUBLE and value.type in (_INTEGER, _STRING):
+        try:
+            number = float(value.integer_value if value.type == _INTEGER else text)
+        except ValueError:
+            raise ValueError(f'{name} is a double parameter: {text!r} is not a number (write e.g. '
+                             '10, 1.5 or 1e9)') from None
+        value.type, value.double_value = _DOUBLE, number
+        value.integer_value, value.string_value = 0, ''
+    elif declared == _DOUBLE_ARRAY and value.type == _INTEGER_ARRAY:
+        value.type, value.double_array_value = _DOUBLE_ARRAY, [float(v) for v in
+                                                               value.integer_array_value]
+        value.integer_array_value = []
+    elif declared in (_DOUBLE, _DOUBLE_ARRAY) and value.type != declared:
+        raise ValueError(f'{name} is a {PARAMETER_TYPES[declared]} parameter: {text!r} is '
+                         f'{"an" if value.type in (_INTEGER, _INTEGER_ARRAY) else "a"} '
+                         f'{PARAMETER_TYPES.get(value.type, "value of another type")}, not a '
+                         f'{PARAMETER_TYPES[declared]}')
+    return value
 
 
 def nested(values: dict) -> dict:
@@ -26,7 +63,8 @@ def nested(values: dict) -> dict:
 def run(args) -> int:
     import yaml
     from rcl_interfaces.msg import Parameter as ParameterMsg
-    from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+    from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
+                                    SetParameters)
     from rclpy.parameter import get_parameter_value, parameter_value_to_python
 
     from mo2mo_ros.cli.ros import resolve, session, wait_for
@@ -38,7 +76,7 @@ def run(args) -> int:
     with session(args, 'params') as client:
         services = {kind: client.create_client(srv, f'{node}/{kind}') for kind, srv in (
             ('list_parameters', ListParameters), ('get_parameters', GetParameters),
-            ('set_parameters', SetParameters))}
+            ('set_parameters', SetParameters), ('describe_parameters', DescribeParameters))}
         try:
             wait_for(args, client, *services.values())
         except CliError as error:
@@ -46,8 +84,16 @@ def run(args) -> int:
                 from None
         if args.action == 'set':
             name, text = args.rest
+            described = client.call(services['describe_parameters'],
+                                    DescribeParameters.Request(names=[name])).descriptors
+            declared = (0 if not described or described[0].dynamic_typing
+                        else described[0].type)
+            try:
+                value = converted(name, text, get_parameter_value(text), declared)
+            except ValueError as error:
+                raise CliError(f'{node} refused {name}={text}: {error}') from None
             answer = client.call(services['set_parameters'], SetParameters.Request(
-                parameters=[ParameterMsg(name=name, value=get_parameter_value(text))]))
+                parameters=[ParameterMsg(name=name, value=value)]))
             result = answer.results[0]
             if not result.successful:
                 raise CliError(f'{node} refused {name}={text}: {result.reason}')
