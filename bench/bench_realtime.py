@@ -13,6 +13,17 @@ arrival:
 - period jitter: |interval between consecutive states - period|, p50 / p99 / max;
 - latency: command arrival - state arrival of the same stamp, p50 / p99 / max (both cross DDS to
   this process, so the transport's own delay mostly cancels).
+
+    python bench/bench_realtime.py --estops 10 [--busy 2]
+
+instead runs the composed real-time loop (robot_loop, sync_mode realtime: `mo2mo up --composed`
+with that setting) beside `--busy` processes that each keep a core busy, and calls ~/estop
+--estops times (resumed and driven 0.5 s before each): call -> zero force written to both robots
+(the loop's own record, its period confirmed on the /leader/command and /follower/command
+received: testing/estop_probe.py), call -> answer, and call -> that command seen here;
+p50 / max each, and whether every one is within --bound (100 ms). The loop publishes every
+--publish-divisor-th period's samples (10: a probe starved by the busy processes cannot take
+every one, and falls seconds behind), the e-stop's zero-force commands whatever it is.
 """
 from __future__ import annotations
 
@@ -48,12 +59,108 @@ def realtime_config(folder: Path, period: float) -> Path:
     return config
 
 
+def composed_realtime_config(folder: Path, publish_divisor: int = 1) -> Path:
+    """A copy of config/ with robot_loop's sync_mode realtime (the composed real-time loop),
+    every publish_divisor-th period's samples published."""
+    config = folder / 'config'
+    shutil.copytree(ROOT / 'mo2mo_ros' / 'config', config)
+    values = yaml.safe_load((config / 'robot_loop.yaml').read_text())
+    (section,) = values.values()
+    section['ros__parameters']['sync_mode'] = 'realtime'
+    section['ros__parameters']['publish_divisor'] = publish_divisor
+    (config / 'robot_loop.yaml').write_text(yaml.safe_dump(values))
+    return config
+
+
+def bench_estops(options) -> int:
+    """The composed real-time loop's e-stops beside busy processes (module docstring)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from mo2mo_ros.testing import GraphWatch, isolated_ros_environment
+    from mo2mo_ros.testing.estop_probe import BusyProcesses, EStopProbe
+    from mo2mo_ros.tools.processes import ros2_run_path
+
+    domain = isolated_ros_environment()
+    folder = Path(tempfile.mkdtemp(prefix='bench_estop_'))
+    os.environ.setdefault('ROS_LOG_DIR', str(folder / 'ros'))
+    config = composed_realtime_config(folder, options.publish_divisor)
+    log = open(folder / 'robot_loop.log', 'wb')
+    process = subprocess.Popen([str(ros2_run_path('mo2mo_ros', 'robot_loop')), '--config-dir',
+                                str(config)], stdout=log, stderr=subprocess.STDOUT,
+                               start_new_session=True)
+    rclpy.init()
+    node, streams = Node('bench_estop_probe'), Node('bench_estop_streams')
+    probe = EStopProbe(node, streams)
+    watch = GraphWatch(node)
+    executors = [SingleThreadedExecutor(), SingleThreadedExecutor()]
+    stop = threading.Event()
+    spinners = []
+    for executor, spun in zip(executors, (node, streams)):   # the streams never delay an answer
+        executor.add_node(spun)
+        spinners.append(threading.Thread(target=lambda e=executor: [
+            e.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)]))
+        spinners[-1].start()
+    trials = []
+    try:
+        watch.wait_ready(120, alive=lambda: process.poll() is None or sys.exit(
+            f'robot_loop exited {process.returncode}: {folder / "robot_loop.log"}'))
+        probe.wait_services(30)
+        with BusyProcesses(options.busy):
+            print(f'ROS_DOMAIN_ID {domain}; {os.cpu_count()} CPUs, {options.busy} busy processes, '
+                  f'load {os.getloadavg()[0]:.1f}; log {folder}', flush=True)
+            for k in range(options.estops):
+                trial = probe.estop_trial()
+                trials.append(trial)
+                print(f'e-stop {k + 1}: {trial.describe()}', flush=True)
+    finally:
+        process.send_signal(signal.SIGINT)
+        code = process.wait(30)
+        stop.set()
+        for spinner, executor in zip(spinners, executors):
+            spinner.join(timeout=10)
+            executor.shutdown(timeout_sec=2)
+        node.destroy_node()
+        streams.destroy_node()
+        rclpy.try_shutdown()
+    zero = [t.to_zero_force * 1e3 for t in trials if t.to_zero_force is not None]
+    answer = [t.to_answer * 1e3 for t in trials]
+    seen = [(max(t.published.values()) - t.called) * 1e3 for t in trials if len(t.published) == 2]
+    print(f'\n{len(trials)} e-stops, composed real-time loop beside {options.busy} busy processes '
+          f'(load {os.getloadavg()[0]:.1f}); robot_loop exit code {code}')
+    print('| call -> | p50 [ms] | max [ms] | within bound |')
+    print('|---|---|---|---|')
+    for name, values in (('zero force written to both robots (the loop\'s record)', zero),
+                         ('answer', answer), ('zero-force command seen by the probe', seen)):
+        if values:
+            print(f'| {name} | {percentile(values, 50):.1f} | {max(values):.1f} | '
+                  f'{sum(v <= options.bound * 1e3 for v in values)} of {len(trials)} |')
+    problems = [p for t in trials for p in t.problems]
+    for problem in problems:
+        print(f'problem: {problem}')
+    ok = (not problems and len(zero) == len(trials)
+          and max(zero + answer) <= options.bound * 1e3)
+    return 0 if ok else 1
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=60.0)
     parser.add_argument('--period', type=float, default=1e-3)
     parser.add_argument('--executor', default='events', choices=['events', 'single'])
+    parser.add_argument('--estops', type=int, default=0,
+                        help='instead: this many e-stops on the composed real-time loop')
+    parser.add_argument('--busy', type=int, default=2,
+                        help='with --estops: processes that each keep a core busy meanwhile')
+    parser.add_argument('--bound', type=float, default=0.1,
+                        help='with --estops: [s] each e-stop within this (zero force, answer)')
+    parser.add_argument('--publish-divisor', type=int, default=10,
+                        help="with --estops: the loop's publish_divisor (a probe starved by the "
+                             'busy processes cannot take 2,000 commands/s; the e-stop\'s own '
+                             'zero-force commands are published whatever it is)')
     options = parser.parse_args()
+    if options.estops > 0:
+        return bench_estops(options)
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

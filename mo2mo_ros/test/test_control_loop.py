@@ -141,6 +141,9 @@ def test_watchdog_goes_idle_with_zero_force_and_estop_answers_the_waiting_robot(
     assert out.commands[-1][:2] == ('leader', PERIOD_NS) and np.all(out.commands[-1][2] == 0)
     assert np.all(out.cached['follower'][1] == 0)       # a re-announcement gets zero force too
     assert loop.estopped and loop.mode == IDLE
+    ok, why = loop.request_mode(BILATERAL)              # latched (test/red_team/test_estop.py)
+    assert not ok and why.startswith('e-stop latched')
+    assert loop.resume()[0]
     ok, why = loop.request_mode('motion_copy')
     assert not ok and 'replay' in why
 

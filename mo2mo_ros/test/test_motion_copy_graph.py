@@ -158,6 +158,11 @@ def test_controller_refuses_bad_requests_and_keeps_serving(ros, graph, tmp_path)
 
     stop = ros.call(probe.create_client(Trigger, '/bilateral_controller/estop'), Trigger.Request())
     assert stop.success
+    answer = ros.call(set_mode, SetMode.Request(mode='bilateral'))   # latched: resume first
+    assert not answer.success and answer.message.startswith('e-stop latched'), answer.message
+    resume = ros.call(probe.create_client(Trigger, '/bilateral_controller/resume'),
+                      Trigger.Request())
+    assert resume.success and 'e-stop released' in resume.message, resume.message
     answer = ros.call(set_mode, SetMode.Request(mode='bilateral'))
     assert answer.success and answer.mode == 'bilateral'
     count = len(logs['/follower/state'].rows)
@@ -204,6 +209,7 @@ def test_every_mode_change_keeps_the_robots_in_step_and_writing_works_after_each
     watch = probe.watch
     set_mode = probe.create_client(SetMode, '/bilateral_controller/set_mode')
     estop = probe.create_client(Trigger, '/bilateral_controller/estop')
+    resume = probe.create_client(Trigger, '/bilateral_controller/resume')   # ends an e-stop's latch
     write = ActionClient(probe, WriteCharacter, '/operator/write')
     replay_client = ActionClient(probe, Replay, '/bilateral_controller/replay')
     short = Motion(np.arange(0, 1.0, 1e-3), np.tile(HOME, (1000, 1)), np.zeros((1000, 3)))
@@ -229,6 +235,7 @@ def test_every_mode_change_keeps_the_robots_in_step_and_writing_works_after_each
     for seed, (name, leave_bilateral) in enumerate(steps):
         assert leave_bilateral(), name
         periods_advance()
+        assert ros.call(resume, Trigger.Request()).success
         assert ros.call(set_mode, SetMode.Request(mode='bilateral')).mode == 'bilateral'
         periods_advance()
         wait_until(in_step, 10, what=f'leader and follower at the same period after {name}')

@@ -139,8 +139,8 @@ def test_a_stalled_follower_gets_the_leader_zero_force_within_100_ms(ros, tmp_pa
     SIGSTOP the follower in bilateral mode and the controller sends the leader zero force within
     100 ms of wall time (realtime: ZERO_FORCE_WITHIN, and every leader state is then answered
     with zero force while it is stopped), without leaving bilateral mode. SIGCONT: the law goes
-    on. Then an e-stop zeroes both robots (ESTOP_WITHIN of the call), and ~/set_mode bilateral
-    resumes the loop.
+    on. Then an e-stop zeroes both robots (ESTOP_WITHIN of the call), and ~/resume then
+    ~/set_mode bilateral resume the loop.
 
     Times are the commands' DDS source timestamps (when the controller published them, system
     clock), so that this process's own queue does not count."""
@@ -228,6 +228,8 @@ def test_a_stalled_follower_gets_the_leader_zero_force_within_100_ms(ros, tmp_pa
             driving = [f for t, f in commands[role] if t_answered <= t < t_resume
                        and f != (0.0, 0.0, 0.0)]
             assert not driving, f'{role}: {len(driving)} driving commands after the e-stop'
+        assert ros.call(probe.create_client(Trigger, '/bilateral_controller/resume'),
+                        Trigger.Request()).success        # the e-stop latched: resume first
         resume = ros.call(probe.create_client(SetMode, '/bilateral_controller/set_mode'),
                           SetMode.Request(mode='bilateral'))
         assert resume.success and resume.mode == 'bilateral'
@@ -354,8 +356,9 @@ def files_on_disk(root: Path) -> dict:
 def test_hostile_replay_goals_are_refused_and_the_controller_keeps_serving(ros, tmp_path):
     """Bags the translator is hardened against, a topic of another type, one sample, an ease-in
     of 1e9 s (a plan of 10^12 periods): each goal is aborted naming the bag and why, nothing
-    moves and no file changes. A goal during a replay or an e-stop is rejected; the replay
-    itself succeeds, and after set_mode the next one does too."""
+    moves and no file changes. A goal during a replay is rejected, one during an e-stop aborted
+    with the latch's reason; the replay itself succeeds, and after ~/resume and set_mode the
+    next one does too."""
     bags = tmp_path / 'bags'
     bags.mkdir()
     cases = hostile_bags(bags)
@@ -389,12 +392,14 @@ def test_hostile_replay_goals_are_refused_and_the_controller_keeps_serving(ros, 
     wait_until(result.done, 60, what='replay result')
     assert result.result().result.success, result.result().result.message
 
-    # during an e-stop too; ~/set_mode ends it and the next replay succeeds
+    # during an e-stop: aborted with the latch's reason (test/red_team/test_estop.py); ~/resume
+    # and ~/set_mode end it and the next replay succeeds
     assert ros.call(probe.create_client(Trigger, '/bilateral_controller/estop'),
                     Trigger.Request()).success
-    refused = client.send_goal_async(Replay.Goal(trajectory_bag=good))
-    wait_until(refused.done, 10, what='goal response')
-    assert not refused.result().accepted
+    status, refused = send(probe, client, Replay.Goal(trajectory_bag=good), 30)
+    assert not refused.success and 'e-stop latched' in refused.message, refused.message
+    assert ros.call(probe.create_client(Trigger, '/bilateral_controller/resume'),
+                    Trigger.Request()).success
     assert ros.call(probe.create_client(SetMode, '/bilateral_controller/set_mode'),
                     SetMode.Request(mode='idle')).success
     status, result = send(probe, client, Replay.Goal(trajectory_bag=good, ease_in_duration=0.5), 60)
@@ -477,6 +482,8 @@ def test_a_long_replay_bag_is_read_off_the_executor_and_goals_stay_atomic(ros, t
     assert not virtual_leader and controller.replay is None and controller.mode == 'idle'
 
     # -- a cancel during the read: cancelled, nothing moved; the ghost never ran
+    assert ros.call(probe.create_client(Trigger, '/bilateral_controller/resume'),
+                    Trigger.Request()).success            # the e-stop latched: resume first
     assert ros.call(set_mode, SetMode.Request(mode='idle')).success
     handle = accepted(client, Replay.Goal(trajectory_bag=str(bag)))
     assert handle.accepted

@@ -320,6 +320,8 @@ def test_controller_and_sim_diagnostics_in_the_composed_graph_and_an_estop_warni
     assert ros.call(probe.create_client(Trigger, '/bilateral_controller/estop'), Trigger.Request()).success
     stopped = log.wait(controller, lambda s: 'e-stop' in s.message, 'the e-stop')
     assert stopped.level == DiagnosticStatus.WARN and values(stopped)['mode'] == 'idle'
+    assert ros.call(probe.create_client(Trigger, '/bilateral_controller/resume'),
+                    Trigger.Request()).success            # the e-stop latched: resume first
     answer = ros.call(probe.create_client(SetMode, '/bilateral_controller/set_mode'),
                       SetMode.Request(mode='bilateral'))
     assert answer.success

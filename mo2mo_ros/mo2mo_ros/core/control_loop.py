@@ -18,10 +18,14 @@ positions [m], forces [N] (signs: core/robot.py). The rules (docs/robot_loop.md)
 - realtime: each state is answered as it comes.
 - hold (bilateral): a robot silent for hold_timeout -> zero force to every robot until heard again.
 - watchdog: no state from a needed robot for watchdog_periods x period -> zero force, idle.
-- e-stop: zero force, idle, until set_mode (request_mode) is called.
+- e-stop: zero force, idle, and latched: every mode request is refused, with the reason, until
+  an explicit resume() (`mo2mo mode bilateral`: ~/resume, then ~/set_mode); zero force still
+  until a mode is requested after it.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+import time
 from typing import Mapping
 
 import numpy as np
@@ -34,6 +38,26 @@ IDLE, BILATERAL, MOTION_COPY = 'idle', 'bilateral', 'motion_copy'
 MODES = (IDLE, BILATERAL, MOTION_COPY)
 #: [s] steady-clock period of the hold, watchdog and stall checks (tick())
 SAFETY_TICK = 0.01
+#: how a latched e-stop's reason begins (the controller's ~/status message says it while
+#: latched: the operator refuses its goals on it)
+ESTOP_LATCHED = 'e-stop latched'
+#: how to end the latch, in every refusal
+RESUME_HINT = '`mo2mo mode bilateral` (or ~/resume, then ~/set_mode) resumes'
+
+
+@dataclass(frozen=True)
+class EStopLatch:
+    """When the e-stop latched: the robots' clock (the newest period answered) [ns], the wall
+    clock (time.time()) and the steady clock [s]."""
+    stamp_ns: int
+    wall: float
+    steady: float
+
+    def reason(self) -> str:
+        """Why a request is refused, and how to resume, in one line."""
+        at = time.strftime('%H:%M:%S', time.localtime(self.wall))
+        return (f'{ESTOP_LATCHED} since t = {max(self.stamp_ns, 0) * 1e-9:.3f} s ({at}): '
+                f'{RESUME_HINT}')
 
 
 class Outputs:
@@ -115,11 +139,25 @@ class ControlLoop:
         self.hold_since = 0.0
         self.hold_count = 0               # holds begun since start
         self.hold_sent = set()            # the robots sent zero force in this hold
+        self.latch: EStopLatch | None = None   # a latched e-stop: no mode until resume()
 
     # --- modes -------------------------------------------------------------------------------
     @property
     def estopped(self) -> bool:
+        """Zero force to every robot: an e-stop (latched, or resumed and no mode asked for
+        since) or a period mismatch."""
         return not self.law.enabled
+
+    def stopped_reason(self) -> str:
+        """Why nothing may drive the robots now ('' when something may), with what ends it."""
+        if self.latch is not None:
+            return self.latch.reason()
+        if self.period_mismatch_logged and self.estopped:
+            return ("zero force after a control period mismatch: set the robots' control_period "
+                    "to the controller's and restart")
+        if self.estopped:
+            return 'e-stop released, zero force until a mode is set: `mo2mo mode bilateral`'
+        return ''
 
     def set_mode(self, mode: str) -> None:
         if mode == BILATERAL and self.mode != BILATERAL:
@@ -130,7 +168,10 @@ class ControlLoop:
         self.out.status_changed()
 
     def request_mode(self, mode: str) -> tuple[bool, str]:
-        """An operator's mode request (idle or bilateral): (accepted, why); clears an e-stop."""
+        """An operator's mode request (idle or bilateral): (accepted, why); refused while an
+        e-stop is latched (resume() first), else it ends an e-stop's zero force."""
+        if self.latch is not None:
+            return False, self.latch.reason()
         if mode not in (IDLE, BILATERAL):
             return False, (f"unknown mode {mode!r}: use '{IDLE}' or '{BILATERAL}' "
                            '(motion copy runs through the ~/replay action)')
@@ -147,7 +188,25 @@ class ControlLoop:
         for role in self.robots:
             self.out.zero_force(role)
 
-    def estop(self) -> None:
+    def resume(self, now: float | None = None) -> tuple[bool, str]:
+        """The explicit resume: the latch ends (zero force until a mode is requested)."""
+        latch, self.latch = self.latch, None
+        if latch is None:
+            return True, 'no e-stop latched'
+        now = time.monotonic() if now is None else now
+        message = (f'e-stop released after {now - latch.steady:.1f} s: zero force, idle until '
+                   '~/set_mode')
+        self.out.event('mode', message)
+        self.out.status_changed()
+        return True, message
+
+    def estop(self, now: float | None = None, wall: float | None = None) -> EStopLatch:
+        """Zero force, idle, latched until resume(); the latch (the first e-stop's, when
+        latched already)."""
+        if self.latch is None:
+            self.latch = EStopLatch(max(self.last_stamp.values()),
+                                    time.time() if wall is None else wall,
+                                    time.monotonic() if now is None else now)
         self.law.enabled = False
         self.interrupt_replay()
         self.set_mode(IDLE)
@@ -164,6 +223,8 @@ class ControlLoop:
                 self.pending[role] = None
                 self.last_stamp[role] = stamp
         self.zero_force_all()
+        self.out.status_changed()
+        return self.latch
 
     # --- states in, commands out -------------------------------------------------------------
     def receive(self, role: str, stamp: int, position, now: float) -> str:

@@ -12,7 +12,10 @@ relative (core/names.robot_topic, motion_topic): in namespace /pair2 they are
 Modes: idle (gravity compensation only: the robots float, zero force otherwise), bilateral
 (teleoperation), motion_copy (the ~/replay action, mo2mo_msgs/Replay: a bag's leader trajectory
 is the virtual leader). Services: ~/set_mode (mo2mo_msgs/SetMode), ~/estop (std_srvs/Trigger:
-zero force and idle until set_mode is called again).
+zero force and idle, latched: ~/set_mode, every replay goal and the operator's ~/write goals are
+refused with the reason until ~/resume (std_srvs/Trigger) ends the latch; then zero force until
+~/set_mode: `mo2mo mode bilateral` calls both). While latched, ~/status's message begins
+'e-stop latched' (core/control_loop.ESTOP_LATCHED) and says since when.
 
 Parameters (config_parameters() and parameters() below, each described with its unit and range)
 are checked at start: a negative gain, a zero nominal mass, workspace_min not below
@@ -51,7 +54,7 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.bag import read_motion
 from mo2mo_ros.core.control import BilateralController, ControllerConfig
 from mo2mo_ros.core.control_loop import (  # noqa: F401 - the modes, re-exported
-    BILATERAL, IDLE, MOTION_COPY, SAFETY_TICK, ControlLoop, Outputs)
+    BILATERAL, IDLE, MOTION_COPY, RESUME_HINT, SAFETY_TICK, ControlLoop, Outputs)
 from mo2mo_ros.core.names import (LEADER, POSITION_AXES, ROLES, VIRTUAL_LEADER, motion_topic,
                                    robot_topic)
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
@@ -248,6 +251,9 @@ class BilateralControllerNode(Node):
         # how the end of a replay reaches the executor's thread: called at once here (the state
         # callbacks are on it); a composed loop thread defers it instead (nodes/robot_loop.py)
         self.resolve = lambda end, *args: end(*args)
+        # a loop owner in this process applies an e-stop in its own period (nodes/robot_loop.py):
+        # estop_in_loop(called, wall) -> what it applied, or None (then it is applied here)
+        self.estop_in_loop = None
         self.answers = GoalAnswers()
 
         self.command_pubs = {r: self.create_publisher(RobotCommand, robot_topic(r, 'command'),
@@ -271,7 +277,8 @@ class BilateralControllerNode(Node):
         self.loop.state_names.update({r: self.resolve_topic_name(robot_topic(r, 'state'))
                                       for r in self.robots})
         self.create_service(SetMode, '~/set_mode', self.on_set_mode)
-        self.create_service(Trigger, '~/estop', self.on_estop)
+        self.estop_service = self.create_service(Trigger, '~/estop', self.on_estop)
+        self.create_service(Trigger, '~/resume', self.on_resume)
         # hold, watchdog and stall checks on the wall clock: /clock stops when the loop does
         if not driven:
             self.create_timer(SAFETY_TICK, self.check_watchdog, clock=STEADY_CLOCK)
@@ -335,11 +342,24 @@ class BilateralControllerNode(Node):
         return response
 
     def on_estop(self, request, response):
-        with self.lock:
-            self.loop.estop()
-        self.get_logger().error('E-STOP: zero force, idle; call ~/set_mode to resume')
+        """Zero force, idle, latched; in a composed loop applied by the loop in its next period,
+        which says when (estop_in_loop)."""
+        called, wall = time.monotonic(), time.time()
+        applied = self.estop_in_loop(called, wall) if self.estop_in_loop is not None else None
+        if applied is None:
+            with self.lock:
+                self.loop.estop(called, wall)
+            applied = 'zero force, idle'
+        self.get_logger().error(f'E-STOP: {applied}; latched: {RESUME_HINT}')
         response.success = True
-        response.message = 'e-stop engaged: zero force, idle'
+        response.message = f'e-stop engaged and latched: {applied}; {RESUME_HINT}'
+        return response
+
+    def on_resume(self, request, response):
+        """The explicit resume: the e-stop's latch ends; zero force until ~/set_mode."""
+        with self.lock:
+            response.success, response.message = self.loop.resume()
+        self.get_logger().info(f'resume: {response.message}')
         return response
 
     # --- control loop ------------------------------------------------------------------------
@@ -354,13 +374,16 @@ class BilateralControllerNode(Node):
     # --- status, stall, watchdog -------------------------------------------------------------
     def publish_status(self) -> None:
         waiting = self.stalled or ('' if self.ready else self.waiting_for())
-        status = (self.ready, self.mode, waiting)
+        latch = self.loop.latch
+        status = (self.ready, self.mode, waiting, latch)
         if status == self._status:
             return
         self._status = status
         msg = LoopStatus(ready=self.ready, mode=self.mode, waiting_for=waiting)
         msg.stamp = ns_to_time(max(self.last_stamp['follower'], 0))
-        if self.stalled:
+        if latch is not None:   # first: the operator refuses its goals on it (ESTOP_LATCHED)
+            msg.message = latch.reason()
+        elif self.stalled:
             msg.message = f'lockstep stalled: waiting for {waiting}'
         elif self.ready:
             msg.message = f'ready: {", ".join(self.robots)} answered every period, mode {self.mode}'
@@ -376,12 +399,13 @@ class BilateralControllerNode(Node):
     def on_replay_goal(self, goal) -> GoalResponse:
         """Accepting a goal reserves the replay at once (atomically, under the lock): a second
         goal is rejected from this moment on, while the first one's bag is still being read,
-        until the first has ended in any way."""
+        until the first has ended in any way. A goal during an e-stop is accepted and aborted at
+        once with the reason (a rejection carries none: on_replay_accepted)."""
         with self.lock:
-            if self.estopped or self.replay_reserved:
+            if self.replay_reserved:
                 self.get_logger().warning('replay refused: ' + (
-                    'e-stop engaged' if self.estopped else 'a replay is already running'
-                    if self.replay is not None else 'another replay goal is being prepared'))
+                    'a replay is already running' if self.replay is not None
+                    else 'another replay goal is being prepared'))
                 return GoalResponse.REJECT
             self.replay_reserved = True
         return GoalResponse.ACCEPT
@@ -392,6 +416,11 @@ class BilateralControllerNode(Node):
         follower state, then start the plan, which the control loop steps, with feedback, until
         it ends (replay_ended). Anything refused before the start answers the goal: nothing moved."""
         goal = goal_handle.request
+        with self.lock:
+            stopped = self.loop.stopped_reason()
+        if stopped:
+            self.refuse_replay(goal_handle, ValueError(f'{stopped}: nothing moved'))
+            return
         try:
             ease = goal.ease_in_duration if goal.ease_in_duration > 0 else self.ease_in_duration
             self.check_ease_in_duration(ease)
@@ -424,7 +453,8 @@ class BilateralControllerNode(Node):
                     self.answers.answer(goal_handle, 'canceled', Replay.Result(message=message))
                     return
                 if self.estopped:
-                    raise ValueError('e-stop engaged while the trajectory was read: nothing moved')
+                    raise ValueError(f'e-stop engaged while the trajectory was read '
+                                     f'({self.loop.stopped_reason()}): nothing moved')
                 if limits != self.replay_limits:   # lowered (or raised) while it was read
                     prepared = prepare_trajectory(prepared, self.config.period, self.replay_limits)
                 plan = self.validated_replay_plan(prepared, self.law.follower.position, ease,

@@ -13,7 +13,9 @@ peer_timeout. With task_skill set, the goal is a counterpart: the skill writing 
 (placement, size: operator_model.plan.TrialTask) of the trial (character, task_skill, task_seed) as
 this node would plan it (same origin and size), with `seed` as its jitter seed.
 Between writings the hand holds the leader where the last writing left it (hold_between_trials)
-or lets go (zero force).
+or lets go (zero force). While the controller's e-stop is latched (its ~/status, in this node's
+namespace, says 'e-stop latched ...') every write goal is aborted at once with that reason, and
+a writing under way when it latches is aborted too (the hand holds where it was).
 
 Parameters are described and range-checked (parameters() below): a size <= 0 or an origin outside
 the joint ranges stops the node with a message naming it. origin, size, hold_between_trials and
@@ -29,13 +31,15 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 
 from mo2mo_msgs.action import WriteCharacter
-from mo2mo_msgs.msg import RobotState
+from mo2mo_msgs.msg import LoopStatus, RobotState
+from mo2mo_ros.core.control_loop import ESTOP_LATCHED
 from mo2mo_ros.core.names import LEADER, POSITION_AXES, profile_key, robot_topic
 from mo2mo_ros.core.operator_model.hand import HandImpedance
 from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
 from mo2mo_ros.core.operator_model.profiles import find_character, load_characters, load_profiles
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
-from mo2mo_ros.nodes.common import CONTROL_QOS, SAMPLE_QOS, GoalAnswers, ns_to_time, run_node, time_to_ns, when
+from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, GoalAnswers, ns_to_time,
+                                    run_node, time_to_ns, when)
 from mo2mo_ros.nodes.params import Param, declare_parameters
 
 
@@ -102,6 +106,10 @@ class OperatorNode(Node):
         self.state_sub = None if driven else self.create_subscription(
             RobotState, robot_topic(LEADER, 'state'), self.on_leader_state, CONTROL_QOS)
         self.state_topic = self.resolve_topic_name(robot_topic(LEADER, 'state'))
+        # the controller's e-stop latch ('' when none): its ~/status says it
+        self.estop_latched = ''
+        self.status_sub = self.create_subscription(
+            LoopStatus, 'bilateral_controller/status', self.on_controller_status, LATCHED_QOS)
         self.answers = GoalAnswers()
         self.write_server = ActionServer(
             self, WriteCharacter, '~/write', execute_callback=self.answers.execute,
@@ -123,6 +131,21 @@ class OperatorNode(Node):
             wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (
                 float(f) for f in force)
             self.wrench_pub.publish(wrench)
+
+    def on_controller_status(self, msg: LoopStatus) -> None:
+        """The controller's e-stop latch: a writing under way ends, new goals are refused."""
+        latched = msg.message if msg.message.startswith(ESTOP_LATCHED) else ''
+        with self.lock:
+            self.estop_latched = latched
+            if not latched or self.plan is None:
+                return
+            goal_handle, elapsed = self.writing, self.plan_time
+            self.plan = None
+            self.writing = None
+            self.hold = ((self.leader_position.copy(), self.hand)
+                         if self.hold_between_trials and self.leader_position is not None else None)
+        self.get_logger().error(f'writing stopped: {latched}')
+        self.resolve(self.end_writing, goal_handle, 'estop', elapsed)
 
     def hand_force(self, stamp_ns: int, x: np.ndarray, v: np.ndarray) -> np.ndarray | None:
         """The hand's force [N] on the leader for its state at stamp_ns (position x [m],
@@ -169,7 +192,15 @@ class OperatorNode(Node):
         """A write goal: planned once a leader state is known (within peer_timeout), written by
         the loop's periods (hand_force), answered when its plan ends (track_writing)."""
         with self.lock:
-            self.writing = goal_handle   # from now on any other goal is 'already writing'
+            latched = self.estop_latched
+            if not latched:
+                self.writing = goal_handle   # from now on any other goal is 'already writing'
+        if latched:   # accepted to be refused with the reason (a rejection carries none)
+            message = f'write refused: {latched}'
+            self.get_logger().error(message)
+            self.answers.answer(goal_handle, 'abort',
+                                WriteCharacter.Result(success=False, message=message))
+            return
         when(self, lambda: self.leader_position is not None, self.peer_timeout,
              lambda known: self.start_writing(goal_handle, known))
 
@@ -180,6 +211,8 @@ class OperatorNode(Node):
                 raise ValueError(f'no leader state on {self.state_topic} within '
                                  f'{self.peer_timeout:g} s: is the leader sim_robot running?')
             with self.lock:
+                if self.estop_latched:   # latched while the goal waited for a leader state
+                    raise ValueError(f'write refused: {self.estop_latched}')
                 start = self.leader_position.copy()
             profile = self.profiles[profile_key(goal.skill)]
             character = find_character(goal.character, self.characters)
@@ -211,6 +244,9 @@ class OperatorNode(Node):
         result.duration = float(elapsed)
         if outcome == 'cancelled':
             state, result.message = 'canceled', 'writing cancelled'
+        elif outcome == 'estop':
+            state, result.message = 'abort', (f'writing stopped after {elapsed:.2f} s: '
+                                              f'{self.estop_latched or ESTOP_LATCHED}')
         else:
             state, result.success = 'succeed', True
             result.message = f'wrote {goal_handle.request.character!r} as ' \

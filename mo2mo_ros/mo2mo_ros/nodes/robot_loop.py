@@ -27,12 +27,17 @@ reported on /diagnostics, never silent; the loop thread under SCHED_FIFO at thre
 where the OS allows it);
 publish_divisor (1: every sample; n: every n-th period's samples, a lighter recording).
 The services of the nodes are served by the executor's thread meanwhile, under each node's lock.
+An e-stop (~/estop) is the loop's: the service only asks, the loop takes it at the start of its
+next period (before the law), writes zero force to both robots in that period, publishes those
+commands at once (ahead of any backlog) and records when (RobotLoop.estops: the period's stamp,
+the steady clock); the service answers with that record (within ESTOP_ANSWER_WAIT).
 docs/robot_loop.md ("One loop owner") says more.
 """
 from __future__ import annotations
 
 import argparse
 from collections import deque
+from dataclasses import dataclass
 import gc
 import math
 import os
@@ -64,6 +69,29 @@ SLACK_MARGIN = 0.0002
 REPUBLISH_PERIOD = 0.02
 #: [s] longest the loop thread waits for the GIL while another thread holds it
 SWITCH_INTERVAL = 0.0001
+#: [s] longest an e-stop's answer waits for the loop to write zero force (then the controller
+#: applies it itself and says so)
+ESTOP_ANSWER_WAIT = 0.05
+
+
+@dataclass(frozen=True)
+class EStopApplied:
+    """An e-stop as the loop applied it: served [s] (steady clock: when the service took the
+    call), the period whose write was the first zero force (its stamp [ns]), applied [s] (steady
+    clock, right after both robots were written) and the robots written."""
+    served: float
+    stamp_ns: int
+    applied: float
+    robots: tuple
+
+    @property
+    def latency(self) -> float:
+        return self.applied - self.served
+
+    def describe(self) -> str:
+        return (f'zero force written to {" and ".join(self.robots)} in period t = '
+                f'{self.stamp_ns * 1e-9:.6f} s, at steady {self.applied:.6f} s, '
+                f'{self.latency * 1e3:.1f} ms after the call was served')
 
 
 def parameters() -> list[Param]:
@@ -182,7 +210,10 @@ class _DirectOutputs(_NodeOutputs):
         loop.answers[role] = force
         node = self.node()
         node._command_msgs[role].fill(stamp_ns, force)   # the cached answer, as over DDS
-        if loop.publishing:
+        if loop.estop_pending is not None:    # the e-stop's first zero force: published at once
+            loop.estop_commands[role] = (node.command_pubs[role],
+                                         loop.raw_command.pack(stamp_ns, force))
+        elif loop.publishing:
             loop.outbox.put(node.command_pubs[role], loop.raw_command.pack(stamp_ns, force))
             if observer is not None:
                 loop.outbox.put(node.motion_pubs[role], loop.raw_motion[role].pack(
@@ -235,6 +266,14 @@ class RobotLoop:
         controller.resolve = self.defer
         if operator is not None:
             operator.resolve = self.defer
+        # the e-stop, applied by the loop (request_estop)
+        self._estop_requested = threading.Event()
+        self._estop_applied = threading.Event()
+        self._estop_call = None          # (served, wall) of the e-stop asked for
+        self.estop_pending = None        # served [s]: taken, zero force not yet written
+        self.estop_commands = {}         # role -> (publisher, bytes): its zero force, at once
+        self.estops = deque(maxlen=1000)  # EStopApplied, oldest first
+        controller.estop_in_loop = self.request_estop
         # what the loop measured (read by /diagnostics and the bench)
         self.periods = 0              # periods run (both robots read; some may have waited)
         self.overruns = 0             # realtime: periods whose work ended after their deadline
@@ -258,6 +297,40 @@ class RobotLoop:
         while self._deferred:
             call, args = self._deferred.popleft()
             call(*args)
+
+    def request_estop(self, served: float, wall: float) -> str | None:
+        """From the controller's ~/estop: the loop applies it at the start of its next period;
+        what it applied (EStopApplied.describe()), or None when it did not within
+        ESTOP_ANSWER_WAIT (not running, paused, or behind: then the caller applies it)."""
+        if not self.thread.is_alive():
+            return None
+        self._estop_applied.clear()
+        self._estop_call = (served, wall)
+        self._estop_requested.set()
+        if self._estop_applied.wait(ESTOP_ANSWER_WAIT):
+            return self.estops[-1].describe()
+        self._estop_requested.clear()
+        return None
+
+    def take_estop(self) -> None:
+        """On the loop's thread, before the period's law: latch the e-stop asked for."""
+        self._estop_requested.clear()
+        served, wall = self._estop_call
+        with self.controller.lock:
+            self.controller.loop.estop(served, wall)
+        if self.estop_pending is None:
+            self.estop_pending = served
+
+    def estop_written(self, stamp_ns: int) -> None:
+        """On the loop's thread: the e-stop's zero force is written to the robots."""
+        applied = time.monotonic()
+        for publisher, data in self.estop_commands.values():
+            publisher.publish(data)
+        record = EStopApplied(self.estop_pending, stamp_ns, applied, tuple(self.answers))
+        self.estop_commands = {}
+        self.estop_pending = None
+        self.estops.append(record)
+        self._estop_applied.set()
 
     def start(self) -> 'RobotLoop':
         # Python hands the GIL to a waiting thread every switch interval (5 ms by default): with
@@ -364,6 +437,8 @@ class RobotLoop:
         (the sims' republish_period), so that the controller hears it (no hold, no watchdog)
         and the robots go on from where they were when the pause ends."""
         t0 = time.perf_counter()
+        if self._estop_requested.is_set():
+            self.take_estop()
         sims, outbox = self.sims, self.outbox
         paused = any(sim.paused for sim in sims.values())
         if paused and now - self._republished < REPUBLISH_PERIOD:
@@ -412,6 +487,8 @@ class RobotLoop:
             if problem:
                 sim.warn_input(problem, 'command', f'{role}/command', force,
                                readings[role].stamp_ns)
+        if self.estop_pending is not None and answers:
+            self.estop_written(max(r.stamp_ns for r in readings.values()))
         self.periods += 1
         self.work.append(time.perf_counter() - t0)
         return True
@@ -450,6 +527,8 @@ class RobotLoop:
             report.add('work p99 [us]', _percentile(work, 99) * 1e6)
         if self.error is not None:
             report.flag(ERROR, f'loop stopped: {self.error}')
+        if self.estops:
+            report.add('last e-stop: zero force written after [ms]', self.estops[-1].latency * 1e3)
         if self.realtime:
             report.add('scheduling', self.scheduling)
             late = list(self.lateness)[-1000:]

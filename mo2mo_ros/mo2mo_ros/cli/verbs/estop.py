@@ -1,4 +1,5 @@
-"""mo2mo estop: the controller's ~/estop (zero force, idle, any replay ended)."""
+"""mo2mo estop: the controller's ~/estop: zero force, idle, any replay ended, and latched:
+write, replay and every mode change are refused until `mo2mo mode bilateral` (or idle) resumes."""
 from __future__ import annotations
 
 from mo2mo_ros.cli.registry import CliError, Verb
@@ -17,5 +18,5 @@ def run(args) -> int:
     return 0
 
 
-VERB = Verb('estop', 'emergency stop: zero force, idle (mo2mo mode bilateral resumes)',
-            'mo2mo estop', run, rank=6)
+VERB = Verb('estop', 'emergency stop: zero force, idle, latched until `mo2mo mode bilateral` '
+            'resumes', 'mo2mo estop', run, rank=6)
