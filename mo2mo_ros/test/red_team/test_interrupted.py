@@ -170,8 +170,11 @@ class LeaderTrace:
         return max(xs) - min(xs)
 
 
-def test_ctrl_c_of_write_record_cancels_the_goal_and_labels_the_bag_cut_short(ros, tmp_path,
-                                                                              typestore):  # noqa: F811
+def test_an_interrupted_write_or_replay_cancels_its_goal_and_labels_its_bag_cut_short(
+        ros, tmp_path, typestore):  # noqa: F811
+    """SIGINT of `mo2mo write --record` about 1 s into the writing, SIGTERM of `mo2mo replay
+    --record` once it runs: each cancels its goal, waits for the robots at rest (the leader's x
+    then moves < REST_SPAN_M), exits 130, and leaves a bag labelled cut short."""
     out = tmp_path / 'graph'
     up_log = tmp_path / 'up.log'
     with open(up_log, 'w') as log:
@@ -201,6 +204,7 @@ def test_ctrl_c_of_write_record_cancels_the_goal_and_labels_the_bag_cut_short(ro
         assert 'cancelling the writing' in shown and 'writing cancelled' in shown, shown
         assert 'the robots are at rest' in shown, shown
         assert 'cut short' in shown, shown
+        print('\n'.join(line for line in shown.splitlines() if '%' not in line))
 
         # the goal was cancelled: the leader stays where the hand held it after the CLI exited
         wait_until(lambda: trace.latest() >= exited_at + WATCH_AFTER_S, HANG_S + 10 / rtf,
@@ -225,6 +229,25 @@ def test_ctrl_c_of_write_record_cancels_the_goal_and_labels_the_bag_cut_short(ro
                       timeout=HANG_S + 60 / rtf)
         assert again.returncode == 0, again.stdout + again.stderr
         assert bag_is_complete(bags / 'after')
+
+        # SIGTERM (what a process manager sends) of a recorded replay: the goal is cancelled,
+        # the controller eases the follower out, the replay's bag is labelled cut short
+        replay = OnTerminal('replay', bags / 'after', '--record', 'cut_replay')
+        deadline = time.monotonic() + HANG_S + 30 / rtf
+        while not any(0 < p for p in replay.progress()) and replay.process.poll() is None \
+                and time.monotonic() < deadline:
+            replay.read()
+        assert replay.process.poll() is None, replay.read()
+        replay.process.send_signal(signal.SIGTERM)
+        code, shown, errors = replay.finish(HANG_S + 60 / rtf)
+        assert code == 130, (code, shown, errors)
+        assert 'Traceback' not in errors, errors
+        assert 'replay cancelled: eased out and lifted' in shown, shown
+        assert 'the robots are at rest' in shown and 'cut short' in shown, shown
+        labels = read_labels(bags / 'cut_replay')
+        assert labels['skill'] == 'generated' and labels[COMPLETE_LABEL] == 'false', labels
+        assert not bag_is_complete(bags / 'cut_replay', '/motion/follower')
+        assert mo2mo('mode').stdout.strip() == 'idle'      # a cancelled replay ends in idle
     finally:
         up.send_signal(signal.SIGINT)
         try:
