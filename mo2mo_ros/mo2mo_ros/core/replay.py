@@ -161,8 +161,13 @@ class ReplayPlan:
     trajectory_start: int       # first index of the saved trajectory
     trajectory_end: int         # one past its last index
     index: int = 0
-    position_error: list = field(default_factory=list)  # per trajectory sample
+    # the latest error only ([] before the first, for feedback): a list per period would hold
+    # ~0.35 kB a sample, 1.2 GB over an hour's replay; rms_errors() uses the sums below
+    position_error: list = field(default_factory=list)
     force_error: list = field(default_factory=list)
+    errors_recorded: int = 0              # trajectory samples record_error() summed
+    squared_position_error: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    squared_force_error: np.ndarray = field(default_factory=lambda: np.zeros(3))
     reference: np.ndarray | None = None   # the position limited_sample() last gave
     limited_periods: int = 0              # periods limited_sample() slowed the reference in
     enveloped_periods: int = 0            # periods the controller's envelope limited the force in
@@ -216,16 +221,23 @@ class ReplayPlan:
         self.index = len(self)
 
     def record_error(self, follower_position, follower_force) -> None:
+        """Sum the squared error of this trajectory sample (constant memory, however long the
+        replay) and keep it as the latest."""
         if self.in_trajectory:
             p, _, f = self.sample()
-            self.position_error.append(np.asarray(follower_position) - p)
-            self.force_error.append(np.asarray(follower_force) + f)
+            position = np.asarray(follower_position, dtype=float) - p
+            force = np.asarray(follower_force, dtype=float) + f
+            self.position_error[:] = [position]
+            self.force_error[:] = [force]
+            self.squared_position_error += position * position
+            self.squared_force_error += force * force
+            self.errors_recorded += 1
 
     def rms_errors(self) -> tuple[np.ndarray, np.ndarray]:
-        if not self.position_error:
+        if not self.errors_recorded:
             return np.zeros(3), np.zeros(3)
-        return (np.sqrt(np.mean(np.square(self.position_error), axis=0)),
-                np.sqrt(np.mean(np.square(self.force_error), axis=0)))
+        return (np.sqrt(self.squared_position_error / self.errors_recorded),
+                np.sqrt(self.squared_force_error / self.errors_recorded))
 
     def abort_from(self, position, period: float, lift: float, settle: float,
                    limits: TrajectoryLimits | None = None) -> None:

@@ -19,6 +19,7 @@ from mo2mo_ros.core.bag.errors import BagError
 from mo2mo_ros.core.bag.metadata import (METADATA_FILE, ROS_DISTRO, _unlink_quietly,
                                          build_metadata, dump_yaml, parse_metadata,
                                          read_metadata, write_metadata_file)
+from mo2mo_ros.core.bag.reader import iter_file_messages
 from mo2mo_ros.core.bag.writer import DEFAULT_CHUNK_SIZE
 from mo2mo_ros.core.names import LEADER_MOTION
 
@@ -288,7 +289,7 @@ def _contents(bag_path: Path, paths: list[Path], names: list[str], old: dict):
         with open(path, 'rb') as stream:
             reader = make_reader(stream)
             summary = reader.get_summary()
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
+            for _schema, channel, message in iter_file_messages(stream, summary):  # a chunk at a time
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
                 start = message.log_time if not count else min(start, message.log_time)
                 end = max(end, message.log_time)
