@@ -1,43 +1,21 @@
-"""check-driver (tools/check_driver.py) against real drivers over DDS: the MuJoCo sim_robot passes
+"""check-driver (tools/check_driver.py) against real drivers over DDS, without its probe (the
+probe and the lies it catches: red_team/test_lying_drivers.py): the MuJoCo sim_robot passes
 every point of docs/driver_contract.md; a driver that answers late, one that publishes millimetres,
 one whose stamp is frozen, one whose /tf is frozen and one without /tf each fail, naming the
 point."""
-import time
-
 import pytest
-from rclpy.parameter import Parameter
 
-from mo2mo_ros.nodes.sim_robot import SimRobotNode
+from mo2mo_ros.testing.lying_drivers import lying_driver
 from mo2mo_ros.tools.check_driver import main
-
-HOME = [0.145, 0.055, 0.02]
 
 
 def driver(ros, fault=None):
-    node = ros.add(SimRobotNode, namespace='follower', parameter_overrides=[
-        Parameter('role', value='follower'), Parameter('home', value=HOME)])
-    fill = node._state_msg.fill
-    if fault == 'frozen stamp':
-        node._state_msg.fill = lambda stamp, p, v, f: fill(0, p, v, f)
-    elif fault == 'millimetres':
-        node._state_msg.fill = lambda stamp, p, v, f: fill(stamp, p * 1e3, v * 1e3, f)
-    elif fault == 'frozen tf':      # the joints' transforms always stamped 0
-        tf_message = node.tf_message
-        node.tf_message = lambda stamp, position: tf_message(0, position)
-    elif fault == 'no tf':
-        node.publish_tf = lambda position: None
-    elif fault == 'late':
-        publish = node.publish_state
-
-        def late():
-            time.sleep(0.08)
-            publish()
-        node.publish_state = late
-    return node
+    return lying_driver(ros, fault)
 
 
-def check(capsys, periods):
-    code = main(['--role', 'follower', '--periods', str(periods), '--timeout', '20'])
+def check(capsys, periods, probe=False):
+    code = main(['--role', 'follower', '--periods', str(periods), '--timeout', '20',
+                 *([] if probe else ['--no-probe'])])
     out = capsys.readouterr().out
     return code, {line.split(':')[0][6:]: line[:4] for line in out.splitlines()
                   if line[:4] in ('PASS', 'FAIL')}, out
@@ -48,6 +26,7 @@ def test_the_mujoco_driver_passes_every_point(ros, capsys):
     code, points, out = check(capsys, 200)
     assert code == 0, out
     assert len(points) >= 18 and set(points.values()) == {'PASS'}, out
+    assert '(--no-probe: signs, units, axes, offsets unchecked)' in out, out
     for point in ('robot_description published (latched URDF)',
                   '/tf_static places follower/base_link under world',
                   '/tf joint frames stamped like the states, advancing',
