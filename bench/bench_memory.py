@@ -19,6 +19,10 @@ held after its imports:
   play    replay, then the plan stepped to its end as the control loop steps it each period
           (limited_sample, record_error with the follower on the reference, advance): what it
           holds by the end of the replay
+  translate  read as the translator node reads (legacy_translate: with the legacy read),
+          translated by a generator of the shipped config (untrained: memory does not depend
+          on the weights) and written as a bag (core.bag.write_motion): what the translator
+          holds for one request
 Reports MB above the baseline, bytes per message, MB per hour of motion at --rate, and the
 seconds each took. --keep: keep the bag (its folder is printed) to rerun with --bag.
 """
@@ -34,7 +38,7 @@ import tempfile
 import time
 from pathlib import Path
 
-PHASES = ('legacy', 'read', 'replay', 'play')
+PHASES = ('legacy', 'read', 'replay', 'play', 'legacy_translate', 'translate')
 
 
 def rss_mb() -> float:
@@ -89,7 +93,28 @@ def legacy_read(bag, topic: str, max_duration: float):
                 rows.append(values)
     stamps = np.asarray(stamps, dtype=np.int64)
     rows = np.asarray(rows)
-    return Motion((stamps - stamps[0]) * 1e-9, rows[:, 0:3], rows[:, 6:9])
+    return Motion((stamps - stamps[0]) * 1e-9, rows[:, 0:3], rows[:, 6:9],
+                  {'start_time_ns': int(stamps[0])})
+
+
+def untrained_translator(folder: Path):
+    """A Translator of the shipped GAN config, untrained (as bench_gan.py makes one)."""
+    from mo2mo_ros.core.gan.checkpoint import save_checkpoint
+    from mo2mo_ros.core.gan.config import load_config
+    from mo2mo_ros.core.gan.dataset import Normaliser
+    from mo2mo_ros.core.gan.model import Pix2Pix1d
+    from mo2mo_ros.core.gan.translate import Translator
+    from mo2mo_ros.core.windowing import MinMax
+    import torch
+    torch.set_num_threads(1)
+    config = load_config()
+    model = Pix2Pix1d(config, 'cpu')
+    bounds = MinMax([-0.1, -0.1, -0.01, -2, -2, 0], [0.1, 0.1, 0.03, 2, 2, 4])
+    normaliser = Normaliser(('input',) * 3 + (config.effective_force_scaling,) * 3, bounds,
+                            force_frame=config.force_frame, rate_hz=config.sample_rate_hz)
+    path = folder / f'untrained_{time.time_ns()}.safetensors'
+    save_checkpoint(path, config, normaliser, model.netG)
+    return Translator.load(path, 'cpu')
 
 
 def child(phase: str, bag: str, max_duration: float) -> None:
@@ -98,12 +123,14 @@ def child(phase: str, bag: str, max_duration: float) -> None:
     from mo2mo_ros.core.bag import read_motion
     from mo2mo_ros.core.names import LEADER_MOTION
     from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
+    translator = untrained_translator(Path(bag).parent) if phase.endswith('translate') else None
     gc.collect()
     reset_peak()
     baseline = rss_mb()
     t0 = time.perf_counter()
-    if phase == 'legacy':
+    if phase.startswith('legacy'):
         motion = legacy_read(bag, LEADER_MOTION, max_duration)
+        phase = phase.removeprefix('legacy').strip('_') or 'read'
     else:
         motion = read_motion(bag, LEADER_MOTION, max_duration=max_duration)
     read_s = time.perf_counter() - t0
@@ -117,6 +144,12 @@ def child(phase: str, bag: str, max_duration: float) -> None:
         del motion
         held['plan'] = build_replay_plan(prepared, start, period, limits=limits, prepared=True)
         del prepared
+    elif phase == 'translate':
+        from mo2mo_ros.core.bag import write_motion
+        translated = translator.translate(motion)
+        write_motion(Path(bag).parent / f'translated_{time.time_ns()}', translated,
+                     start_time_ns=motion.labels['start_time_ns'])
+        held['motion'], held['translated'] = motion, translated
     else:
         held['motion'] = motion
     if phase == 'play':
@@ -126,7 +159,7 @@ def child(phase: str, bag: str, max_duration: float) -> None:
             plan.record_error(p, -f)
             plan.advance()
         held['rms'] = plan.rms_errors()
-    print(json.dumps({'phase': phase, 'samples': samples, 'baseline_mb': baseline,
+    print(json.dumps({'samples': samples, 'baseline_mb': baseline,
                       'peak_mb': rss_mb(), 'read_s': read_s,
                       'total_s': time.perf_counter() - t0}))
 
@@ -163,7 +196,7 @@ def main(argv=None) -> int:
     else:
         bag = args.bag
     hours = args.seconds / 3600
-    print(f'{"phase":<8} {"samples":>10} {"peak - baseline":>16} {"B/message":>10} '
+    print(f'{"phase":<16} {"samples":>10} {"peak - baseline":>16} {"B/message":>10} '
           f'{"MB/hour":>9} {"read":>8} {"total":>8}')
     try:
         for phase in phases:
@@ -172,7 +205,7 @@ def main(argv=None) -> int:
                                  check=True).stdout
             r = json.loads(out.strip().splitlines()[-1])
             grown = r['peak_mb'] - r['baseline_mb']
-            print(f'{phase:<8} {r["samples"]:>10,} {grown:>13,.0f} MB '
+            print(f'{phase:<16} {r["samples"]:>10,} {grown:>13,.0f} MB '
                   f'{grown * 2**20 / r["samples"]:>10,.0f} {grown / hours:>9,.0f} '
                   f'{r["read_s"]:>7.1f}s {r["total_s"]:>7.1f}s')
     finally:
