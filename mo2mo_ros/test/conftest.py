@@ -24,3 +24,7 @@ def ros():
     """A NodeHarness: real nodes spinning in-process on a background executor."""
     with NodeHarness() as harness:
         yield harness
+
+
+# the hang guard on every test, and Ctrl-C / SIGTERM that stop the suite (testing/guards.py)
+pytest_plugins = ['mo2mo_ros.testing.guards']
