@@ -182,8 +182,10 @@ def _children(pid: int) -> list[int]:
 
 
 def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
-    """Ctrl-C (SIGINT) while recording: exit 130 and every node process it started stopped
-    (rclpy's own signal handlers used to swallow it and leave them running)."""
+    """Ctrl-C (SIGINT) while a trial is being written: exit 130, every node process it started
+    stopped (rclpy's own signal handlers used to swallow it and leave them running), and the
+    trial's bag labelled cut short, which a resumed run records again (issue 29 item 3: it
+    used to keep 1.19 s of an 8 s trial as "recorded already")."""
     import queue
     import signal
     import threading
@@ -215,6 +217,12 @@ def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
                 assert waited < 600, ''.join(seen)
         children = _children(run.pid)
         assert len(children) == 3, seen                   # motion_copy_system, recorder, translator
+        first = out / 'bags' / 'expert_ju_1'               # the first trial's, being written
+        deadline = time.monotonic() + 600
+        while not (first / 'metadata.yaml').exists():
+            assert run.poll() is None and time.monotonic() < deadline, ''.join(seen)
+            time.sleep(0.05)
+        time.sleep(0.5)                                    # well inside its seconds of writing
         run.send_signal(signal.SIGINT)
         code = run.wait(timeout=300)
     finally:
@@ -226,6 +234,11 @@ def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
         seen.append(lines.get())
     text = ''.join(seen)
     assert code == 130 and 'interrupted' in text and 'graph stopped' in text, text
+    from mo2mo_ros.client.console import Trial, trials_to_record
+    from mo2mo_ros.core.bag import bag_cut_short, bag_is_complete
+    assert not bag_is_complete(first) and bag_cut_short(first), text
+    trial = Trial('expert', 1, 'ju', seed=1)
+    assert trials_to_record([trial], out / 'bags', redo=False) == [trial]
     assert not [pid for pid in children if Path(f'/proc/{pid}').exists()
                 and 'Z' not in Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1][:3]], text
 
