@@ -274,7 +274,11 @@ def _keep(path: Path, backup: Path) -> None:
         os.link(path, backup)
     except OSError:
         _unlink_quietly(backup)
-        shutil.copy2(path, backup)
+        try:
+            shutil.copy2(path, backup)
+        except BaseException:   # a full disk: no half copy left
+            _unlink_quietly(backup)
+            raise
 
 
 def _contents(bag_path: Path, paths: list[Path], names: list[str], old: dict):
