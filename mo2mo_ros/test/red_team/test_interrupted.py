@@ -248,6 +248,16 @@ def test_an_interrupted_write_or_replay_cancels_its_goal_and_labels_its_bag_cut_
         assert labels['skill'] == 'generated' and labels[COMPLETE_LABEL] == 'false', labels
         assert not bag_is_complete(bags / 'cut_replay', '/motion/follower')
         assert mo2mo('mode').stdout.strip() == 'idle'      # a cancelled replay ends in idle
+
+        # an e-stop latched: write and replay refused in one line with the controller's reason
+        assert mo2mo('estop').returncode == 0
+        for refused in (mo2mo('write', '十', '--skill', 'expert', timeout=HANG_S + 30 / rtf),
+                        mo2mo('replay', bags / 'after', timeout=HANG_S + 30 / rtf)):
+            lines = refused.stderr.strip().splitlines()
+            assert refused.returncode == 1 and len(lines) == 1, (refused.returncode,
+                                                                 refused.stderr)
+            assert 'latched' in lines[0] and 'mo2mo mode bilateral' in lines[0], lines
+        assert mo2mo('mode', 'bilateral').returncode == 0
     finally:
         up.send_signal(signal.SIGINT)
         try:

@@ -45,6 +45,7 @@ def run(args) -> int:
     from mo2mo_ros.cli.ros import session, wait_for, wait_status
     from mo2mo_ros.client.console import (GoalInterrupted, Progress, finish_recording,
                                           interrupts_held)
+    from mo2mo_ros.core.control_loop import ESTOP_LATCHED
     if not (args.bag / 'metadata.yaml').is_file():
         raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
     goal = Replay.Goal(trajectory_bag=str(args.bag.resolve()), topic=args.topic,
@@ -78,7 +79,10 @@ def run(args) -> int:
         except GoalInterrupted as interrupted:
             whole = interrupted.whole
             raise
-        except RuntimeError as error:   # refused, a stall: one line
+        except RuntimeError as error:   # refused, a stall: one line, the latch's reason if any
+            status = client.watch.status
+            if status is not None and status.message.startswith(ESTOP_LATCHED):
+                raise CliError(f'replay of {args.bag} refused: {status.message}') from None
             raise CliError((str(error).strip().splitlines() or [type(error).__name__])[0]) \
                 from None
         finally:
