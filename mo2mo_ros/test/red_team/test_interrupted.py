@@ -170,6 +170,7 @@ class LeaderTrace:
         return max(xs) - min(xs)
 
 
+@pytest.mark.hang_guard(600)   # a graph's bring-up, three writings, a replay: ~200 s here
 def test_an_interrupted_write_or_replay_cancels_its_goal_and_labels_its_bag_cut_short(
         ros, tmp_path, typestore):  # noqa: F811
     """SIGINT of `mo2mo write --record` about 1 s into the writing, SIGTERM of `mo2mo replay
