@@ -69,7 +69,7 @@ class Up:
     (a user's shell window), else a log file."""
 
     def __init__(self, tmp_path: Path, env: dict, *args, on_terminal: bool = False, name='up'):
-        self.log_path = tmp_path / f'{name}.log'
+        self.log_path, self.name = tmp_path / f'{name}.log', name
         self.output, self.master = '', None
         command = [str(MO2MO), 'up', '--output-dir', str(tmp_path / name), *args]
         if on_terminal:
@@ -97,11 +97,17 @@ class Up:
         return self.output
 
     def wait_ready(self) -> list[int]:
-        """The pids of its node processes, once it says the graph is ready."""
+        """The pids of its node processes, once it says the graph is ready and each node said
+        it started (the translator, importing torch, comes last: a Ctrl-C before it is up is
+        a KeyboardInterrupt out of its imports, exit 1, as before)."""
         wait_until(lambda: 'graph ready' in self.text() or self.process.poll() is not None,
                    READY_S, what='mo2mo up to say the graph is ready')
         text = self.text()
         assert 'graph ready' in text, text
+        logs = list((self.log_path.parent / self.name / 'logs').glob('*.log'))
+        wait_until(lambda: all(re.search(r'robot up|controller up|ready', log.read_text())
+                               for log in logs) or self.process.poll() is not None,
+                   READY_S, what='every node to say it started')
         pids = [int(pid) for pid in re.findall(r'^\[mo2mo up [\d:]+\] started \S+ \(pid (\d+)\)',
                                                 text, re.M)]
         assert pids and set(pids) == children_of(self.process.pid), (pids, text)
@@ -160,8 +166,11 @@ def test_closing_the_terminal_of_up_stops_every_node_process(tmp_path):
         up.close_terminal()                     # the window closes: SIGHUP to up's session
         closed = time.monotonic()
         # up stops the graph in order, as on Ctrl-C (its say()s into the dead terminal fail)
-        assert up.process.wait(ORPHAN_BOUND_S) == 0
-        took = wait_gone(pids, closed)
+        try:
+            code = up.process.wait(ORPHAN_BOUND_S)
+        finally:
+            took = wait_gone(pids, closed)
+        assert code == 0, f'mo2mo up exited {code} when its terminal closed (-1: SIGHUP killed it)'
         print(f'terminal closed: up exited 0, its {len(pids)} node processes ended {took:.2f} s later')
     finally:
         up.stop()
@@ -175,11 +184,19 @@ def test_a_second_graph_on_the_domain_is_refused_naming_the_first(tmp_path):
         pids = first.wait_ready()
         # a second mo2mo up: refused before it starts anything, naming what runs there
         started = time.monotonic()
-        second = subprocess.run([str(MO2MO), 'up', '--output-dir', str(tmp_path / 'second')],
-                                env=env, capture_output=True, text=True, timeout=REFUSED_S)
+        second = subprocess.Popen([str(MO2MO), 'up', '--output-dir', str(tmp_path / 'second')],
+                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True, start_new_session=True)
+        try:
+            out, err = second.communicate(timeout=REFUSED_S)
+        except subprocess.TimeoutExpired:
+            second.send_signal(signal.SIGINT)        # it stops what it started
+            second.communicate(timeout=60)
+            raise AssertionError(f'a second mo2mo up on ROS_DOMAIN_ID={domain} ran '
+                                 f'{REFUSED_S} s beside the first') from None
         took = time.monotonic() - started
-        assert second.returncode == 1, second.stdout + second.stderr
-        line = second.stderr.strip()
+        assert second.returncode == 1, out + err
+        line = err.strip()
         assert len(line.splitlines()) == 1 and 'Traceback' not in line, line
         found = re.search(r'node (\S+) already runs on ROS_DOMAIN_ID=(\d+) .*\(pid (\d+)', line)
         assert found, line
