@@ -114,8 +114,10 @@ def replay_translation(client: GraphClient, out: Path, generated: Path, redo: bo
         log(f'replay: {path} exists, kept')
         return path
     if path.exists():
-        log(f'replay: {path}: ' + (bag_cut_short(path) or ('--redo' if redo else 'incomplete'))
-            + ': replaying again')
+        why = bag_cut_short(path) or ('--redo' if redo else f'no {result_file}'
+                                      if bag_is_complete(path, FOLLOWER_MOTION)
+                                      else 'not closed by its recorder')
+        log(f'replay: {path}: {why}: replaying again')
         shutil.rmtree(path)
     with interrupts_held() as pending:   # a recording started is a recording owned
         started = client.call(client.start_recording, StartRecording.Request(
