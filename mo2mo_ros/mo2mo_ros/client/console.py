@@ -18,6 +18,7 @@ import os
 from pathlib import Path
 import shutil
 import signal
+import sys
 import threading
 import time
 
@@ -260,6 +261,9 @@ def interrupts_held():
         yield pending
         return
     def hold(signum, frame):
+        if not pending:
+            print('interrupt noted: acted on once the graph has answered the request in flight',
+                  file=sys.stderr, flush=True)
         pending.append(f'signal {signum}')
     previous = {signum: signal.signal(signum, hold) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
