@@ -6,7 +6,37 @@
 # (<prefix>/lib/mo2mo_ros/<name>). Idempotent: each step reruns only when its inputs changed.
 #
 # Source it to also get the environment (ROS_LOG_DIR, PATH):  source scripts/setup.sh
+# Sourced, it leaves the caller's shell as it was but for those variables: the build runs in a
+# child bash (this file, executed), so no shell option (set -e, pipefail), trap, function or
+# helper variable of its own reaches an interactive shell; a failed setup returns non-zero there
+# and changes nothing. Executed (bash scripts/setup.sh) it fails fast on the first error.
+#   bash scripts/setup.sh --check     what a setup would redo, changing nothing (exit 1: something)
+
+if [ "${BASH_SOURCE[0]}" != "$0" ]; then       # sourced: build in a child, export here
+  if "${BASH:-bash}" "${BASH_SOURCE[0]}" "$@"; then
+    MO2MO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+    export MO2MO_ROOT
+    case ":$PATH:" in *":$MO2MO_ROOT/.venv/bin:"*) ;; *) export PATH="$MO2MO_ROOT/.venv/bin:$PATH" ;; esac
+    export ROS_LOG_DIR="${ROS_LOG_DIR:-$MO2MO_ROOT/log/ros}"
+    case ":${AMENT_PREFIX_PATH:-}:" in
+      *":$MO2MO_ROOT/.venv:"*) ;;
+      *) export AMENT_PREFIX_PATH="$MO2MO_ROOT/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}" ;;
+    esac
+    mkdir -p "$ROS_LOG_DIR"
+  else
+    printf '[setup] failed (see above): your shell is unchanged; fix it and source scripts/setup.sh again\n' >&2
+    false
+  fi
+  return                                         # the status of the last command
+fi
+
 set -eo pipefail
+CHECK_ONLY=0
+case "${1:-}" in
+  '') ;;
+  --check) CHECK_ONLY=1 ;;
+  *) printf '[setup] unknown option %s (have: --check)\n' "$1" >&2; exit 2 ;;
+esac
 
 MO2MO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$MO2MO_ROOT/.venv"
@@ -15,7 +45,12 @@ PYTHON_BIN="${MO2MO_PYTHON:-python3}"
 
 _mo2mo_log() { printf '[setup] %s\n' "$*" >&2; }
 _mo2mo_hash() { (cd "$MO2MO_ROOT" && cat "$@" | sha256sum | cut -d' ' -f1); }
-_mo2mo_stale() { [ "$(cat "$VENV/.stamp-$1" 2>/dev/null)" != "$2" ]; }
+STALE=()
+_mo2mo_stale() {   # stamp name, hash: true when the step must run (--check: noted, not run)
+  [ "$(cat "$VENV/.stamp-$1" 2>/dev/null)" != "$2" ] || return 1
+  [ "$CHECK_ONLY" = 0 ] && return 0
+  STALE+=("$1"); return 1
+}
 _mo2mo_mark() { echo "$2" > "$VENV/.stamp-$1"; }
 
 _mo2mo_interfaces() {   # stamp name, source folder (relative to the root)
@@ -42,7 +77,9 @@ _mo2mo_interfaces() {   # stamp name, source folder (relative to the root)
 
 _mo2mo_setup() {
   local t0=$SECONDS
-  if [ ! -x "$VENV/bin/python" ]; then
+  if [ ! -x "$VENV/bin/python" ] && [ "$CHECK_ONLY" = 1 ]; then
+    STALE+=(venv)
+  elif [ ! -x "$VENV/bin/python" ]; then
     _mo2mo_log "creating $VENV"
     "$PYTHON_BIN" -m venv "$VENV"
     "$VENV/bin/python" -m pip install --quiet --upgrade pip
@@ -64,7 +101,7 @@ _mo2mo_setup() {
   _mo2mo_interfaces tf2_msgs vendor/tf2_msgs
 
   # a colcon workspace holding this repository must not take build/'s generated setup.py for a package
-  mkdir -p "$MO2MO_ROOT/build" && touch "$MO2MO_ROOT/build/COLCON_IGNORE"
+  [ "$CHECK_ONLY" = 1 ] || { mkdir -p "$MO2MO_ROOT/build" && touch "$MO2MO_ROOT/build/COLCON_IGNORE"; }
 
   local pkg_hash
   pkg_hash=$(_mo2mo_hash mo2mo_ros/setup.py mo2mo_ros/setup.cfg mo2mo_ros/package.xml)  # editable install: code and config/ changes need no reinstall
@@ -90,13 +127,11 @@ for ep in md.distribution('mo2mo_ros').entry_points.select(group='console_script
 PY
     _mo2mo_mark package "$pkg_hash"
   fi
-  _mo2mo_log "environment ready in $((SECONDS - t0)) s ($VENV)"
+  [ "$CHECK_ONLY" = 1 ] || _mo2mo_log "environment ready in $((SECONDS - t0)) s ($VENV)"
 }
 
 _mo2mo_setup
-
-export MO2MO_ROOT
-export PATH="$VENV/bin:$PATH"
-export ROS_LOG_DIR="${ROS_LOG_DIR:-$MO2MO_ROOT/log/ros}"
-export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-mkdir -p "$ROS_LOG_DIR"
+if [ "$CHECK_ONLY" = 1 ]; then
+  if [ "${#STALE[@]}" -gt 0 ]; then echo "a setup would redo: ${STALE[*]}"; exit 1; fi
+  echo "up to date: a setup would change nothing"
+fi
