@@ -126,7 +126,9 @@ def describe_pid(pid: int | None) -> str:
 #: joining the domain [s] (another host's node, or one that claims nothing: one of this host is
 #: refused at once by its claim). On one host, discovery took 0.2-0.7 s or, about half the time,
 #: 1.8-2.7 s (the peer's next participant announcement, every 3 s), at load 0.3 and 7.5 alike.
-#: A node's look overlaps its construction. $MO2MO_GRAPH_LOOK_S sets it (0: claims only).
+#: A node's look overlaps its construction (0.3-0.6 s), so a start pays ~3 s: where discovery
+#: stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, the tests') the claims alone
+#: decide and nothing is waited for. $MO2MO_GRAPH_LOOK_S sets it either way (0: claims only).
 GRAPH_LOOK_S = 3.5
 GRAPH_LOOK_ENV = 'MO2MO_GRAPH_LOOK_S'
 #: How long a node of the same name must stay on the graph to refuse the start [s]: one leaving
@@ -137,7 +139,9 @@ GRAPH_CONFIRM_S = 1.0
 def graph_look_s(environ=os.environ) -> float:
     value = environ.get(GRAPH_LOOK_ENV, '').strip()
     if not value:
-        return GRAPH_LOOK_S
+        local = (environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip().upper() == 'LOCALHOST'
+                 or environ.get('ROS_LOCALHOST_ONLY', '').strip() == '1')
+        return 0.0 if local else GRAPH_LOOK_S
     try:
         seconds = float(value)
     except ValueError:

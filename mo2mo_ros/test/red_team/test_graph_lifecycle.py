@@ -23,6 +23,7 @@ import sys
 import time
 
 from mo2mo_ros.testing import wait_until
+from mo2mo_ros.tools.claims import GRAPH_LOOK_ENV, GRAPH_LOOK_S
 from mo2mo_ros.tools.processes import ORPHAN_GRACE_S, NodeProcess
 
 MO2MO = Path(sys.executable).parent / 'mo2mo'
@@ -240,8 +241,10 @@ def test_a_node_seen_only_on_the_graph_refuses_a_start(ros, tmp_path):
     """A node of the same name that claims nothing on this host (here: the test's own, in
     process; in use: another host's) is seen on the graph within the look and refuses the start."""
     ros.node('operator')                          # /operator, on the test run's domain
+    # (the test run's discovery stays on this host, where the claims alone decide: look anyway)
     operator = NodeProcess('operator', ['--params-file', str(CONFIG / 'operator.yaml')],
-                           tmp_path / 'operator.log')
+                           tmp_path / 'operator.log',
+                           env=dict(os.environ, **{GRAPH_LOOK_ENV: str(GRAPH_LOOK_S)}))
     try:
         assert operator.process.wait(REFUSED_S) == 1, operator.log_tail()
     finally:
@@ -249,3 +252,18 @@ def test_a_node_seen_only_on_the_graph_refuses_a_start(ros, tmp_path):
     last = operator.log_tail(1)
     assert 'cannot start: node /operator already runs on ROS_DOMAIN_ID=' in last, last
     assert 'seen on the graph' in last, last
+
+    # mo2mo up looks the same way before it starts anything
+    up = subprocess.Popen([str(MO2MO), 'up', '--nodes', 'operator', '--output-dir', str(tmp_path / 'up')],
+                          env=dict(os.environ, **{GRAPH_LOOK_ENV: str(GRAPH_LOOK_S)}),
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          start_new_session=True)
+    try:
+        out, err = up.communicate(timeout=REFUSED_S)
+    except subprocess.TimeoutExpired:
+        up.send_signal(signal.SIGINT)
+        up.communicate(timeout=60)
+        raise AssertionError('mo2mo up started beside a node of its graph seen on the graph') from None
+    assert up.returncode == 1, out + err
+    assert 'node /operator already runs on ROS_DOMAIN_ID=' in err and 'seen on the graph' in err, err
+    assert not (tmp_path / 'up' / 'logs').exists(), 'the refused up started node processes'
