@@ -14,8 +14,10 @@ Services: ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool), ~/step (mo2mo_
 
 Lockstep: the state for period k (stamped t_k) is published, then physics advances one control
 period only when the inputs named in lockstep_inputs, stamped t_k, have arrived; inputs stamped
-otherwise (lost, duplicated, late) are ignored, and the state is re-announced every
-republish_period until its inputs arrive, so a lost message costs one re-announcement. A loop
+otherwise (lost, duplicated, late) are ignored, and the state is re-announced after
+republish_period until its inputs arrive, so a lost message costs one re-announcement; further
+re-announcements of the same state back off, and never come faster than the loop's own recent
+period allows (core/reannounce.py; counted on /diagnostics). A loop
 that does not advance for stall_timeout logs "lockstep stalled" naming the input it waits for.
 The simulation is the clock. Real-time: a wall timer steps physics each period with the latest inputs; inputs
 older than command_timeout are replaced by zero force, as a drive's watchdog would.
@@ -93,6 +95,7 @@ from mo2mo_ros.core.control import CONTROL_PERIOD
 from mo2mo_ros.core.frames import robot_frames
 from mo2mo_ros.core.names import POSITION_AXES
 from mo2mo_ros.core.paths import urdf_path
+from mo2mo_ros.core.reannounce import Reannouncer
 from mo2mo_ros.core.robot import MujocoRobot
 from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
 from mo2mo_ros.core.urdf import BASE_LINK, TOOL_FRAME, prefixed
@@ -106,6 +109,9 @@ from mo2mo_ros.nodes.params import Param, ParameterError, declare_parameters
 #: [N] ceiling of max_hand_force (the hand force sensor's range): a human hand on a brush robot
 #: pushes a few N, and the actuators' own limit is 60 N
 MAX_HAND_FORCE_CEILING = 100.0
+#: [s] the longest a lockstep state waits between re-announcements while unanswered (they back
+#: off from republish_period: core/reannounce.py)
+REANNOUNCE_CEILING_S = 0.25
 
 #: [m] default base_position by role: side by side on the desk, the leader 0.3 m beside the
 #: follower in y (their workspaces are 0.24 m wide), not both at the world origin
@@ -239,6 +245,9 @@ class SimRobotNode(Node):
         self.last_hand_seen_ns = None
         self.last_publish_wall = 0.0
         self.last_advance_wall = time.monotonic()
+        # re-announcements back off while unanswered and never come faster than the loop runs
+        self.reannounce = Reannouncer(self.republish_period,
+                                      max(self.republish_period, REANNOUNCE_CEILING_S))
         self.advanced_once = False
         self.stall_reported = False
         self.timed_out = False
@@ -416,6 +425,7 @@ class SimRobotNode(Node):
         self.robot.advance(actuator_force, hand_force, periods)
         self.publish_state()
         self.last_advance_wall = self.last_publish_wall
+        self.reannounce.advanced(self.last_advance_wall)
         self.advanced_once = True
         if self.stall_reported:
             self.stall_reported = False
@@ -554,8 +564,9 @@ class SimRobotNode(Node):
 
     def republish_if_waiting(self) -> None:
         now = time.monotonic()
-        if now - self.last_publish_wall >= self.republish_period:
+        if self.reannounce.due(now, self.last_publish_wall):
             self.publish_state()
+            self.reannounce.announced()
         if self.paused:
             self.last_advance_wall = now  # a paused loop is not stalled
             return
