@@ -117,7 +117,8 @@ def test_precious_mcap_that_is_not_mcap_is_refused_and_left_byte_for_byte(tmp_pa
         result = subprocess.run([str(MO2MO), 'bag', 'recover', str(target)], capture_output=True,
                                 text=True, timeout=120)
         assert result.returncode == 1, (result.stdout, result.stderr)
-        assert 'Traceback' not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+        line, = result.stderr.strip().splitlines()          # one line, no traceback
+        assert line.startswith('mo2mo bag: '), line
         assert ('not an MCAP file' if target == folder else 'is a file') in result.stderr
         assert 'nothing' in result.stderr and 'changed' in result.stderr, result.stderr
         assert 'recovered' not in result.stdout

@@ -16,10 +16,16 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from mo2mo_ros.core.bag import BagError, read_labels, read_metadata
-    if args.action == 'recover':
-        from mo2mo_ros.tools import bag_recover
-        return bag_recover.main([str(args.bag)])
+    from mo2mo_ros.core.bag import BagError, read_labels, read_metadata, recover_bag
+    if args.action == 'recover':   # as tools/bag_recover does, its errors in the CLI's one line
+        try:
+            print(recover_bag(args.bag))
+        except (BagError, OSError) as error:
+            raise CliError(f'{args.bag}: {error}') from None
+        except Exception as error:  # noqa: BLE001 - a damaged file can fail in any way: say so
+            raise CliError(f'{args.bag}: cannot recover ({type(error).__name__}: {error})') \
+                from None
+        return 0
     try:
         info = read_metadata(args.bag)
         labels = read_labels(args.bag)
