@@ -3,7 +3,9 @@
 `mo2mo up`, the demo and transfer start the graph from GRAPH: the robot loop (the two sims,
 bilateral_controller, operator), composed in one robot_loop process or one process each,
 and the recorder, translator and (on request) live_view, each with its parameters file from the
-config folder, started as `ros2 run` starts them (tools/processes.NodeProcess).
+config folder, started as `ros2 run` starts them (tools/processes.NodeProcess). Each node process
+lives no longer than the process that made the Graph (it watches its parent: a pipe), and refuses
+to start where a node of its name already runs on the domain (nodes/common.check_graph_free).
 """
 from __future__ import annotations
 

@@ -64,13 +64,17 @@ class NodeProcess:
         return self.process.poll() is None
 
     def stop(self, timeout: float = 15.0) -> int:
-        """SIGINT (what Ctrl-C sends), then SIGKILL if it does not exit in time."""
+        """SIGINT (what Ctrl-C sends), then SIGKILL to its process group (it and whatever it
+        started) if it does not exit in time."""
         if self.alive():
             self.process.send_signal(signal.SIGINT)
             try:
                 self.process.wait(timeout)
             except subprocess.TimeoutExpired:
-                self.process.kill()
+                try:
+                    os.killpg(self.process.pid, signal.SIGKILL)   # its session's group: its pid
+                except OSError:
+                    self.process.kill()
                 self.process.wait()
         self._close_lifeline()
         self._log.close()

@@ -1,8 +1,9 @@
 """`mo2mo up` owns the graph it starts, and a domain holds one graph (issue 29, items 4 and 5).
 
-4. Closing the terminal stops the graph: SIGKILL of `mo2mo up` (which it cannot catch), or the
-   hang-up of its terminal (SIGHUP), ends every node process it started within ORPHAN_BOUND_S,
-   the recorder (a main() of its own) included. Was: they kept running, the loop at 0.21x.
+4. Closing the terminal stops the graph: SIGKILL of `mo2mo up` (which it cannot catch), SIGTERM,
+   or the hang-up of its terminal (SIGHUP), ends every node process it started within
+   ORPHAN_BOUND_S, the recorder (a main() of its own) included. Was: they kept running, the loop
+   at 0.21x.
 5. One graph per ROS domain and namespace: a second `mo2mo up` on a domain that has one exits 1
    naming the node there (its pid, the domain, how to choose another); so does a second
    controller or robot loop started as `ros2 run` starts it, and a node of the same name seen
@@ -21,6 +22,8 @@ import signal
 import subprocess
 import sys
 import time
+
+import pytest
 
 from mo2mo_ros.testing import wait_until
 from mo2mo_ros.tools.claims import GRAPH_LOOK_ENV, GRAPH_LOOK_S
@@ -144,18 +147,26 @@ def wait_gone(pids, since: float) -> float:
                          'mo2mo up ended')
 
 
-def test_sigkill_of_up_stops_every_node_process(tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGKILL, signal.SIGTERM], ids=['SIGKILL', 'SIGTERM'])
+def test_sigkill_or_sigterm_of_up_stops_every_node_process(tmp_path, signum):
     up = Up(tmp_path, private_domain())
     try:
         pids = up.wait_ready()
         assert len(pids) == 6, up.text()        # the two sims, controller, operator, recorder, translator
-        up.process.kill()                       # cannot be caught: the children must see it
-        killed = time.monotonic()
-        up.process.wait()
-        took = wait_gone(pids, killed)
-        print(f'SIGKILL of up: its {len(pids)} node processes ended {took:.2f} s later')
-        for log in (tmp_path / 'up' / 'logs').glob('*.log'):
-            assert 'is gone: stopping' in log.read_text(), log
+        up.process.send_signal(signum)          # SIGKILL cannot be caught: the children must see it
+        sent = time.monotonic()
+        try:
+            code = up.process.wait(ORPHAN_BOUND_S)
+        finally:
+            took = wait_gone(pids, sent)
+        print(f'{signal.Signals(signum).name} of up: its {len(pids)} node processes ended '
+              f'{took:.2f} s later')
+        logs = list((tmp_path / 'up' / 'logs').glob('*.log'))
+        if signum == signal.SIGKILL:
+            for log in logs:
+                assert 'is gone: stopping' in log.read_text(), log
+        else:                                   # as Ctrl-C: stopped in order, each cleanly
+            assert code == 0 and 'graph stopped cleanly' in up.text(), up.text()
     finally:
         up.stop()
 
