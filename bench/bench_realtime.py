@@ -59,15 +59,18 @@ def realtime_config(folder: Path, period: float) -> Path:
     return config
 
 
-def composed_realtime_config(folder: Path, publish_divisor: int = 1) -> Path:
+def composed_realtime_config(folder: Path, publish_divisor: int = 1,
+                             thread_priority: int | None = None) -> Path:
     """A copy of config/ with robot_loop's sync_mode realtime (the composed real-time loop),
-    every publish_divisor-th period's samples published."""
+    every publish_divisor-th period's samples published (and thread_priority, if given)."""
     config = folder / 'config'
     shutil.copytree(ROOT / 'mo2mo_ros' / 'config', config)
     values = yaml.safe_load((config / 'robot_loop.yaml').read_text())
     (section,) = values.values()
     section['ros__parameters']['sync_mode'] = 'realtime'
     section['ros__parameters']['publish_divisor'] = publish_divisor
+    if thread_priority is not None:
+        section['ros__parameters']['thread_priority'] = thread_priority
     (config / 'robot_loop.yaml').write_text(yaml.safe_dump(values))
     return config
 
@@ -75,6 +78,7 @@ def composed_realtime_config(folder: Path, publish_divisor: int = 1) -> Path:
 def bench_estops(options) -> int:
     """The composed real-time loop's e-stops beside busy processes (module docstring)."""
     import rclpy
+    from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from mo2mo_ros.testing import GraphWatch, isolated_ros_environment
@@ -84,16 +88,21 @@ def bench_estops(options) -> int:
     domain = isolated_ros_environment()
     folder = Path(tempfile.mkdtemp(prefix='bench_estop_'))
     os.environ.setdefault('ROS_LOG_DIR', str(folder / 'ros'))
-    config = composed_realtime_config(folder, options.publish_divisor)
+    config = composed_realtime_config(folder, options.publish_divisor, options.thread_priority)
     log = open(folder / 'robot_loop.log', 'wb')
     process = subprocess.Popen([str(ros2_run_path('mo2mo_ros', 'robot_loop')), '--config-dir',
                                 str(config)], stdout=log, stderr=subprocess.STDOUT,
                                start_new_session=True)
-    rclpy.init()
-    node, streams = Node('bench_estop_probe'), Node('bench_estop_streams')
+    # the streams on their own context (DDS participant) and executor: a stream that comes in
+    # bursts never delays an answer
+    contexts = [Context(), Context()]
+    for context in contexts:
+        rclpy.init(context=context)
+    node = Node('bench_estop_probe', context=contexts[0])
+    streams = Node('bench_estop_streams', context=contexts[1])
     probe = EStopProbe(node, streams)
     watch = GraphWatch(node)
-    executors = [SingleThreadedExecutor(), SingleThreadedExecutor()]
+    executors = [SingleThreadedExecutor(context=c) for c in contexts]
     stop = threading.Event()
     spinners = []
     for executor, spun in zip(executors, (node, streams)):   # the streams never delay an answer
@@ -122,7 +131,8 @@ def bench_estops(options) -> int:
             executor.shutdown(timeout_sec=2)
         node.destroy_node()
         streams.destroy_node()
-        rclpy.try_shutdown()
+        for context in contexts:
+            rclpy.try_shutdown(context=context)
     zero = [t.to_zero_force * 1e3 for t in trials if t.to_zero_force is not None]
     answer = [t.to_answer * 1e3 for t in trials]
     seen = [(max(t.published.values()) - t.called) * 1e3 for t in trials if len(t.published) == 2]
@@ -158,6 +168,9 @@ def main() -> int:
                         help="with --estops: the loop's publish_divisor (a probe starved by the "
                              'busy processes cannot take 2,000 commands/s; the e-stop\'s own '
                              'zero-force commands are published whatever it is)')
+    parser.add_argument('--thread-priority', type=int, default=None,
+                        help="with --estops: robot_loop's thread_priority (0: no SCHED_FIFO, as "
+                             'where the OS refuses it; default: config/robot_loop.yaml)')
     options = parser.parse_args()
     if options.estops > 0:
         return bench_estops(options)

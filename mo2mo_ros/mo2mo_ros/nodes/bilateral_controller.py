@@ -277,7 +277,9 @@ class BilateralControllerNode(Node):
         self.loop.state_names.update({r: self.resolve_topic_name(robot_topic(r, 'state'))
                                       for r in self.robots})
         self.create_service(SetMode, '~/set_mode', self.on_set_mode)
-        self.estop_service = self.create_service(Trigger, '~/estop', self.on_estop)
+        # driven: the loop owner serves ~/estop on a thread of its own (robot_loop.EStopServer)
+        if not driven:
+            self.create_service(Trigger, '~/estop', self.on_estop)
         self.create_service(Trigger, '~/resume', self.on_resume)
         # hold, watchdog and stall checks on the wall clock: /clock stops when the loop does
         if not driven:

@@ -27,10 +27,12 @@ reported on /diagnostics, never silent; the loop thread under SCHED_FIFO at thre
 where the OS allows it);
 publish_divisor (1: every sample; n: every n-th period's samples, a lighter recording).
 The services of the nodes are served by the executor's thread meanwhile, under each node's lock.
-An e-stop (~/estop) is the loop's: the service only asks, the loop takes it at the start of its
-next period (before the law), writes zero force to both robots in that period, publishes those
-commands at once (ahead of any backlog) and records when (RobotLoop.estops: the period's stamp,
-the steady clock); the service answers with that record (within ESTOP_ANSWER_WAIT).
+An e-stop (the controller's ~/estop) is the loop's: served on a thread and executor of its own
+(EStopServer: never behind the executor's other callbacks, which trail a loaded loop by seconds),
+it only asks; the loop takes it at the start of its next period (before the law), writes zero
+force to both robots in that period, publishes those commands at once (ahead of any backlog) and
+records when (RobotLoop.estops: the period's stamp, the steady clock); the service answers with
+that record (within ESTOP_ANSWER_WAIT).
 docs/robot_loop.md ("One loop owner") says more.
 """
 from __future__ import annotations
@@ -46,9 +48,11 @@ import sys
 import threading
 import time
 
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
+from std_srvs.srv import Trigger
 
 from mo2mo_ros.core import paths
 from mo2mo_ros.core.names import ROLES, VIRTUAL_LEADER
@@ -78,11 +82,13 @@ ESTOP_ANSWER_WAIT = 0.05
 class EStopApplied:
     """An e-stop as the loop applied it: served [s] (steady clock: when the service took the
     call), the period whose write was the first zero force (its stamp [ns]), applied [s] (steady
-    clock, right after both robots were written) and the robots written."""
+    clock, right after both robots were written), the robots written, and published [s] (steady
+    clock, once their zero-force commands were handed to DDS, ahead of any backlog)."""
     served: float
     stamp_ns: int
     applied: float
     robots: tuple
+    published: float
 
     @property
     def latency(self) -> float:
@@ -91,7 +97,8 @@ class EStopApplied:
     def describe(self) -> str:
         return (f'zero force written to {" and ".join(self.robots)} in period t = '
                 f'{self.stamp_ns * 1e-9:.6f} s, at steady {self.applied:.6f} s, '
-                f'{self.latency * 1e3:.1f} ms after the call was served')
+                f'{self.latency * 1e3:.1f} ms after the call was served (published '
+                f'{(self.published - self.applied) * 1e3:.1f} ms later)')
 
 
 def parameters() -> list[Param]:
@@ -174,6 +181,41 @@ class RealtimeScheduling:
             except OSError:
                 pass   # ended meanwhile
         self.saved.clear()
+
+
+class EStopServer:
+    """The controller's ~/estop in the composed loop, on a node, executor and thread of its own
+    (node `<controller>_estop`, the service under the controller's name): its answer never
+    queues behind the main executor's callbacks. Spins from start() to close()."""
+
+    def __init__(self, controller):
+        self.node = Node(f'{controller.get_name()}_estop', namespace=controller.get_namespace(),
+                         context=controller.context, use_global_arguments=False,
+                         start_parameter_services=False)
+        self.node.create_service(Trigger, f'{controller.get_fully_qualified_name()}/estop',
+                                 controller.on_estop)
+        self.executor = SingleThreadedExecutor(context=controller.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, name='estop', daemon=True)
+        self.closed = False
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._stop.set()
+        if self.thread.is_alive():
+            self.thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
 
 
 class Outbox:
@@ -274,6 +316,7 @@ class RobotLoop:
         self.estop_commands = {}         # role -> (publisher, bytes): its zero force, at once
         self.estops = deque(maxlen=1000)  # EStopApplied, oldest first
         controller.estop_in_loop = self.request_estop
+        self.estop_server = EStopServer(controller)
         # what the loop measured (read by /diagnostics and the bench)
         self.periods = 0              # periods run (both robots read; some may have waited)
         self.overruns = 0             # realtime: periods whose work ended after their deadline
@@ -326,7 +369,8 @@ class RobotLoop:
         applied = time.monotonic()
         for publisher, data in self.estop_commands.values():
             publisher.publish(data)
-        record = EStopApplied(self.estop_pending, stamp_ns, applied, tuple(self.answers))
+        record = EStopApplied(self.estop_pending, stamp_ns, applied, tuple(self.answers),
+                              time.monotonic())
         self.estop_commands = {}
         self.estop_pending = None
         self.estops.append(record)
@@ -337,6 +381,7 @@ class RobotLoop:
         # the executor's thread busy (a service, an in-process observer) the loop would wait up
         # to that long each time it lets the GIL go (a MuJoCo step, a publish). Process-wide.
         sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
+        self.estop_server.start()   # before the loop: its thread is raised with the others
         self.thread.start()
         return self
 
@@ -344,6 +389,7 @@ class RobotLoop:
         self._stop.set()
         if self.thread.is_alive() and threading.current_thread() is not self.thread:
             self.thread.join(timeout=5.0)
+        self.estop_server.close()
 
     # --- the loop ----------------------------------------------------------------------------
     def _run(self) -> None:
@@ -569,6 +615,10 @@ class RobotLoopNode(Node):
             f'robot loop: {values["sync_mode"]}, one period of {self.loop.period * 1e6:g} us for '
             f'{", ".join(sims)}{" and the operator" if operators else ""}, in one thread; every '
             f'{values["publish_divisor"]} period(s) published')
+
+    def destroy_node(self) -> None:
+        self.loop.estop_server.close()   # (stop() closes it too; a loop never started has it)
+        super().destroy_node()
 
 
 def compose_loop(context=None, config_dir=None, overrides: dict | None = None,

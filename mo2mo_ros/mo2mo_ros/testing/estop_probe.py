@@ -119,18 +119,14 @@ class EStopProbe:
             return max(self.commands[role], default=0)
 
     def drive(self, seconds: float, timeout: float) -> None:
-        """Resume, bilateral, and wait until `seconds` of driving commands were received."""
+        """Resume, bilateral, and let it drive `seconds` (that it drove right before the e-stop
+        is checked on the stream, which may trail: estop_trial)."""
         for client, request in ((self.resume, Trigger.Request()),
                                 (self.set_mode, SetMode.Request(mode='bilateral'))):
             answer = self.call(client, request, timeout)
             if not answer.success:
                 raise RuntimeError(f'{client.srv_name} refused: {answer.message}')
-        start = self.newest('follower')
-        deadline = time.monotonic() + timeout
-        while self.newest('follower') - start < seconds * 1e9:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'no {seconds:g} s of /follower/command after {timeout:g} s')
-            time.sleep(0.01)
+        time.sleep(seconds)
 
     def estop_trial(self, drive: float = 0.5, timeout: float = 60.0) -> EStopTrial:
         """One trial (module docstring); its problems list what the stream contradicts."""
