@@ -114,7 +114,7 @@ def bench_estops(options) -> int:
     try:
         watch.wait_ready(120, alive=lambda: process.poll() is None or sys.exit(
             f'robot_loop exited {process.returncode}: {folder / "robot_loop.log"}'))
-        probe.wait_services(30)
+        probe.wait_ready(30)
         with BusyProcesses(options.busy):
             print(f'ROS_DOMAIN_ID {domain}; {os.cpu_count()} CPUs, {options.busy} busy processes, '
                   f'load {os.getloadavg()[0]:.1f}; log {folder}', flush=True)

@@ -354,7 +354,8 @@ class BilateralControllerNode(Node):
             applied = 'zero force, idle'
         self.get_logger().error(f'E-STOP: {applied}; latched: {RESUME_HINT}')
         response.success = True
-        response.message = f'e-stop engaged and latched: {applied}; {RESUME_HINT}'
+        response.message = (f'e-stop engaged and latched: {applied}; {RESUME_HINT} (answered at '
+                            f'steady {time.monotonic():.6f} s)')
         return response
 
     def on_resume(self, request, response):

@@ -36,6 +36,8 @@ PROBE_QOS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 #: what the composed loop's e-stop answer says of the period it applied it in (EStopApplied)
 APPLIED = re.compile(r'period t = (?P<t>[0-9.]+) s, at steady (?P<steady>[0-9.]+) s')
+#: ... and when the controller answered (steady clock)
+ANSWERED = re.compile(r'answered at steady (?P<steady>[0-9.]+) s')
 
 
 def command_force(data: bytes) -> tuple[float, float, float]:
@@ -53,6 +55,7 @@ class EStopTrial:
     called: float                     # [s] steady, just before the call
     answered: float                   # [s] steady, when the answer was here
     message: str
+    sent: float | None = None         # [s] steady: the controller's answer, as it says
     applied: float | None = None      # [s] steady: the loop's record of the zero-force write
     stamp_ns: int | None = None       # the period it wrote zero force in
     published: dict = field(default_factory=dict)   # role -> [s] steady arrival of that command
@@ -63,13 +66,19 @@ class EStopTrial:
         return self.answered - self.called
 
     @property
+    def to_answer_sent(self) -> float | None:
+        """Call -> the controller's answer handed back (the rest is the way back here)."""
+        return None if self.sent is None else self.sent - self.called
+
+    @property
     def to_zero_force(self) -> float | None:
         return None if self.applied is None else self.applied - self.called
 
     def describe(self) -> str:
         zero = 'not reported' if self.applied is None else f'{self.to_zero_force * 1e3:.1f} ms'
         seen = ', '.join(f'{r} {(t - self.called) * 1e3:.1f} ms' for r, t in self.published.items())
-        return (f'zero force {zero}, answer {self.to_answer * 1e3:.1f} ms, published seen: '
+        sent = '' if self.sent is None else f' (sent {self.to_answer_sent * 1e3:.1f} ms)'
+        return (f'zero force {zero}, answer {self.to_answer * 1e3:.1f} ms{sent}, published seen: '
                 f'{seen or "-"}' + (f'; PROBLEMS: {"; ".join(self.problems)}' if self.problems
                                     else ''))
 
@@ -100,19 +109,25 @@ class EStopProbe:
             with self.lock:
                 self.commands[role].setdefault(stamp, (command_force(data), now))
 
-    def wait_services(self, timeout: float) -> None:
+    def wait_ready(self, timeout: float) -> None:
+        """The services matched and both command streams flowing here."""
+        deadline = time.monotonic() + timeout
         for client in (self.estop, self.resume, self.set_mode):
-            if not client.wait_for_service(timeout_sec=timeout):
+            if not client.wait_for_service(timeout_sec=max(deadline - time.monotonic(), 0.1)):
                 raise TimeoutError(f'no service {client.srv_name} after {timeout:g} s')
+        while not all(self.newest(r) for r in ROLES):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'no /leader/command and /follower/command after {timeout:g} s')
+            time.sleep(0.01)
 
     def call(self, client, request, timeout: float):
+        """(answer, steady time [s] it arrived: taken in the executor's done callback)."""
+        done, arrived = threading.Event(), []
         future = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'no answer from {client.srv_name} after {timeout:g} s')
-            time.sleep(0.0002)
-        return future.result()
+        future.add_done_callback(lambda _: (arrived.append(time.monotonic()), done.set()))
+        if not done.wait(timeout):
+            raise TimeoutError(f'no answer from {client.srv_name} after {timeout:g} s')
+        return future.result(), arrived[0]
 
     def newest(self, role: str) -> int:
         with self.lock:
@@ -123,7 +138,7 @@ class EStopProbe:
         is checked on the stream, which may trail: estop_trial)."""
         for client, request in ((self.resume, Trigger.Request()),
                                 (self.set_mode, SetMode.Request(mode='bilateral'))):
-            answer = self.call(client, request, timeout)
+            answer, _ = self.call(client, request, timeout)
             if not answer.success:
                 raise RuntimeError(f'{client.srv_name} refused: {answer.message}')
         time.sleep(seconds)
@@ -132,8 +147,8 @@ class EStopProbe:
         """One trial (module docstring); its problems list what the stream contradicts."""
         self.drive(drive, timeout)
         called = time.monotonic()
-        answer = self.call(self.estop, Trigger.Request(), timeout)
-        trial = EStopTrial(called, time.monotonic(), answer.message)
+        answer, answered = self.call(self.estop, Trigger.Request(), timeout)
+        trial = EStopTrial(called, answered, answer.message)
         if not answer.success:
             trial.problems.append(f'refused: {answer.message}')
             return trial
@@ -142,6 +157,8 @@ class EStopProbe:
             trial.problems.append(f'the answer says no period: {answer.message}')
             return trial
         trial.applied = float(found['steady'])
+        if (sent := ANSWERED.search(answer.message)) is not None:
+            trial.sent = float(sent['steady'])
         trial.stamp_ns = stamp = int(round(float(found['t']) * 1e9))
         # the stream by stamp, until both robots' commands of that period and 100 after are in
         deadline = time.monotonic() + timeout

@@ -173,7 +173,7 @@ def test_composed_realtime_estops_are_bounded_beside_two_busy_processes(ros, tmp
                     raise RuntimeError(f'robot_loop exited {loop.process.returncode}:\n'
                                        f'{loop.log_tail()}')
             GraphWatch(node).wait_ready(120, alive=alive)
-            probe.wait_services(30)
+            probe.wait_ready(30)
             with BusyProcesses(2):
                 for _ in range(10):
                     trials.append(probe.estop_trial(drive=0.5, timeout=60))
