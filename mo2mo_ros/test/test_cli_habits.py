@@ -9,9 +9,12 @@ bin/ linked), so nothing it could do reaches this venv; where a setup would redo
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 import shutil
+import signal
 import subprocess
+import sys
 
 import pytest
 
@@ -99,3 +102,193 @@ def test_a_failed_setup_fails_fast_executed_and_leaves_a_sourcing_shell_unchange
     usage = subprocess.run(['bash', str(root / 'scripts' / 'setup.sh'), '--bogus'],
                            capture_output=True, text=True, timeout=60)
     assert usage.returncode == 2 and '--check' in usage.stderr, usage.stderr
+
+
+# ----------------------------------------------------------------------------------------------
+# The graph verbs' ROS-free parts
+# ----------------------------------------------------------------------------------------------
+
+def test_hidden_names_are_ros2clis():
+    from mo2mo_ros.cli.introspect import is_hidden
+    assert is_hidden('/operator/write/_action/feedback') and is_hidden('/_live_view_taps')
+    assert is_hidden('/pair/_private/x')
+    assert not is_hidden('/follower/joint_states') and not is_hidden('/a_b/c_')
+
+
+def test_a_field_path_selects_and_refuses_naming_what_is_there():
+    from sensor_msgs.msg import JointState
+
+    from mo2mo_ros.cli.introspect import check_field, field_path, select_field
+    msg = JointState(name=['x', 'y'], position=[0.5, 0.25])
+    msg.header.stamp.sec = 7
+    assert select_field(msg, field_path('header.stamp.sec')) == 7
+    assert select_field(msg, field_path('position.1')) == 0.25
+    assert list(select_field(msg, field_path('name'))) == ['x', 'y']
+    check_field(JointState, field_path('position.3'), 'sensor_msgs/msg/JointState')  # per message
+    for path, says in (('header.stam', "header has no field 'stam' (has: stamp, frame_id)"),
+                       ('nam', 'sensor_msgs/msg/JointState has no field'),
+                       ('position.x', 'position is a sequence'),
+                       ('header.frame_id.x', 'is a value, not a message')):
+        with pytest.raises(ValueError, match=re.escape(says)):
+            check_field(JointState, field_path(path), 'sensor_msgs/msg/JointState')
+    with pytest.raises(ValueError, match=r'has 2 elements, no \[2\]'):
+        select_field(msg, field_path('position.2'))
+    with pytest.raises(ValueError, match='joined by dots'):
+        field_path('a..b')
+
+
+def test_a_stamp_is_read_from_the_cdr_bytes_and_the_rate_is_on_that_clock():
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from mo2mo_ros.cli.introspect import Window, cdr_stamp_ns, stamp_field
+    msg = JointState(position=[1.0, 2.0])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+    assert cdr_stamp_ns(serialize_message(msg)) == 12_000_000_345
+    clock = Clock()
+    clock.clock.sec, clock.clock.nanosec = 3, 1_000_000
+    assert cdr_stamp_ns(serialize_message(clock)) == 3_001_000_000
+    assert stamp_field(JointState.get_fields_and_field_types())
+    assert stamp_field(Clock.get_fields_and_field_types())
+    from std_msgs.msg import String
+    assert not stamp_field(String.get_fields_and_field_types())
+
+    window = Window(100, skip_repeats=True)
+    for k in range(11):
+        window.add(k * 0.001)
+        window.add(k * 0.001)                 # re-announced: not a message more
+    rate = window.rate()
+    assert rate.hz == pytest.approx(1000.0) and rate.min_s == pytest.approx(0.001)
+    assert window.repeats == 11 and rate.window == 11
+    window.add(0.0)                           # the clock went back: a new window
+    assert window.resets == 1 and window.rate() is None
+
+
+# ----------------------------------------------------------------------------------------------
+# On a real graph, started by `mo2mo up` (one process per node, the test run's DDS domain)
+# ----------------------------------------------------------------------------------------------
+
+MO2MO = Path(sys.executable).parent / 'mo2mo'
+#: a subprocess's hang guard [s]: the CLI's own waits (--timeout) end first, with their message
+HANG_S = 300
+
+
+def mo2mo(*args, timeout=HANG_S) -> subprocess.CompletedProcess:
+    return subprocess.run([str(MO2MO), *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def one_line_error(result: subprocess.CompletedProcess) -> str:
+    assert result.returncode == 1, (result.returncode, result.stdout, result.stderr)
+    assert 'Traceback' not in result.stderr, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('mo2mo'), result.stderr
+    return lines[0]
+
+
+def until_listed(args, wanted, tries=5) -> subprocess.CompletedProcess:
+    """A listing verb run until its output holds every line of wanted (discovery of a busy
+    graph may take longer than one run's --settle; each run discovers anew)."""
+    for _ in range(tries):
+        result = mo2mo(*args)
+        assert result.returncode == 0, result.stderr
+        if set(wanted) <= set(result.stdout.splitlines()):
+            break
+    return result
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory):
+    out = tmp_path_factory.mktemp('habits_graph')
+    log_path = out / 'up.log'
+    with open(log_path, 'w') as log:
+        up = subprocess.Popen([str(MO2MO), 'up', '--output-dir', str(out)], stdout=log,
+                              stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        status = mo2mo('status', '--wait', '--timeout', 240)
+        assert status.returncode == 0, status.stderr + log_path.read_text()
+        yield status.stdout
+    finally:
+        up.send_signal(signal.SIGINT)
+        try:
+            up.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            up.kill()
+            up.wait()
+
+
+def test_topics_leaves_out_the_hidden_action_topics_unless_asked(graph):
+    hidden = ['/operator/write/_action/status', '/bilateral_controller/replay/_action/feedback']
+    every = until_listed(['topics', '--include-hidden-topics'],
+                         hidden + ['/follower/joint_states'])
+    assert set(hidden) <= set(every.stdout.splitlines()), every.stdout
+    plain = until_listed(['topics'], ['/follower/joint_states', '/clock'])
+    listed = plain.stdout.splitlines()
+    assert '/follower/joint_states' in listed and '/clock' in listed, plain.stdout
+    assert not [t for t in listed if '/_' in t], plain.stdout
+    count = mo2mo('topics', '-c')
+    assert count.returncode == 0 and int(count.stdout) >= len(listed) - 2, count.stdout
+
+
+def test_echo_field_prints_one_field_and_refuses_a_path_the_type_has_not(graph):
+    one = mo2mo('echo', '/follower/joint_states', '--once', '--field', 'position.0')
+    assert one.returncode == 0, one.stderr
+    value, end = one.stdout.split()
+    assert end == '---' and -1.0 < float(value) < 1.0, one.stdout
+    stamp = mo2mo('echo', '/follower/joint_states', '--once', '--field', 'header.stamp')
+    assert stamp.returncode == 0, stamp.stderr
+    assert re.fullmatch(r'\{sec: \d+, nanosec: \d+\}\n---\n', stamp.stdout), stamp.stdout
+    names = mo2mo('echo', '/follower/joint_states', '--count', '2', '--field', 'name')
+    assert names.stdout == '[x, y, z]\n---\n[x, y, z]\n---\n', names.stdout
+    line = one_line_error(mo2mo('echo', '/follower/joint_states', '--once', '--field',
+                                'header.stam', '--timeout', 60))
+    assert "header has no field 'stam' (has: stamp, frame_id)" in line, line
+
+
+def test_hz_measures_on_the_stamps_sim_clock_and_on_the_wall_clock_when_asked(graph):
+    sim = mo2mo('hz', '/follower/joint_states', '--duration', 3)
+    assert sim.returncode == 0, sim.stderr
+    last = sim.stdout.strip().splitlines()[-1]
+    assert last.endswith('(their stamps, sim time)'), sim.stdout
+    # the sims publish a state every 1 ms period of sim time, however fast the loop runs on the
+    # wall clock here: no gap shorter than a period, no rate above it (a message the busy
+    # machine dropped is a longer gap: a lower rate)
+    found = re.match(r'/follower/joint_states: ([\d.]+) Hz  min ([\d.]+) ms', last)
+    assert found and float(found.group(2)) == 1.0, last
+    assert 0 < float(found.group(1)) <= 1000.0, last
+    wall = mo2mo('hz', '/follower/joint_states', '--duration', 3, '--use-wtime')
+    assert wall.returncode == 0, wall.stderr
+    assert wall.stdout.strip().splitlines()[-1].endswith('(arrivals, wall clock)'), wall.stdout
+    clock = mo2mo('hz', '/motion/leader', '--duration', 2, '--use-sim-time')
+    assert clock.stdout.strip().splitlines()[-1].endswith('(arrivals on /clock, sim time)'), \
+        clock.stdout + clock.stderr
+
+
+def test_node_list_hides_hidden_nodes_unless_all_and_info_lists_a_nodes_interfaces(graph, ros):
+    ros.node('_habits_hidden_probe')                  # a hidden node, in this test's process
+    nodes = ['/bilateral_controller', '/operator', '/recorder', '/translator',
+             '/leader/sim_robot', '/follower/sim_robot']
+    listed = until_listed(['node', 'list'], nodes)
+    assert set(nodes) <= set(listed.stdout.splitlines()), listed.stdout
+    assert '_habits_hidden_probe' not in listed.stdout, listed.stdout
+    assert 'mo2mo_node_' not in listed.stdout, listed.stdout        # its own node
+    every = until_listed(['node', 'list', '--all'], nodes + ['/_habits_hidden_probe'])
+    assert '/_habits_hidden_probe' in every.stdout.splitlines(), every.stdout
+
+    info = mo2mo('node', 'info', '/operator')
+    assert info.returncode == 0, info.stderr
+    text = info.stdout
+    for section in ('Subscribers', 'Publishers', 'Service Servers', 'Service Clients',
+                    'Action Servers', 'Action Clients'):
+        assert f'\n  {section}:' in text, text
+    actions = text.split('  Action Servers:\n')[1].split('  Action Clients:')[0]
+    assert '    /operator/write: mo2mo_msgs/action/WriteCharacter' in actions, text
+    assert '    /leader/hand_wrench: geometry_msgs/msg/WrenchStamped' in text, text
+    assert '_action' not in text, text
+    hidden = mo2mo('node', 'info', '/operator', '--include-hidden')
+    assert '/operator/write/_action/send_goal: mo2mo_msgs/action/WriteCharacter_SendGoal' in \
+        hidden.stdout, hidden.stdout
+
+    line = one_line_error(mo2mo('node', 'info', '/nobody', '--timeout', 5))
+    assert 'no node /nobody in the graph' in line and '/operator' in line, line
