@@ -17,8 +17,10 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from mo2mo_ros.core import bag as bag_io  # the module of the names below
-from mo2mo_ros.core.bag import (BagError, BagWriter, qos_profile, read_labels, read_motion,
+from mo2mo_ros.core.bag import (BagError, BagWriter, bag_cut_short, bag_is_complete,
+                                cut_short_labels, qos_profile, read_labels, read_motion,
                                 recover_bag, write_motion)
+from mo2mo_ros.core.bag.recovery import RECOVERED_WHY
 from mo2mo_ros.core.motion import Motion
 
 MSG_DEFS = Path(__file__).resolve().parents[2] / 'mo2mo_msgs' / 'msg'   # the sibling package
@@ -290,6 +292,7 @@ def test_recover_truncated_bag(tmp_path, typestore):
     assert report.rebuilt_files == ['killed_0.mcap'] and report.messages == 600
     back = read_motion(path)
     assert len(back) == 600 and back.labels['skill'] == 'expert' and back.labels['trial'] == 2
+    assert not bag_is_complete(path) and bag_cut_short(path) == f'cut short ({RECOVERED_WHY})'
     np.testing.assert_array_equal(back.position, motion.position[:600])
     counts, got = read_with_rosbags(typestore, path)
     assert counts == {'/motion/leader': 600} and len(got['/motion/leader']) == 600
@@ -438,9 +441,10 @@ def test_hostile_labels_round_trip_through_every_reader(tmp_path, typestore):
     writer.flush()
     writer._stream.close()
     recover_bag(killed)
-    assert read_labels(killed) == expected
+    cut_short = cut_short_labels(RECOVERED_WHY)    # recovered: readable, never a whole trial
+    assert read_labels(killed) == {**expected, **cut_short}
     with Reader(killed) as reader:
-        assert reader.storage.metadata.custom == HOSTILE_LABELS
+        assert reader.storage.metadata.custom == {**HOSTILE_LABELS, **cut_short}
         assert len(list(reader.messages())) == 300
 
 
@@ -570,7 +574,8 @@ def test_recover_with_unreadable_metadata_keeps_the_labels(tmp_path, typestore):
     _torn(path / 'split_1.mcap', keep=0.3)
     (path / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed')
     recover_bag(path)
-    assert read_labels(path) == {'skill': 'non-expert', 'task': 'ei', 'trial': 7}
+    assert read_labels(path) == {'skill': 'non-expert', 'task': 'ei', 'trial': 7,
+                                 **cut_short_labels(RECOVERED_WHY)}
     assert (path / 'metadata.yaml.orig').read_text().endswith('[unclosed')  # kept
     counts, got = read_with_rosbags(typestore, path)
     assert counts['/leader/state'] >= 100 and len(got['/leader/state']) == counts['/leader/state']

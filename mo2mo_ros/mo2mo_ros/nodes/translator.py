@@ -112,14 +112,15 @@ def confined_output_path(output_dir: Path, requested: str) -> Path:
 
 
 def input_size_mb(bag_path) -> float:
-    """[MB] the files of a bag folder as they are on disk (not as metadata.yaml lists them)."""
+    """[MB] the MCAP files of a bag folder as they are on disk (not as metadata.yaml lists them;
+    not the originals bag recover keeps beside them, `<name>.orig`)."""
     folder = Path(bag_path)
     if not folder.is_dir():
         return 0.0  # read_metadata says what it is
     total = 0
     for entry in os.scandir(folder):
         try:
-            if entry.is_file():
+            if entry.name.endswith('.mcap') and entry.is_file():
                 total += entry.stat().st_size
         except OSError:
             continue

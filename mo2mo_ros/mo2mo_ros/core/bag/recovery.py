@@ -17,8 +17,9 @@ from mcap.writer import CompressionType, Writer as McapWriter
 
 from mo2mo_ros.core.bag.errors import BagError
 from mo2mo_ros.core.bag.metadata import (METADATA_FILE, ROS_DISTRO, _unlink_quietly,
-                                         build_metadata, dump_yaml, parse_metadata,
-                                         read_metadata, write_metadata_file)
+                                         build_metadata, cut_short_labels, cut_short_reason,
+                                         dump_yaml, parse_metadata, read_metadata,
+                                         write_metadata_file)
 from mo2mo_ros.core.bag.reader import iter_file_messages
 from mo2mo_ros.core.bag.writer import DEFAULT_CHUNK_SIZE
 from mo2mo_ros.core.names import LEADER_MOTION
@@ -28,6 +29,10 @@ from mo2mo_ros.core.names import LEADER_MOTION
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 #: what recover_bag appends to the name of a file it replaced: the original, byte for byte
 BACKUP_SUFFIX = '.orig'
+#: why a recovered bag is labelled cut short: its writer never closed it, so the recording did
+#: not end as a trial ends and its last, unflushed chunk is gone (train, evaluate and a resumed
+#: transfer or demo never take it for a whole trial: core/bag/completeness.py)
+RECOVERED_WHY = 'recovered by bag recover: its writer never closed it, the last chunk was lost'
 _HEADER_OPCODE = 0x01
 _MAX_HEADER_LENGTH = 1 << 20   # [bytes] a Header record holds two short strings
 
@@ -167,7 +172,8 @@ def recover_bag(bag_path) -> RecoveryReport:
     byte. metadata.yaml is rebuilt from the files' contents, keeping custom_data and ros_distro
     from the metadata.yaml written at start (or, if that is unreadable, from the `rosbag2`
     record of a file closed at a split); the metadata.yaml it replaces is kept as
-    metadata.yaml.orig. Idempotent: a complete bag is left as it is, apart from metadata.yaml
+    metadata.yaml.orig. A bag its writer never closed is labelled cut short (RECOVERED_WHY):
+readable, never taken for a whole trial. Idempotent: a complete bag is left as it is, apart from metadata.yaml
     when the rebuilt one differs.
 
     Refused with a BagError, every file left as it was and no temporary file behind: a path
@@ -205,7 +211,7 @@ def recover_bag(bag_path) -> RecoveryReport:
             salvaged[path] = tmp
             _salvage_into(path, tmp, intact[path])
         report = _contents(bag_path, [salvaged.get(p, p) for p in files], [p.name for p in files],
-                           old)
+                           old, torn=bool(torn))
     except OSError as err:
         for tmp in salvaged.values():
             _unlink_quietly(tmp)
@@ -281,9 +287,12 @@ def _keep(path: Path, backup: Path) -> None:
             raise
 
 
-def _contents(bag_path: Path, paths: list[Path], names: list[str], old: dict):
+def _contents(bag_path: Path, paths: list[Path], names: list[str], old: dict,
+              torn: bool = False):
     """(messages per topic, the rebuilt metadata.yaml mapping) of the bag's files `paths` (the
-    rebuilt temporary files in place of the torn ones), listed in it as `names`."""
+    rebuilt temporary files in place of the torn ones), listed in it as `names`. torn: a file
+    was rebuilt; unless the metadata.yaml its writer wrote at closing counts every message
+    recovered (a closed bag damaged later), the labels say it was cut short (RECOVERED_WHY)."""
     topics: dict[str, dict] = {}
     counts: dict[str, int] = {}
     file_rows = []
@@ -332,8 +341,12 @@ def _contents(bag_path: Path, paths: list[Path], names: list[str], old: dict):
             'type_description_hash', '')
     entries = [{'topic_metadata': meta, 'message_count': counts.get(name, 0)}
                for name, meta in topics.items()]
-    return counts, build_metadata(entries, file_rows, old.get('custom_data'),
-                                  old.get('ros_distro') or ROS_DISTRO)
+    labels = old.get('custom_data')
+    closed_count = sum(int(t.get('message_count') or 0)
+                       for t in old.get('topics_with_message_count') or [])
+    if torn and closed_count != sum(counts.values()) and cut_short_reason(labels) is None:
+        labels = {**(labels or {}), **cut_short_labels(RECOVERED_WHY)}
+    return counts, build_metadata(entries, file_rows, labels, old.get('ros_distro') or ROS_DISTRO)
 
 
 def _qos_from_text(text: str) -> list:
