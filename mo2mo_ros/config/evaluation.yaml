@@ -9,7 +9,7 @@
 # the held-out set (load_evaluation_config checks).
 # 永 and four more of its basic strokes' characters; with C characters the model trains 1/C of
 # gan.yaml's epochs (transfer.epochs_for). Trained on 永 alone, the lateral force of unseen
-# characters came out worse than the non-expert's (README, "What was tried").
+# characters came out worse than the non-expert's (docs/results/2026-12-15-transfer-variants-stand-in.md).
 training_characters: [ei, 水, 大, 日, 土]
 held_out_characters: [心, 木, 山, 右, 川, 女, 火, 力, 子, 文]
 training_seeds:

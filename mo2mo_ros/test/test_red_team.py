@@ -67,7 +67,7 @@ Issue 19 (third pass), each case to its test:
    a model that is no regular file); test_gan.py::test_a_zero_span_normaliser_and_files_that_are_not_files_are_refused;
    test_bag_io.py::test_a_write_that_fails_part_way_leaves_nothing_it_made;
    test_sim_robot.py::test_a_hand_force_beyond_the_sensor_range_is_a_fault_and_the_leader_stays;
-   the bag a full disk leaves: README (Bags), bag_recover.
+   the bag a full disk leaves: docs/reference.md (Bags), bag_recover.
 """
 import hashlib
 import os
