@@ -57,6 +57,7 @@ PERIOD_FILE = 'control_period.yaml'
 #: Longest a node takes to notice Ctrl-C / SIGTERM while it has nothing else to do.
 STOP_POLL_S = 0.1
 
+
 class GraphTaken(ValueError):
     """A node of this one's name (or /clock's publisher) already runs on the domain."""
 
@@ -75,6 +76,9 @@ def check_graph_free(nodes, started_at: float, process_claims: 'claims.Claims') 
     if taken:
         name, pid = next(iter(taken.items()))
         raise GraphTaken(claims.refusal(name, domain, claims.describe_pid(pid)))
+    look = claims.graph_look_s()
+    if look == 0:
+        return
     probe = nodes[0]
 
     def seen():
@@ -86,9 +90,6 @@ def check_graph_free(nodes, started_at: float, process_claims: 'claims.Claims') 
         if clocks and probe.count_publishers(claims.CLOCK) > clocks:
             found.add(claims.CLOCK)
         return found
-    look = claims.graph_look_s()
-    if look == 0:
-        return
     found = claims.confirmed(seen, started_at + look, claims.GRAPH_CONFIRM_S)
     if found:
         process_claims.release()
