@@ -38,6 +38,10 @@ INK_MODEL = InkModel()
 
 
 # -- a Foxglove WebSocket client, from the standard library ------------------------------------------
+class Refused(Exception):
+    """The server answered the upgrade with another status than 101: (status line, body)."""
+
+
 class FoxgloveClient:
     """The Foxglove WebSocket protocol: text frames are JSON ops, binary frames start with an opcode
     (0x01: message data). foxglove-sdk speaks it as foxglove.sdk.v1 (the same ops as
@@ -45,24 +49,29 @@ class FoxgloveClient:
 
     PROTOCOLS = ('foxglove.sdk.v1', 'foxglove.websocket.v1')
 
-    def __init__(self, port: int, timeout: float = 10.0):
+    def __init__(self, port: int, timeout: float = 10.0, protocols: tuple[str, ...] = PROTOCOLS):
         self.sock = socket.create_connection(('127.0.0.1', port), timeout=timeout)
         key = base64.b64encode(os.urandom(16)).decode()
+        offer = f'Sec-WebSocket-Protocol: {", ".join(protocols)}\r\n' if protocols else ''
         self.sock.sendall((f'GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n'
                            f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
-                           'Sec-WebSocket-Version: 13\r\n'
-                           f'Sec-WebSocket-Protocol: {", ".join(self.PROTOCOLS)}\r\n\r\n').encode())
+                           f'Sec-WebSocket-Version: 13\r\n{offer}\r\n').encode())
         self.buffer = b''
         while b'\r\n\r\n' not in self.buffer:
             self._receive()
         head, self.buffer = self.buffer.split(b'\r\n\r\n', 1)
         lines = head.decode().split('\r\n')
         headers = {k.strip().lower(): v.strip() for k, v in (h.split(':', 1) for h in lines[1:])}
+        if lines[0].split()[1] != '101':          # a refusal: its status line and its reason
+            while len(self.buffer) < int(headers.get('content-length', 0)):
+                self._receive()
+            self.sock.close()
+            raise Refused(lines[0], self.buffer.decode(errors='replace'))
         accept = base64.b64encode(hashlib.sha1(
             (key + '258EAFA5-E914-47DA-95CA-C5AB0DC85B11').encode()).digest()).decode()
-        assert lines[0].split()[1] == '101', lines[0]
         assert headers['sec-websocket-accept'] == accept
-        assert headers['sec-websocket-protocol'] in self.PROTOCOLS
+        assert headers['sec-websocket-protocol'] in protocols    # one it offered, as RFC 6455
+        self.protocol = headers['sec-websocket-protocol']
         self.channels = {}          # topic -> advertised channel
         self.server_info = None
 
@@ -447,6 +456,47 @@ def test_a_foxglove_client_receives_the_scene_and_the_plots(ros):
     finally:
         client.close()
     assert view.updates >= 2
+
+
+def test_a_client_offering_only_the_older_subprotocol_name_is_served_and_others_told_why(ros):
+    """foxglove.websocket.v1 alone (Lichtblick, older Foxglove apps): answered with that name and
+    served the whole protocol (the SDK's server took only foxglove.sdk.v1: HTTP 400 "Missing
+    expected sec-websocket-protocol header"); a client offering neither name gets 400 with the
+    names it could offer."""
+    view = ros.add(LiveViewNode, parameter_overrides=[Parameter('port', value=0)])
+    probe = ros.node('live_probe_v1')
+    follower = probe.create_publisher(RobotState, '/follower/state', CONTROL_QOS)
+    ros.wait_for_subscribers(probe, '/follower/state')
+    k = iter(range(1, 1_000_000))                # a state every 10 ms: plot samples to send
+    probe.create_timer(0.01, lambda: follower.publish(robot_state(
+        next(k) * 1_000_000, 'follower', [0.1, 0.2, -0.001], [0, 0, 0], [0, 0, 1.5])))
+    for protocols in (('foxglove.websocket.v1',), ('foxglove.sdk.v1',),
+                      ('x.other', 'foxglove.websocket.v1')):
+        client = FoxgloveClient(view.port, protocols=protocols)
+        try:
+            assert client.protocol == protocols[-1], (protocols, client.protocol)
+            client.until(lambda kind, op: frame_topic('follower') in client.channels or None,
+                         what='the advertise')
+            assert client.server_info['name'] == 'mo2mo_ros live_view'
+            channel = client.channels[frame_topic('follower')]
+            client.send({'op': 'subscribe', 'subscriptions': [{'id': 7, 'channelId': channel['id']}]})
+
+            def sample(kind, message):
+                if kind == 'binary' and message[0] == 0x01 and \
+                        struct.unpack_from('<I', message, 1)[0] == 7:
+                    return json.loads(message[13:])
+            got = client.until(sample, what='a plot sample through the front')
+            assert got['x'] == pytest.approx(0.1) and got['fz'] == pytest.approx(1.5), got
+        finally:
+            client.close()
+    for protocols in (('x.other', 'foxglove.websocket.v2'), ()):
+        with pytest.raises(Refused) as refused:
+            FoxgloveClient(view.port, protocols=protocols)
+        status, reason = refused.value.args
+        assert status.split()[1] == '400', status
+        assert 'foxglove.sdk.v1' in reason and 'foxglove.websocket.v1' in reason, reason
+        assert (', '.join(protocols) or 'none') in reason, reason
+    assert view.front.renamed == 2 and view.front.refused == 2
 
 
 def test_the_scene_update_encodes_what_the_frame_holds():

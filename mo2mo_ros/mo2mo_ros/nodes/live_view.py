@@ -3,6 +3,11 @@
     ros2 run mo2mo_ros live_view --ros-args --params-file config/live_view.yaml
     # then in Foxglove: Open connection -> Foxglove WebSocket -> ws://127.0.0.1:8765
 
+A client may ask for the subprotocol foxglove.sdk.v1 (the SDK's name) or foxglove.websocket.v1
+(its older name, all Lichtblick and older Foxglove apps offer): core/ws_front.py takes both at
+the port and passes the connection to the SDK's server on a loopback port; a client offering
+neither is answered 400 with the reason.
+
 Subscribes leader/state, follower/state and motion/virtual_leader (mo2mo_msgs/RobotState; names
 relative, so a namespace moves it with its robot pair) and serves, at `rate`:
   /live_view/scene   foxglove.SceneUpdate: tip/<robot> (a sphere and the external force arrow),
@@ -24,6 +29,7 @@ from __future__ import annotations
 
 import threading
 import time
+from urllib.parse import quote
 
 import foxglove
 from foxglove.channels import SceneUpdateChannel
@@ -34,6 +40,7 @@ from mo2mo_msgs.msg import RobotState
 from mo2mo_ros.core.bag import BagError, decode_robot_state
 from mo2mo_ros.core.live_scene import (PLOT_SCHEMA, ROBOTS, STATE_TOPICS, LiveScene,
                                        frame_topic, to_scene_update)
+from mo2mo_ros.core.ws_front import SubprotocolFront
 from mo2mo_ros.nodes.common import STEADY_CLOCK, run_node
 from mo2mo_ros.nodes.live_topics import TopicRelay
 from mo2mo_ros.nodes.params import Param, declare_parameters
@@ -55,6 +62,18 @@ def parameters() -> list[Param]:
         Param('arrow_scale', 0.01, 'force arrow length per newton', 'm/N', **positive),
         Param('tip_diameter', 0.006, 'diameter of the tip spheres', 'm', **positive),
     ]
+
+
+#: the subprotocols foxglove-sdk's server speaks, and the older name of the same protocol that
+#: Foxglove apps before the SDK (and Lichtblick until 2025-12) offer alone, taken at the front
+SDK_PROTOCOLS = ('foxglove.sdk.v1', 'foxglove.sdk.v1.1')
+PROTOCOL_ALIASES = {'foxglove.websocket.v1': 'foxglove.sdk.v1'}
+
+
+def app_url(host: str, port: int) -> str:
+    """The Foxglove app's link opening ws://host:port (as the SDK's app_url makes it)."""
+    return ('https://app.foxglove.dev?ds=foxglove-websocket&ds.url='
+            + quote(f'ws://{host}:{port}', safe=''))
 
 
 class _SubscribeListener(foxglove.ServerListener):
@@ -97,13 +116,23 @@ class LiveViewNode(Node):
         self.plot_channels = {robot: foxglove.Channel(frame_topic(robot), schema=PLOT_SCHEMA,
                                                       context=self._foxglove) for robot in ROBOTS}
         self._listener = _SubscribeListener(scene_topic, self._full)
+        # clients connect to the front (core/ws_front.py: it takes the older subprotocol name
+        # foxglove.websocket.v1 too), the SDK's server behind it on a loopback port of its own
+        try:
+            self.front = SubprotocolFront(values['host'], values['port'], 0, SDK_PROTOCOLS,
+                                          PROTOCOL_ALIASES, log=self.get_logger().warning)
+        except OSError as error:
+            raise OSError(f'cannot serve on {values["host"]}:{values["port"]}: {error} '
+                          '(the port parameter: another one, or 0 for any free one)') from None
         try:
             self.server = foxglove.start_server(
-                name='mo2mo_ros live_view', host=values['host'], port=values['port'],
+                name='mo2mo_ros live_view', host='127.0.0.1', port=0,
                 context=self._foxglove, server_listener=self._listener)
         except Exception as error:  # noqa: BLE001 - the SDK's RuntimeError: a refused start
-            raise OSError(f'cannot serve on {values["host"]}:{values["port"]}: {error}') from None
-        self.port = self.server.port
+            self.front.close()
+            raise OSError(f'cannot start the Foxglove server: {error}') from None
+        self.front.backend_port = self.server.port
+        self.port = self.front.port
         # The state subscriptions (and the relayed topics') live on a node no executor spins:
         # each update takes what arrived since the last one, as raw CDR. An executor callback per
         # state (2-3 kHz) cost a quarter of a core here. Names resolve as this node's would.
@@ -120,8 +149,9 @@ class LiveViewNode(Node):
         self.create_timer(1.0 / values['rate'], self._publish, clock=STEADY_CLOCK)
         self.get_logger().info(
             f'live view on ws://{values["host"]}:{self.port} ({scene_topic}, '
-            f'{frame_topic("<robot>")}, {len(self.relay.relays)} standard topics); Foxglove: '
-            f'{self.server.app_url()}')
+            f'{frame_topic("<robot>")}, {len(self.relay.relays)} standard topics; subprotocol '
+            f'{" or ".join(SDK_PROTOCOLS[:1] + tuple(PROTOCOL_ALIASES))}); Foxglove: '
+            f'{app_url(values["host"], self.port)}')
 
     def _take_states(self) -> None:
         add = self.scene.add_state
@@ -155,6 +185,10 @@ class LiveViewNode(Node):
             self.plot_channels[robot].log(tip.plot_sample(), log_time=now)
 
     def destroy_node(self):
+        front = getattr(self, 'front', None)
+        if front is not None:
+            front.close()
+            self.front = None
         server = getattr(self, 'server', None)
         if server is not None:
             server.stop()
