@@ -898,7 +898,8 @@ def _positive(text: str) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='check-driver', description=__doc__.split('\n\n')[0],
-                                     epilog='The probe moves the robot (docs/driver_contract.md; README "Extending it").')
+                                     epilog='The probe moves the robot (docs/driver_contract.md; '
+                                            'README "Extending it").')
     parser.add_argument('--role', required=True, choices=('leader', 'follower'))
     parser.add_argument('--namespace', default=None, help='the driver\'s namespace (default /ROLE)')
     parser.add_argument('--sync-mode', default='lockstep', choices=('lockstep', 'realtime'))
