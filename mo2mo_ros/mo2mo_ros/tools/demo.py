@@ -368,7 +368,8 @@ def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> lis
 # ----------------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='demo', description=__doc__.split('\n\n')[0])
+    # prog: the program's name as called (demo, or `mo2mo demo`: cli/verbs/tools.py)
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--output-dir', default='output/demo', help='default: %(default)s')
     parser.add_argument('--character', default='ei', help='default: %(default)s (永)')
     parser.add_argument('--expert-trials', type=int, default=3, help='paper: %(default)s')
@@ -393,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mo2mo_ros.tools.train import strip_ros_args   # (torch: not at import time)
+    from mo2mo_ros.tools.train import strip_ros_args   # (torch: not before --help)
     argv = strip_ros_args(list(sys.argv[1:] if argv is None else argv))
     args = build_parser().parse_args(argv)
     if args.expert_trials < 2 or args.non_expert_trials < 2:

@@ -79,9 +79,30 @@ def per_character(trials: list[dict]) -> dict:
     return {'characters': characters, 'character_mean': mean_over_characters(characters)}
 
 
+def split_heldout(path, given_bags: bool = False) -> list[Path]:
+    """The held-out bags of train's split.json at path. ValueError, saying why and what to do,
+    where it is not a split or (without --bags beside it) its held-out list is empty: a model
+    trained with --holdout 0 kept nothing out."""
+    try:
+        split = json.loads(Path(path).read_text())
+        listed = [Path(b) for b in split['heldout_expert'] + split['heldout_non-expert']]
+    except json.JSONDecodeError as error:
+        raise ValueError(f'--split {path} is not JSON ({error}): give the split.json that '
+                         '`train` wrote') from None
+    except (KeyError, TypeError):
+        raise ValueError(f'--split {path} has no heldout_expert / heldout_non-expert lists: give '
+                         'the split.json that `train` wrote') from None
+    if not listed and not given_bags:
+        raise ValueError(f'--split {path}: its held-out list is empty (the model was trained '
+                         'with --holdout 0: nothing was kept out); give held-out bags with '
+                         '--bags, or train with --holdout 1 or more')
+    return listed
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='evaluate', description='Paper Table II on held-out '
-                                     'trials: DTW distance to the expert, per axis.')
+    # prog: the program's name as called (evaluate, or `mo2mo evaluate`: cli/verbs/tools.py)
+    parser = argparse.ArgumentParser(description='Paper Table II on held-out trials: DTW '
+                                     'distance to the expert, per axis.')
     parser.add_argument('--model', required=True, help='checkpoint (.safetensors)')
     parser.add_argument('--bags', nargs='+', help='held-out bags (or folders of bags)')
     parser.add_argument('--split', help="train's split.json: use its held-out bags")
@@ -101,8 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         bags = []
         if args.split:
-            split = json.loads(Path(args.split).read_text())
-            bags += [Path(b) for b in split['heldout_expert'] + split['heldout_non-expert']]
+            bags += split_heldout(args.split, given_bags=bool(args.bags))
         if args.bags:
             bags += find_bags(args.bags)
         if not bags:

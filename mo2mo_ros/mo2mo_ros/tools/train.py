@@ -15,13 +15,14 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import torch
-
-from ..core.gan.config import GanConfig, load_config, parse_overrides
-from ..core.gan.trainer import TrainResult, train
-from ..core.motion import Motion
 from ..core.names import LEADER_MOTION, SKILLS, skill_of_label
+
+if TYPE_CHECKING:   # torch (seconds to import) only once a command line asks to train
+    from ..core.gan.config import GanConfig
+    from ..core.gan.trainer import TrainResult
+    from ..core.motion import Motion
 
 
 def strip_ros_args(argv: list[str]) -> list[str]:
@@ -82,14 +83,17 @@ def train_from_motions(expert: list[Motion], non_expert: list[Motion], output_di
                        config: GanConfig | str | Path | None = None, **options) -> TrainResult:
     """Python entry: train on Motion lists. config: a GanConfig, a YAML path or None (default
     config/gan.yaml). options: epochs, epochs_decay, seed, resume, device, progress, info."""
+    from ..core.gan.config import GanConfig, load_config
+    from ..core.gan.trainer import train
     if not isinstance(config, GanConfig):
         config = load_config(config)
     return train(expert, non_expert, config, output_dir, **options)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    # prog: the program's name as called (train, or `mo2mo train`: cli/verbs/tools.py)
     parser = argparse.ArgumentParser(
-        prog='train', description='Train the non-expert -> expert motion translation GAN.')
+        description='Train the non-expert -> expert motion translation GAN.')
     parser.add_argument('--bags', nargs='+', required=True,
                         help='bag folders, or folders containing them (labelled by custom_data '
                              'skill=expert|non-expert)')
@@ -122,8 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads < 1:
         print('[train] error: --threads must be at least 1', file=sys.stderr)
         return 2
-    torch.set_num_threads(args.threads)
+    import torch   # after the command line is parsed: --help answers at once
+
     from ..core.bag import find_bags
+    from ..core.gan.config import load_config, parse_overrides
+    from ..core.gan.trainer import train
+    torch.set_num_threads(args.threads)
     try:
         demos = load_demonstrations(find_bags(args.bags), args.topic)
         split = {skill: split_holdout(demos[skill], args.holdout) for skill in SKILLS}

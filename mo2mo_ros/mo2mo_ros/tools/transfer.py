@@ -136,7 +136,8 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='transfer', description=__doc__.split('\n\n')[0])
+    # prog: the program's name as called (transfer, or `mo2mo transfer`: cli/verbs/tools.py)
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--output-dir', default='output/transfer', help='default: %(default)s')
     parser.add_argument('--evaluation-config', help='default: config/evaluation.yaml')
     parser.add_argument('--model', type=Path, help='checkpoint to score (default: train one)')
@@ -154,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .train import strip_ros_args   # light: torch and the graph only once parsed (--help)
+    args = build_parser().parse_args(strip_ros_args(list(sys.argv[1:] if argv is None else argv)))
     import torch
 
     from ..core.gan.config import load_config, parse_overrides
@@ -163,9 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     from ..client.graph import Graph, log
     from ..client.watch import LoopStalled
     from .characters import key
-    from .train import strip_ros_args, train_from_motions
+    from .train import train_from_motions
 
-    args = build_parser().parse_args(strip_ros_args(list(sys.argv[1:] if argv is None else argv)))
     torch.set_num_threads(1)
     try:   # before anything is recorded: a typo in --set costs nothing
         overrides = parse_overrides(args.set)   # with --model: its translation keys only

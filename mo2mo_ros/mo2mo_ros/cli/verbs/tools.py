@@ -2,14 +2,21 @@
 from __future__ import annotations
 
 import importlib
+import sys
 
 from mo2mo_ros.cli.registry import Verb
 
 
 def tool(name: str):
-    """run(argv) of mo2mo_ros.tools.<name>: its main(argv)."""
+    """run(argv) of mo2mo_ros.tools.<name>: its main(argv), under the name it was called by:
+    its argparse takes its prog from sys.argv[0] (`usage: mo2mo train`, not `usage: train`)."""
     def run(argv):
-        return importlib.import_module(f'mo2mo_ros.tools.{name}').main(argv)
+        called = sys.argv[0]
+        sys.argv[0] = f'mo2mo {name}'
+        try:
+            return importlib.import_module(f'mo2mo_ros.tools.{name}').main(argv)
+        finally:
+            sys.argv[0] = called
     return run
 
 
