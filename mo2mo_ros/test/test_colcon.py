@@ -135,10 +135,11 @@ def test_rosdep_sees_both_packages(workspace):
 
 
 def colcon_test(ws: Path, env: dict, *args: str) -> tuple[subprocess.CompletedProcess, str]:
-    """`colcon test ARGS` in the sourced workspace (both packages: the pip colcon has no
-    --packages-select); its result and output, pytest's included (no colcon-output: no log files)."""
-    result = subprocess.run([str(BIN / 'colcon'), 'test', *args], cwd=ws, env=env, capture_output=True,
-                            text=True, timeout=600)
+    """`colcon test ARGS` in the sourced workspace (both packages); its result and output, pytest's
+    included (--event-handlers console_direct+, as ROS users see a test's output: colcon-output
+    otherwise keeps a package's stdout in log/latest_test/)."""
+    result = subprocess.run([str(BIN / 'colcon'), 'test', '--event-handlers', 'console_direct+', *args],
+                            cwd=ws, env=env, capture_output=True, text=True, timeout=600)
     return result, result.stdout + result.stderr
 
 
@@ -188,6 +189,43 @@ def test_colcon_test_result_reports_a_failure_as_a_failure(workspace):
     assert failed.returncode == 1, failed.stdout
     assert f'{count + 2} tests, 0 errors, 1 failure' in failed.stdout, failed.stdout
     assert 'test_fails' in failed.stdout, failed.stdout
+
+
+def test_colcon_list_and_packages_select_work_as_on_a_ros_install(workspace):
+    """colcon-common-extensions' verbs and options, as a ROS install's colcon has them: `colcon
+    list` names both packages with their types, --packages-select picks one (list, build)."""
+    ws, env, _ = workspace
+
+    def colcon(*args):
+        return subprocess.run([str(BIN / 'colcon'), *args], cwd=ws, env=env, capture_output=True,
+                              text=True, timeout=900)
+    listed = colcon('list')
+    assert listed.returncode == 0, listed.stdout + listed.stderr
+    rows = sorted(tuple(line.split('\t')) for line in listed.stdout.splitlines())
+    assert rows == [('mo2mo_msgs', 'src/mo2mo_ros/mo2mo_msgs', '(ros.ament_cmake)'),
+                    ('mo2mo_ros', 'src/mo2mo_ros/mo2mo_ros', '(ros.ament_python)')], listed.stdout
+    names = colcon('list', '--names-only', '--packages-select', 'mo2mo_ros')
+    assert names.stdout.split() == ['mo2mo_ros'], names.stdout + names.stderr
+    order = colcon('list', '--names-only', '--topological-order')
+    assert order.stdout.split() == ['mo2mo_msgs', 'mo2mo_ros'], order.stdout   # ros depends on msgs
+    build = colcon('build', '--packages-select', 'mo2mo_ros')
+    text = build.stdout + build.stderr
+    assert build.returncode == 0, text[-3000:]
+    assert 'Finished <<< mo2mo_ros' in text and 'mo2mo_msgs' not in text, text[-3000:]
+    assert re.search(r'Summary: 1 package finished', text), text[-3000:]
+
+
+def test_the_docs_pip_line_installs_the_manifests_pip_only_list():
+    """docs/colcon.md's pip line on a ROS install holds every package package.xml names
+    pip-only (no rosdep key): it left out foxglove-sdk, so live_view did not import."""
+    manifest = (PACKAGE / 'package.xml').read_text()
+    pip_only = re.search(r'pip-only:([^\n]*)', manifest).group(1)
+    wanted = {name.strip() for name in pip_only.split(',') if name.strip()}
+    assert {'mcap', 'foxglove-sdk'} <= wanted, pip_only
+    lines = [line.split('#')[0].split() for line in (ROOT / 'docs' / 'colcon.md').read_text().splitlines()
+             if line.startswith('pip install ')]
+    assert len(lines) == 1, lines
+    assert set(lines[0][2:]) == wanted, (lines[0], wanted)
 
 
 def test_a_node_from_install_answers_and_stops_on_sigint(workspace, tmp_path):
