@@ -193,7 +193,7 @@ class GraphClient(Node):
         rest (stop_goal, saying so with say, default log), then raises GoalInterrupted; one
         while the goal is being sent is held until its answer (at most goal_timeout [s]), so
         that no goal runs on unowned. RuntimeError(refused, default 'goal refused: ...') if the
-        server refuses it."""
+        server refuses it (GoalRefused)."""
         say = say or log
         try:
             with interrupts_held() as pending:
@@ -206,7 +206,8 @@ class GraphClient(Node):
         if not handle.accepted:
             if pending:
                 raise KeyboardInterrupt(pending[0])
-            raise RuntimeError(refused or f'goal refused: {goal}')
+            # a rejection carries no reason: the server's log says it (cli/reasons.py reads it)
+            raise GoalRefused(refused or f'the {what} was refused by {client._action_name}')
         result = handle.get_result_async()
         try:
             if pending:
@@ -241,6 +242,10 @@ class GraphClient(Node):
         finally:
             for subscription in subscriptions:
                 self.destroy_subscription(subscription)
+
+
+class GoalRefused(RuntimeError):
+    """The action server rejected the goal (nothing was started; the reason is in its log)."""
 
 
 class GoalInterrupted(KeyboardInterrupt):
@@ -425,13 +430,45 @@ def finish_recording(client: GraphClient, whole: bool, say=log):
     return answer
 
 
+def discard_recording(client: GraphClient, say=log):
+    """Stop the running recording of a goal that was refused or failed and remove its bag: no
+    half-made bag is left (a retry under the same name would be refused: the bag exists). Its
+    ~/abandon answer (None if none came). The bag is removed where this machine sees it (the
+    recorder's output_dir here) and is the one this recording made (labelled cut short); where
+    it is not, what to delete is said."""
+    try:
+        with interrupts_held():
+            answer = client.call(client.abandon_recording, StopRecording.Request(),
+                                 timeout=ABANDON_TIMEOUT)
+    except (RuntimeError, TimeoutError) as error:
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        say(f'could not stop the recording ({first}): its bag holds no trial; delete it (or: '
+            'mo2mo record stop)')
+        return None
+    if not answer.success:
+        say(f'recorder: {answer.message}')
+        return answer
+    path = Path(answer.bag_path)
+    if path.is_dir() and bag_cut_short(path):
+        try:
+            shutil.rmtree(path)
+        except OSError as error:
+            say(f'could not remove the bag {path} of the refused goal ({error.strerror or error}): '
+                'delete it')
+    elif path.exists():
+        say(f'the bag {path} of the refused goal is not labelled cut short: left as it is')
+    else:
+        say(f'the bag {path} of the refused goal is on the recorder\'s machine: delete it there')
+    return answer
+
+
 def write_trial(client: GraphClient, trial: Trial, label: str, bag_name: str | None = None,
                 say=log):
     """The operator writes `trial`; recorded into the recorder's bag_name when one is given.
     Returns (the action's result, the recorder's StartRecording and StopRecording answers or
     None). Raises RuntimeError with the refusal of either. A writing that does not succeed
     (failed, timed out, interrupted: GoalInterrupted after stop_goal) leaves its bag labelled
-    cut short."""
+    cut short; a goal the operator refused (GoalRefused: nothing was written) leaves none."""
     started = stopped = None
     if bag_name is not None:
         labels = trial.labels()
@@ -447,7 +484,7 @@ def write_trial(client: GraphClient, trial: Trial, label: str, bag_name: str | N
             raise KeyboardInterrupt(pending[0])
     t0 = time.monotonic()
     progress = Progress(label)
-    whole = False
+    whole = refused = False
     try:
         result = client.run_action(client.write, trial.goal(), timeout=600, on_feedback=progress,
                                    what=f'writing of {label}', say=progress.clearing(say))
@@ -455,10 +492,14 @@ def write_trial(client: GraphClient, trial: Trial, label: str, bag_name: str | N
     except GoalInterrupted as interrupted:
         whole = interrupted.whole      # it had ended before the cancel: the trial is whole
         raise
+    except GoalRefused:
+        refused = True
+        raise
     finally:
         progress.close()
         if bag_name is not None:
-            stopped = finish_recording(client, whole, say)
+            stopped = (discard_recording(client, say) if refused
+                       else finish_recording(client, whole, say))
     if not result.success:
         raise RuntimeError(f'writing failed: {result.message}')
     if stopped is not None and not stopped.success:

@@ -1,7 +1,11 @@
 """mo2mo replay: the controller's ~/replay action (motion copy of a bag's leader trajectory),
 with a progress bar from its feedback. Ctrl-C (or SIGTERM) cancels the goal and waits, saying
 so, for the controller to ease the follower out and both robots to rest; a --record bag of a
-replay that did not end is labelled cut short (complete: false); exit 130."""
+replay that did not end is labelled cut short (complete: false); exit 130.
+
+A replay refused or failed (nothing replayed whole) says the controller's reason in one line,
+exit 1, and its --record bag is removed: no `bag:` is printed and a retry under the same name
+is not refused because the bag exists. The bag's folder and topic are checked here first."""
 from __future__ import annotations
 
 import argparse
@@ -38,19 +42,45 @@ def add_arguments(parser) -> None:
                         help='[s of loop time] longest wait for the result (default: %(default)s)')
 
 
+def check_bag(bag: Path, topic: str) -> None:
+    """CliError, saying why and what to give, unless bag is a readable rosbag2 folder holding
+    topic (given: relative names are the graph's namespace's, so its tail is matched) or, with
+    none given, a RobotState topic for the controller's trajectory_topic."""
+    from mo2mo_ros.core.bag import BagError, topic_names
+    from mo2mo_ros.core.bag.codec import ROBOT_STATE_TYPE
+    if not bag.exists():
+        raise CliError(f'no bag {bag}: give a rosbag2 folder (mo2mo bag info BAG shows one)')
+    if not (bag / 'metadata.yaml').is_file():
+        raise CliError(f'{bag} is no rosbag2 folder (no metadata.yaml)')
+    try:
+        topics = topic_names(bag)
+    except (BagError, OSError) as error:
+        raise CliError(f'{bag}: {error}') from None
+    if topic:
+        wanted = topic if topic.startswith('/') else '/' + topic
+        if not any(name == wanted or (not topic.startswith('/') and name.endswith(wanted))
+                   for name in topics):
+            raise CliError(f'{bag} has no topic {topic} (--topic; it has: '
+                           f'{", ".join(sorted(topics)) or "none"})')
+    elif ROBOT_STATE_TYPE not in topics.values():
+        raise CliError(f'{bag} has no {ROBOT_STATE_TYPE} topic to replay (it has: '
+                       f'{", ".join(sorted(topics)) or "none"})')
+
+
 def run(args) -> int:
     from mo2mo_msgs.action import Replay
     from mo2mo_msgs.srv import StartRecording
 
     from mo2mo_ros.cli.ros import session, wait_for, wait_status
-    from mo2mo_ros.client.console import (GoalInterrupted, Progress, finish_recording,
-                                          interrupts_held)
+    from mo2mo_ros.cli.reasons import Reasons
+    from mo2mo_ros.client.console import (GoalInterrupted, GoalRefused, Progress,
+                                          discard_recording, finish_recording, interrupts_held)
     from mo2mo_ros.core.control_loop import ESTOP_LATCHED
-    if not (args.bag / 'metadata.yaml').is_file():
-        raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
+    check_bag(args.bag, args.topic)
     goal = Replay.Goal(trajectory_bag=str(args.bag.resolve()), topic=args.topic,
                        ease_in_duration=args.ease_in)
     with session(args, 'replay') as client:
+        reasons = Reasons(client, args.ns)   # before the goal: the controller's logged refusal
         wait_status(args, client)
         servers = [client.replay] + ([client.start_recording, client.stop_recording,
                                       client.abandon_recording] if args.record else [])
@@ -65,7 +95,7 @@ def run(args) -> int:
                 finish_recording(client, False, print)
                 raise KeyboardInterrupt(pending[0])
         progress = Progress(f'replay {args.bag.name}')
-        whole = False
+        whole = interrupted = False
         try:
             result = client.run_action(
                 client.replay, goal, args.result_timeout, on_feedback=progress,
@@ -76,10 +106,17 @@ def run(args) -> int:
             whole = result.success
             if result.success:
                 print(result.message)   # the duration, rms position and force errors; then the bag
-        except GoalInterrupted as interrupted:
-            whole = interrupted.whole
+        except GoalInterrupted as stopped_goal:
+            whole, interrupted = stopped_goal.whole, True
             raise
-        except RuntimeError as error:   # refused, a stall: one line, the latch's reason if any
+        except GoalRefused as error:    # a rejection: the reason is in the controller's log
+            status = client.watch.status
+            if status is not None and status.message.startswith(ESTOP_LATCHED):
+                raise CliError(f'replay of {args.bag} refused: {status.message}') from None
+            why = reasons.reason('bilateral_controller', 'replay refused:')
+            raise CliError(f'replay of {args.bag} refused: {why}' if why else str(error)) \
+                from None
+        except RuntimeError as error:   # a stall: one line, the latch's reason if any
             status = client.watch.status
             if status is not None and status.message.startswith(ESTOP_LATCHED):
                 raise CliError(f'replay of {args.bag} refused: {status.message}') from None
@@ -88,9 +125,14 @@ def run(args) -> int:
         finally:
             progress.close()
             if args.record:
-                stopped = finish_recording(client, whole, print)
-                if stopped is not None and whole:
-                    print(f'bag: {stopped.bag_path}')
+                if whole:
+                    stopped = finish_recording(client, True, print)
+                    if stopped is not None:
+                        print(f'bag: {stopped.bag_path}')
+                elif interrupted:       # cut short, labelled so (what moved is kept)
+                    finish_recording(client, False, print)
+                else:                   # refused or failed: no bag left (a retry is not refused)
+                    discard_recording(client, print)
     if not result.success:
         raise CliError(f'replay failed: {result.message}')
     return 0

@@ -5,6 +5,9 @@ from pathlib import Path
 
 from mo2mo_ros.cli.registry import CliError, Verb
 
+#: how the translator's answer begins when it has no model to translate with
+NO_MODEL = 'no model:'
+
 
 def add_arguments(parser) -> None:
     parser.add_argument('bag', metavar='BAG', type=Path, help='rosbag2 folder of the demonstration')
@@ -22,6 +25,8 @@ def run(args) -> int:
     from mo2mo_msgs.srv import Translate
 
     from mo2mo_ros.cli.ros import session, wait_for
+    if not args.bag.exists():
+        raise CliError(f'no bag {args.bag}: give a rosbag2 folder of a non-expert demonstration')
     if not (args.bag / 'metadata.yaml').is_file():
         raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
     if args.model is not None and not args.model.is_file():
@@ -33,6 +38,11 @@ def run(args) -> int:
         wait_for(args, client, client.translate_client)
         answer = client.call(client.translate_client, request, timeout=args.call_timeout)
     if not answer.success:
+        if answer.message.startswith(NO_MODEL) and args.model is None:
+            # the node's words name its parameter; here the fix is this command's option
+            raise CliError('translator: no model: give one with --model CHECKPOINT (`mo2mo '
+                           'train` writes it), or start the graph with `mo2mo up --model '
+                           'CHECKPOINT` (or: mo2mo params set /translator model CHECKPOINT)')
         raise CliError(f'translator: {answer.message}')
     print(answer.message)
     if answer.summary:

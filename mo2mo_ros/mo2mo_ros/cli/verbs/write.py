@@ -4,19 +4,35 @@ demo records a trial; with --record the recorder takes it into a labelled bag.
 Ctrl-C (or SIGTERM) cancels the writing and waits, saying so, for the robots to come to rest;
 a bag of a writing that did not end is labelled cut short (complete: false), so that no reader
 takes it for a trial; exit 130. A refusal of the controller (an e-stop latched) or the operator
-is one line, exit 1."""
+is one line with its reason, exit 1: the skill and the character are checked here first (what is
+allowed said), a goal the operator refuses anyway is said with the reason it logged (/rosout),
+and its --record bag is removed (a retry under the same name is not refused: the bag exists)."""
 from __future__ import annotations
 
 import time
 
+import argparse
+
 from mo2mo_ros.cli.registry import CliError, Verb
+from mo2mo_ros.core.names import EXPERT, SKILLS, profile_key
+
+
+def skill_name(text: str) -> str:
+    """An argparse type: a skill the operator writes (core.names.SKILLS), as its bag label
+    ('non_expert' -> 'non-expert'); anything else refused naming what is allowed."""
+    for skill in SKILLS:
+        if profile_key(text) == profile_key(skill):
+            return skill
+    raise argparse.ArgumentTypeError(
+        f'unknown skill {text!r}: give {" or ".join(SKILLS)} (non_expert is non-expert too)')
 
 
 def add_arguments(parser) -> None:
     parser.add_argument('character', metavar='CHAR',
                         help="a key of characters.yaml ('ei'), a glyph ('永', '心') or a KanjiVG "
                              "key ('u5fc3')")
-    parser.add_argument('--skill', default='expert', help='expert | non-expert (default: %(default)s)')
+    parser.add_argument('--skill', default=EXPERT, type=skill_name,
+                        help='expert | non-expert (or non_expert) (default: %(default)s)')
     parser.add_argument('--seed', type=int, help="the trial's seed (same seed, same motion; "
                         'default: the trial number, + 100 for a non-expert)')
     parser.add_argument('--trial', type=int, default=1, help='trial number label (default: %(default)s)')
@@ -26,33 +42,70 @@ def add_arguments(parser) -> None:
                              'default: <skill>_<char>_<trial>_<date>-<time>)')
 
 
-def character_key(name: str) -> str:
-    """The bag-name-safe key of a character ('永' -> 'ei'); the name as given if this machine
-    does not know it (the operator of the graph decides)."""
-    from mo2mo_ros.core.operator_model.profiles import find_character
+def character_key(name: str, characters_file: str = '') -> str:
+    """The bag-name-safe key of a character ('永' -> 'ei') as the operator finds it (its
+    characters_file, '' the package's, then KanjiVG); CliError saying why and what to look at
+    where it knows none (find_character's KeyError; a KanjiVG entry it cannot plan)."""
+    from mo2mo_ros.core.operator_model.profiles import find_character, load_characters
     from mo2mo_ros.tools.characters import key
     try:
-        return key(find_character(name))
-    except (KeyError, ValueError, OSError):
-        return name
+        characters = load_characters(characters_file or None)
+        return key(find_character(name, characters))
+    except (KeyError, ValueError) as error:
+        why = error.args[0] if error.args else error
+        raise CliError(f'cannot write {name!r}: {why} (`mo2mo characters` lists them)') from None
+
+
+def operator_characters_file(args, client) -> str | None:
+    """The operator's characters_file parameter ('' the package's), None if it did not answer
+    (within a few seconds) or names a file this machine cannot read: then the operator decides."""
+    from pathlib import Path
+
+    from rcl_interfaces.srv import GetParameters
+
+    from mo2mo_ros.cli.ros import resolve
+    service = client.create_client(GetParameters, f'{resolve(args, "operator")}/get_parameters')
+    try:
+        if not service.wait_for_service(timeout_sec=min(args.timeout, 5.0)):
+            return None
+        answer = client.call(service, GetParameters.Request(names=['characters_file']),
+                             timeout=min(args.timeout, 5.0))
+    except (RuntimeError, TimeoutError):
+        return None
+    finally:
+        client.destroy_client(service)
+    if len(answer.values) != 1:
+        return None
+    path = answer.values[0].string_value
+    return path if path == '' or Path(path).expanduser().is_file() else None
 
 
 def run(args) -> int:
+    from mo2mo_ros.cli.reasons import Reasons
     from mo2mo_ros.cli.ros import session, wait_for, wait_status
-    from mo2mo_ros.client.console import Trial, set_bilateral, write_trial
+    from mo2mo_ros.client.console import GoalRefused, Trial, set_bilateral, write_trial
     if args.bag and not args.record:
         raise CliError('--bag names the bag of --record: add --record')
-    character = character_key(args.character)
-    try:
-        trial = Trial(args.skill, args.trial, character,
-                      **({} if args.seed is None else {'seed': args.seed}))
-    except ValueError as error:
-        raise CliError(str(error)) from None
-    bag = None
-    if args.record:
-        bag = args.bag or f'{trial.bag_name}_{time.strftime("%Y%m%d-%H%M%S")}'
+    try:   # what this machine knows first: a typo costs no discovery
+        character = character_key(args.character)
+        known_here = True
+    except CliError:
+        character, known_here = args.character, False
     with session(args, 'write') as client:
+        reasons = Reasons(client, args.ns)   # before any goal: the operator's logged refusal
         wait_status(args, client)
+        if not known_here:   # the operator's characters_file may hold it; else refused here
+            characters_file = operator_characters_file(args, client)
+            if characters_file is not None:
+                character = character_key(args.character, characters_file)
+        try:
+            trial = Trial(args.skill, args.trial, character,
+                          **({} if args.seed is None else {'seed': args.seed}))
+        except ValueError as error:
+            raise CliError(str(error)) from None
+        bag = None
+        if args.record:
+            bag = args.bag or f'{trial.bag_name}_{time.strftime("%Y%m%d-%H%M%S")}'
         servers = [client.set_mode, client.write]
         if args.record:
             servers += [client.start_recording, client.stop_recording, client.abandon_recording]
@@ -62,6 +115,11 @@ def run(args) -> int:
             result, started, stopped = write_trial(
                 client, trial, f'{args.character} ({args.skill}, seed {trial.seed})', bag,
                 say=print)
+        except GoalRefused as error:    # the operator's reason is in its log, not the answer
+            why = reasons.reason('operator', 'write refused:')
+            raise CliError(f'write of {args.character!r} refused: {why}' if why
+                           else f'{error} (its reason: the operator\'s log, mo2mo up\'s '
+                           'output)') from None
         except RuntimeError as error:   # the controller's or the operator's refusal, a stall
             raise CliError((str(error).strip().splitlines() or [type(error).__name__])[0]) \
                 from None
