@@ -135,12 +135,14 @@ def bench_estops(options) -> int:
             rclpy.try_shutdown(context=context)
     zero = [t.to_zero_force * 1e3 for t in trials if t.to_zero_force is not None]
     answer = [t.to_answer * 1e3 for t in trials]
+    sent = [t.to_answer_sent * 1e3 for t in trials if t.to_answer_sent is not None]
     seen = [(max(t.published.values()) - t.called) * 1e3 for t in trials if len(t.published) == 2]
     print(f'\n{len(trials)} e-stops, composed real-time loop beside {options.busy} busy processes '
           f'(load {os.getloadavg()[0]:.1f}); robot_loop exit code {code}')
     print('| call -> | p50 [ms] | max [ms] | within bound |')
     print('|---|---|---|---|')
     for name, values in (('zero force written to both robots (the loop\'s record)', zero),
+                         ('answer handed back by the controller (its own clock)', sent),
                          ('answer', answer), ('zero-force command seen by the probe', seen)):
         if values:
             print(f'| {name} | {percentile(values, 50):.1f} | {max(values):.1f} | '

@@ -187,6 +187,8 @@ def test_composed_realtime_estops_are_bounded_beside_two_busy_processes(ros, tmp
         assert trial.to_zero_force is not None, report
         # the loop's record is of a write after the call, within the bound
         assert 0 < trial.to_zero_force <= ZERO_FORCE_WITHIN, report
+        # the answer here (and the controller's share of it: handed back after the write)
+        assert trial.to_zero_force <= trial.to_answer_sent <= trial.to_answer, report
         assert trial.to_answer <= ANSWER_WITHIN, report
     zero = [t.to_zero_force * 1e3 for t in trials]
     answer = [t.to_answer * 1e3 for t in trials]
