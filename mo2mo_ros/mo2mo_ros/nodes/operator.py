@@ -133,8 +133,11 @@ class OperatorNode(Node):
             self.wrench_pub.publish(wrench)
 
     def on_controller_status(self, msg: LoopStatus) -> None:
-        """The controller's e-stop latch: a writing under way ends, new goals are refused."""
-        latched = msg.message if msg.message.startswith(ESTOP_LATCHED) else ''
+        self.set_estop_latched(msg.message if msg.message.startswith(ESTOP_LATCHED) else '')
+
+    def set_estop_latched(self, latched: str) -> None:
+        """The controller's e-stop latch (its reason, '' when none): a writing under way ends,
+        new goals are refused. A composed loop calls it in the e-stop's period."""
         with self.lock:
             self.estop_latched = latched
             if not latched or self.plan is None:

@@ -374,6 +374,10 @@ class RobotLoop:
         self.estop_commands = {}
         self.estop_pending = None
         self.estops.append(record)
+        latch = self.controller.loop.latch
+        if self.operator is not None and latch is not None:
+            # the hand stops writing from the next period, not when ~/status arrives
+            self.operator.set_estop_latched(latch.reason())
         self._estop_applied.set()
 
     def start(self) -> 'RobotLoop':

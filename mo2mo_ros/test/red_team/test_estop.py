@@ -23,6 +23,7 @@ from mo2mo_ros.core.control import BilateralController, ControllerConfig
 from mo2mo_ros.core.control_loop import BILATERAL, IDLE, ControlLoop
 from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.nodes.motion_copy_system import compose
+from mo2mo_ros.nodes.robot_loop import compose_loop
 from mo2mo_ros.testing import GraphWatch, NodeHarness, wait_until
 from mo2mo_ros.testing.estop_probe import BusyProcesses, EStopProbe, percentile
 from mo2mo_ros.tools.processes import NodeProcess
@@ -141,6 +142,38 @@ def test_an_estop_latches_the_graph_until_mo2mo_mode_resumes(ros, tmp_path):
     wait_until(lambda: not operator.estop_latched, 30, what='the operator to hear the resume')
     _, result = send_goal(write, WriteCharacter.Goal(character='ju', skill='expert', seed=1))
     assert result.success, result.message
+
+
+def test_an_estop_in_the_composed_loop_stops_the_writing_in_its_period(ros, request):
+    """The composed loop (robot_loop, lockstep) applies the e-stop itself: by the time ~/estop
+    answers, both robots were written zero force and the hand has stopped writing (it does not
+    wait for ~/status to reach the operator); the latch refuses the next write goal."""
+    nodes = ros.add_nodes(compose_loop(ros.context, overrides={
+        'leader': {'home': HOME}, 'follower': {'home': HOME}, 'robot_loop': {}}))
+    controller, operator, loop = nodes[2], nodes[3], nodes[-1].loop
+    probe = ros.node('estop_composed_probe')
+    loop.start()
+    request.addfinalizer(loop.stop)   # before the harness destroys the nodes
+    GraphWatch(probe).wait_ready(120)
+    write = ActionClient(probe, WriteCharacter, '/operator/write')
+    assert write.wait_for_server(timeout_sec=30)
+    future = write.send_goal_async(WriteCharacter.Goal(character='ju', skill='expert', seed=1))
+    wait_until(future.done, 30, what='goal response')
+    result = future.result().get_result_async()
+    wait_until(lambda: operator.plan is not None and operator.plan_time > 0.3, HANG_S,
+               what='0.3 s of writing')
+    answer = ros.call(probe.create_client(Trigger, '/bilateral_controller/estop'),
+                      Trigger.Request())
+    assert answer.success and 'zero force written to leader and follower' in answer.message
+    assert operator.plan is None and operator.estop_latched.startswith('e-stop latched')
+    record = loop.estops[-1]
+    assert 0 < record.latency < 1.0 and set(record.robots) == {'leader', 'follower'}
+    assert not any(controller._command_msgs[r].msg.force.any() for r in ('leader', 'follower'))
+    wait_until(result.done, HANG_S, what='the write result')
+    stopped = result.result().result
+    assert not stopped.success and 'writing stopped after' in stopped.message, stopped.message
+    _, refused = send_goal(write, WriteCharacter.Goal(character='ju', skill='expert', seed=2))
+    assert not refused.success and 'e-stop latched since' in refused.message, refused.message
 
 
 # --- item 7: bounded in the composed real-time loop -----------------------------------------
