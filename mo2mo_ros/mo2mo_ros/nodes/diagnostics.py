@@ -126,7 +126,8 @@ def watch_controller(node) -> Diagnostics:
         if node.period_mismatch_logged:
             report.flag(ERROR, "period mismatch: the robots' control_period is not the controller's")
         if node.estopped:
-            report.flag(WARN, 'e-stop engaged: zero force until set_mode')
+            report.flag(WARN, 'e-stop engaged: zero force until ~/resume, then ~/set_mode '
+                        '(`mo2mo mode bilateral`)')
         if node.stalled:
             report.flag(WARN, f'lockstep stalled: waiting for {node.stalled}')
         elif not node.ready:
