@@ -13,7 +13,8 @@
 #   bash scripts/setup.sh --check     what a setup would redo, changing nothing (exit 1: something)
 
 if [ "${BASH_SOURCE[0]}" != "$0" ]; then       # sourced: build in a child, export here
-  if "${BASH:-bash}" "${BASH_SOURCE[0]}" "$@"; then
+  # no arguments: a sourcing script's own ($@ of scripts/test.sh: pytest's) are not setup's
+  if "${BASH:-bash}" "${BASH_SOURCE[0]}"; then
     MO2MO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
     export MO2MO_ROOT
     case ":$PATH:" in *":$MO2MO_ROOT/.venv/bin:"*) ;; *) export PATH="$MO2MO_ROOT/.venv/bin:$PATH" ;; esac

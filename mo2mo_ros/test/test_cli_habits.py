@@ -108,6 +108,15 @@ def test_a_failed_setup_fails_fast_executed_and_leaves_a_sourcing_shell_unchange
 # The graph verbs' ROS-free parts
 # ----------------------------------------------------------------------------------------------
 
+def test_the_test_command_takes_pytests_arguments_not_setups(tmp_path):
+    """`bash scripts/test.sh test/test_dtw.py` (the README's one-file run) hands its arguments to
+    pytest: setup, sourced by it, takes none of its caller's (it once refused '--durations')."""
+    run = subprocess.run(['bash', str(ROOT / 'scripts' / 'test.sh'), '--collect-only', '-q',
+                          'test/test_dtw.py'], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert 'unknown option' not in run.stderr and 'test_dtw.py' in run.stdout, run.stdout
+
+
 def test_hidden_names_are_ros2clis():
     from mo2mo_ros.cli.introspect import is_hidden
     assert is_hidden('/operator/write/_action/feedback') and is_hidden('/_live_view_taps')
