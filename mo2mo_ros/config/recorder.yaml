@@ -17,8 +17,12 @@
       - /tf_static                    # where each robot stands, fixed joints (latched)
       - leader/robot_description      # the URDF (latched): Foxglove's 3D panel, RViz
       - follower/robot_description
+      - leader/joint_states           # sensor_msgs/JointState: what ROS tools plot (rqt_plot, PlotJuggler)
+      - follower/joint_states
     topic_regex: ""                   # also record topics fully matching this (e.g. "/sim/.*")
     exclude_regex: ""                 # never record topics fully matching this
+    # topics, topic_regex, exclude_regex may be set while running: they apply from the next ~/start
+    # (mo2mo record start NAME --topics T... / --regex R sets them for one recording)
     start_on_launch: false            # record at once into bag_name, labels from custom_data
     bag_name: ""                      # "" = demo_<date>-<time>
     custom_data: [""]                 # "key=value" labels for start_on_launch (skill, task, trial)

@@ -17,7 +17,10 @@ on the executor as usual), and the bag is written by a further thread (core.bag'
 that neither waits for the disk.
 
 Topics: `topics` (exact names) and/or `topic_regex`, minus `exclude_regex`; a periodic graph scan
-subscribes to matching topics as they appear. Subscription QoS adapts to the publishers' offers as
+subscribes to matching topics as they appear. The three may be set while running and apply from
+the next ~/start: a recording keeps the selection it started with (so `mo2mo record start
+--topics ... / --regex ...` sets them, calls ~/start, and sets them back: StartRecording has no
+field for a per-recording choice). Subscription QoS adapts to the publishers' offers as
 rosbag2 does (reliable / transient_local only if every publisher offers it), with the depth of
 `queue_depth`; `qos_overrides_path` is a YAML file in rosbag2's --qos-profile-overrides-path form.
 Drops are never silent: per topic it counts messages received, written, dropped by a full writer
@@ -87,7 +90,9 @@ DEFAULT_TOPICS = [robot_topic('leader', 'state'), robot_topic('follower', 'state
                   robot_topic('leader', 'hand_wrench'), motion_topic('leader'),
                   motion_topic('follower'), motion_topic('virtual_leader'), '/clock',
                   '/tf', '/tf_static', robot_topic('leader', 'robot_description'),
-                  robot_topic('follower', 'robot_description')]
+                  robot_topic('follower', 'robot_description'),
+                  # sensor_msgs/JointState, as ROS tools (rqt_plot, PlotJuggler) read a robot
+                  robot_topic('leader', 'joint_states'), robot_topic('follower', 'joint_states')]
 _BAG_NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.\-]*')  # fullmatch: 'ok\n' is refused
 
 
@@ -152,11 +157,11 @@ def parameters() -> list[Param]:
         Param('output_dir', '~/mo2mo_bags', 'bags are <output_dir>/<bag_name>/ (applies from the '
               'next ~/start)', live=True),
         Param('topics', list(DEFAULT_TOPICS), "exact topic names recorded as they appear ('' "
-              'items are ignored)', check=_topics_check),
-        Param('topic_regex', '', "also record topics fully matching this ('' = none)",
-              check=valid_regex),
-        Param('exclude_regex', '', "never record topics fully matching this ('' = none)",
-              check=valid_regex),
+              'items are ignored; applies from the next ~/start)', check=_topics_check, live=True),
+        Param('topic_regex', '', "also record topics fully matching this ('' = none; applies "
+              'from the next ~/start)', check=valid_regex, live=True),
+        Param('exclude_regex', '', "never record topics fully matching this ('' = none; applies "
+              'from the next ~/start)', check=valid_regex, live=True),
         Param('start_on_launch', False, 'record at once into bag_name, labels from custom_data'),
         Param('bag_name', '', "bag of start_on_launch; '' = demo_<date>-<time>", check=_bag_name_check),
         Param('custom_data', [''], "'key=value' labels for start_on_launch (skill, task, trial)",
@@ -256,7 +261,10 @@ class RecorderNode(Node):
             'output_dir': lambda node, value: setattr(node, 'output_dir', Path(value).expanduser()),
             'compression': 'compression', 'max_bag_duration': 'max_bag_duration',
             'max_bag_size': 'max_bag_size', 'flush_period': 'flush_period',
-            'max_queue': 'max_queue', 'disk_warn_mb': 'disk_warn_mb'})
+            'max_queue': 'max_queue', 'disk_warn_mb': 'disk_warn_mb',
+            'topics': lambda node, value: node._select(topics=value),
+            'topic_regex': lambda node, value: node._select(topic_regex=value),
+            'exclude_regex': lambda node, value: node._select(exclude_regex=value)})
         self.output_dir = Path(values['output_dir']).expanduser()
         # as the graph names them: relative ones in the recorder's namespace (and its remaps)
         self.topics = [self.resolve_topic_name(t) for t in values['topics'] if t]
@@ -278,6 +286,8 @@ class RecorderNode(Node):
 
         self._include = re.compile(self.topic_regex) if self.topic_regex else None
         self._exclude = re.compile(self.exclude_regex) if self.exclude_regex else None
+        # what the running recording records: the selection at its ~/start
+        self._selection = (self.topics, self._include, self._exclude)
         self.qos_overrides = self._load_qos_overrides(qos_overrides_path)
         self._use_sim_time = self.get_parameter('use_sim_time').value
 
@@ -331,10 +341,23 @@ class RecorderNode(Node):
             raise ValueError(f'{path}: expected a mapping topic -> QoS policies')
         return overrides
 
+    def _select(self, topics=None, topic_regex=None, exclude_regex=None) -> None:
+        """A live change of the topic selection (checked already): from the next ~/start."""
+        if topics is not None:
+            self.topics = [self.resolve_topic_name(t) for t in topics if t]
+        if topic_regex is not None:
+            self.topic_regex = topic_regex
+            self._include = re.compile(topic_regex) if topic_regex else None
+        if exclude_regex is not None:
+            self.exclude_regex = exclude_regex
+            self._exclude = re.compile(exclude_regex) if exclude_regex else None
+
     def wants(self, topic: str) -> bool:
-        if self._exclude and self._exclude.fullmatch(topic):
+        """Whether the running recording records topic (its selection at ~/start)."""
+        topics, include, exclude = self._selection
+        if exclude and exclude.fullmatch(topic):
             return False
-        return topic in self.topics or bool(self._include and self._include.fullmatch(topic))
+        return topic in topics or bool(include and include.fullmatch(topic))
 
     def _subscription_qos(self, topic: str, endpoints) -> QoSProfile:
         offers = [e.qos_profile for e in endpoints]
@@ -448,6 +471,7 @@ class RecorderNode(Node):
                 self._earlier = (written + _total(self._bag.written),
                                  dropped + _total(self._bag.dropped))
             self._recording, self._bag, self._start_error = recording, recording, ''
+            self._selection = (list(self.topics), self._include, self._exclude)
             self._recording_started = time.monotonic()
             self._ends_with_stop = ends_with_stop
             self._unusable.clear()
@@ -499,7 +523,7 @@ class RecorderNode(Node):
         return summary
 
     def _missing_report(self, summary) -> str:
-        missing = [t for t in self.topics if t not in summary.received]
+        missing = [t for t in self._selection[0] if t not in summary.received]
         unusable = [f'{t} ({why})' for t, why in sorted(self._unusable.items())]
         return ((f'; never published: {", ".join(missing)}' if missing else '')
                 + (f'; not recordable: {", ".join(unusable)}' if unusable else ''))

@@ -69,6 +69,19 @@ def test_bad_input_is_refused_before_any_graph_is_looked_for(tmp_path):
 # On a graph `mo2mo up` started
 # ----------------------------------------------------------------------------------------------
 
+def graph_status(up, wait_s: float = 240.0):
+    """`mo2mo status --wait` once up's nodes are there: a status asked before they claimed
+    their names says at once that no graph runs (asked again while up runs)."""
+    import time
+    deadline = time.monotonic() + wait_s
+    while True:
+        status = mo2mo('status', '--wait', '--timeout', wait_s)
+        if status.returncode == 0 or 'no graph on' not in status.stderr \
+                or up.poll() is not None or time.monotonic() > deadline:
+            return status
+        time.sleep(1.0)
+
+
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     out = tmp_path_factory.mktemp('refusals_graph')
@@ -77,7 +90,7 @@ def graph(tmp_path_factory):
         up = subprocess.Popen([str(MO2MO), 'up', '--output-dir', str(out)], stdout=log,
                               stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        status = mo2mo('status', '--wait', '--timeout', 240)
+        status = graph_status(up)
         assert status.returncode == 0, status.stderr + log_path.read_text()
         yield out, real_time_factor(status.stdout)
     finally:

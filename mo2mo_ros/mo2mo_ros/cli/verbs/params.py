@@ -1,14 +1,17 @@
-"""mo2mo params get|set|dump NODE: a node's parameters over its rcl_interfaces services."""
+"""mo2mo params list|describe|get|set|dump NODE: a node's parameters over its rcl_interfaces
+services. list and describe are ros2cli's `ros2 param list` / `describe`: the names; each one's
+type, description, constraints (allowed values, ranges) and whether it is read-only."""
 from __future__ import annotations
 
 from mo2mo_ros.cli.registry import CliError, Verb
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument('action', choices=('get', 'set', 'dump'))
+    parser.add_argument('action', choices=('list', 'describe', 'get', 'set', 'dump'))
     parser.add_argument('node', metavar='NODE', help='e.g. /bilateral_controller (or relative to --ns)')
     parser.add_argument('rest', nargs='*', metavar='NAME [VALUE]',
-                        help='get: names (default: all); set: NAME VALUE (VALUE as YAML; on a '
+                        help='list: prefixes (default: all); describe: names (at least one); '
+                             'get: names (default: all); set: NAME VALUE (VALUE as YAML; on a '
                              'double parameter an integer or a number such as 10, 1e9 or -3 is '
                              'converted to a double, and on a double array a list of integers '
                              'to doubles; anything else on them is refused naming the type)')
@@ -48,6 +51,30 @@ def converted(name: str, text: str, value, declared: int):
     return value
 
 
+def _number(value) -> str:
+    return f'{value:g}' if isinstance(value, float) else str(value)
+
+
+def describe_lines(descriptor) -> list[str]:
+    """A rcl_interfaces ParameterDescriptor as `ros2 param describe` prints it: name, type,
+    description, constraints (additional constraints, a range with its step), read-only."""
+    lines = [f'Parameter name: {descriptor.name}',
+             f'  Type: {PARAMETER_TYPES.get(descriptor.type, "unknown")}'
+             + (' (dynamically typed)' if descriptor.dynamic_typing else '')]
+    if descriptor.description:
+        lines.append(f'  Description: {descriptor.description}')
+    constraints = []
+    if descriptor.additional_constraints:
+        constraints.append(f'    {descriptor.additional_constraints}')
+    for span in list(descriptor.floating_point_range) + list(descriptor.integer_range):
+        constraints += [f'    Min value: {_number(span.from_value)}',
+                        f'    Max value: {_number(span.to_value)}']
+        if span.step:
+            constraints.append(f'    Step: {_number(span.step)}')
+    constraints.append(f'    Read only: {"true" if descriptor.read_only else "false"}')
+    return lines + ['  Constraints:'] + constraints
+
+
 def nested(values: dict) -> dict:
     """{'a.b': 1} -> {'a': {'b': 1}}, as a parameters file writes it."""
     out = {}
@@ -73,6 +100,9 @@ def run(args) -> int:
         raise CliError('params set needs NAME VALUE: mo2mo params set /translator model m.safetensors')
     if args.action == 'dump' and args.rest:
         raise CliError('params dump takes only NODE')
+    if args.action == 'describe' and not args.rest:
+        raise CliError('params describe needs NAME...: mo2mo params describe /bilateral_controller kp '
+                       '(mo2mo params list NODE lists them)')
     with session(args, 'params') as client:
         services = {kind: client.create_client(srv, f'{node}/{kind}') for kind, srv in (
             ('list_parameters', ListParameters), ('get_parameters', GetParameters),
@@ -99,6 +129,24 @@ def run(args) -> int:
                 raise CliError(f'{node} refused {name}={text}: {result.reason}')
             print(f'{name}: set')
             return 0
+        if args.action == 'list':
+            listed = client.call(services['list_parameters'], ListParameters.Request(
+                prefixes=list(args.rest)))
+            for name in sorted(listed.result.names):
+                print(f'  {name}')
+            return 0
+        if args.action == 'describe':
+            listed = set(client.call(services['list_parameters'],
+                                     ListParameters.Request()).result.names)
+            unknown = [n for n in args.rest if n not in listed]
+            if unknown:   # rclpy answers a describe of an undeclared name with an error
+                raise CliError(f'{node} has no parameter {", ".join(unknown)} (`mo2mo params '
+                               f'list {node}` lists them)')
+            described = client.call(services['describe_parameters'],
+                                    DescribeParameters.Request(names=list(args.rest)))
+            for descriptor in described.descriptors:
+                print('\n'.join(describe_lines(descriptor)))
+            return 0
         names = list(args.rest)
         if not names:
             listed = client.call(services['list_parameters'], ListParameters.Request())
@@ -124,5 +172,6 @@ def run(args) -> int:
     return 0
 
 
-VERB = Verb('params', "a node's parameters: get [NAME...], set NAME VALUE, dump (as YAML)",
+VERB = Verb('params', "a node's parameters: list, describe NAME..., get [NAME...], set NAME "
+            'VALUE, dump (as YAML)',
             'mo2mo params get /bilateral_controller kp control_period', run, add_arguments, rank=13)
