@@ -43,7 +43,7 @@ WRITABLE = {
                               'replay_max_duration', 'hold_timeout'},
     OperatorNode: {'origin', 'size', 'rest', 'hold_between_trials', 'peer_timeout'},
     RecorderNode: {'output_dir', 'compression', 'max_bag_duration', 'max_bag_size', 'flush_period',
-                   'max_queue', 'disk_warn_mb'},
+                   'max_queue', 'disk_warn_mb', 'topics', 'topic_regex', 'exclude_regex'},
     TranslatorNode: {'output_dir', 'topic', 'max_duration', 'max_messages', 'max_input_size'},
 }
 
