@@ -49,7 +49,8 @@ def check_bag(bag: Path, topic: str) -> None:
     from mo2mo_ros.core.bag import BagError, topic_names
     from mo2mo_ros.core.bag.codec import ROBOT_STATE_TYPE
     if not bag.exists():
-        raise CliError(f'no bag {bag}: give a rosbag2 folder (mo2mo bag info BAG shows one)')
+        raise CliError(f'no bag {bag}: no such folder (give a rosbag2 folder, with its '
+                       'metadata.yaml; mo2mo bag info BAG shows one)')
     if not (bag / 'metadata.yaml').is_file():
         raise CliError(f'{bag} is no rosbag2 folder (no metadata.yaml)')
     try:

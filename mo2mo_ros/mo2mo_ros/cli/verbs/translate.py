@@ -26,7 +26,8 @@ def run(args) -> int:
 
     from mo2mo_ros.cli.ros import session, wait_for
     if not args.bag.exists():
-        raise CliError(f'no bag {args.bag}: give a rosbag2 folder of a non-expert demonstration')
+        raise CliError(f'no bag {args.bag}: no such folder (give a rosbag2 folder, with its '
+                       'metadata.yaml, of a non-expert demonstration)')
     if not (args.bag / 'metadata.yaml').is_file():
         raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
     if args.model is not None and not args.model.is_file():
