@@ -5,12 +5,16 @@ from __future__ import annotations
 from contextlib import contextmanager
 import importlib
 import os
+import sys
 import time
 
 from mo2mo_ros.cli.registry import CliError
 
 #: How often a discovery wait looks again [s]
 POLL_S = 0.05
+#: [s] a wait for the graph that has found nothing says so after this long (and keeps waiting
+#: for --timeout: the graph may be on another host, discovery may be slow)
+NO_GRAPH_S = 5.0
 
 
 def hint(args) -> str:
@@ -19,6 +23,54 @@ def hint(args) -> str:
     ns = '' if args.ns.strip('/') == '' else f' --ns {args.ns}'
     return (f'is the graph up (`mo2mo up{ns}`) on ROS_DOMAIN_ID={domain}? '
             f'(--timeout {args.timeout:.0f} s: wait longer)')
+
+
+def graph_on_this_host(args) -> bool:
+    """Whether a process on this host holds the name of a node in the graph's namespace on this
+    ROS_DOMAIN_ID (tools/claims.py: every mo2mo node claims its name while it runs)."""
+    from mo2mo_ros.tools import claims
+    domain = claims.domain_id()
+    prefix = claims.claim_path(domain, ('/' + args.ns.strip('/')).rstrip('/') + '/').name[:-5]
+    try:
+        paths = list(claims.claim_dir().glob(f'{prefix}*.lock'))
+    except OSError:
+        return True                      # cannot tell: assume it may be here
+    names = [p.name[len(f'd{domain}'):-5].replace('%', '/') for p in paths]
+    return bool(claims.holders(domain, names))
+
+
+def no_graph(args) -> str:
+    """The line for a graph that is not there."""
+    domain = os.environ.get('ROS_DOMAIN_ID', '0')
+    ns = '' if args.ns.strip('/') == '' else f' --ns {args.ns}'
+    where = '' if args.ns.strip('/') == '' else f' in namespace {args.ns}'
+    return f'no graph on ROS_DOMAIN_ID={domain}{where}: start one with `mo2mo up{ns}`'
+
+
+def discovery_is_local() -> bool:
+    return os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip().upper() in (
+        'LOCALHOST', 'OFF')
+
+
+def check_graph_may_be_up(args) -> None:
+    """A CliError within NO_GRAPH_S where no graph can be: no mo2mo node of the namespace (nor a
+    `mo2mo up` starting one) runs on this host in that time and discovery stays on it
+    (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)."""
+    if not discovery_is_local():
+        return
+    deadline = time.monotonic() + min(NO_GRAPH_S, args.timeout)
+    while not graph_on_this_host(args):
+        if time.monotonic() > deadline:
+            raise CliError(f'{no_graph(args)} (no mo2mo node runs on this host, and discovery '
+                       'stays on it: ROS_AUTOMATIC_DISCOVERY_RANGE='
+                       f'{os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]})')
+        time.sleep(POLL_S)
+
+
+def say_still_looking(args) -> None:
+    print(f'mo2mo: {no_graph(args)}? none seen in {NO_GRAPH_S:.0f} s and none on this host; '
+          f'still looking on the network (--timeout {args.timeout:.0f} s)', file=sys.stderr,
+          flush=True)
 
 
 @contextmanager
@@ -35,17 +87,35 @@ def session(args, what: str = 'cli'):
 
 def wait_for(args, client, *servers) -> None:
     """Every service / action client in servers matched within --timeout; else one line naming
-    the first missing and what to check."""
+    the first missing and what to check; where no graph can be, at once (check_graph_may_be_up),
+    and after NO_GRAPH_S a line on stderr that none is seen yet."""
+    check_graph_may_be_up(args)
+    start = time.monotonic()
     try:
-        client.wait_for(args.timeout, *servers)
+        if args.timeout > NO_GRAPH_S and not graph_on_this_host(args):
+            try:
+                client.wait_for(NO_GRAPH_S, *servers)
+                return
+            except TimeoutError:
+                say_still_looking(args)
+        client.wait_for(max(0.0, args.timeout - (time.monotonic() - start)), *servers)
     except TimeoutError as error:
         raise CliError(f'{error}: {hint(args)}') from None
 
 
-def wait_status(args, client):
-    """The controller's latched ~/status (LoopStatus) within --timeout."""
-    deadline = time.monotonic() + args.timeout
+def wait_status(args, client, patient: bool = False):
+    """The controller's latched ~/status (LoopStatus) within --timeout (where no graph can be, a
+    CliError within NO_GRAPH_S; after NO_GRAPH_S, a line that none is seen yet). patient: the
+    user asked to wait for a graph (status --wait): the whole --timeout, quietly."""
+    if not patient:
+        check_graph_may_be_up(args)
+    start = time.monotonic()
+    deadline = start + args.timeout
+    quiet = patient or graph_on_this_host(args)
     while client.watch.status is None:
+        if not quiet and time.monotonic() - start > NO_GRAPH_S:
+            say_still_looking(args)
+            quiet = True
         if time.monotonic() > deadline:
             raise CliError(f'no {client.watch.status_topic} after {args.timeout:.0f} s: '
                            + hint(args))

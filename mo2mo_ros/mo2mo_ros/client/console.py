@@ -224,6 +224,8 @@ class GraphClient(Node):
         future, lock, runs = Future(), threading.Lock(), {}
 
         def on_state(role: str, msg: RobotState) -> None:
+            if future.done():
+                return
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             slow = all(abs(v) < REST_SPEED for v in msg.velocity)
             with lock:
@@ -233,15 +235,19 @@ class GraphClient(Node):
                         since is not None and (last - since) * 1e-9 >= REST_HOLD_S
                         for since, last in runs.values()) and not future.done():
                     future.set_result(True)
-        subscriptions = [self.create_subscription(
-            RobotState, graph_name(self.namespace, robot_topic(role, 'state')),
-            lambda msg, role=role: on_state(role, msg), 100) for role in roles]
+        # kept until the node is destroyed, after its spinner stopped (console()): destroyed
+        # under the spinning executor, rclpy raised InvalidHandle ("destruction was requested")
+        # in the spinner thread; done, their callbacks return at once
+        for role in roles:
+            self.create_subscription(
+                RobotState, graph_name(self.namespace, robot_topic(role, 'state')),
+                lambda msg, role=role: on_state(role, msg), 100)
         try:
             self.wait(future, timeout, f'the robots at rest (every axis below '
                       f'{REST_SPEED * 1e3:g} mm/s for {REST_HOLD_S:g} s)')
         finally:
-            for subscription in subscriptions:
-                self.destroy_subscription(subscription)
+            if not future.done():
+                future.set_result(False)     # the callbacks stop working
 
 
 class GoalRefused(RuntimeError):

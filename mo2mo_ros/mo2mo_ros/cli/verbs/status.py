@@ -20,7 +20,7 @@ def run(args) -> int:
     from mo2mo_ros.cli.ros import session, wait_status
     from mo2mo_ros.nodes.common import time_to_ns
     with session(args, 'status') as client:
-        status = wait_status(args, client)
+        status = wait_status(args, client, patient=args.wait)
         if args.wait:
             deadline = time.monotonic() + args.timeout
             while not client.watch.ready:

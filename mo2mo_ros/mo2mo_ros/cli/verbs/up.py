@@ -16,6 +16,8 @@ from mo2mo_ros.cli.registry import CliError, Verb
 from mo2mo_ros.client.graph import CONFIG_DIR, NODE_NAMES, Graph, select_nodes
 from mo2mo_ros.tools import claims
 
+#: the name `mo2mo up` claims in its namespace for its life (tools/claims.py)
+UP_CLAIM = '_mo2mo_up'
 #: How often up looks whether its node processes still run [s]
 CHECK_S = 0.2
 
@@ -104,6 +106,10 @@ def run(args) -> int:
     except BaseException:
         watch.close()
         raise
+    # the namespace is taken from now on, before its nodes have started (a `mo2mo write` right
+    # after `mo2mo up` waits for them instead of finding no graph on this host: cli/ros.py)
+    starting = claims.Claims()
+    starting.take(claims.domain_id(), [namespace.rstrip('/') + '/' + UP_CLAIM])
     if stop:
         watch.close()
         return 130
