@@ -78,7 +78,8 @@ from mo2mo_ros.core.bag import (COMPLETE_LABEL, COMPRESSIONS, INTERRUPTED_LABEL,
                                 BagRecording, RecordingSummary, cut_short_labels, qos_profile,
                                 type_description_hash)
 from mo2mo_ros.core.names import motion_topic, robot_topic
-from mo2mo_ros.nodes.common import report_start_failure
+from mo2mo_ros.nodes.common import check_graph_free, report_start_failure
+from mo2mo_ros.tools import claims
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
 
@@ -734,12 +735,20 @@ class RecorderNode(Node):
 
 
 def main(args=None):
+    started_at = time.monotonic()
     rclpy.init(args=args)
     node = None
+    process_claims = claims.Claims()
     try:
         try:
             node = RecorderNode()
+            # one graph per domain and namespace, as run_node's nodes (nodes/common.py)
+            check_graph_free([node], started_at, process_claims)
         except Exception as error:  # noqa: BLE001 - a refused start: said, then exit 1
+            if node is not None:     # refused by the graph: what it opened is closed
+                node.close()
+                node.destroy_node()
+                node = None
             report_start_failure(error)
             raise SystemExit(1) from None
         rclpy.spin(node)
@@ -750,6 +759,7 @@ def main(args=None):
             node.close()  # SIGINT / SIGTERM: the bag is closed with its index and metadata
             node.destroy_node()
         rclpy.try_shutdown()
+        process_claims.release()
 
 
 if __name__ == '__main__':

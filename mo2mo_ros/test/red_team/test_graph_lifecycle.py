@@ -278,3 +278,26 @@ def test_a_node_seen_only_on_the_graph_refuses_a_start(ros, tmp_path):
     assert up.returncode == 1, out + err
     assert 'node /operator already runs on ROS_DOMAIN_ID=' in err and 'seen on the graph' in err, err
     assert not (tmp_path / 'up' / 'logs').exists(), 'the refused up started node processes'
+
+
+def test_a_second_recorder_on_the_domain_is_refused_naming_the_first(tmp_path):
+    """The recorder has a main() of its own (it closes its bag on a stop): it claims its name
+    as run_node's nodes do."""
+    env = private_domain()
+    config = ['--params-file', str(CONFIG / 'recorder.yaml'), '-p', f'output_dir:={tmp_path}']
+    first = NodeProcess('recorder', config, tmp_path / 'first.log', env=env)
+    try:
+        wait_until(lambda: 'ready to record' in first.log_tail(50)
+                   or first.process.poll() is not None, REFUSED_S, what='the first recorder')
+        assert first.alive(), first.log_tail()
+        second = NodeProcess('recorder', config, tmp_path / 'second.log', env=env)
+        try:
+            assert second.process.wait(REFUSED_S) == 1, second.log_tail()
+        finally:
+            second.stop()
+        last = second.log_tail(1)
+        assert last.startswith('[FATAL] [recorder]: cannot start: node /recorder already runs'), last
+        assert f'pid {first.process.pid}' in last, last
+        assert first.alive(), first.log_tail()
+    finally:
+        first.stop()
