@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 import shutil
 import subprocess
@@ -337,7 +338,8 @@ def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> lis
     (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
     counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
     from mo2mo_ros.core.gan.translate import Translator
-    from mo2mo_ros.tools.scoring import FLOOR, FLOOR_AS_WRITTEN, gap_closed, score_trials
+    from mo2mo_ros.tools.scoring import (FLOOR, FLOOR_AS_WRITTEN, FLOOR_MEANING, gap_closed,
+                                         score_trials)
     if not motions['counterparts']:
         return []
     novice, own = motions['non-expert'], motions['counterparts']
@@ -349,11 +351,14 @@ def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> lis
     ratios = table['ratios']
 
     def row(label, values):
-        return f'| {label} | ' + ' | '.join(f'{values[a]:.2f}' for a in axes) + ' |'
+        # a floor not below 1 leaves no gap to close (gap_closed is NaN): said, not printed 'nan'
+        return f'| {label} | ' + ' | '.join(
+            'no gap (floor >= 1)' if math.isnan(values[a]) else f'{values[a]:.2f}'
+            for a in axes) + ' |'
     lines = ['Against the counterpart of this non-expert trial (the expert writing its very '
              'task: placement and size), r = d(candidate, counterpart) / d(non-expert, '
              'counterpart); the floor is a second counterpart (another jitter seed), gap closed '
-             '= (1 - r) / (1 - floor):', '',
+             f'= (1 - r) / (1 - floor); {FLOOR_MEANING}:', '',
              '| | ' + ' | '.join(AXIS_LABELS[a] for a in axes) + ' |', '|---|' + '---|' * len(axes),
              row('r, generated', ratios['generated'])]
     if FLOOR in ratios:

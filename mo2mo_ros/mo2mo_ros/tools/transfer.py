@@ -14,7 +14,9 @@ checks it on the characters of config/evaluation.yaml, which share no glyph with
    expert writing this very trial's task, operator_model.TrialTask, recorded through the graph
    with counterpart_seeds; the ratio r = d(candidate, counterpart) / d(non-expert,
    counterpart) per axis, mo2mo_ros.core.dtw), with the floor = the second counterpart (another
-   jitter seed) scored the same way and the share of the gap closed (1 - r) / (1 - floor);
+   jitter seed) scored the same way and the share of the gap closed (1 - r) / (1 - floor)
+   (scoring.GAP_DEFINITION: the headline is the share of the mean gap; scoring.FLOOR_MEANING: a
+   share of 1 is "as close as another expert trial", not the best, so more than 1 is reachable);
    and, as the paper-comparison row, against the nearest expert trial of its own character
    (Table II). Beside the model, on the same trials: the nearest training expert copied as is
    (no model: what replaying an expert gives), and with --upper K a model trained on that
