@@ -179,21 +179,21 @@ def recorded_like(plan, mass=PAIR_MASS_KG, paper_stiffness=1000.0, paper_damping
     return Motion(plan.t.copy(), positions, forces, labels).resampled(rate_hz)
 
 
-def crossval_folds(experts: list[Motion], novices: list[Motion], folds: int):
+def crossval_folds(experts: list[Motion], non_experts: list[Motion], folds: int):
     """Fold k of `folds` holds out the k-th share of the expert and of the non-expert trials
     (in trial order; with 3 experts and 6 non-experts and 3 folds: expert k and non-experts
     2k-1, 2k) and trains on the rest: every trial is held out once."""
-    if not 1 <= folds <= min(len(experts), len(novices)):
+    if not 1 <= folds <= min(len(experts), len(non_experts)):
         raise ValueError(f'{folds} folds need at least as many expert and non-expert trials '
-                         f'(have {len(experts)}, {len(novices)})')
+                         f'(have {len(experts)}, {len(non_experts)})')
     def share(motions, k):
         return set(np.array_split(np.arange(len(motions)), folds)[k].tolist())
     draws = []
     for k in range(folds):
-        held_e, held_n = share(experts, k), share(novices, k)
+        held_e, held_n = share(experts, k), share(non_experts, k)
         draws.append((([m for i, m in enumerate(experts) if i not in held_e],
-                       [m for i, m in enumerate(novices) if i not in held_n]),
-                      ([experts[i] for i in sorted(held_e)], [novices[i] for i in sorted(held_n)])))
+                       [m for i, m in enumerate(non_experts) if i not in held_n]),
+                      ([experts[i] for i in sorted(held_e)], [non_experts[i] for i in sorted(held_n)])))
     return draws
 
 
@@ -208,11 +208,11 @@ def protocol_draws(data: str, draws: int = 1, character: str = 'ei'):
         from mo2mo_ros.tools.train import load_demonstrations, split_holdout
         demos = load_demonstrations(find_bags([data]))
         # the protocol's character only (the demo's bags also hold its unseen character)
-        experts, novices = ([m for m in split_holdout(demos[k], 0)[0]
+        experts, non_experts = ([m for m in split_holdout(demos[k], 0)[0]
                              if m.labels.get('task') == character] for k in ('expert', 'non-expert'))
         if draws == 1:
-            return [((experts[:-1], novices[:-1]), (experts[-1:], novices[-1:]))]
-        return crossval_folds(experts, novices, draws)
+            return [((experts[:-1], non_experts[:-1]), (experts[-1:], non_experts[-1:]))]
+        return crossval_folds(experts, non_experts, draws)
     return [protocol_motions(data, 1000 * k, character) for k in range(draws)]
 
 
@@ -230,8 +230,8 @@ def protocol_motions(data: str, seed_offset: int = 0, character: str = 'ei'):
         motion.labels['bag'] = f'{profile}#{seed + seed_offset}'
         return motion
     experts = [trial('expert', s) for s in PROTOCOL_SEEDS['expert']]
-    novices = [trial('non_expert', s) for s in PROTOCOL_SEEDS['non_expert']]
-    return (experts[:-1], novices[:-1]), (experts[-1:], novices[-1:])
+    non_experts = [trial('non_expert', s) for s in PROTOCOL_SEEDS['non_expert']]
+    return (experts[:-1], non_experts[:-1]), (experts[-1:], non_experts[-1:])
 
 
 RETRIEVAL = 'nearest expert (no model)'

@@ -113,9 +113,9 @@ class ShapeOracle:
             raise ValueError(f'ShapeOracle keys {task} are task (operator_model.TrialTask: the '
                              "trial's scale and placement), not skill: leave them out of keys")
         profiles = load_profiles()
-        novice, expert = profiles['non_expert'], profiles['expert']
+        non_expert, expert = profiles['non_expert'], profiles['expert']
         self.profile = dataclasses.replace(
-            novice, shape={**novice.shape, **{k: expert.shape[k] for k in keys}})
+            non_expert, shape={**non_expert.shape, **{k: expert.shape[k] for k in keys}})
 
     def translate(self, motion):
         plan = plan_writing(motion.labels['task'], self.profile, seed=int(motion.labels['trial']),
@@ -178,12 +178,12 @@ def main(argv=None) -> int:
     seeds = TUNING_SEEDS if args.seeds == 'tuning' else evaluation['evaluation_seeds']
     tr_seeds = evaluation['training_seeds']
     experts = [m for c in training for m in trials(c, 'expert', tr_seeds['expert'])]
-    novices = [m for c in training for m in trials(c, 'non_expert', tr_seeds['non_expert'])]
+    non_experts = [m for c in training for m in trials(c, 'non_expert', tr_seeds['non_expert'])]
     translators = {COPIED: NearestExpertCopy(experts, config)}
     if not args.no_model:
         started = time.perf_counter()
         epochs, decay = epochs_for(config, len(training))
-        result = train(experts, novices, config, tempfile.mkdtemp(),
+        result = train(experts, non_experts, config, tempfile.mkdtemp(),
                        epochs=epochs if args.epochs is None else args.epochs,
                        epochs_decay=decay if args.epochs_decay is None else args.epochs_decay,
                        device='cpu', progress=False)
@@ -196,12 +196,12 @@ def main(argv=None) -> int:
     translators[IDEAL_EXPERT] = IdealExpert()   # the ceiling row
     per_character, paired, recorded = {}, {}, {}
     for character in [find_character(c).name for c in training] + held:
-        novices = trials(character, 'non_expert', seeds['non_expert'])
+        non_experts = trials(character, 'non_expert', seeds['non_expert'])
         own = counterparts(character, seeds['non_expert'])
         scored = score_trials(translators, trials(character, 'expert', seeds['expert']),
-                              novices, config.sample_rate_hz, config, counterparts=own)
+                              non_experts, config.sample_rate_hz, config, counterparts=own)
         per_character[character], paired[character] = scored['paper'], scored['paired']
-        recorded[character] = {'non-expert': novices, 'counterparts': own}
+        recorded[character] = {'non-expert': non_experts, 'counterparts': own}
     print(format_report(summarise(per_character, held), training,
                         title=f'Transfer on recorded-like data ({args.seeds} seeds)'))
     print(format_paired_report(summarise_paired(paired, held, floor_for(config))))

@@ -85,6 +85,6 @@ def demonstrations(n_expert: int, n_non_expert: int, expert_s: float, seed: int 
                    slowdown: float = 1.3, rate_hz: float = 100.0):
     """(experts, non_experts): non-expert trials last `slowdown` times longer."""
     experts = [calligraphy_motion('expert', k, expert_s, rate_hz, seed) for k in range(n_expert)]
-    novices = [calligraphy_motion('non-expert', k, expert_s * slowdown, rate_hz, seed)
+    non_experts = [calligraphy_motion('non-expert', k, expert_s * slowdown, rate_hz, seed)
                for k in range(n_non_expert)]
-    return experts, novices
+    return experts, non_experts

@@ -56,8 +56,8 @@ def record(ros, probe, publisher, node, name, **params):
 def bags(tmp_path_factory):
     """{kind: (bag, expected messages per topic, (earliest, latest) plausible time [ns])}."""
     root = tmp_path_factory.mktemp('kinds')
-    experts, novices = demonstrations(n_expert=1, n_non_expert=1, expert_s=1.6, seed=0)
-    model = train(experts, novices, load_config(overrides=TINY_GAN), root / 'gan',
+    experts, non_experts = demonstrations(n_expert=1, n_non_expert=1, expert_s=1.6, seed=0)
+    model = train(experts, non_experts, load_config(overrides=TINY_GAN), root / 'gan',
                   progress=False).checkpoint_path
     kinds = {}
     with NodeHarness() as ros:

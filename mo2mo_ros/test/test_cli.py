@@ -218,7 +218,7 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         write = mo2mo('write', '十', '--skill', 'non-expert', '--seed', '103', '--record',
                       '--bag', 'cli_non-expert_ju', timeout=HANG_S + 60 / max(rtf, 0.01))
         assert write.returncode == 0, write.stdout + write.stderr
-        novice = out / 'bags' / 'cli_non-expert_ju'
+        non_expert = out / 'bags' / 'cli_non-expert_ju'
         small = [f'{k}={v}' for k, v in SMALL_GAN.items() if k not in ('epochs', 'epochs_decay')]
         train = mo2mo('train', '--bags', out / 'bags', '--holdout', 0, '--output-dir',
                       tmp_path / 'gan', '--epochs', SMALL_GAN['epochs'], '--epochs-decay', 0,
@@ -228,7 +228,7 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         model = Path(re.search(r'model: (\S+)$', train.stdout.strip()).group(1))
         assert model.is_file(), train.stdout
 
-        translate = mo2mo('translate', novice, '--model', model)
+        translate = mo2mo('translate', non_expert, '--model', model)
         assert translate.returncode == 0, translate.stdout + translate.stderr
         assert f'with {model.name} into ' in translate.stdout, translate.stdout
         for axis in ('x', 'y', 'z', 'fx', 'fy', 'fz'):

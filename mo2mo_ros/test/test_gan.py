@@ -45,8 +45,8 @@ def demos():
 
 @pytest.fixture(scope='module')
 def trained(tmp_path_factory, config, demos):
-    experts, novices = demos
-    return train(experts, novices, config.replace(epochs=12, epochs_decay=2),
+    experts, non_experts = demos
+    return train(experts, non_experts, config.replace(epochs=12, epochs_decay=2),
                  tmp_path_factory.mktemp('run'), progress=False)
 
 
@@ -94,13 +94,13 @@ def test_generators_by_name_behind_one_translator_interface(tmp_path, config, de
     assert 0 <= plain(x).min() and plain(x).max() <= 1
     with pytest.raises(ValueError, match='generator must be one of'):
         config.replace(generator='transformer')
-    experts, novices = demos
-    result = train(experts, novices, config.replace(generator='resnet', epochs=1, epochs_decay=0),
+    experts, non_experts = demos
+    result = train(experts, non_experts, config.replace(generator='resnet', epochs=1, epochs_decay=0),
                    tmp_path, progress=False)
     for translator in (Translator.load(result.checkpoint_path), NearestExpertCopy(experts, config)):
         assert isinstance(translator, MotionTranslator)
-        out = translator.translate(novices[0])
-        assert len(out) == len(novices[0]) and np.isfinite(out.channels()).all()
+        out = translator.translate(non_experts[0])
+        assert len(out) == len(non_experts[0]) and np.isfinite(out.channels()).all()
 
 
 def test_resize_convolution_generator(config):
@@ -179,44 +179,44 @@ def test_discriminator_is_frozen_during_the_generator_step(config, demos):
 
 # --- dataset --------------------------------------------------------------------------------
 
-def test_pairing_picks_the_matching_expert_and_aligns_onto_the_novice(config, demos):
-    experts, novices = demos
+def test_pairing_picks_the_matching_expert_and_aligns_onto_the_non_expert(config, demos):
+    experts, non_experts = demos
     far = Motion(experts[0].t, experts[0].position + [0.05, 0.05, 0], experts[0].force)
-    pairs = pair_with_experts(novices, [far, experts[0]])
+    pairs = pair_with_experts(non_experts, [far, experts[0]])
     assert [p.expert_index for p in pairs] == [1, 1, 1]
-    aligned = align_onto(novices[0], experts[0])
-    assert len(aligned) == len(novices[0]) and np.array_equal(aligned.t, novices[0].t)
-    # Aligned onto the novice's pace, the expert's xy follows the novice's closely.
-    misfit_aligned = np.abs(aligned.position[:, :2] - novices[0].position[:, :2]).mean()
+    aligned = align_onto(non_experts[0], experts[0])
+    assert len(aligned) == len(non_experts[0]) and np.array_equal(aligned.t, non_experts[0].t)
+    # Aligned onto the non-expert's pace, the expert's xy follows the non-expert's closely.
+    misfit_aligned = np.abs(aligned.position[:, :2] - non_experts[0].position[:, :2]).mean()
     n = len(experts[0])
-    misfit_clock = np.abs(experts[0].position[:, :2] - novices[0].position[:n, :2]).mean()
+    misfit_clock = np.abs(experts[0].position[:, :2] - non_experts[0].position[:n, :2]).mean()
     assert misfit_aligned < 0.2 * misfit_clock
 
 
 def test_pairing_with_every_expert(config, demos):
-    experts, novices = demos
+    experts, non_experts = demos
     far = Motion(experts[0].t, experts[0].position + [0.05, 0.05, 0], experts[0].force,
                  dict(experts[0].labels))   # same task
-    pairs = pair_with_experts(novices, [far, experts[0]], pairing='all')
+    pairs = pair_with_experts(non_experts, [far, experts[0]], pairing='all')
     assert [(p.non_expert_index, p.expert_index) for p in pairs] == [
         (0, 1), (0, 0), (1, 1), (1, 0), (2, 1), (2, 0)]    # nearest first
-    assert len(build_paired_dataset(experts, novices, config.replace(pairing='all'))) \
-        == len(experts) * len(build_paired_dataset(experts, novices,
+    assert len(build_paired_dataset(experts, non_experts, config.replace(pairing='all'))) \
+        == len(experts) * len(build_paired_dataset(experts, non_experts,
                                                    config.replace(pairing='nearest')))
 
 
 def test_pairing_stays_within_a_task(demos):
-    experts, novices = demos
+    experts, non_experts = demos
     def labelled(motion, task):
         return Motion(motion.t, motion.position, motion.force, {**motion.labels, 'task': task})
-    # the other character's expert is the nearer one, yet each novice keeps to its own task
+    # the other character's expert is the nearer one, yet each non-expert keeps to its own task
     mine, other = labelled(experts[1], 'ju'), labelled(experts[0], 'ei')
     tasks = ['ju', 'ju', 'ei']
-    pairs = pair_with_experts([labelled(m, t) for m, t in zip(novices, tasks)], [mine, other],
+    pairs = pair_with_experts([labelled(m, t) for m, t in zip(non_experts, tasks)], [mine, other],
                               pairing='all')
     assert [(p.non_expert_index, p.expert_index) for p in pairs] == [(0, 0), (1, 0), (2, 1)]
     # unlabelled (or no expert of its task): every expert, as before
-    assert len(pair_with_experts(novices[:1], [mine, other], pairing='all')) == 2
+    assert len(pair_with_experts(non_experts[:1], [mine, other], pairing='all')) == 2
 
 
 def test_smoothed_alignment_recovers_a_time_warp_without_steps():
@@ -238,9 +238,9 @@ def test_smoothed_alignment_recovers_a_time_warp_without_steps():
 def test_time_warp_keeps_pairs_aligned_and_is_reproducible(config, demos):
     positions = random_time_warp(500, 0.2, 100.0, np.random.default_rng(1))
     assert positions[0] == 0 and positions[-1] == 499 and np.all(np.diff(positions) > 0)
-    experts, novices = demos
+    experts, non_experts = demos
     warped = config.replace(time_warp=0.2)
-    dataset = build_paired_dataset(experts, novices, warped)
+    dataset = build_paired_dataset(experts, non_experts, warped)
     # a pair whose target is its input must stay so: one warp for both sides
     dataset.sequences = [(a, a.copy()) for a, _ in dataset.sequences]
     dataset.rewarp(np.random.default_rng(7))
@@ -315,32 +315,32 @@ def plain_at(path, arc):
 
 def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(tmp_path, config,
                                                                                demos):
-    experts, novices = demos   # non-experts 1.3x slower
+    experts, non_experts = demos   # non-experts 1.3x slower
     timed = config.replace(timeline='expert')
-    dataset = build_paired_dataset(experts, novices, timed)
+    dataset = build_paired_dataset(experts, non_experts, timed)
     assert dataset.inputs.shape[1] == dataset.targets.shape[1] == 7
     assert torch.allclose(dataset.inputs[:, 6], torch.tensor(1 / PACE_SCALE))   # identity pace
     assert 0.6 < float(dataset.targets[:, 6].mean()) * PACE_SCALE < 0.95  # expert 1.3x faster
     dataset.rewarp(np.random.default_rng(3))                                      # warped too
     assert dataset.inputs.shape[1] == 7
-    result = train(experts, novices, timed.replace(epochs=12, epochs_decay=2), tmp_path,
+    result = train(experts, non_experts, timed.replace(epochs=12, epochs_decay=2), tmp_path,
                    progress=False)
     model = Translator.load(result.checkpoint_path)
     assert model.config.timeline == 'expert'
-    novice = novices[-1]
-    out = model.translate(novice)
-    assert out.labels['timeline'] == 'expert' and out.t[0] == novice.t[0]
-    assert np.allclose(np.diff(out.t), np.diff(novice.t).mean())   # the input's sample rate
+    non_expert = non_experts[-1]
+    out = model.translate(non_expert)
+    assert out.labels['timeline'] == 'expert' and out.t[0] == non_expert.t[0]
+    assert np.allclose(np.diff(out.t), np.diff(non_expert.t).mean())   # the input's sample rate
     expert_s = np.mean([m.duration for m in experts])
     # an expert's duration, not the input's
-    assert abs(out.duration - expert_s) < 0.5 * abs(novice.duration - expert_s)
+    assert abs(out.duration - expert_s) < 0.5 * abs(non_expert.duration - expert_s)
     assert np.isfinite(out.channels()).all()
     # xy_source 'input': the path is the input's, replayed on the expert's clock (every sample
     # on the input's 100 Hz polyline); a smoothed pace replays it as long as the pace says
     own = Translator(model.netG, model.config.replace(xy_source='input', pace_smoothing_s=0.2,
                                                       path_speed_smoothing_s=0.1, xy_smoothing_s=0.0),
-                     model.normaliser).translate(novice)
-    path = novice.resampled(timed.sample_rate_hz).position[:, :2]
+                     model.normaliser).translate(non_expert)
+    path = non_expert.resampled(timed.sample_rate_hz).position[:, :2]
     step = np.linalg.norm(np.diff(path, axis=0), axis=1).max()
     nearest = np.linalg.norm(own.position[:, None, :2] - path[None], axis=2).min(axis=1)
     n = min(len(own), len(out))
@@ -350,7 +350,7 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
     # and no point farther from where it was than the speed times the Gaussian's mean |offset|
     rounded = Translator(model.netG, model.config.replace(
         xy_source='input', pace_smoothing_s=0.2, path_speed_smoothing_s=0.1, xy_smoothing_s=0.03),
-        model.normaliser).translate(novice)
+        model.normaliser).translate(non_expert)
     np.testing.assert_allclose(rounded.channels()[:, 2:], own.channels()[:, 2:], atol=1e-12)
     at_rate = [m.resampled(timed.sample_rate_hz).position[:, :2] for m in (own, rounded)]
     jerk = [np.linalg.norm(np.diff(xy, 3, axis=0), axis=1).mean() for xy in at_rate]
@@ -359,14 +359,14 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
     moved = np.linalg.norm(rounded.position[:, :2] - own.position[:, :2], axis=1).max()
     assert 0 < moved <= speed * 0.03 * np.sqrt(2 / np.pi) + step
     # the paper's setup stays: timeline input keeps the input's stamps
-    plain = Translator.load(train(experts, novices, config.replace(epochs=1, epochs_decay=0),
+    plain = Translator.load(train(experts, non_experts, config.replace(epochs=1, epochs_decay=0),
                                   tmp_path / 'input', progress=False).checkpoint_path)
-    generated = plain.translate(novice)
-    assert generated.t.tolist() == novice.t.tolist()
+    generated = plain.translate(non_expert)
+    assert generated.t.tolist() == non_expert.t.tolist()
     kept = Translator(plain.netG, plain.config.replace(xy_source='input', xy_smoothing_s=0.0),
-                      plain.normaliser).translate(novice)   # the input's x-y, G's z and force
-    np.testing.assert_allclose(kept.position[:, :2], novice.resampled(timed.sample_rate_hz)
-                               .at_times(novice.t).position[:, :2], atol=1e-12)
+                      plain.normaliser).translate(non_expert)   # the input's x-y, G's z and force
+    np.testing.assert_allclose(kept.position[:, :2], non_expert.resampled(timed.sample_rate_hz)
+                               .at_times(non_expert.t).position[:, :2], atol=1e-12)
     np.testing.assert_allclose(kept.channels()[:, 2:], generated.channels()[:, 2:], atol=1e-12)
     assert np.abs(kept.position[:, :2] - generated.position[:, :2]).max() > 1e-5
 
@@ -385,28 +385,28 @@ def test_lateral_force_from_dynamics_recovers_mass_damping_and_friction(tmp_path
     with pytest.raises(ValueError, match='3 finite'):
         LateralForce.from_dict({'coefficients': [1.0, float('nan'), 0.0]})
     # fitted on the training experts, kept in the checkpoint, applied to what is generated
-    experts, novices = demos
-    result = train(experts, novices, config.replace(epochs=1, epochs_decay=0,
+    experts, non_experts = demos
+    result = train(experts, non_experts, config.replace(epochs=1, epochs_decay=0,
                                                     lateral_force='dynamics'), tmp_path,
                    progress=False)
     model = Translator.load(result.checkpoint_path)
     assert model.normaliser.lateral_force is not None
-    out = model.translate(novices[0]).resampled(rate)
+    out = model.translate(non_experts[0]).resampled(rate)
     assert np.allclose(out.force[5:-5, :2], model.normaliser.lateral_force.predict(
         out.channels(), rate)[5:-5], atol=0.2)
 
 
 def test_dataset_windows(config, demos):
-    experts, novices = demos
-    dataset = build_paired_dataset(experts, novices, config.replace(pairing='nearest'))
+    experts, non_experts = demos
+    dataset = build_paired_dataset(experts, non_experts, config.replace(pairing='nearest'))
     per_motion = [len(range(0, len(m) - 64 + 1, 16)) + ((len(m) - 64) % 16 != 0)
-                  for m in novices]
+                  for m in non_experts]
     assert len(dataset) == sum(per_motion)
     item = dataset[0]
     assert item['A'].shape == item['B'].shape == (6, 64) and item['A'].dtype == torch.float32
     assert 0 <= dataset.inputs.min() and dataset.inputs.max() <= 1
     with pytest.raises(ValueError, match='shorter than one window'):
-        build_paired_dataset(experts, [novices[0].resampled(100.0)], config.replace(window=512,
+        build_paired_dataset(experts, [non_experts[0].resampled(100.0)], config.replace(window=512,
                              train_window_step=16, translate_window_step=16))
 
 
@@ -415,36 +415,36 @@ def test_shape_map_recovers_a_writers_proportions_about_any_centre():
     matrix, offset = np.array([[0.93, -0.05], [0.0, 1.08]]), np.array([0.001, -0.002])
     pairs = []
     for centre in ((0.10, 0.10), (0.03, -0.04)):    # the same writer, two places on the paper
-        novice = np.zeros((400, 6))
-        novice[:, :2] = centre + rng.uniform(-0.04, 0.04, (400, 2))
-        novice[1:-1:4, 2] = 0.01                     # pen-up samples: not fitted, still mapped
-        master = novice.copy()
-        c = ShapeMap.centre(novice)
-        master[:, :2] = c + (novice[:, :2] - c) @ matrix.T + offset
-        pairs.append((novice, master))
+        non_expert = np.zeros((400, 6))
+        non_expert[:, :2] = centre + rng.uniform(-0.04, 0.04, (400, 2))
+        non_expert[1:-1:4, 2] = 0.01                     # pen-up samples: not fitted, still mapped
+        expert = non_expert.copy()
+        c = ShapeMap.centre(non_expert)
+        expert[:, :2] = c + (non_expert[:, :2] - c) @ matrix.T + offset
+        pairs.append((non_expert, expert))
     fitted = ShapeMap.fit(pairs)
     np.testing.assert_allclose(fitted.matrix, matrix, atol=1e-9)
     np.testing.assert_allclose(fitted.offset, offset, atol=1e-9)
-    for novice, master in pairs:
-        np.testing.assert_allclose(fitted.apply(novice)[:, :2], master[:, :2], atol=1e-9)
-        np.testing.assert_array_equal(fitted.apply(novice)[:, 2:], novice[:, 2:])
+    for non_expert, expert in pairs:
+        np.testing.assert_allclose(fitted.apply(non_expert)[:, :2], expert[:, :2], atol=1e-9)
+        np.testing.assert_array_equal(fitted.apply(non_expert)[:, 2:], non_expert[:, 2:])
     again = ShapeMap.from_dict(json.loads(json.dumps(fitted.to_dict())))
     np.testing.assert_array_equal(again.matrix, fitted.matrix)
 
 
 def test_window_frame_and_shape_correction_train_and_translate(tmp_path, config, demos):
-    experts, novices = demos
+    experts, non_experts = demos
     variant = config.replace(position_frame='window', shape_correction='affine', epochs=1,
                              epochs_decay=0)
-    dataset = build_paired_dataset(experts, novices, variant)
+    dataset = build_paired_dataset(experts, non_experts, variant)
     # every input window's mean x, y sits at the middle of the unit range
     np.testing.assert_allclose(dataset.inputs[:, :2].mean(dim=2).numpy(), 0.5, atol=1e-5)
-    result = train(experts, novices, variant, tmp_path, progress=False)
+    result = train(experts, non_experts, variant, tmp_path, progress=False)
     translator = Translator.load(result.checkpoint_path)
     assert translator.normaliser.shape_map is not None
     assert translator.config.position_frame == 'window'
-    out = translator.translate(novices[0])
-    assert len(out) == len(novices[0]) and out.is_finite()
+    out = translator.translate(non_experts[0])
+    assert len(out) == len(non_experts[0]) and out.is_finite()
 
 
 def test_stroke_heading_follows_the_path_and_holds_where_the_tip_stops():
@@ -472,31 +472,31 @@ def test_stroke_heading_follows_the_path_and_holds_where_the_tip_stops():
 
 def test_stroke_force_frame_trains_translates_and_is_kept_in_the_checkpoint(tmp_path, config,
                                                                             demos):
-    experts, novices = demos
+    experts, non_experts = demos
     variant = config.replace(force_frame='stroke', epochs=1, epochs_decay=0)
-    dataset = build_paired_dataset(experts, novices, variant)
+    dataset = build_paired_dataset(experts, non_experts, variant)
     # the model's pairs: input and target turned by the input's heading, back to the recording
     pair = dataset.pairs[0]
-    novice = novices[pair.non_expert_index].resampled(variant.sample_rate_hz)
-    seen_novice, seen_master = dataset.physical[0]
-    assert len(seen_novice) == len(novice)                # these demos have no idle to trim
-    assert np.abs(seen_novice[:, 3:5] - novice.force[:, :2]).max() > 0.01
-    np.testing.assert_allclose(dataset.normaliser.restore_output(seen_novice, seen_novice),
-                               novice.channels(), atol=1e-9)
-    heading = stroke_heading(seen_novice, variant.sample_rate_hz)
+    non_expert = non_experts[pair.non_expert_index].resampled(variant.sample_rate_hz)
+    seen_non_expert, seen_expert = dataset.physical[0]
+    assert len(seen_non_expert) == len(non_expert)                # these demos have no idle to trim
+    assert np.abs(seen_non_expert[:, 3:5] - non_expert.force[:, :2]).max() > 0.01
+    np.testing.assert_allclose(dataset.normaliser.restore_output(seen_non_expert, seen_non_expert),
+                               non_expert.channels(), atol=1e-9)
+    heading = stroke_heading(seen_non_expert, variant.sample_rate_hz)
     assert np.ptp(heading) > 1.0                           # a path that turns
-    np.testing.assert_allclose(np.linalg.norm(seen_master[:, 3:5], axis=1),
-                               np.linalg.norm(turn_lateral_force(seen_master, heading, 1.0)
+    np.testing.assert_allclose(np.linalg.norm(seen_expert[:, 3:5], axis=1),
+                               np.linalg.norm(turn_lateral_force(seen_expert, heading, 1.0)
                                               [:, 3:5], axis=1), atol=1e-12)
-    result = train(experts, novices, variant, tmp_path, progress=False)
+    result = train(experts, non_experts, variant, tmp_path, progress=False)
     translator = Translator.load(result.checkpoint_path)
     assert translator.normaliser.force_frame == 'stroke'
     assert translator.config.force_frame == 'stroke'
-    out = translator.translate(novices[0])
-    assert len(out) == len(novices[0]) and out.is_finite()
+    out = translator.translate(non_experts[0])
+    assert len(out) == len(non_experts[0]) and out.is_finite()
     # the same weights read in the paper's frame give another force: the frame is applied
     translator.normaliser.force_frame = 'paper'
-    other = translator.translate(novices[0])
+    other = translator.translate(non_experts[0])
     assert np.abs(other.force[:, :2] - out.force[:, :2]).max() > 1e-3
 
 
@@ -529,26 +529,26 @@ def test_a_smoothed_correction_moves_a_path_without_wiggling_it(config):
 
 
 def test_rotation_augmentation_turns_positions_and_lateral_forces_together(config, demos):
-    experts, novices = demos
+    experts, non_experts = demos
     variant = config.replace(augment_rotation_deg=40.0, time_warp=0.0)
-    dataset = build_paired_dataset(experts, novices, variant)
+    dataset = build_paired_dataset(experts, non_experts, variant)
     before = dataset.inputs.clone()
     dataset.rewarp(np.random.default_rng(5))
     assert dataset.inputs.shape == before.shape and not torch.equal(dataset.inputs, before)
     # one pair by hand: lengths about the centre and the lateral force magnitude are kept
-    novice, master = dataset.physical[0]
-    a, b = dataset._rotated(novice, master, np.random.default_rng(1))
-    bounds = dataset.normaliser.stats_for(novice)
+    non_expert, expert = dataset.physical[0]
+    a, b = dataset._rotated(non_expert, expert, np.random.default_rng(1))
+    bounds = dataset.normaliser.stats_for(non_expert)
     a, b = bounds.rescale(a), bounds.rescale(b)
-    centre = ShapeMap.centre(novice)
+    centre = ShapeMap.centre(non_expert)
     np.testing.assert_allclose(np.linalg.norm(a[:, :2] - centre, axis=1),
-                               np.linalg.norm(novice[:, :2] - centre, axis=1), atol=1e-12)
+                               np.linalg.norm(non_expert[:, :2] - centre, axis=1), atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(b[:, 3:5], axis=1),
-                               np.linalg.norm(master[:, 3:5], axis=1), atol=1e-9)
-    np.testing.assert_allclose(a[:, [2, 5]], novice[:, [2, 5]], atol=1e-12)
+                               np.linalg.norm(expert[:, 3:5], axis=1), atol=1e-9)
+    np.testing.assert_allclose(a[:, [2, 5]], non_expert[:, [2, 5]], atol=1e-12)
     # the same turn for both: the offset between expert and non-expert turns with them
-    turn_a = np.arctan2(*(a[-1, :2] - centre)[::-1]) - np.arctan2(*(novice[-1, :2] - centre)[::-1])
-    turn_b = np.arctan2(*(b[-1, :2] - centre)[::-1]) - np.arctan2(*(master[-1, :2] - centre)[::-1])
+    turn_a = np.arctan2(*(a[-1, :2] - centre)[::-1]) - np.arctan2(*(non_expert[-1, :2] - centre)[::-1])
+    turn_b = np.arctan2(*(b[-1, :2] - centre)[::-1]) - np.arctan2(*(expert[-1, :2] - centre)[::-1])
     assert np.angle(np.exp(1j * (turn_a - turn_b))) == pytest.approx(0.0, abs=1e-9)
     assert abs(turn_a) <= np.radians(40.0)
 
@@ -558,12 +558,12 @@ def test_shift_augmentation_moves_each_pair_as_one_within_the_dataset_bounds(con
     x-y offset, the same for the non-expert and its aligned expert (so the correction G learns,
     expert minus non-expert, is kept), z and force untouched, never beyond the dataset's
     position bounds; with 0 (and no rotation or warp) rewarp leaves the windows as they were."""
-    experts, novices = demos
-    still = build_paired_dataset(experts, novices, config.replace(time_warp=0.0))
+    experts, non_experts = demos
+    still = build_paired_dataset(experts, non_experts, config.replace(time_warp=0.0))
     unmoved = still.inputs.clone()
     still.rewarp(np.random.default_rng(5))
     assert torch.equal(still.inputs, unmoved)
-    dataset = build_paired_dataset(experts, novices,
+    dataset = build_paired_dataset(experts, non_experts,
                                    config.replace(augment_shift_m=0.02, time_warp=0.0))
     inputs, targets = dataset.inputs.clone(), dataset.targets.clone()
     dataset.rewarp(np.random.default_rng(5))
@@ -582,13 +582,13 @@ def test_shift_augmentation_moves_each_pair_as_one_within_the_dataset_bounds(con
     assert metres.abs().amax() <= 0.02 + 1e-6
     assert len({tuple(np.round(m.numpy(), 6)) for m in metres}) > 1
     # a shift far larger than the paper is clipped at the bounds: still inside [0, 1]
-    novice, master = dataset.physical[0]
-    wide = build_paired_dataset(experts, novices,
+    non_expert, expert = dataset.physical[0]
+    wide = build_paired_dataset(experts, non_experts,
                                 config.replace(augment_shift_m=5.0, time_warp=0.0))
-    origin = wide.normaliser.stats_for(novice).normalise(novice)[:, :2]
+    origin = wide.normaliser.stats_for(non_expert).normalise(non_expert)[:, :2]
     moved = []
     for seed in range(4):
-        a, b = wide._moved(novice, master, np.random.default_rng(seed))
+        a, b = wide._moved(non_expert, expert, np.random.default_rng(seed))
         for channels in (a, b):
             assert channels[:, :2].min() >= -1e-9 and channels[:, :2].max() <= 1 + 1e-9
         moved.append(np.abs(a[:, :2] - origin).max())
@@ -604,8 +604,8 @@ def test_jerk_loss_holds_the_generated_paths_third_difference_to_the_targets(con
     ramp = torch.arange(10.0).view(1, 1, 10)
     assert torch.allclose(third_difference(ramp ** 2), torch.zeros(1, 1, 7))   # a parabola: 0
     assert torch.allclose(third_difference(ramp ** 3), torch.full((1, 1, 7), 6.0))
-    experts, novices = demos
-    dataset = build_paired_dataset(experts, novices, config)
+    experts, non_experts = demos
+    dataset = build_paired_dataset(experts, non_experts, config)
     batch = {'A': dataset.inputs[:8], 'B': dataset.targets[:8]}
     for weight in (0.0, 1000.0):
         torch.manual_seed(0)
@@ -623,11 +623,11 @@ def test_a_trained_model_translates_with_other_translation_keys_only(trained, de
     """Translator.load(path, overrides): the keys that act at translation (TRANSLATION_KEYS)
     may differ from training's, and do; any other is refused by name."""
     path = trained.checkpoint_path
-    novice = demos[1][0]
+    non_expert = demos[1][0]
     kept = Translator.load(path, overrides={'xy_source': 'input'})
     assert kept.config.xy_source == 'input' and Translator.load(path).config.xy_source == 'generated'
-    assert np.abs(kept.translate(novice).position[:, :2]
-                  - Translator.load(path).translate(novice).position[:, :2]).max() > 1e-5
+    assert np.abs(kept.translate(non_expert).position[:, :2]
+                  - Translator.load(path).translate(non_expert).position[:, :2]).max() > 1e-5
     with pytest.raises(ValueError, match='timeline cannot change once a model is trained'):
         Translator.load(path, overrides={'timeline': 'expert'})
     with pytest.raises(ValueError, match='xy_source'):
@@ -644,15 +644,15 @@ def test_short_training_lowers_the_l1_loss(trained):
 
 
 def test_same_seed_same_model_and_resume_equals_uninterrupted(tmp_path, config, demos):
-    experts, novices = demos
-    straight = train(experts, novices, config, tmp_path / 'a', seed=3, progress=False)
-    again = train(experts, novices, config, tmp_path / 'b', seed=3, progress=False)
-    other = train(experts, novices, config, tmp_path / 'c', seed=4, epochs=1, epochs_decay=0,
+    experts, non_experts = demos
+    straight = train(experts, non_experts, config, tmp_path / 'a', seed=3, progress=False)
+    again = train(experts, non_experts, config, tmp_path / 'b', seed=3, progress=False)
+    other = train(experts, non_experts, config, tmp_path / 'c', seed=4, epochs=1, epochs_decay=0,
                   progress=False)
-    first_half = train(experts, novices, config, tmp_path / 'd', seed=3, epochs=2,
+    first_half = train(experts, non_experts, config, tmp_path / 'd', seed=3, epochs=2,
                        epochs_decay=0, progress=False)
     assert first_half.epochs_done == 2
-    resumed = train(experts, novices, config, tmp_path / 'd', resume=True, epochs=3,
+    resumed = train(experts, non_experts, config, tmp_path / 'd', resume=True, epochs=3,
                     epochs_decay=1, progress=False)
 
     def weights(result):
@@ -677,9 +677,9 @@ def test_checkpoint_round_trip(trained, demos):
     # A generator-only export loads as well and translates identically.
     export = save_checkpoint(trained.output_dir / 'g_only.safetensors', checkpoint.config,
                              checkpoint.normaliser, netG)
-    novice = demos[1][0]
-    a = Translator.load(trained.checkpoint_path).translate(novice)
-    b = Translator.load(export).translate(novice)
+    non_expert = demos[1][0]
+    a = Translator.load(trained.checkpoint_path).translate(non_expert)
+    b = Translator.load(export).translate(non_expert)
     assert np.array_equal(a.channels(), b.channels())
     assert not load_checkpoint(export).has_training_state
 
@@ -749,35 +749,35 @@ def test_a_zero_span_normaliser_and_files_that_are_not_files_are_refused(tmp_pat
 
 def test_translate_keeps_length_and_time_stamps(trained, demos):
     translator = Translator.load(trained.checkpoint_path)
-    novice = demos[1][2]
-    out = translator.translate(novice)
-    assert len(out) == len(novice) and np.array_equal(out.t, novice.t)
+    non_expert = demos[1][2]
+    out = translator.translate(non_expert)
+    assert len(out) == len(non_expert) and np.array_equal(out.t, non_expert.t)
     assert out.is_finite() and out.labels['skill'] == 'generated'
     # A 250 Hz recording of an odd length comes back at 250 Hz, same stamps.
-    fast = novice.resampled(250.0)
+    fast = non_expert.resampled(250.0)
     fast = Motion(fast.t[:-3], fast.position[:-3], fast.force[:-3], fast.labels)
     out_fast = translator.translate(fast)
     assert len(out_fast) == len(fast) and np.array_equal(out_fast.t, fast.t)
     # Position stays within the bounds it is rescaled with: the input's extent with 'input'
     # scaling (paper 3.1), the training set's (quantile) range with 'dataset' scaling.
     bounds = translator.normaliser.stats_for(
-        novice.resampled(translator.config.sample_rate_hz).channels())
+        non_expert.resampled(translator.config.sample_rate_hz).channels())
     assert np.all(out.position >= bounds.low[:3] - 1e-9)
     assert np.all(out.position <= bounds.high[:3] + 1e-9)
     paper = Translator(translator.netG, translator.config, type(translator.normaliser)(
         ('input',) * 6, translator.normaliser.dataset_bounds))
-    out_paper = paper.translate(novice)
-    assert out_paper.position.min() >= novice.position.min() - 1e-9
-    assert out_paper.position.max() <= novice.position.max() + 1e-9
+    out_paper = paper.translate(non_expert)
+    assert out_paper.position.min() >= non_expert.position.min() - 1e-9
+    assert out_paper.position.max() <= non_expert.position.max() + 1e-9
 
 
 def test_translate_refuses_short_and_non_finite_motions(trained, demos):
     translator = Translator.load(trained.checkpoint_path)
-    novice = demos[1][0]
-    short = Motion(novice.t[:40], novice.position[:40], novice.force[:40])
+    non_expert = demos[1][0]
+    short = Motion(non_expert.t[:40], non_expert.position[:40], non_expert.force[:40])
     with pytest.raises(ValueError, match='shorter than one model window'):
         translator.translate(short)
-    broken = Motion(novice.t, novice.position.copy(), novice.force)
+    broken = Motion(non_expert.t, non_expert.position.copy(), non_expert.force)
     broken.position[10, 2] = np.nan
     with pytest.raises(ValueError, match='NaN'):
         translator.translate(broken)
@@ -795,10 +795,10 @@ def test_strip_ros_args():
 
 def test_dtw_table_ratios(demos):
     from mo2mo_ros.tools.evaluate import PAPER_RATIOS, dtw_table, format_table
-    experts, novices = demos
-    closer = Motion(novices[0].t, 0.5 * (novices[0].position + np.interp(
-        novices[0].t, experts[0].t, experts[0].position[:, 0])[:, None]), novices[0].force)
-    table = dtw_table(experts[0], {'non-expert': novices[0], 'generated': closer,
+    experts, non_experts = demos
+    closer = Motion(non_experts[0].t, 0.5 * (non_experts[0].position + np.interp(
+        non_experts[0].t, experts[0].t, experts[0].position[:, 0])[:, None]), non_experts[0].force)
+    table = dtw_table(experts[0], {'non-expert': non_experts[0], 'generated': closer,
                                    'expert itself': experts[0]})
     assert set(table['ratios']) == {'generated', 'expert itself'}
     for axis, d in table['distances']['generated'].items():
@@ -817,8 +817,8 @@ def bags_and_config(tmp_path, config, trials: int, seed: int):
     config written to tmp_path/small.yaml (returned)."""
     import yaml
     from mo2mo_ros.core.bag import write_motion
-    experts, novices = demonstrations(n_expert=trials, n_non_expert=trials, expert_s=1.6, seed=seed)
-    for motion in experts + novices:
+    experts, non_experts = demonstrations(n_expert=trials, n_non_expert=trials, expert_s=1.6, seed=seed)
+    for motion in experts + non_experts:
         write_motion(tmp_path / 'bags' / f"{motion.labels['skill']}_{motion.labels['trial']}",
                      motion)
     small = tmp_path / 'small.yaml'
@@ -828,14 +828,14 @@ def bags_and_config(tmp_path, config, trials: int, seed: int):
 
 def test_evaluate_scores_each_character_against_its_own_experts(trained, demos):
     from mo2mo_ros.tools.evaluate import evaluate_motions
-    experts, novices = demos
+    experts, non_experts = demos
     translator = Translator.load(trained.checkpoint_path)
     # the same demonstrations as two characters, the second drawn 5 cm to the side
     def as_task(motions, task, shift):
         return [Motion(m.t, m.position + [shift, 0.0, 0.0], m.force, {**m.labels, 'task': task})
                 for m in motions]
     result = evaluate_motions(translator, as_task(experts, 'a', 0.0) + as_task(experts, 'b', 0.05),
-                              as_task(novices, 'a', 0.0) + as_task(novices, 'b', 0.05))
+                              as_task(non_experts, 'a', 0.0) + as_task(non_experts, 'b', 0.05))
     assert [t['task'] for t in result['trials']] == ['a'] * 3 + ['b'] * 3
     assert set(result['characters']) == {'a', 'b'}
     a, b = result['characters']['a'], result['characters']['b']

@@ -69,8 +69,8 @@ def test_planned_training_characters_endings_are_recognised_from_the_non_experts
 
 
 def test_features_are_contact_phase_and_ending_of_the_inputs_own_strokes():
-    _, novices = demonstrations(n_expert=1, n_non_expert=1, expert_s=1.6, seed=0)
-    motion = novices[0].resampled(100.0)
+    _, non_experts = demonstrations(n_expert=1, n_non_expert=1, expert_s=1.6, seed=0)
+    motion = non_experts[0].resampled(100.0)
     channels = motion.channels()
     strokes = segment_strokes(motion)
     assert len(strokes) >= 2
@@ -99,11 +99,11 @@ def test_features_are_contact_phase_and_ending_of_the_inputs_own_strokes():
 
 @pytest.mark.parametrize('timeline', ['input', 'expert'])
 def test_a_model_conditioned_on_the_stroke_trains_keeps_it_and_translates(tmp_path, timeline):
-    experts, novices = demonstrations(n_expert=2, n_non_expert=3, expert_s=1.6, seed=0)
+    experts, non_experts = demonstrations(n_expert=2, n_non_expert=3, expert_s=1.6, seed=0)
     config = load_config(overrides={**SMALL, 'timeline': timeline,
                                     'stroke_features': 'phase_ending'})
     generated = 7 if timeline == 'expert' else 6
-    dataset = build_paired_dataset(experts, novices, config)
+    dataset = build_paired_dataset(experts, non_experts, config)
     # the features condition only: the input carries them after the motion, the target not
     assert dataset.inputs.shape[1] == generated + FEATURE_CHANNELS['phase_ending']
     assert dataset.targets.shape[1] == generated
@@ -114,11 +114,11 @@ def test_a_model_conditioned_on_the_stroke_trains_keeps_it_and_translates(tmp_pa
     netG, netD = networks.define_G(config), networks.define_D(config)
     assert netG(dataset.inputs[:2]).shape == dataset.targets[:2].shape
     assert len(netD(dataset.inputs[:2], dataset.targets[:2])) == 2
-    result = train(experts, novices, config.replace(epochs=2, epochs_decay=0), tmp_path,
+    result = train(experts, non_experts, config.replace(epochs=2, epochs_decay=0), tmp_path,
                    progress=False)
     model = Translator.load(result.checkpoint_path)
     assert model.config.stroke_features == 'phase_ending'   # the checkpoint's copy
-    out = model.translate(novices[0])
+    out = model.translate(non_experts[0])
     assert out.is_finite() and out.channels().shape[1] == 6
     # the generator reads them: the same input with its features blanked comes out otherwise
     netG.load_state_dict(model.netG.state_dict())

@@ -84,10 +84,10 @@ def test_plans_are_deterministic_by_seed():
 
 def test_durations_match_the_paper_scale(ei_features):
     expert = [f['total_duration_s'] for f in ei_features['expert']]
-    novice = [f['total_duration_s'] for f in ei_features['non_expert']]
+    non_expert = [f['total_duration_s'] for f in ei_features['non_expert']]
     assert all(6.0 <= d <= 8.5 for d in expert), expert      # paper: 800 samples at 100 Hz = 8 s
-    assert all(10.0 <= d <= 14.0 for d in novice), novice
-    assert min(novice) > 1.3 * max(expert)
+    assert all(10.0 <= d <= 14.0 for d in non_expert), non_expert
+    assert min(non_expert) > 1.3 * max(expert)
 
 
 def test_expert_is_faster_and_smoother(ei_features):
@@ -191,11 +191,11 @@ def test_non_expert_shape_errors_are_systematic_not_only_random():
     def centred(points):
         return points - points[:, 0].mean(axis=0)
     expert = np.array([centred(stroke_endpoints(plan_writing('ei', 'expert', s))) for s in seeds])
-    novice = np.array([centred(stroke_endpoints(plan_writing('ei', 'non_expert', s)))
+    non_expert = np.array([centred(stroke_endpoints(plan_writing('ei', 'non_expert', s)))
                        for s in seeds])
-    assert expert.shape == novice.shape == (12, 5, 2, 2)
-    offset = np.linalg.norm(novice.mean(0) - expert.mean(0), axis=-1)    # (5 strokes, start/end)
-    spread = np.linalg.norm(novice.std(0), axis=-1)
+    assert expert.shape == non_expert.shape == (12, 5, 2, 2)
+    offset = np.linalg.norm(non_expert.mean(0) - expert.mean(0), axis=-1)    # (5 strokes, start/end)
+    spread = np.linalg.norm(non_expert.std(0), axis=-1)
     ends = [s.ending for s in load_characters()['ei'].strokes]
     for k, ending in enumerate(ends):
         if ending == 'harai':   # cut short: the sweep ends millimetres early
@@ -215,9 +215,9 @@ def test_non_expert_shape_errors_are_systematic_not_only_random():
         return np.linalg.norm(np.diff(plan.position[span.ending_index:top, :2], axis=0),
                               axis=1).sum()
     expert_hooks = [hook_length(plan_writing('ei', 'expert', s)) for s in seeds]
-    novice_hooks = [hook_length(plan_writing('ei', 'non_expert', s)) for s in seeds]
-    # (the novice's path length includes its tremor)
-    assert np.mean(novice_hooks) < 0.7 * np.mean(expert_hooks), (novice_hooks, expert_hooks)
+    non_expert_hooks = [hook_length(plan_writing('ei', 'non_expert', s)) for s in seeds]
+    # (the non-expert's path length includes its tremor)
+    assert np.mean(non_expert_hooks) < 0.7 * np.mean(expert_hooks), (non_expert_hooks, expert_hooks)
 
 
 def test_a_trial_that_begins_off_rest_first_returns_there_and_ends_at_rest():
@@ -306,16 +306,16 @@ def test_a_counterpart_writes_its_trials_placement_and_size():
 
 def test_a_counterpart_has_the_experts_skill_and_a_jitter_of_its_own():
     trials = [9101, 9102, 9103]
-    novices = [plan_writing('ei', 'non_expert', s) for s in trials]
+    non_experts = [plan_writing('ei', 'non_expert', s) for s in trials]
     first = [plan_counterpart('ei', 'non_expert', s, 1) for s in trials]
     second = [plan_counterpart('ei', 'non_expert', s, 2) for s in trials]
     features = [measure_features(p) for p in first + second]
     assert all(f['hesitation_count'] == 0 and f['stroke_count'] == 5 for f in features)
     assert all(6.0 <= f['total_duration_s'] <= 8.5 for f in features)   # the expert's pace
-    novice_features = [measure_features(p) for p in novices]
-    assert mean(features, 'harai_end_force_ratio') < 0.5 < mean(novice_features,
+    non_expert_features = [measure_features(p) for p in non_experts]
+    assert mean(features, 'harai_end_force_ratio') < 0.5 < mean(non_expert_features,
                                                                 'harai_end_force_ratio')
-    assert mean(features, 'tome_end_press_ratio') > 1.35 > mean(novice_features,
+    assert mean(features, 'tome_end_press_ratio') > 1.35 > mean(non_expert_features,
                                                                 'tome_end_press_ratio')
     # reproducible by (trial, jitter seed); another jitter seed, another trial of the expert
     again = plan_counterpart('ei', 'non_expert', 9101, 1)
@@ -329,7 +329,7 @@ def test_a_counterpart_has_the_experts_skill_and_a_jitter_of_its_own():
     assert first[0].duration != first[1].duration
     # the expert's shape: stroke ends of two counterparts of a trial lie within the expert's
     # own spread (mm), those of the non-expert trial several mm away (its short harai)
-    ends = [stroke_endpoints(p)[:, 1] for p in (novices[0], first[0], second[0])]
+    ends = [stroke_endpoints(p)[:, 1] for p in (non_experts[0], first[0], second[0])]
     floor = np.linalg.norm(ends[1] - ends[2], axis=1).max()
     assert floor < 0.006, floor
     assert np.linalg.norm(ends[0] - ends[1], axis=1).max() > 1.5 * floor

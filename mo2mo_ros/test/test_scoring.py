@@ -21,13 +21,13 @@ from mo2mo_ros.tools.scoring import (BASELINE, FLOOR, GENERATED, IDEAL_EXPERT,
 BENCH = Path(__file__).resolve().parents[2] / 'bench'
 
 
-def table(ratios: dict, novice: str = 'n') -> dict:
+def table(ratios: dict, non_expert: str = 'n') -> dict:
     """A paired table of one trial: {candidate: a ratio on every axis, or {axis: ratio}}, the
     non-expert at distance 1 (so the mean table's ratios are these values)."""
     per_axis = {name: (dict(value) if isinstance(value, dict) else dict.fromkeys(AXES, value))
                 for name, value in ratios.items()}
     return {'distances': {BASELINE: dict.fromkeys(AXES, 1.0), **per_axis},
-            'ratios': per_axis, 'non_expert': novice}
+            'ratios': per_axis, 'non_expert': non_expert}
 
 
 def characters(count: int, **ratios) -> dict:
@@ -107,12 +107,12 @@ def test_the_shape_oracle_keeps_every_task_term_of_the_trial(bench_transfer, cha
     than the counterpart it is scored against. Now it keeps them, and refuses them as keys."""
     size = bench_transfer.DEMO_SIZE
     own = trial_task(character, 'non_expert', seed, size)
-    novice = load_profiles()['non_expert'].shape
+    non_expert = load_profiles()['non_expert'].shape
     for keys in (bench_transfer.SYSTEMATIC_SHAPE,
                  bench_transfer.SYSTEMATIC_SHAPE + bench_transfer.RANDOM_SHAPE):
         oracle = bench_transfer.ShapeOracle(keys)
         assert trial_task(character, oracle.profile, seed, size) == own, keys
-        assert all(oracle.profile.shape[k] == novice[k] for k in ('scale_cv', 'trial_offset_m'))
+        assert all(oracle.profile.shape[k] == non_expert[k] for k in ('scale_cv', 'trial_offset_m'))
     assert set(bench_transfer.TASK_SHAPE) == {'scale_cv', 'trial_offset_m'}
     both = bench_transfer.ShapeOracle(bench_transfer.SYSTEMATIC_SHAPE + bench_transfer.RANDOM_SHAPE)
     expert = load_profiles()['expert'].shape

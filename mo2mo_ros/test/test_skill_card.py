@@ -97,8 +97,8 @@ def test_an_expert_as_recorded_writes_one_contact_per_stroke_and_every_ending(se
 
 def test_the_non_experts_weak_endings_hesitations_and_tremor_show():
     expert = [sc.analyse(recorded('ei', 'expert', s), 'ei') for s in (1, 2)]
-    novice = [sc.analyse(recorded('ei', 'non_expert', s), 'ei') for s in (101, 102)]
-    for seed, w in zip((101, 102), novice):
+    non_expert = [sc.analyse(recorded('ei', 'non_expert', s), 'ei') for s in (101, 102)]
+    for seed, w in zip((101, 102), non_expert):
         assert len(w.strokes) == 5
         # its tome is a stop (right); its harai and its stub of a hane stop too (wrong)
         assert [s.ending for s in w.strokes] == ['tome'] * 5
@@ -106,7 +106,7 @@ def test_the_non_experts_weak_endings_hesitations_and_tremor_show():
         found = sum(sc.writing_metrics(w)['hesitations'])
         assert planned >= 2 and found >= planned - 1
     tremor = {name: np.mean([sc.writing_metrics(w)['tremor_mm'] for w in ws])
-              for name, ws in (('expert', expert), ('non-expert', novice))}
+              for name, ws in (('expert', expert), ('non-expert', non_expert))}
     assert tremor['non-expert'] > 2 * tremor['expert']
 
 
@@ -121,10 +121,10 @@ def test_an_injected_hesitation_is_counted_on_its_stroke():
 
 def test_a_harai_cut_to_a_tome_and_a_missing_hane_are_recognised_wrong():
     profile = load_profiles()['expert']
-    novice = load_profiles()['non_expert']
+    non_expert = load_profiles()['non_expert']
     blunt = replace(profile, name='expert', endings={**profile.endings,
-                                                     'harai': novice.endings['harai'],
-                                                     'hane': novice.endings['hane']})
+                                                     'harai': non_expert.endings['harai'],
+                                                     'hane': non_expert.endings['hane']})
     plan = plan_writing('ei', blunt, seed=1)
     writing = sc.analyse(as_leader(plan.as_ideal_motion()), 'ei')
     assert [s.ending for s in writing.strokes] == ['tome'] * 5
@@ -163,11 +163,11 @@ def test_card_table_ratios_and_figure(tmp_path):
     motions = {'expert': [recorded('ei', 'expert', s) for s in (1, 2)],
                'non-expert': [recorded('ei', 'non_expert', s) for s in (101, 102)]}
     card = sc.skill_card(motions, 'ei', reference_label='expert')
-    expert, novice = card.labels['expert'], card.labels['non-expert']
-    assert expert.summary['ending_right'] == 100.0 and novice.summary['ending_right'] == 20.0
+    expert, non_expert = card.labels['expert'], card.labels['non-expert']
+    assert expert.summary['ending_right'] == 100.0 and non_expert.summary['ending_right'] == 20.0
     assert expert.summary['one_contact'] == 100.0
-    assert expert.summary['pressure_r'] > 0.9 > novice.summary['pressure_r']
-    assert novice.versus['duration_s'] > 1.15 and expert.versus['duration_s'] == 1.0
+    assert expert.summary['pressure_r'] > 0.9 > non_expert.summary['pressure_r']
+    assert non_expert.versus['duration_s'] > 1.15 and expert.versus['duration_s'] == 1.0
     text = sc.format_card(card)
     assert '| non-expert | 2 | 20 | 100 |' in text
     assert 'writing duration / expert' in text and 'blots / trial - expert' in text

@@ -304,20 +304,20 @@ def test_paired_scores_against_the_counterpart_with_the_second_as_floor():
     config = load_config()
     per_character, floors = {}, {}
     for character in ('ei', 'ju'):
-        novices = motions(character, 'non_expert', [9101, 9102])
+        non_experts = motions(character, 'non_expert', [9101, 9102])
         counterparts = {m.labels['bag']: counterpart_motions(character, int(m.labels['trial']),
                                                             [1, 2], m.labels['bag'])
-                        for m in novices}
+                        for m in non_experts}
         floors.update({bag: c[1] for bag, c in counterparts.items()})
         scored = score_trials(
             {GENERATED: Identity(), 'the floor copied': CopyOf(floors, config),
              COPIED: NearestExpertCopy(motions('ei', 'expert', [1, 2]), config)},
-            motions(character, 'expert', [11, 12]), novices, 100.0, config,
+            motions(character, 'expert', [11, 12]), non_experts, 100.0, config,
             counterparts=counterparts)
         assert len(scored['paper']) == len(scored['paired']) == 2
         # the paper's rows are score_character's, against the nearest expert trial
         paper = score_character({GENERATED: Identity()}, motions(character, 'expert', [11, 12]),
-                                novices, 100.0, config)
+                                non_experts, 100.0, config)
         assert [t['expert'] for t in paper] == [t['expert'] for t in scored['paper']]
         per_character[character] = scored['paired']
     ju = per_character['ju']
@@ -347,11 +347,11 @@ def test_gap_interval_is_a_seeded_bootstrap_over_the_characters_and_pairs_two_ca
     """gap_interval: a candidate as close on every character has a point interval at its gap; one
     that is as close on average but varies has a wide one around it; the paired difference of two
     candidates cancels what the characters share; the report shows the generated one's."""
-    def table(distances, novice='n'):
+    def table(distances, non_expert='n'):
         return {'distances': {BASELINE: dict.fromkeys(AXES, 1.0),
                               **{k: dict.fromkeys(AXES, v) for k, v in distances.items()}},
                 'ratios': {k: dict.fromkeys(AXES, v) for k, v in distances.items()},
-                'non_expert': novice}
+                'non_expert': non_expert}
     per_character = {f'c{k}': [table({FLOOR: 0.5, 'steady': 0.75, 'better': 0.65,
                                       GENERATED: 0.5 if k % 2 else 1.0}, f'c{k}#1')]
                      for k in range(10)}

@@ -46,52 +46,52 @@ SMALL = dict(window=64, train_window_step=16, translate_window_step=16, ngf=8, n
 @pytest.fixture(scope='module')
 def workspace(tmp_path_factory):
     root = tmp_path_factory.mktemp('translator')
-    experts, novices = demonstrations(n_expert=2, n_non_expert=3, expert_s=1.6, seed=0)
-    result = train(experts, novices, load_config(overrides=SMALL), root / 'gan', progress=False)
-    novice = novices[-1]
+    experts, non_experts = demonstrations(n_expert=2, n_non_expert=3, expert_s=1.6, seed=0)
+    result = train(experts, non_experts, load_config(overrides=SMALL), root / 'gan', progress=False)
+    non_expert = non_experts[-1]
     bags = root / 'bags'
-    write_motion(bags / 'novice', novice, custom_data={'skill': 'non-expert', 'task': 'synthetic'})
-    write_motion(bags / 'other_topic', novice, topic='/something/else')
-    short = Motion(novice.t[:20], novice.position[:20], novice.force[:20])
+    write_motion(bags / 'novice', non_expert, custom_data={'skill': 'non-expert', 'task': 'synthetic'})
+    write_motion(bags / 'other_topic', non_expert, topic='/something/else')
+    short = Motion(non_expert.t[:20], non_expert.position[:20], non_expert.force[:20])
     write_motion(bags / 'short', short)
     # a sensor glitch: NaN in one sample (write_motion refuses NaN, so write it raw)
     with BagWriter(bags / 'nan') as bag:
         bag.add_topic('/motion/leader', ROBOT_STATE_TYPE, [qos_profile()])
-        for k, stamp in enumerate(np.round(novice.t * 1e9).astype(np.int64)):
-            position = [np.nan, 0, 0] if k == 10 else novice.position[k]
+        for k, stamp in enumerate(np.round(non_expert.t * 1e9).astype(np.int64)):
+            position = [np.nan, 0, 0] if k == 10 else non_expert.position[k]
             bag.write('/motion/leader', encode_robot_state(stamp, position, [0, 0, 0],
-                                                           novice.force[k]), int(stamp), int(stamp))
+                                                           non_expert.force[k]), int(stamp), int(stamp))
     corrupt = bags / 'corrupt'
     corrupt.mkdir()
     (corrupt / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed')
     evil = root / 'evil.safetensors'
     evil.write_bytes(pickle.dumps({'__reduce__': 'os.system'}))
-    _hostile_bags(bags, novice)
+    _hostile_bags(bags, non_expert)
     models = {'EVIL': evil, 'FOLDER': root / 'gan',
               'HUGE': _with_config(result.checkpoint_path, root / 'huge.safetensors', ngf=10**6),
               'FAST': _with_config(result.checkpoint_path, root / 'fast.safetensors',
                                    sample_rate_hz=1e7),
               'FLAT': _with_flat_normaliser(result.checkpoint_path, root / 'flat.safetensors'),
               'ZERO': '/dev/zero'}
-    write_motion(root / 'out' / 'baseline', novice)  # an existing bag in the output folder
-    return {'root': root, 'bags': bags, 'model': result.checkpoint_path, 'novice': novice,
+    write_motion(root / 'out' / 'baseline', non_expert)  # an existing bag in the output folder
+    return {'root': root, 'bags': bags, 'model': result.checkpoint_path, 'non_expert': non_expert,
             'models': models, 'out': root / 'out'}
 
 
-def _hostile_bags(bags, novice):
+def _hostile_bags(bags, non_expert):
     """Bags a careless user or a broken disk could hand over."""
-    stamps = np.round(novice.t * 1e9).astype(np.int64)
+    stamps = np.round(non_expert.t * 1e9).astype(np.int64)
     with BagWriter(bags / 'short_cdr') as bag:  # a RobotState payload cut short
         bag.add_topic('/motion/leader', ROBOT_STATE_TYPE, [qos_profile()])
         for k, stamp in enumerate(stamps):
-            data = encode_robot_state(stamp, novice.position[k], [0, 0, 0], novice.force[k])
+            data = encode_robot_state(stamp, non_expert.position[k], [0, 0, 0], non_expert.force[k])
             bag.write('/motion/leader', data[:30] if k == 50 else data, int(stamp))
-    wrong = write_motion(bags / 'wrong_types', novice)  # metadata.yaml of wrong types
+    wrong = write_motion(bags / 'wrong_types', non_expert)  # metadata.yaml of wrong types
     info = yaml.safe_load((wrong / 'metadata.yaml').read_text())
     info['rosbag2_bagfile_information']['topics_with_message_count'] = ['/motion/leader']
     (wrong / 'metadata.yaml').write_text(yaml.safe_dump(info))
     for name, flip in (('corrupt_lz4', 'data'), ('huge_lz4_chunk', 'length')):
-        bag = write_motion(bags / name, novice, compression='lz4')
+        bag = write_motion(bags / name, non_expert, compression='lz4')
         mcap_file = bag / f'{name}_0.mcap'
         with open(mcap_file, 'rb') as stream:
             chunk = make_reader(stream).get_summary().chunk_indexes[0]
@@ -145,18 +145,18 @@ def test_translates_a_bag_into_a_replayable_bag(translator, workspace, typestore
     assert answer.success, answer.message
     out = workspace['out'] / 'generated'
     assert answer.output_bag == str(out)
-    novice = workspace['novice']
-    assert answer.num_samples == len(novice)
+    non_expert = workspace['non_expert']
+    assert answer.num_samples == len(non_expert)
     assert [s.axis for s in answer.summary] == ['x', 'y', 'z', 'fx', 'fy', 'fz']
     assert all(np.isfinite(s.dtw_to_input) for s in answer.summary)
 
     counts, messages = read_with_rosbags(typestore, out)     # an independent reader
-    assert counts == {'/motion/leader': len(novice)}
+    assert counts == {'/motion/leader': len(non_expert)}
     first = messages['/motion/leader'][0][1]
     assert first.__msgtype__ == 'mo2mo_msgs/msg/RobotState'
     generated = read_motion(out)                            # what the replay action loads
-    assert len(generated) == len(novice) and generated.is_finite()
-    np.testing.assert_allclose(generated.t, novice.t - novice.t[0], atol=1e-6)
+    assert len(generated) == len(non_expert) and generated.is_finite()
+    np.testing.assert_allclose(generated.t, non_expert.t - non_expert.t[0], atol=1e-6)
     labels = read_labels(out)
     assert labels['skill'] == 'generated'
     assert labels['model_sha256'] == file_sha256(workspace['model'])
@@ -167,8 +167,8 @@ def test_a_translator_in_a_namespace_translates_its_pairs_topic(ros, workspace, 
     """topic is relative (motion/leader): a translator started in /pair2 reads and writes
     /pair2/motion/leader, what /pair2's recorder records and /pair2's controller replays; a bag
     of the root pair's /motion/leader is refused naming the topic it looked for."""
-    novice = workspace['novice']
-    pair2_bag = write_motion(workspace['root'] / 'pair2_bags' / 'novice', novice,
+    non_expert = workspace['non_expert']
+    pair2_bag = write_motion(workspace['root'] / 'pair2_bags' / 'novice', non_expert,
                              topic='/pair2/motion/leader')
     ros.add(TranslatorNode, cli_args=['--ros-args', '-r', '__ns:=/pair2'], parameter_overrides=[
         Parameter('model', value=str(workspace['model'])),
@@ -179,7 +179,7 @@ def test_a_translator_in_a_namespace_translates_its_pairs_topic(ros, workspace, 
                       timeout=60)
     assert answer.success, answer.message
     counts, _ = read_with_rosbags(typestore, workspace['out'] / 'pair2')
-    assert counts == {'/pair2/motion/leader': len(novice)}
+    assert counts == {'/pair2/motion/leader': len(non_expert)}
     root_pair = Translate.Request(input_bag=str(workspace['bags'] / 'novice'), output_bag='root')
     answer = ros.call(client, root_pair, timeout=60)
     assert not answer.success and "no topic '/pair2/motion/leader'" in answer.message, answer.message
@@ -405,7 +405,7 @@ def test_a_failed_write_leaves_no_output_and_the_name_can_be_retried(ros, worksp
         again = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
                                                    output_bag='retry'), timeout=60)
         assert again.success, again.message
-        assert len(read_motion(out / 'retry')) == len(workspace['novice'])
+        assert len(read_motion(out / 'retry')) == len(workspace['non_expert'])
     finally:
         process.send_signal(signal.SIGINT)
         try:

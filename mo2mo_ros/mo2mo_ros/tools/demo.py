@@ -164,16 +164,16 @@ def unseen_character(client: GraphClient, out: Path, name: str, model: Path, red
     seeds = evaluation['evaluation_seeds']
     character = key(find_character(name))
     expert = Trial(EXPERT, 1, character, seed=seeds[profile_key(EXPERT)][0])
-    novice = Trial(NON_EXPERT, 1, character, seed=seeds[profile_key(NON_EXPERT)][0])
-    paired = counterparts(novice, evaluation['counterpart_seeds'][:2])
-    if record_trials(client, [expert, novice], out / 'bags', redo):
+    non_expert = Trial(NON_EXPERT, 1, character, seed=seeds[profile_key(NON_EXPERT)][0])
+    paired = counterparts(non_expert, evaluation['counterpart_seeds'][:2])
+    if record_trials(client, [expert, non_expert], out / 'bags', redo):
         redo = True
     record_trials(client, paired, out / 'bags', redo)   # they change no translation
-    generated = translate_heldout(client, out, novice, model, redo)
+    generated = translate_heldout(client, out, non_expert, model, redo)
     replay = replay_translation(client, out, generated, redo,
                                 result_file=f'replay_result_{character}.json')
     return {'character': character, 'glyph': find_character(name).glyph, 'expert': expert,
-            'non-expert': novice, 'generated': generated, 'replay': replay,
+            'non-expert': non_expert, 'generated': generated, 'replay': replay,
             'counterparts': paired}
 
 
@@ -196,8 +196,8 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     figures.mkdir(parents=True, exist_ok=True)
     bags = out / 'bags'
     expert = next(t for t in reversed(trials) if t.skill == EXPERT)
-    novice = next(t for t in reversed(trials) if t.skill == NON_EXPERT)
-    leader = {'non-expert': read_motion(bags / novice.bag_name),
+    non_expert = next(t for t in reversed(trials) if t.skill == NON_EXPERT)
+    leader = {'non-expert': read_motion(bags / non_expert.bag_name),
               'expert': read_motion(bags / expert.bag_name),
               'generated': read_motion(generated)}
     # The robot's replay: the follower during the replayed trajectory (ease-in/out cut off),
@@ -212,7 +212,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     table = dtw_table(leader['expert'], {'non-expert': leader['non-expert'],
                                          'generated': leader['generated']})
     replay_table = dtw_table(read_motion(bags / expert.bag_name, FOLLOWER_MOTION),
-                             {'non-expert': read_motion(bags / novice.bag_name, FOLLOWER_MOTION),
+                             {'non-expert': read_motion(bags / non_expert.bag_name, FOLLOWER_MOTION),
                               'replay': replay_motion})
     table['distances']['replay (follower)'] = replay_table['distances']['replay']
     table['ratios']['replay (follower)'] = replay_table['ratios']['replay']
@@ -227,7 +227,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     plot_waveforms(shown, figures / 'waveforms.png', title='leader motion: ' + ', '.join(AXIS_LABELS[a] for a in AXES))
     plot_xy_trajectories(shown, figures / 'xy_trajectories.png',
                          title='x-y trajectory, red where Fz > 0.1 N')
-    follower_paths = {'non-expert': read_motion(bags / novice.bag_name, FOLLOWER_STATE),
+    follower_paths = {'non-expert': read_motion(bags / non_expert.bag_name, FOLLOWER_STATE),
                       'expert': read_motion(bags / expert.bag_name, FOLLOWER_STATE),
                       'robot replay of the translation': read_motion(replay_bag, FOLLOWER_STATE)}
     ink = calligraphy_table(follower_paths, figures, 'calligraphy_')
@@ -240,7 +240,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         '# mo2mo_ros demo report', '',
         f'Character `{trials[0].character}`; {sum(t.skill == EXPERT for t in trials)} expert and '
         f'{sum(t.skill == NON_EXPERT for t in trials)} non-expert trials recorded in bilateral '
-        f'mode; held out: `{expert.bag_name}`, `{novice.bag_name}`.',
+        f'mode; held out: `{expert.bag_name}`, `{non_expert.bag_name}`.',
         f'Model: `{model}` (sha256 `{file_sha256(model)[:16]}`).', '',
         '## Table II: DTW distance to the held-out expert', '', '```', table_text, '```', '',
         'One held-out pair is a noisy judge: to hold out every trial in turn (3 folds, a '
@@ -342,10 +342,10 @@ def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> lis
                                          score_trials)
     if not motions['counterparts']:
         return []
-    novice, own = motions['non-expert'], motions['counterparts']
-    table, = score_trials({}, [], [novice], 100.0, Translator.load(model).config,
+    non_expert, own = motions['non-expert'], motions['counterparts']
+    table, = score_trials({}, [], [non_expert], 100.0, Translator.load(model).config,
                           extra={'generated': motions['generated']},
-                          counterparts={novice.labels['bag']: own})['paired']
+                          counterparts={non_expert.labels['bag']: own})['paired']
     (out / f'dtw_table_paired_{character}.json').write_text(json.dumps(table, indent=1))
     axes = AXES
     ratios = table['ratios']

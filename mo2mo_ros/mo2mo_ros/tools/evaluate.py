@@ -136,17 +136,17 @@ def main(argv: list[str] | None = None) -> int:
             motions.append(motion)
             motions[-1].labels['bag'] = Path(bag).name   # what a counterpart names its trial by
         experts = [m for m in motions if skill_of(m) == EXPERT]
-        novices = [m for m in motions if skill_of(m) == NON_EXPERT]
-        if not experts or not novices:
+        non_experts = [m for m in motions if skill_of(m) == NON_EXPERT]
+        if not experts or not non_experts:
             raise ValueError(f'need held-out expert and non-expert bags (got {len(experts)} '
-                             f'expert, {len(novices)} non-expert)')
+                             f'expert, {len(non_experts)} non-expert)')
         extra = {}
         if args.replay:
-            if len(novices) != 1:
+            if len(non_experts) != 1:
                 raise ValueError('--replay needs exactly one held-out non-expert trial')
             extra['replay'] = read_motion(args.replay, topic=args.replay_topic)
         translator = Translator.load(args.model, args.device)
-        result = evaluate_motions(translator, experts, novices, extra, counterparts_of(motions))
+        result = evaluate_motions(translator, experts, non_experts, extra, counterparts_of(motions))
     except (OSError, ValueError, KeyError) as error:
         print(f'[evaluate] error: {error}', file=sys.stderr)
         return 2

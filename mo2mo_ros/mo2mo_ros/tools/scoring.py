@@ -240,39 +240,39 @@ def score_trials(translators: dict[str, MotionTranslator], experts: list[Motion]
     only the paired tables."""
     from ..core.gan.dataset import pair_with_experts
     at_rate = [m.resampled(rate_hz) for m in experts]
-    novices = [m.resampled(rate_hz) for m in non_experts]
+    non_experts_at_rate = [m.resampled(rate_hz) for m in non_experts]
     pairs = ([(pair.non_expert_index, pair.expert_index)
-              for pair in pair_with_experts(novices, at_rate)] if experts else
+              for pair in pair_with_experts(non_experts_at_rate, at_rate)] if experts else
              [(k, None) for k in range(len(non_experts))])
     paper, paired = [], []
-    for novice_index, expert_index in pairs:
-        novice = non_experts[novice_index]
-        bag = str(novice.labels.get('bag', novice_index))
-        candidates = {BASELINE: novice}
-        candidates.update({name: t.translate(novice) for name, t in translators.items()})
+    for non_expert_index, expert_index in pairs:
+        non_expert = non_experts[non_expert_index]
+        bag = str(non_expert.labels.get('bag', non_expert_index))
+        candidates = {BASELINE: non_expert}
+        candidates.update({name: t.translate(non_expert) for name, t in translators.items()})
         candidates.update(extra or {})
         if experts:
             others = [m for k, m in enumerate(experts) if k != expert_index]
             floor = {}
             if others and config is not None:
                 # how close a real expert comes: the floor the expert's own variation sets
-                floor[ANOTHER_EXPERT] = NearestExpertCopy(others, config).translate(novice)
+                floor[ANOTHER_EXPERT] = NearestExpertCopy(others, config).translate(non_expert)
             table = dtw_table(experts[expert_index], {**candidates, **floor}, rate_hz)
             table['expert'] = str(experts[expert_index].labels.get('bag', expert_index))
             table['non_expert'] = bag
-            table['task'] = str(novice.labels.get('task', ''))
+            table['task'] = str(non_expert.labels.get('task', ''))
             paper.append(table)
         own = (counterparts or {}).get(bag) or []
         if own:
             floor = {}
             if len(own) > 1:
                 if config is not None:
-                    floor[FLOOR] = NearestExpertCopy([own[1]], config).translate(novice)
+                    floor[FLOOR] = NearestExpertCopy([own[1]], config).translate(non_expert)
                 floor[FLOOR_AS_WRITTEN] = own[1]
             table = dtw_table(own[0], {**candidates, **floor}, rate_hz)
             table['counterpart'] = str(own[0].labels.get('bag', 0))
             table['non_expert'] = bag
-            table['task'] = str(novice.labels.get('task', ''))
+            table['task'] = str(non_expert.labels.get('task', ''))
             paired.append(table)
     return {'paper': paper, 'paired': paired}
 

@@ -101,11 +101,11 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
         motions = recorded.get(character)
         if not motions or not motions['counterparts']:
             continue
-        novices = [m for m in motions['non-expert'] if motions['counterparts'].get(m.labels['bag'])]
-        card = skill_card({'non-expert': novices,
-                           'generated': [model.translate(m) for m in novices],
+        non_experts = [m for m in motions['non-expert'] if motions['counterparts'].get(m.labels['bag'])]
+        card = skill_card({'non-expert': non_experts,
+                           'generated': [model.translate(m) for m in non_experts],
                            'counterpart': [motions['counterparts'][m.labels['bag']][0]
-                                           for m in novices]},
+                                           for m in non_experts]},
                           character, reference_label='counterpart')
         plot_card(card, figures / f'skill_card_{character}.png', title=character)
         sections.append(f'### {character}\n\n{format_card(card)}')
@@ -212,14 +212,14 @@ def main(argv: list[str] | None = None) -> int:
     recorded_eval = recorded_motions(out / 'bags', eval_trials)
     def trained(characters, folder):
         experts = [m for c in characters for m in recorded_train[c]['expert']]
-        novices = [m for c in characters for m in recorded_train[c]['non-expert']]
+        non_experts = [m for c in characters for m in recorded_train[c]['non-expert']]
         epochs, decay = epochs_for(config, len(characters))
         epochs = epochs if args.epochs is None else args.epochs
         decay = decay if args.epochs_decay is None else args.epochs_decay
-        log(f'train on {characters}: {len(experts)} expert + {len(novices)} non-expert trials, '
+        log(f'train on {characters}: {len(experts)} expert + {len(non_experts)} non-expert trials, '
             f'{epochs} + {decay} epochs')
         # a bar on a terminal, a line per epoch in a log
-        result = train_from_motions(experts, novices, out / folder, config, epochs=epochs,
+        result = train_from_motions(experts, non_experts, out / folder, config, epochs=epochs,
                                     epochs_decay=decay, device='cpu', progress=True)
         return Translator.load(result.checkpoint_path), experts
 

@@ -67,11 +67,11 @@ class ShapeMap:
     def fit(cls, pairs) -> 'ShapeMap':
         """From [(non-expert (N, 6), expert aligned onto it (N, 6))] channel arrays."""
         rows, targets = [], []
-        for novice, master in pairs:
-            mask = cls.on_paper(novice) & cls.on_paper(master)
-            c = cls.centre(novice)
-            rows.append(np.column_stack([novice[mask, :2] - c, np.ones(mask.sum())]))
-            targets.append(master[mask, :2] - c)
+        for non_expert, expert in pairs:
+            mask = cls.on_paper(non_expert) & cls.on_paper(expert)
+            c = cls.centre(non_expert)
+            rows.append(np.column_stack([non_expert[mask, :2] - c, np.ones(mask.sum())]))
+            targets.append(expert[mask, :2] - c)
         solution, *_ = np.linalg.lstsq(np.vstack(rows), np.vstack(targets), rcond=None)
         return cls(solution[:2].T, solution[2])
 
@@ -291,12 +291,12 @@ def pair_with_experts(non_expert: list[Motion], expert: list[Motion],
     if not expert:
         raise ValueError('no expert demonstration to pair with')
     pairs = []
-    for i, novice in enumerate(non_expert):
+    for i, non_expert_motion in enumerate(non_expert):
         # a demonstration is paired with experts of its own task when the labels say which
-        task = novice.labels.get('task')
-        same = [j for j, master in enumerate(expert) if master.labels.get('task') == task]
+        task = non_expert_motion.labels.get('task')
+        same = [j for j, expert_motion in enumerate(expert) if expert_motion.labels.get('task') == task]
         candidates = same if task and same else list(range(len(expert)))
-        distances = {j: dtw.pairing_distance(novice, expert[j], window) for j in candidates}
+        distances = {j: dtw.pairing_distance(non_expert_motion, expert[j], window) for j in candidates}
         order = sorted(candidates, key=lambda j: distances[j])
         pairs += [Pair(i, j, float(distances[j]))
                   for j in (order[:1] if pairing == 'nearest' else order)]
@@ -481,16 +481,16 @@ class PairedWindowDataset(Dataset):
         self._cut(warped, None if self.paces is None else paces,
                   None if self.features is None else features)
 
-    def _moved(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
+    def _moved(self, non_expert: np.ndarray, expert: np.ndarray, rng: np.random.Generator):
         """A pair turned (config.augment_rotation_deg, _rotated), then shifted
         (config.augment_shift_m, _shifted), each when > 0; normalised."""
         if self.config.augment_rotation_deg > 0:
-            novice, master = self._rotated(novice, master, rng, normalised=False)
+            non_expert, expert = self._rotated(non_expert, expert, rng, normalised=False)
         if self.config.augment_shift_m > 0:
-            novice, master = self._shifted(novice, master, rng)
-        return tuple(self.normaliser.stats_for(c).normalise(c) for c in (novice, master))
+            non_expert, expert = self._shifted(non_expert, expert, rng)
+        return tuple(self.normaliser.stats_for(c).normalise(c) for c in (non_expert, expert))
 
-    def _shifted(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator):
+    def _shifted(self, non_expert: np.ndarray, expert: np.ndarray, rng: np.random.Generator):
         """A pair moved on the paper by one random x-y offset, uniform within
         +-config.augment_shift_m on each axis, the same for both (physical units). Where the
         positions are scaled by the dataset's bounds (position_scaling 'dataset') the offset is
@@ -500,18 +500,18 @@ class PairedWindowDataset(Dataset):
         offset = rng.uniform(-1, 1, 2) * self.config.augment_shift_m
         bounds = self.normaliser.dataset_bounds
         if bounds is not None and self.normaliser.modes[0] == 'dataset':
-            both = np.concatenate([novice[:, :2], master[:, :2]])
+            both = np.concatenate([non_expert[:, :2], expert[:, :2]])
             low = np.minimum(bounds.low[:2] - both.min(axis=0), 0.0)
             high = np.maximum(bounds.high[:2] - both.max(axis=0), 0.0)
             offset = np.clip(offset, low, high)
         out = []
-        for channels in (novice, master):
+        for channels in (non_expert, expert):
             c = np.array(channels, dtype=float)
             c[:, :2] += offset
             out.append(c)
         return out[0], out[1]
 
-    def _rotated(self, novice: np.ndarray, master: np.ndarray, rng: np.random.Generator,
+    def _rotated(self, non_expert: np.ndarray, expert: np.ndarray, rng: np.random.Generator,
                  normalised: bool = True):
         """A pair turned on the paper by one random angle (uniform within
         config.augment_rotation_deg) about the non-expert's character centre: x-y positions and
@@ -520,9 +520,9 @@ class PairedWindowDataset(Dataset):
         (physical units with normalised=False)."""
         angle = np.radians(rng.uniform(-1, 1) * self.config.augment_rotation_deg)
         turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
-        centre = ShapeMap.centre(novice)
+        centre = ShapeMap.centre(non_expert)
         out = []
-        for channels in (novice, master):
+        for channels in (non_expert, expert):
             c = np.array(channels, dtype=float)
             c[:, :2] = centre + (c[:, :2] - centre) @ turn.T
             if self.normaliser.force_frame == 'paper':   # in the stroke's frame they stay
@@ -559,12 +559,12 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
     pairs = pair_with_experts(non_expert, expert, window, config.pairing)
     physical, paces = [], []
     for pair in pairs:
-        novice = non_expert[pair.non_expert_index]
+        non_expert_motion = non_expert[pair.non_expert_index]
         smoothing = config.alignment_smoothing_samples
-        mapping = alignment_map(novice, expert[pair.expert_index], window,
+        mapping = alignment_map(non_expert_motion, expert[pair.expert_index], window,
                                 config.alignment_axes, smoothing)
-        master = aligned_along(novice, expert[pair.expert_index], mapping, smoothing)
-        physical.append((novice.channels(), master.channels()))
+        aligned_expert = aligned_along(non_expert_motion, expert[pair.expert_index], mapping, smoothing)
+        physical.append((non_expert_motion.channels(), aligned_expert.channels()))
         paces.append(pace_of(mapping[2], config.sample_rate_hz))
     if config.shape_correction == 'affine' and normaliser.shape_map is None:
         normaliser.shape_map = ShapeMap.fit(physical)
@@ -572,13 +572,13 @@ def build_paired_dataset(expert: list[Motion], non_expert: list[Motion], config:
         normaliser.lateral_force = LateralForce.fit([m.channels() for m in expert],
                                                     config.sample_rate_hz)
     sequences, prepared, features = [], [], []
-    for novice, master in physical:
-        novice = normaliser.prepare_input(novice)
-        master = normaliser.prepare_target(master, novice)
-        prepared.append((novice, master))
-        sequences.append((normaliser.stats_for(novice).normalise(novice),
-                          normaliser.stats_for(master).normalise(master)))
-        features.append(stroke_features(novice, config.sample_rate_hz, config.stroke_features))
+    for non_expert_channels, expert_channels in physical:
+        non_expert_channels = normaliser.prepare_input(non_expert_channels)
+        expert_channels = normaliser.prepare_target(expert_channels, non_expert_channels)
+        prepared.append((non_expert_channels, expert_channels))
+        sequences.append((normaliser.stats_for(non_expert_channels).normalise(non_expert_channels),
+                          normaliser.stats_for(expert_channels).normalise(expert_channels)))
+        features.append(stroke_features(non_expert_channels, config.sample_rate_hz, config.stroke_features))
     return PairedWindowDataset(sequences, pairs, normaliser, config, prepared,
                                paces if config.timeline == 'expert' else None,
                                features if config.stroke_features != 'none' else None)
