@@ -46,6 +46,7 @@ from mo2mo_ros.core.motion import Motion  # noqa: E402
 from mo2mo_ros.core.names import AXES, AXIS_LABELS  # noqa: E402
 from mo2mo_ros.core.windowing import MinMax  # noqa: E402
 from mo2mo_ros.tools.transfer import NearestExpertCopy  # noqa: E402
+from mo2mo_ros.tools.scoring import GENERATED  # noqa: E402
 
 
 def timed(function, repeats: int) -> list[float]:
@@ -253,8 +254,8 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
     for (e_train, n_train), (e_held, n_held) in draws:
         tables += evaluate_motions(NearestExpertCopy(e_train, config), e_held,
                                    n_held)['trials']
-    summary[RETRIEVAL] = mean_table(tables)['ratios']['generated']
-    worst[RETRIEVAL] = {a: max(t['ratios']['generated'][a] for t in tables) for a in AXES}
+    summary[RETRIEVAL] = mean_table(tables)['ratios'][GENERATED]
+    worst[RETRIEVAL] = {a: max(t['ratios'][GENERATED][a] for t in tables) for a in AXES}
     for name, overrides in (variants or ABLATION_VARIANTS).items():
         variant = config.replace(**overrides)
         tables, seconds = [], []
@@ -266,8 +267,8 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
             translator = Translator.load(result.checkpoint_path)
             tables += evaluate_motions(translator, e_held, n_held)['trials']
         table = mean_table(tables)
-        summary[name] = table['ratios']['generated']
-        worst[name] = {a: max(t['ratios']['generated'][a] for t in tables) for a in AXES}
+        summary[name] = table['ratios'][GENERATED]
+        worst[name] = {a: max(t['ratios'][GENERATED][a] for t in tables) for a in AXES}
         run_epochs = variant.total_epochs if epochs is None else epochs + (epochs_decay or 0)
         print(format_table(table, f'\n{name} {overrides or ""}: window {variant.window}, '
                                   f'ngf {variant.ngf}, {run_epochs} epochs, '
@@ -276,7 +277,7 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
                                   f'{result.history["G_L1"][-1]:.4f}'))
         for trial in tables:
             print(f"  held out {Path(trial['non_expert']).name} vs {Path(trial['expert']).name}: "
-                  + ' '.join(f"{AXIS_LABELS[a]} {trial['ratios']['generated'][a]:.2f}"
+                  + ' '.join(f"{AXIS_LABELS[a]} {trial['ratios'][GENERATED][a]:.2f}"
                              for a in AXES))
     print(f'\nsummary: generated / non-expert DTW ratio on held-out trials (target <= 0.70), '
           f'ratio of the mean distances over {len(tables)} trial(s) | worst trial')

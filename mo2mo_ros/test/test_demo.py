@@ -10,6 +10,7 @@ import yaml
 
 from mo2mo_ros.core.bag import read_labels, read_motion
 from mo2mo_ros.core.calligraphy import ink_stats
+from mo2mo_ros.tools.scoring import GENERATED
 
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
 
@@ -67,7 +68,7 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
     assert replay.duration > source.duration and replay.force[:, 2].max() > 0.3
 
     table = json.loads((out / 'dtw_table.json').read_text())
-    for name in ('non-expert', 'generated', 'replay (follower)'):
+    for name in ('non-expert', GENERATED, 'replay (follower)'):
         values = list(table['distances'][name].values())
         assert len(values) == 6 and np.all(np.isfinite(values)) and min(values) > 0
     for png in ('calligraphy_expert.png', 'calligraphy_non_expert.png', 'calligraphy_robot.png'):
@@ -79,10 +80,10 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
         stats = ink_stats(out / 'figures' / png)
         assert 0.005 < stats['coverage'] < 0.5, (png, stats)
     unseen = json.loads((out / 'dtw_table_u5fc3.json').read_text())
-    assert np.all(np.isfinite(list(unseen['ratios']['generated'].values())))
+    assert np.all(np.isfinite(list(unseen['ratios'][GENERATED].values())))
     paired = json.loads((out / 'dtw_table_paired_u5fc3.json').read_text())
     assert paired['counterpart'] == 'counterpart_non-expert_u5fc3_1_1'
-    for name in ('generated', 'second counterpart', 'second counterpart, as written'):
+    for name in (GENERATED, 'second counterpart', 'second counterpart, as written'):
         assert np.all(np.isfinite(list(paired['ratios'][name].values()))), name
     report = (out / 'report.md').read_text()
     assert 'Table II' in report and 'calligraphy_robot.png' in report
@@ -92,7 +93,7 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
     assert '### Skill card of 心' in report and '(figures/skill_card_u5fc3.png)' in report
     assert (out / 'figures' / 'skill_card_u5fc3.png').stat().st_size > 10_000
     card = report.split('### Skill card of 心')[1]
-    assert all(f'| {label} |' in card for label in ('non-expert', 'generated', 'counterpart'))
+    assert all(f'| {label} |' in card for label in ('non-expert', GENERATED, 'counterpart'))
     assert (out / 'gan' / 'loss_curves.png').is_file()
     # the model is trained on the protocol's bags, named one by one: not on the folder, which
     # also holds the unseen character's (a retrained model would have seen it)

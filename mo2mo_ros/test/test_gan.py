@@ -23,6 +23,7 @@ from mo2mo_ros.core.gan.model import Pix2Pix1d
 from mo2mo_ros.core.gan.trainer import LAST_CHECKPOINT, train
 from mo2mo_ros.core.gan.translate import Translator, retime
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.tools.scoring import GENERATED
 
 from synthetic_strokes import demonstrations
 
@@ -798,14 +799,14 @@ def test_dtw_table_ratios(demos):
     experts, non_experts = demos
     closer = Motion(non_experts[0].t, 0.5 * (non_experts[0].position + np.interp(
         non_experts[0].t, experts[0].t, experts[0].position[:, 0])[:, None]), non_experts[0].force)
-    table = dtw_table(experts[0], {'non-expert': non_experts[0], 'generated': closer,
+    table = dtw_table(experts[0], {'non-expert': non_experts[0], GENERATED: closer,
                                    'expert itself': experts[0]})
-    assert set(table['ratios']) == {'generated', 'expert itself'}
-    for axis, d in table['distances']['generated'].items():
-        assert table['ratios']['generated'][axis] == pytest.approx(
+    assert set(table['ratios']) == {GENERATED, 'expert itself'}
+    for axis, d in table['distances'][GENERATED].items():
+        assert table['ratios'][GENERATED][axis] == pytest.approx(
             d / table['distances']['non-expert'][axis])
     assert all(v == 0.0 for v in table['distances']['expert itself'].values())
-    assert table['ratios']['generated']['fz'] == pytest.approx(1.0)  # force left unchanged
+    assert table['ratios'][GENERATED]['fz'] == pytest.approx(1.0)  # force left unchanged
     assert PAPER_RATIOS['fx'] == pytest.approx(9.95 / 7.07)
     text = format_table(table)
     assert 'Fz' in text and 'paper ratio' in text and 'not met' in text
@@ -844,9 +845,9 @@ def test_evaluate_scores_each_character_against_its_own_experts(trained, demos):
     for axis in ('x', 'y', 'z', 'fx', 'fy', 'fz'):
         assert b['distances']['non-expert'][axis] == pytest.approx(
             a['distances']['non-expert'][axis], rel=1e-6)
-    for axis, value in result['character_mean']['generated'].items():
-        assert value == pytest.approx(0.5 * (a['ratios']['generated'][axis]
-                                             + b['ratios']['generated'][axis]))
+    for axis, value in result['character_mean'][GENERATED].items():
+        assert value == pytest.approx(0.5 * (a['ratios'][GENERATED][axis]
+                                             + b['ratios'][GENERATED][axis]))
 
 
 def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, config):
@@ -868,7 +869,7 @@ def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, confi
                           str(out / 'split.json')]) == 0
     result = json.loads((out / 'evaluation.json').read_text())
     assert result['trials'][0]['non_expert'].endswith('non-expert_2')
-    assert set(result['mean']['distances']) == {'non-expert', 'generated'}
+    assert set(result['mean']['distances']) == {'non-expert', GENERATED}
     # bad input: an error message and exit code 2, not a traceback
     assert train_cli.main(['--bags', str(tmp_path / 'nothing-here')]) == 2
     assert evaluate.main(['--model', str(small), '--split', str(out / 'split.json')]) == 2

@@ -40,6 +40,7 @@ from mo2mo_ros.core.bag import BagError, bag_cut_short, bag_is_complete, read_la
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import (AXES, AXIS_LABELS, EXPERT, FOLLOWER_MOTION, FOLLOWER_STATE,
                                    NON_EXPERT, VIRTUAL_LEADER_MOTION, profile_key)
+from mo2mo_ros.tools.scoring import GENERATED
 
 STEPS = ('record', 'train', 'translate', 'replay', 'unseen', 'report')
 
@@ -173,7 +174,7 @@ def unseen_character(client: GraphClient, out: Path, name: str, model: Path, red
     replay = replay_translation(client, out, generated, redo,
                                 result_file=f'replay_result_{character}.json')
     return {'character': character, 'glyph': find_character(name).glyph, 'expert': expert,
-            'non-expert': non_expert, 'generated': generated, 'replay': replay,
+            'non-expert': non_expert, GENERATED: generated, 'replay': replay,
             'counterparts': paired}
 
 
@@ -199,7 +200,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     non_expert = next(t for t in reversed(trials) if t.skill == NON_EXPERT)
     leader = {'non-expert': read_motion(bags / non_expert.bag_name),
               'expert': read_motion(bags / expert.bag_name),
-              'generated': read_motion(generated)}
+              GENERATED: read_motion(generated)}
     # The robot's replay: the follower during the replayed trajectory (ease-in/out cut off),
     # compared with what the follower did while the expert wrote: follower against follower,
     # since a leader's force also carries the hand's push on both robots' masses.
@@ -210,7 +211,7 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
     replay_motion = Motion(replayed.t[inside] - offset, replayed.position[inside],
                            replayed.force[inside])
     table = dtw_table(leader['expert'], {'non-expert': leader['non-expert'],
-                                         'generated': leader['generated']})
+                                         GENERATED: leader[GENERATED]})
     replay_table = dtw_table(read_motion(bags / expert.bag_name, FOLLOWER_MOTION),
                              {'non-expert': read_motion(bags / non_expert.bag_name, FOLLOWER_MOTION),
                               'replay': replay_motion})
@@ -294,10 +295,10 @@ def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list
         return motion
     motions = {'expert': leader(bags / unseen['expert'].bag_name),
                'non-expert': leader(bags / unseen['non-expert'].bag_name),
-               'generated': leader(Path(unseen['generated'])),
+               GENERATED: leader(Path(unseen[GENERATED])),
                'counterparts': [leader(bags / t.bag_name) for t in unseen.get('counterparts', [])]}
     table = dtw_table(motions['expert'], {'non-expert': motions['non-expert'],
-                                          'generated': motions['generated']})
+                                          GENERATED: motions[GENERATED]})
     (out / f'dtw_table_{character}.json').write_text(json.dumps(table, indent=1))
     paired_lines = _paired_unseen(out, character, motions, model)
     paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, FOLLOWER_STATE),
@@ -321,7 +322,7 @@ def _unseen_card(character: str, glyph: str, motions: dict, figures: Path) -> li
     if not motions['counterparts']:
         return []
     card = skill_card({'non-expert': [motions['non-expert']],
-                       'generated': [motions['generated']],
+                       GENERATED: [motions[GENERATED]],
                        'counterpart': [motions['counterparts'][0]]},
                       character, reference_label='counterpart')
     name = f'skill_card_{character}.png'
@@ -344,7 +345,7 @@ def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> lis
         return []
     non_expert, own = motions['non-expert'], motions['counterparts']
     table, = score_trials({}, [], [non_expert], 100.0, Translator.load(model).config,
-                          extra={'generated': motions['generated']},
+                          extra={GENERATED: motions[GENERATED]},
                           counterparts={non_expert.labels['bag']: own})['paired']
     (out / f'dtw_table_paired_{character}.json').write_text(json.dumps(table, indent=1))
     axes = AXES
@@ -360,11 +361,11 @@ def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> lis
              'counterpart); the floor is a second counterpart (another jitter seed), gap closed '
              f'= (1 - r) / (1 - floor); {FLOOR_MEANING}:', '',
              '| | ' + ' | '.join(AXIS_LABELS[a] for a in axes) + ' |', '|---|' + '---|' * len(axes),
-             row('r, generated', ratios['generated'])]
+             row('r, generated', ratios[GENERATED])]
     if FLOOR in ratios:
         lines += [row('r, second counterpart (floor, on the input\'s timeline)', ratios[FLOOR]),
                   row('r, second counterpart as written', ratios[FLOOR_AS_WRITTEN]),
-                  row('**gap closed, generated**', {a: gap_closed(ratios['generated'][a],
+                  row('**gap closed, generated**', {a: gap_closed(ratios[GENERATED][a],
                                                                   ratios[FLOOR][a])
                                                     for a in axes})]
     return lines + ['']

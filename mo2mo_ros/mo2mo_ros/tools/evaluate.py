@@ -30,7 +30,7 @@ from pathlib import Path
 
 from ..core.motion import Motion
 from ..core.names import AXIS_LABELS, EXPERT, FOLLOWER_MOTION, LEADER_MOTION, NON_EXPERT
-from .scoring import (BASELINE, PAPER_RATIOS, PAPER_TABLE_II,  # noqa: F401
+from .scoring import (BASELINE, GENERATED, PAPER_RATIOS, PAPER_TABLE_II,  # noqa: F401
                       TARGET_RATIO, dtw_table, floor_for, format_table, mean_over_characters,
                       mean_table, score_trials, summarise_paired)
 from .train import skill_of, strip_ros_args
@@ -43,7 +43,7 @@ def evaluate_motions(translator, experts: list[Motion], non_experts: list[Motion
     counterparts: {non-expert bag label: [its counterparts, the reference first]}: also
     'paired', the tables against the counterpart with their summary (transfer.summarise_paired).
     """
-    scored = score_trials({'generated': translator}, experts, non_experts,
+    scored = score_trials({GENERATED: translator}, experts, non_experts,
                           translator.config.sample_rate_hz, translator.config, extra=extra,
                           counterparts=counterparts)
     trials = scored['paper']

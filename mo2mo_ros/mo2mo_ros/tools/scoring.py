@@ -19,12 +19,15 @@ from ..core.names import AXES, AXIS_LABELS, NON_EXPERT, SKILLS, profile_key
 from ..core.translation import MotionTranslator
 
 
+#: The candidate row of a translation in Table II, the card and the summaries.
+GENERATED = 'generated'
+
 #: Paper Table II (Tanaka & Katsura): DTW distance to the expert, calligraphy robot.
 PAPER_TABLE_II = {
     'non-expert': {'x': 2.82, 'y': 1.60, 'z': 0.683, 'fx': 7.07, 'fy': 8.60, 'fz': 31.7},
-    'generated': {'x': 2.02, 'y': 1.35, 'z': 0.589, 'fx': 9.95, 'fy': 9.45, 'fz': 35.0},
+    GENERATED: {'x': 2.02, 'y': 1.35, 'z': 0.589, 'fx': 9.95, 'fy': 9.45, 'fz': 35.0},
 }
-PAPER_RATIOS = {axis: PAPER_TABLE_II['generated'][axis] / PAPER_TABLE_II['non-expert'][axis]
+PAPER_RATIOS = {axis: PAPER_TABLE_II[GENERATED][axis] / PAPER_TABLE_II['non-expert'][axis]
                 for axis in AXES}
 TARGET_RATIO = 0.70
 BASELINE = NON_EXPERT
@@ -80,7 +83,7 @@ def format_table(table: dict, title: str = '') -> str:
         row += [f"{table['distances'][n][axis]:.4g}" for n in names]
         row += [f"{table['ratios'][n][axis]:.2f}" for n in ratio_names]
         row += [f"{PAPER_TABLE_II['non-expert'][axis]:.3g}",
-                f"{PAPER_TABLE_II['generated'][axis]:.3g}", f'{PAPER_RATIOS[axis]:.2f}']
+                f"{PAPER_TABLE_II[GENERATED][axis]:.3g}", f'{PAPER_RATIOS[axis]:.2f}']
         rows.append(row)
     widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
     lines = [title] if title else []
@@ -89,8 +92,8 @@ def format_table(table: dict, title: str = '') -> str:
     lines += ['  '.join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
     lines.append(f"({table['definition']}; motions at {table['rate_hz']} Hz; paper units differ, "
                  f"compare ratios)")
-    if 'generated' in table['ratios']:
-        worst = max(table['ratios']['generated'].values())
+    if GENERATED in table['ratios']:
+        worst = max(table['ratios'][GENERATED].values())
         verdict = 'met' if worst <= TARGET_RATIO else 'not met'
         lines.append(f'target generated/{BASELINE} <= {TARGET_RATIO} on every axis: {verdict} '
                      f'(worst {worst:.2f})')
@@ -112,7 +115,7 @@ TARGET_MEAN, TARGET_EACH = 0.70, 0.85
 #: Targets of the paired reference (issue 18): share of the gap closed, held-out mean / every
 #: held-out character, on every axis.
 TARGET_GAP_MEAN, TARGET_GAP_EACH = 0.6, 0.3
-GENERATED, COPIED, UPPER = 'generated', 'copied expert', 'trained on it'
+COPIED, UPPER = 'copied expert', 'trained on it'
 #: The floor of the metric: another expert trial of the same character, aligned onto the input.
 ANOTHER_EXPERT = 'another expert trial'
 #: The floor of the paired metric: the second counterpart (another jitter seed) aligned onto the

@@ -103,7 +103,7 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
             continue
         non_experts = [m for m in motions['non-expert'] if motions['counterparts'].get(m.labels['bag'])]
         card = skill_card({'non-expert': non_experts,
-                           'generated': [model.translate(m) for m in non_experts],
+                           GENERATED: [model.translate(m) for m in non_experts],
                            'counterpart': [motions['counterparts'][m.labels['bag']][0]
                                            for m in non_experts]},
                           character, reference_label='counterpart')
@@ -124,7 +124,7 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
     mean = {label: {k: mean_of(v) for k, v in row.items()} for label, row in rows.items()}
     data['mean'] = mean
     columns = [k for k in mean['counterpart'] if k in CARD_KEYS] + [
-        k for k in mean['generated'] if k not in CARD_KEYS]
+        k for k in mean[GENERATED] if k not in CARD_KEYS]
     head = [METRICS[k].title if k in METRICS else
             f'{METRICS[k.split(" / ")[0]].title} / counterpart' for k in columns]
     lines = [f'Skill card, mean over {len(data) - 1} held-out characters (core/skill_card; '
