@@ -13,7 +13,7 @@ from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.operator_model.features import contact_segments
 from mo2mo_ros.core.paths import config_dir
-from mo2mo_ros.core.names import motion_topic, robot_topic
+from mo2mo_ros.core.names import COMMAND, HAND_WRENCH, STATE, motion_topic, robot_topic
 from mo2mo_ros.nodes.motion_copy_system import COMPONENTS, compose, pair_namespace
 from mo2mo_ros.testing import GraphWatch, wait_until
 from mo2mo_ros.tools.processes import NodeProcess
@@ -153,8 +153,8 @@ def test_two_pairs_write_at_once_each_its_own_character_without_cross_talk(ros):
         assert foreign > 10.0, foreign
 
     # no cross-talk: each pair's loop topics have the pair's endpoints only (but the probe's)
-    loop = ([robot_topic(r, t) for r in ('leader', 'follower') for t in ('state', 'command')]
-            + [robot_topic('leader', 'hand_wrench')]
+    loop = ([robot_topic(r, t) for r in ('leader', 'follower') for t in (STATE, COMMAND)]
+            + [robot_topic('leader', HAND_WRENCH)]
             + [motion_topic(m) for m in ('leader', 'follower', 'virtual_leader')])
     for ns in PAIRS:
         for topic in (name(ns, relative) for relative in loop):

@@ -40,7 +40,7 @@ from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
 from mo2mo_ros.core.bag import bag_cut_short, bag_is_complete
-from mo2mo_ros.core.names import EXPERT, NON_EXPERT, ROLES, robot_topic
+from mo2mo_ros.core.names import EXPERT, NON_EXPERT, ROLES, STATE, robot_topic
 from mo2mo_ros.core.progress import progress_bar
 
 
@@ -240,7 +240,7 @@ class GraphClient(Node):
         # in the spinner thread; done, their callbacks return at once
         for role in roles:
             self.create_subscription(
-                RobotState, graph_name(self.namespace, robot_topic(role, 'state')),
+                RobotState, graph_name(self.namespace, robot_topic(role, STATE)),
                 lambda msg, role=role: on_state(role, msg), 100)
         try:
             self.wait(future, timeout, f'the robots at rest (every axis below '

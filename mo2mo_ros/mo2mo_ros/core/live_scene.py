@@ -27,12 +27,12 @@ from typing import Mapping, Sequence
 
 from mo2mo_ros.core.calligraphy import INK_RGB, render_calligraphy
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.names import (AXES, FIGURE_UNITS, FOLLOWER, FORCE_AXES, LEADER, POSITION_AXES,
+from mo2mo_ros.core.names import (AXES, FIGURE_UNITS, FOLLOWER, FORCE_AXES, LEADER, POSITION_AXES, STATE,
                                    ROBOT_FRAMES, VIRTUAL_LEADER, axis_label, motion_topic, robot_topic)
 
 ROBOTS = ROBOT_FRAMES
 #: RobotState topic of each robot (names relative: a namespace moves a whole pair)
-STATE_TOPICS = {LEADER: robot_topic(LEADER, 'state'), FOLLOWER: robot_topic(FOLLOWER, 'state'),
+STATE_TOPICS = {LEADER: robot_topic(LEADER, STATE), FOLLOWER: robot_topic(FOLLOWER, STATE),
                 VIRTUAL_LEADER: motion_topic(VIRTUAL_LEADER)}
 #: RGBA of each robot's tip and force arrow
 COLORS = {'leader': (0.15, 0.40, 0.95, 0.85), 'follower': (0.95, 0.35, 0.10, 1.0),

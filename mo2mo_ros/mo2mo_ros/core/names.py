@@ -21,6 +21,11 @@ ROBOT_FRAMES = (*ROLES, VIRTUAL_LEADER)
 # in the root namespace, /pair2/leader/state, /pair2/motion/leader... for nodes started in /pair2
 # (motion_copy_system --namespace /pair2, or -r __ns:=/pair2 of each executable; the sims in
 # /pair2/leader and /pair2/follower). /clock, /rosout and /diagnostics stay global.
+#: The leaves of a robot's own topics (sim_robot's, in the namespace of its role)
+STATE, COMMAND, HAND_WRENCH = 'state', 'command', 'hand_wrench'
+JOINT_STATES, EXTERNAL_WRENCH, ROBOT_DESCRIPTION = 'joint_states', 'external_wrench', 'robot_description'
+
+
 def robot_topic(role: str, name: str) -> str:
     """A robot's own topic (state, command, hand_wrench): `name` of sim_robot in namespace role."""
     return f'{role}/{name}'
@@ -39,7 +44,7 @@ FOLLOWER_MOTION = '/' + motion_topic(FOLLOWER)
 #: The replayed trajectory, as the controller publishes it during a replay
 VIRTUAL_LEADER_MOTION = '/' + motion_topic(VIRTUAL_LEADER)
 #: The follower's measured state (sim_robot in /follower)
-FOLLOWER_STATE = '/' + robot_topic(FOLLOWER, 'state')
+FOLLOWER_STATE = '/' + robot_topic(FOLLOWER, STATE)
 
 
 # --- axes ------------------------------------------------------------------------------------

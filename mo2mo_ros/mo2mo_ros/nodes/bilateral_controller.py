@@ -55,7 +55,7 @@ from mo2mo_ros.core.bag import read_motion
 from mo2mo_ros.core.control import BilateralController, ControllerConfig
 from mo2mo_ros.core.control_loop import (  # noqa: F401 - the modes, re-exported
     BILATERAL, IDLE, MOTION_COPY, RESUME_HINT, SAFETY_TICK, ControlLoop, Outputs)
-from mo2mo_ros.core.names import (LEADER, POSITION_AXES, ROLES, VIRTUAL_LEADER, motion_topic,
+from mo2mo_ros.core.names import (COMMAND, LEADER, POSITION_AXES, ROLES, STATE, VIRTUAL_LEADER, motion_topic,
                                    robot_topic)
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, STEADY_CLOCK, ReusedRobotCommand,
@@ -256,7 +256,7 @@ class BilateralControllerNode(Node):
         self.estop_in_loop = None
         self.answers = GoalAnswers()
 
-        self.command_pubs = {r: self.create_publisher(RobotCommand, robot_topic(r, 'command'),
+        self.command_pubs = {r: self.create_publisher(RobotCommand, robot_topic(r, COMMAND),
                                                       SAMPLE_QOS) for r in ROLES}
         self.motion_pubs = {r: self.create_publisher(RobotState, motion_topic(r), SAMPLE_QOS)
                             for r in ROLES}
@@ -270,11 +270,11 @@ class BilateralControllerNode(Node):
         self._status = None
         self.diagnostics = watch_controller(self)   # /diagnostics, 1 Hz (nodes/diagnostics.py)
         self.state_subs = {} if driven else {
-            role: self.create_subscription(RobotState, robot_topic(role, 'state'),
+            role: self.create_subscription(RobotState, robot_topic(role, STATE),
                                            lambda msg, role=role: self.on_state(role, msg),
                                            CONTROL_QOS)
             for role in self.robots}
-        self.loop.state_names.update({r: self.resolve_topic_name(robot_topic(r, 'state'))
+        self.loop.state_names.update({r: self.resolve_topic_name(robot_topic(r, STATE))
                                       for r in self.robots})
         self.create_service(SetMode, '~/set_mode', self.on_set_mode)
         # driven: the loop owner serves ~/estop on a thread of its own (robot_loop.EStopServer)

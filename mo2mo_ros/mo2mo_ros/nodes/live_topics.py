@@ -31,7 +31,8 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from mo2mo_ros.core.bag import message_definition
-from mo2mo_ros.core.names import LEADER, ROLES, robot_topic
+from mo2mo_ros.core.names import (EXTERNAL_WRENCH, HAND_WRENCH, JOINT_STATES, LEADER, ROBOT_DESCRIPTION, ROLES,
+                                   robot_topic)
 from mo2mo_ros.nodes.common import LATCHED_QOS
 from mo2mo_ros.nodes.diagnostics import TOPIC as DIAGNOSTICS_TOPIC
 
@@ -51,10 +52,10 @@ class Relayed:
 #: What the graph's drivers publish as standard interfaces (nodes/sim_robot.py, the operator's
 #: hand wrench); /tf and /tf_static are global as the recorder records them, one TF tree
 STANDARD_TOPICS = (
-    *(Relayed(robot_topic(role, 'joint_states'), JointState) for role in ROLES),
-    *(Relayed(robot_topic(role, 'external_wrench'), WrenchStamped) for role in ROLES),
-    Relayed(robot_topic(LEADER, 'hand_wrench'), WrenchStamped),
-    *(Relayed(robot_topic(role, 'robot_description'), String, latched=True) for role in ROLES),
+    *(Relayed(robot_topic(role, JOINT_STATES), JointState) for role in ROLES),
+    *(Relayed(robot_topic(role, EXTERNAL_WRENCH), WrenchStamped) for role in ROLES),
+    Relayed(robot_topic(LEADER, HAND_WRENCH), WrenchStamped),
+    *(Relayed(robot_topic(role, ROBOT_DESCRIPTION), String, latched=True) for role in ROLES),
     Relayed('/tf', TFMessage),
     Relayed('/tf_static', TFMessage, latched=True),
     Relayed(DIAGNOSTICS_TOPIC, DiagnosticArray),

@@ -33,7 +33,7 @@ from rclpy.node import Node
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import LoopStatus, RobotState
 from mo2mo_ros.core.control_loop import ESTOP_LATCHED
-from mo2mo_ros.core.names import LEADER, POSITION_AXES, profile_key, robot_topic
+from mo2mo_ros.core.names import HAND_WRENCH, LEADER, POSITION_AXES, STATE, profile_key, robot_topic
 from mo2mo_ros.core.operator_model.hand import HandImpedance
 from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
 from mo2mo_ros.core.operator_model.profiles import find_character, load_characters, load_profiles
@@ -101,11 +101,11 @@ class OperatorNode(Node):
         self.wrench = WrenchStamped()
         self.wrench.header.frame_id = LEADER
 
-        self.wrench_pub = self.create_publisher(WrenchStamped, robot_topic(LEADER, 'hand_wrench'),
+        self.wrench_pub = self.create_publisher(WrenchStamped, robot_topic(LEADER, HAND_WRENCH),
                                                 SAMPLE_QOS)
         self.state_sub = None if driven else self.create_subscription(
-            RobotState, robot_topic(LEADER, 'state'), self.on_leader_state, CONTROL_QOS)
-        self.state_topic = self.resolve_topic_name(robot_topic(LEADER, 'state'))
+            RobotState, robot_topic(LEADER, STATE), self.on_leader_state, CONTROL_QOS)
+        self.state_topic = self.resolve_topic_name(robot_topic(LEADER, STATE))
         # the controller's e-stop latch ('' when none): its ~/status says it
         self.estop_latched = ''
         self.status_sub = self.create_subscription(

@@ -77,7 +77,8 @@ from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.core.bag import (COMPLETE_LABEL, COMPRESSIONS, INTERRUPTED_LABEL, METADATA_FILE,
                                 BagRecording, RecordingSummary, cut_short_labels, qos_profile,
                                 type_description_hash)
-from mo2mo_ros.core.names import motion_topic, robot_topic
+from mo2mo_ros.core.names import (COMMAND, HAND_WRENCH, JOINT_STATES, ROBOT_DESCRIPTION, STATE, motion_topic,
+                                   robot_topic)
 from mo2mo_ros.nodes.common import check_graph_free, report_start_failure
 from mo2mo_ros.tools import claims
 from mo2mo_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, Report
@@ -86,14 +87,14 @@ from mo2mo_ros.nodes.params import Param, declare_parameters, valid_regex
 #: Relative names are the recorder's namespace's (its robot pair's: -r __ns:=/pair2 records
 #: /pair2/leader/state); /clock, /tf and /tf_static are global. TF and the robots' descriptions
 #: make the bag alone show both robots moving (Foxglove's 3D panel, RViz over a bag replay).
-DEFAULT_TOPICS = [robot_topic('leader', 'state'), robot_topic('follower', 'state'),
-                  robot_topic('leader', 'command'), robot_topic('follower', 'command'),
-                  robot_topic('leader', 'hand_wrench'), motion_topic('leader'),
+DEFAULT_TOPICS = [robot_topic('leader', STATE), robot_topic('follower', STATE),
+                  robot_topic('leader', COMMAND), robot_topic('follower', COMMAND),
+                  robot_topic('leader', HAND_WRENCH), motion_topic('leader'),
                   motion_topic('follower'), motion_topic('virtual_leader'), '/clock',
-                  '/tf', '/tf_static', robot_topic('leader', 'robot_description'),
-                  robot_topic('follower', 'robot_description'),
+                  '/tf', '/tf_static', robot_topic('leader', ROBOT_DESCRIPTION),
+                  robot_topic('follower', ROBOT_DESCRIPTION),
                   # sensor_msgs/JointState, as ROS tools (rqt_plot, PlotJuggler) read a robot
-                  robot_topic('leader', 'joint_states'), robot_topic('follower', 'joint_states')]
+                  robot_topic('leader', JOINT_STATES), robot_topic('follower', JOINT_STATES)]
 _BAG_NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.\-]*')  # fullmatch: 'ok\n' is refused
 
 

@@ -93,7 +93,8 @@ from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
 from mo2mo_ros.core.control import CONTROL_PERIOD
 from mo2mo_ros.core.frames import robot_frames
-from mo2mo_ros.core.names import POSITION_AXES
+from mo2mo_ros.core.names import (COMMAND, EXTERNAL_WRENCH, HAND_WRENCH, JOINT_STATES, POSITION_AXES,
+                                   ROBOT_DESCRIPTION, STATE)
 from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.core.reannounce import Reannouncer
 from mo2mo_ros.core.robot import MujocoRobot
@@ -252,14 +253,14 @@ class SimRobotNode(Node):
         self.stall_reported = False
         self.timed_out = False
 
-        self.state_pub = self.create_publisher(RobotState, 'state', SAMPLE_QOS)
+        self.state_pub = self.create_publisher(RobotState, STATE, SAMPLE_QOS)
         self.clock_pub = (self.create_publisher(Clock, '/clock', SAMPLE_QOS) if publish_clock
                           else None)
         self._state_msg = ReusedRobotState(self.frame_id)
         self._clock_msg = ReusedClock()
         # the state as standard interfaces (RViz, robot_state_publisher, plotting tools)
-        self.joint_state_pub = self.create_publisher(JointState, 'joint_states', 10)
-        self.wrench_pub = self.create_publisher(WrenchStamped, 'external_wrench', 10)
+        self.joint_state_pub = self.create_publisher(JointState, JOINT_STATES, 10)
+        self.wrench_pub = self.create_publisher(WrenchStamped, EXTERNAL_WRENCH, 10)
         self._joint_state = JointState(name=[model.joint(j).name for j in range(model.njnt)],
                                        position=[0.0] * model.njnt, velocity=[0.0] * model.njnt,
                                        effort=[0.0] * model.njnt)
@@ -271,8 +272,8 @@ class SimRobotNode(Node):
         self._standard_stamp = None   # the stamp they were last sent for
         self._start_tf(model, values)
         self.command_sub = None if driven else self.create_subscription(
-            RobotCommand, 'command', self.on_command, CONTROL_QOS)
-        self.hand_sub = (self.create_subscription(WrenchStamped, 'hand_wrench', self.on_hand,
+            RobotCommand, COMMAND, self.on_command, CONTROL_QOS)
+        self.hand_sub = (self.create_subscription(WrenchStamped, HAND_WRENCH, self.on_hand,
                                                   CONTROL_QOS)
                          if self.role == 'leader' and not driven else None)
         self.create_service(Trigger, '~/reset', self.on_reset)
@@ -464,7 +465,7 @@ class SimRobotNode(Node):
         self.tf_divisor = values['tf_divisor']
         self.world_frame = values['world_frame']
         self.base_position = values['base_position']
-        self.description_pub = self.create_publisher(String, 'robot_description', LATCHED_QOS)
+        self.description_pub = self.create_publisher(String, ROBOT_DESCRIPTION, LATCHED_QOS)
         if values['description_prefixed']:
             description = prefixed(description, self.frame_prefix)
         self.description_pub.publish(String(data=description))
