@@ -121,6 +121,7 @@ def child(phase: str, bag: str, max_duration: float) -> None:
     """One phase in this (fresh) process: print its figures as JSON."""
     import gc
     from mo2mo_ros.core.bag import read_motion
+    from mo2mo_ros.core.control import CONTROL_PERIOD
     from mo2mo_ros.core.names import LEADER_MOTION
     from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
     translator = untrained_translator(Path(bag).parent) if phase.endswith('translate') else None
@@ -137,7 +138,7 @@ def child(phase: str, bag: str, max_duration: float) -> None:
     samples = len(motion)
     held = {}
     if phase in ('replay', 'play'):   # as the controller does: the read motion only until the
-        period = 1e-3                 # trajectory is prepared, that only until the plan is built
+        period = CONTROL_PERIOD       # trajectory is prepared, that only until the plan is built
         limits = TrajectoryLimits(workspace_min=[-0.1, -0.1, -0.005], workspace_max=[0.1, 0.1, 0.1])
         start = motion.position[0].copy()   # not a view: it would keep the motion
         prepared = prepare_trajectory(motion, period, limits)

@@ -32,6 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mo2mo_ros.core.control import CONTROL_PERIOD
 from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig
 
 #: what write() / set_hand() did to an input
@@ -100,7 +101,7 @@ class MujocoRobot(Robot):
     (hand forces beyond max_hand_force: a sensor fault, zero force instead), clamped_inputs
     (commands clamped to the actuator limit), non_finite_states (reads that were not finite)."""
 
-    def __init__(self, role: str, period: float = 1e-3, home=None,
+    def __init__(self, role: str, period: float = CONTROL_PERIOD, home=None,
                  paper: PaperContact | None = None, sensors: SensorConfig | None = SensorConfig(),
                  max_hand_force: float = 50.0, model_path: str | None = None):
         if role not in ('leader', 'follower'):
@@ -226,7 +227,7 @@ class HardwareRobotTemplate(Robot):
     same robot is a driver node publishing what docs/driver_contract.md lists.
     """
 
-    def __init__(self, role: str, period: float = 1e-3):
+    def __init__(self, role: str, period: float = CONTROL_PERIOD):
         self.role, self.period = role, float(period)
 
     def connect(self) -> None:
