@@ -12,11 +12,11 @@ import os
 import re
 from pathlib import Path
 import shutil
-import signal
 import subprocess
-import sys
 
 import pytest
+
+from mo2mo_ros.testing.cli_graph import mo2mo, up_graph
 
 ROOT = Path(__file__).resolve().parents[2]          # the repository
 SETUP = ROOT / 'scripts' / 'setup.sh'
@@ -178,16 +178,6 @@ def test_a_stamp_is_read_from_the_cdr_bytes_and_the_rate_is_on_that_clock():
 # On a real graph, started by `mo2mo up` (one process per node, the test run's DDS domain)
 # ----------------------------------------------------------------------------------------------
 
-MO2MO = Path(sys.executable).parent / 'mo2mo'
-#: a subprocess's hang guard [s]: the CLI's own waits (--timeout) end first, with their message
-HANG_S = 300
-
-
-def mo2mo(*args, timeout=HANG_S) -> subprocess.CompletedProcess:
-    return subprocess.run([str(MO2MO), *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout)
-
-
 def one_line_error(result: subprocess.CompletedProcess) -> str:
     assert result.returncode == 1, (result.returncode, result.stdout, result.stderr)
     assert 'Traceback' not in result.stderr, result.stderr
@@ -209,22 +199,8 @@ def until_listed(args, wanted, tries=5) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
-    out = tmp_path_factory.mktemp('habits_graph')
-    log_path = out / 'up.log'
-    with open(log_path, 'w') as log:
-        up = subprocess.Popen([str(MO2MO), 'up', '--output-dir', str(out)], stdout=log,
-                              stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        status = mo2mo('status', '--wait', '--timeout', 240)
-        assert status.returncode == 0, status.stderr + log_path.read_text()
-        yield status.stdout
-    finally:
-        up.send_signal(signal.SIGINT)
-        try:
-            up.wait(timeout=120)
-        except subprocess.TimeoutExpired:
-            up.kill()
-            up.wait()
+    with up_graph(tmp_path_factory.mktemp('habits_graph')) as (_, status):
+        yield status
 
 
 def test_topics_leaves_out_the_hidden_action_topics_unless_asked(graph):

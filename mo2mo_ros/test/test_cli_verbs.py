@@ -5,19 +5,14 @@ their stamps, --clock, --rate, --loop), the last on a real graph `mo2mo up` star
 from __future__ import annotations
 
 import json
-from pathlib import Path
 import subprocess
 import sys
 
 import pytest
 
-MO2MO = Path(sys.executable).parent / 'mo2mo'
+from mo2mo_ros.testing.cli_graph import MO2MO, mo2mo, up_graph
+
 PASS_THROUGH = ('train', 'evaluate', 'transfer', 'demo')
-
-
-def mo2mo(*args, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run([str(MO2MO), *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout)
 
 
 @pytest.mark.parametrize('verb', PASS_THROUGH)
@@ -94,38 +89,11 @@ def test_play_publishes_each_message_when_due_at_the_rate_and_the_clock_never_go
 # On a graph `mo2mo up` started
 # ----------------------------------------------------------------------------------------------
 
-def graph_status(up, wait_s: float = 240.0):
-    """`mo2mo status --wait` once up's nodes are there: a status asked before they claimed
-    their names says at once that no graph runs (asked again while up runs)."""
-    import time
-    deadline = time.monotonic() + wait_s
-    while True:
-        status = mo2mo('status', '--wait', '--timeout', wait_s)
-        if status.returncode == 0 or 'no graph on' not in status.stderr \
-                or up.poll() is not None or time.monotonic() > deadline:
-            return status
-        time.sleep(1.0)
-
-
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
-    import signal
     out = tmp_path_factory.mktemp('verbs_graph')
-    log_path = out / 'up.log'
-    with open(log_path, 'w') as log:
-        up = subprocess.Popen([str(MO2MO), 'up', '--output-dir', str(out)], stdout=log,
-                              stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        status = graph_status(up)
-        assert status.returncode == 0, status.stderr + log_path.read_text()
+    with up_graph(out):
         yield out
-    finally:
-        up.send_signal(signal.SIGINT)
-        try:
-            up.wait(timeout=120)
-        except subprocess.TimeoutExpired:
-            up.kill()
-            up.wait()
 
 
 def test_params_list_and_describe_as_ros2_param_does(graph):

@@ -15,7 +15,6 @@ script on a pseudo-terminal, real signals, the recorder node over DDS, MCAP bags
 rosbags (an independent reader).
 """
 import signal
-import subprocess
 import time
 
 import numpy as np
@@ -29,9 +28,10 @@ from mo2mo_ros.core.bag import (COMPLETE_LABEL, INTERRUPTED_LABEL, bag_cut_short
                                 cut_short_labels, cut_short_reason, read_labels, write_motion)
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.testing import wait_until
+from mo2mo_ros.testing.cli_graph import up_graph
 
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
-from test_cli import HANG_S, MO2MO, OnTerminal, mo2mo, real_time_factor
+from test_cli import HANG_S, OnTerminal, mo2mo, real_time_factor
 
 #: [m] the leader at rest: its x moves less than this once the interrupted CLI has exited (the
 #: issue's uncancelled hand drove it 5.5 cm in 6 s)
@@ -177,14 +177,8 @@ def test_an_interrupted_write_or_replay_cancels_its_goal_and_labels_its_bag_cut_
     --record` once it runs: each cancels its goal, waits for the robots at rest (the leader's x
     then moves < REST_SPAN_M), exits 130, and leaves a bag labelled cut short."""
     out = tmp_path / 'graph'
-    up_log = tmp_path / 'up.log'
-    with open(up_log, 'w') as log:
-        up = subprocess.Popen([str(MO2MO), 'up', '--output-dir', str(out)], stdout=log,
-                              stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        status = mo2mo('status', '--wait', '--timeout', 240)
-        assert status.returncode == 0, status.stderr + up_log.read_text()
-        rtf = max(real_time_factor(status.stdout), 0.01)
+    with up_graph(out) as (_, status):
+        rtf = max(real_time_factor(status), 0.01)
         trace = LeaderTrace(ros)
         bags = out / 'bags'
         trial = Trial('expert', 1, 'ei')
@@ -259,10 +253,3 @@ def test_an_interrupted_write_or_replay_cancels_its_goal_and_labels_its_bag_cut_
                                                                  refused.stderr)
             assert 'latched' in lines[0] and 'mo2mo mode bilateral' in lines[0], lines
         assert mo2mo('mode', 'bilateral').returncode == 0
-    finally:
-        up.send_signal(signal.SIGINT)
-        try:
-            up.wait(timeout=120)
-        except subprocess.TimeoutExpired:
-            up.kill()
-            up.wait()

@@ -11,8 +11,6 @@ installed `mo2mo` console script in subprocesses, a goal of this test's own sent
 bags written by core.bag and read back from disk."""
 from __future__ import annotations
 
-import signal
-import subprocess
 
 import numpy as np
 import pytest
@@ -26,8 +24,9 @@ from mo2mo_ros.core.bag import write_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.robot_model import HOME
 from mo2mo_ros.testing import wait_until
+from mo2mo_ros.testing.cli_graph import up_graph
 
-from test_cli import HANG_S, MO2MO, mo2mo, one_line_error, real_time_factor
+from test_cli import HANG_S, mo2mo, one_line_error, real_time_factor
 
 
 # ----------------------------------------------------------------------------------------------
@@ -69,37 +68,11 @@ def test_bad_input_is_refused_before_any_graph_is_looked_for(tmp_path):
 # On a graph `mo2mo up` started
 # ----------------------------------------------------------------------------------------------
 
-def graph_status(up, wait_s: float = 240.0):
-    """`mo2mo status --wait` once up's nodes are there: a status asked before they claimed
-    their names says at once that no graph runs (asked again while up runs)."""
-    import time
-    deadline = time.monotonic() + wait_s
-    while True:
-        status = mo2mo('status', '--wait', '--timeout', wait_s)
-        if status.returncode == 0 or 'no graph on' not in status.stderr \
-                or up.poll() is not None or time.monotonic() > deadline:
-            return status
-        time.sleep(1.0)
-
-
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     out = tmp_path_factory.mktemp('refusals_graph')
-    log_path = out / 'up.log'
-    with open(log_path, 'w') as log:
-        up = subprocess.Popen([str(MO2MO), 'up', '--output-dir', str(out)], stdout=log,
-                              stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        status = graph_status(up)
-        assert status.returncode == 0, status.stderr + log_path.read_text()
-        yield out, real_time_factor(status.stdout)
-    finally:
-        up.send_signal(signal.SIGINT)
-        try:
-            up.wait(timeout=120)
-        except subprocess.TimeoutExpired:
-            up.kill()
-            up.wait()
+    with up_graph(out) as (_, status):
+        yield out, real_time_factor(status)
 
 
 def forceful_trajectory(path) -> None:
