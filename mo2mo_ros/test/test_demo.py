@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import yaml
 
 from mo2mo_ros.core.bag import read_labels, read_motion
@@ -27,6 +28,7 @@ def run_demo(out: Path, gan_config: Path) -> subprocess.CompletedProcess:
     return subprocess.run(command, capture_output=True, text=True, timeout=1500)
 
 
+@pytest.mark.hang_guard(1800)   # the demo's every step, twice (its subprocess's limit: 1,500 s)
 def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore):  # noqa: F811
     gan_config = tmp_path / 'gan_small.yaml'
     values = yaml.safe_load((ROOT / 'config' / 'gan.yaml').read_text())

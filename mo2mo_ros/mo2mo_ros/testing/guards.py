@@ -18,8 +18,9 @@ import pytest
 
 from mo2mo_ros.testing import pace
 
-#: [s] a test's budget on the reference machine unless it says otherwise
-DEFAULT_BUDGET_S = 300.0
+#: [s] a test's budget on the reference machine unless it says otherwise: above the longest
+#: graph test (the lossy lockstep's two writings, 2.5 min idle here), so only a hang meets it
+DEFAULT_BUDGET_S = 600.0
 
 
 def _terminated(signum, frame):
