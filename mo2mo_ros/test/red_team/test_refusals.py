@@ -52,10 +52,10 @@ def test_the_servers_own_reason_is_found_in_its_log():
 
 
 def test_bad_input_is_refused_before_any_graph_is_looked_for(tmp_path):
-    novice = mo2mo('write', '木', '--skill', 'novice', timeout=120)
-    line = one_line_error(novice, code=2)
+    non_expert = mo2mo('write', '木', '--skill', 'novice', timeout=120)
+    line = one_line_error(non_expert, code=2)
     assert "unknown skill 'novice': give expert or non-expert" in line, line
-    assert 'WriteCharacter_Goal' not in novice.stderr
+    assert 'WriteCharacter_Goal' not in non_expert.stderr
     for verb in ('replay', 'translate'):
         line = one_line_error(mo2mo(verb, tmp_path / 'nothing', '--timeout', 1, timeout=120))
         assert f'no bag {tmp_path / "nothing"}' in line, line
