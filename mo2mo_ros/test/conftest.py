@@ -26,5 +26,6 @@ def ros():
         yield harness
 
 
-# the hang guard on every test, and Ctrl-C / SIGTERM that stop the suite (testing/guards.py)
-pytest_plugins = ['mo2mo_ros.testing.guards']
+# the hang guard on every test, and Ctrl-C / SIGTERM that stop the suite (hang_guards.py, a
+# plugin of the tests: pytest is a test_depend, not a dependency of the package)
+pytest_plugins = ['hang_guards']

@@ -171,8 +171,11 @@ def key_problems(manifests: list[Manifest], base: dict, python: dict, ros_packag
 def third_party_imports(folder: Path, local: set[str], siblings: bool = False) -> dict[str, set[str]]:
     """Top-level module (or distribution) name -> files of folder that import (or load) it.
 
-    siblings: modules beside the importing file are local (pytest puts test/ on sys.path).
+    siblings: modules beside the importing file, in folder itself (pytest puts test/ on sys.path,
+    so test/red_team/ imports test_cli) and in the repository's bench/ (which tests put on
+    sys.path) are local.
     """
+    local_dirs = [folder, folder.parents[1] / 'bench']
     found: dict[str, set[str]] = {}
     for path in sorted(folder.rglob('*.py')):
         tree = ast.parse(path.read_text(), str(path))
@@ -189,7 +192,8 @@ def third_party_imports(folder: Path, local: set[str], siblings: bool = False) -
                 top = name.split('.')[0]
                 if top in sys.stdlib_module_names or top in local or top == '__future__':
                     continue
-                if imported and siblings and (path.parent / f'{top}.py').exists():
+                if imported and siblings and any((where / f'{top}.py').exists()
+                                                 for where in [path.parent, *local_dirs]):
                     continue
                 found.setdefault(top, set()).add(str(path.relative_to(folder.parent)))
     return found

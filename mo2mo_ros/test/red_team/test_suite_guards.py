@@ -19,13 +19,20 @@ from mo2mo_ros.testing import pace, wait_until
 OUTER_BUDGET_S = 60.0
 
 
+#: the suite's folder: its plugin hang_guards.py
+TESTS = Path(__file__).resolve().parents[1]
+
+
 def run_pytest(tmp_path: Path, body: str, **popen) -> subprocess.Popen:
     test = tmp_path / 'test_inner.py'
     test.write_text(textwrap.dedent(body))
+    env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
+        [str(TESTS)] + ([os.environ['PYTHONPATH']] if os.environ.get('PYTHONPATH') else []))}
     return subprocess.Popen(
-        [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-p',
-         'mo2mo_ros.testing.guards', '--rootdir', str(tmp_path), '-c', os.devnull, str(test)],
-        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+        [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-p', 'hang_guards',
+         '--rootdir', str(tmp_path), '-c', os.devnull, str(test)],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+        **popen)
 
 
 def test_a_test_that_never_ends_fails_on_its_guard_and_its_teardown_runs(tmp_path):

@@ -1,5 +1,5 @@
 """A pytest plugin: the suite cannot hang (the suite's conftest loads it; `pytest -p
-mo2mo_ros.testing.guards` gives another suite the same).
+hang_guards` with this folder on PYTHONPATH gives another suite the same).
 
 - Every test gets a pytest-timeout of its budget scaled by how slowly this machine runs the
   robot loop when the test starts (testing/pace.py): @pytest.mark.hang_guard(seconds) is the
