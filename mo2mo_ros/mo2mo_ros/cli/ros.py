@@ -52,6 +52,21 @@ def discovery_is_local() -> bool:
         'LOCALHOST', 'OFF')
 
 
+#: the node names of a mo2mo graph (tools/claims.py: each claims its name while it runs); a
+#: wait for another node's services is not cut short by the claims
+GRAPH_NODES = ('bilateral_controller', 'operator', 'recorder', 'translator', 'sim_robot',
+               'robot_loop', 'live_view')
+
+
+def of_the_graph(client, servers) -> bool:
+    """Whether every server (service or action client) is of a mo2mo graph node: its name is
+    <node>/<leaf> with <node> one of GRAPH_NODES."""
+    from rclpy.action import ActionClient
+    names = [c._action_name if isinstance(c, ActionClient) else c.srv_name for c in servers]
+    return bool(names) and all(n.count('/') >= 2 and n.rsplit('/', 2)[-2] in GRAPH_NODES
+                               for n in names)
+
+
 def check_graph_may_be_up(args) -> None:
     """A CliError within NO_GRAPH_S where no graph can be: no mo2mo node of the namespace (nor a
     `mo2mo up` starting one) runs on this host in that time and discovery stays on it
@@ -87,12 +102,15 @@ def session(args, what: str = 'cli'):
 
 def wait_for(args, client, *servers) -> None:
     """Every service / action client in servers matched within --timeout; else one line naming
-    the first missing and what to check; where no graph can be, at once (check_graph_may_be_up),
-    and after NO_GRAPH_S a line on stderr that none is seen yet."""
-    check_graph_may_be_up(args)
+    the first missing and what to check. For a mo2mo graph's own servers (of_the_graph): where no
+    graph can be, within NO_GRAPH_S (check_graph_may_be_up), elsewhere after NO_GRAPH_S a line on
+    stderr that none is seen yet."""
+    ours = of_the_graph(client, servers)
+    if ours:
+        check_graph_may_be_up(args)
     start = time.monotonic()
     try:
-        if args.timeout > NO_GRAPH_S and not graph_on_this_host(args):
+        if ours and args.timeout > NO_GRAPH_S and not graph_on_this_host(args):
             try:
                 client.wait_for(NO_GRAPH_S, *servers)
                 return
