@@ -134,16 +134,13 @@ def test_usage_errors_are_one_line_naming_the_fix(args, code, says):
 def test_without_a_graph_it_says_what_to_start():
     # a namespace no graph is in: nothing answers, whatever else runs on the domain
     line = one_line_error(mo2mo('status', '--ns', '/nobody_here', '--timeout', '1', timeout=60))
+    assert '/nobody_here/bilateral_controller/status' in line
     assert 'mo2mo up --ns /nobody_here' in line and 'ROS_DOMAIN_ID' in line
-    # on this host with discovery kept on it (the tests' domain), at once, whatever the timeout
-    started = time.monotonic()
-    line = one_line_error(mo2mo('estop', '--ns', '/nobody_here', '--timeout', '60', timeout=120))
-    assert line.startswith('mo2mo estop: no graph on ROS_DOMAIN_ID=') and 'no mo2mo node runs' in line
-    assert time.monotonic() - started < 30   # the CLI's start-up (imports) on a busy machine
-    # discovery reaching other hosts: the wait goes on, saying after NO_GRAPH_S that none is seen
-    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': ''}
-    waited = mo2mo('status', '--ns', '/nobody_here', '--timeout', '8', timeout=120, env=env)
+    # after NO_GRAPH_S, a line that none is seen (the wait goes on: a graph composed in-process
+    # or on another host claims nothing on this host)
+    waited = mo2mo('status', '--ns', '/nobody_here', '--timeout', '8', timeout=120)
     assert waited.returncode == 1 and 'none seen in 5 s' in waited.stderr, waited.stderr
+    assert 'no graph on ROS_DOMAIN_ID=' in waited.stderr, waited.stderr
     assert '/nobody_here/bilateral_controller/status after 8 s' in waited.stderr
 
 

@@ -47,44 +47,26 @@ def no_graph(args) -> str:
     return f'no graph on ROS_DOMAIN_ID={domain}{where}: start one with `mo2mo up{ns}`'
 
 
-def discovery_is_local() -> bool:
-    return os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip().upper() in (
-        'LOCALHOST', 'OFF')
-
-
-#: the node names of a mo2mo graph (tools/claims.py: each claims its name while it runs); a
-#: wait for another node's services is not cut short by the claims
+#: the node names of a mo2mo graph (tools/claims.py: each claims its name while it runs)
 GRAPH_NODES = ('bilateral_controller', 'operator', 'recorder', 'translator', 'sim_robot',
                'robot_loop', 'live_view')
 
 
 def of_the_graph(client, servers) -> bool:
     """Whether every server (service or action client) is of a mo2mo graph node: its name is
-    <node>/<leaf> with <node> one of GRAPH_NODES."""
+    <node>/<leaf> with <node> one of GRAPH_NODES (a wait for another node says nothing early)."""
     from rclpy.action import ActionClient
     names = [c._action_name if isinstance(c, ActionClient) else c.srv_name for c in servers]
     return bool(names) and all(n.count('/') >= 2 and n.rsplit('/', 2)[-2] in GRAPH_NODES
                                for n in names)
 
 
-def check_graph_may_be_up(args) -> None:
-    """A CliError within NO_GRAPH_S where no graph can be: no mo2mo node of the namespace (nor a
-    `mo2mo up` starting one) runs on this host in that time and discovery stays on it
-    (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)."""
-    if not discovery_is_local():
-        return
-    deadline = time.monotonic() + min(NO_GRAPH_S, args.timeout)
-    while not graph_on_this_host(args):
-        if time.monotonic() > deadline:
-            raise CliError(f'{no_graph(args)} (no mo2mo node runs on this host, and discovery '
-                       'stays on it: ROS_AUTOMATIC_DISCOVERY_RANGE='
-                       f'{os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]})')
-        time.sleep(POLL_S)
-
-
 def say_still_looking(args) -> None:
-    print(f'mo2mo: {no_graph(args)}? none seen in {NO_GRAPH_S:.0f} s and none on this host; '
-          f'still looking on the network (--timeout {args.timeout:.0f} s)', file=sys.stderr,
+    """Said once a wait has found nothing for NO_GRAPH_S and no mo2mo node claims the namespace
+    on this host. Only said: a graph composed in-process (NodeHarness, a user's own) or on
+    another host claims nothing here, so the wait goes on for --timeout."""
+    print(f'mo2mo: {no_graph(args)}? none seen in {NO_GRAPH_S:.0f} s and no mo2mo node claims '
+          f'it on this host; still looking (--timeout {args.timeout:.0f} s)', file=sys.stderr,
           flush=True)
 
 
@@ -102,12 +84,9 @@ def session(args, what: str = 'cli'):
 
 def wait_for(args, client, *servers) -> None:
     """Every service / action client in servers matched within --timeout; else one line naming
-    the first missing and what to check. For a mo2mo graph's own servers (of_the_graph): where no
-    graph can be, within NO_GRAPH_S (check_graph_may_be_up), elsewhere after NO_GRAPH_S a line on
-    stderr that none is seen yet."""
+    the first missing and what to check. For a mo2mo graph's own servers (of_the_graph), a line
+    on stderr after NO_GRAPH_S that none is seen yet (say_still_looking)."""
     ours = of_the_graph(client, servers)
-    if ours:
-        check_graph_may_be_up(args)
     start = time.monotonic()
     try:
         if ours and args.timeout > NO_GRAPH_S and not graph_on_this_host(args):
@@ -122,11 +101,9 @@ def wait_for(args, client, *servers) -> None:
 
 
 def wait_status(args, client, patient: bool = False):
-    """The controller's latched ~/status (LoopStatus) within --timeout (where no graph can be, a
-    CliError within NO_GRAPH_S; after NO_GRAPH_S, a line that none is seen yet). patient: the
-    user asked to wait for a graph (status --wait): the whole --timeout, quietly."""
-    if not patient:
-        check_graph_may_be_up(args)
+    """The controller's latched ~/status (LoopStatus) within --timeout (after NO_GRAPH_S, a line
+    that none is seen yet). patient: the user asked to wait for a graph (status --wait): the
+    whole --timeout, quietly."""
     start = time.monotonic()
     deadline = start + args.timeout
     quiet = patient or graph_on_this_host(args)

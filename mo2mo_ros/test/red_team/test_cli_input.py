@@ -42,8 +42,7 @@ def test_a_timeout_that_is_not_a_wait_is_refused_at_once(value):
 def test_a_finite_timeout_with_no_graph_ends_in_its_time():
     began = time.monotonic()
     result = mo2mo('status', '--timeout', '2', '--ns', '/no_graph_here_29', timeout=90)
-    # (the tests' discovery stays on this host, where no node claims the namespace: no graph)
-    assert result.returncode == 1 and 'no graph on ROS_DOMAIN_ID' in result.stderr, result.stderr
+    assert result.returncode == 1 and 'after 2 s' in result.stderr, result.stderr
     assert time.monotonic() - began < 60
 
 
