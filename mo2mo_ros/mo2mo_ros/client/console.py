@@ -414,6 +414,20 @@ def stop_request() -> StopRecording.Request:
     return request
 
 
+def _abandon(client: GraphClient, what: str, holds: str, say):
+    """~/abandon the running recording, an interrupt meanwhile held until the recorder answers
+    (at most ABANDON_TIMEOUT of loop time); its answer, or None with the failure said."""
+    try:
+        with interrupts_held():
+            return client.call(client.abandon_recording, StopRecording.Request(),
+                               timeout=ABANDON_TIMEOUT)
+    except (RuntimeError, TimeoutError) as error:
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        say(f'could not stop {what} ({first}): its bag holds {holds}; delete it (or: mo2mo '
+            'record stop)')
+        return None
+
+
 def finish_recording(client: GraphClient, whole: bool, say=log):
     """Stop the running recording; its StopRecording answer (None if none came). whole: its
     trial ended (~/stop, its tail kept: stop_request). Else it was cut short: ~/abandon, at
@@ -422,14 +436,8 @@ def finish_recording(client: GraphClient, whole: bool, say=log):
     and a failure is said, not raised (the caller is failing already)."""
     if whole:
         return client.call(client.stop_recording, stop_request())
-    try:
-        with interrupts_held():
-            answer = client.call(client.abandon_recording, StopRecording.Request(),
-                                 timeout=ABANDON_TIMEOUT)
-    except (RuntimeError, TimeoutError) as error:
-        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
-        say(f'could not stop the recording cut short ({first}): its bag holds no whole trial; '
-            'delete it (or: mo2mo record stop)')
+    answer = _abandon(client, 'the recording cut short', 'no whole trial', say)
+    if answer is None:
         return None
     say(f'bag {answer.bag_path}: cut short, labelled complete: false (no reader takes it for a '
         'trial)' if answer.success else f'recorder: {answer.message}')
@@ -442,14 +450,8 @@ def discard_recording(client: GraphClient, say=log):
     ~/abandon answer (None if none came). The bag is removed where this machine sees it (the
     recorder's output_dir here) and is the one this recording made (labelled cut short); where
     it is not, what to delete is said."""
-    try:
-        with interrupts_held():
-            answer = client.call(client.abandon_recording, StopRecording.Request(),
-                                 timeout=ABANDON_TIMEOUT)
-    except (RuntimeError, TimeoutError) as error:
-        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
-        say(f'could not stop the recording ({first}): its bag holds no trial; delete it (or: '
-            'mo2mo record stop)')
+    answer = _abandon(client, 'the recording', 'no trial', say)
+    if answer is None:
         return None
     if not answer.success:
         say(f'recorder: {answer.message}')
