@@ -29,14 +29,7 @@ def graph_on_this_host(args) -> bool:
     """Whether a process on this host holds the name of a node in the graph's namespace on this
     ROS_DOMAIN_ID (tools/claims.py: every mo2mo node claims its name while it runs)."""
     from mo2mo_ros.tools import claims
-    domain = claims.domain_id()
-    prefix = claims.claim_path(domain, ('/' + args.ns.strip('/')).rstrip('/') + '/').name[:-5]
-    try:
-        paths = list(claims.claim_dir().glob(f'{prefix}*.lock'))
-    except OSError:
-        return True                      # cannot tell: assume it may be here
-    names = [p.name[len(f'd{domain}'):-5].replace('%', '/') for p in paths]
-    return bool(claims.holders(domain, names))
+    return bool(claims.holders_under(claims.domain_id(), '/' + args.ns.strip('/')))
 
 
 def no_graph(args) -> str:
@@ -106,11 +99,12 @@ def wait_status(args, client, patient: bool = False):
     whole --timeout, quietly."""
     start = time.monotonic()
     deadline = start + args.timeout
-    quiet = patient or graph_on_this_host(args)
+    said = patient
     while client.watch.status is None:
-        if not quiet and time.monotonic() - start > NO_GRAPH_S:
-            say_still_looking(args)
-            quiet = True
+        if not said and time.monotonic() - start > NO_GRAPH_S:
+            if not graph_on_this_host(args):      # looked at only when the wait is long
+                say_still_looking(args)
+            said = True
         if time.monotonic() > deadline:
             raise CliError(f'no {client.watch.status_topic} after {args.timeout:.0f} s: '
                            + hint(args))

@@ -67,6 +67,17 @@ def holders(domain: str, names) -> dict[str, int]:
     return {name: pid for name, pid in found.items() if pid is not None}
 
 
+def holders_under(domain: str, namespace: str) -> dict[str, int]:
+    """{name: pid} of the names in namespace (and below it) another process holds on domain."""
+    prefix = claim_path(domain, namespace.rstrip('/') + '/').name[:-len('.lock')]
+    try:
+        paths = list(claim_dir().glob(f'{prefix}*.lock'))
+    except OSError:
+        return {}
+    start = len(f'd{domain}')
+    return holders(domain, [p.name[start:-len('.lock')].replace('%', '/') for p in paths])
+
+
 class Claims:
     """The names this process holds on its domain (released when it ends, however it ends)."""
 
