@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -298,20 +299,35 @@ def test_a_recorder_the_scheduler_stops_for_half_a_second_loses_nothing(ros, tmp
         ros.wait_for_subscribers(probe, '/leader/state', timeout=20.0)
         wait_until(lambda: (tmp_path / 'stopped' / 'metadata.yaml').exists(),
                    what='the bag to be created')
-        i, sent = 0, {}
-        for phase in ('before', 'stopped', 'after'):
-            if phase == 'stopped':
-                process.send_signal(signal.SIGSTOP)
-            t0, i0 = time.monotonic(), i
-            while time.monotonic() - t0 < 0.5:
+        i, stops = 0, []
+
+        def publish_for(seconds, until=None):
+            nonlocal i
+            i0, t0 = i, time.monotonic()
+            while not (until.is_set() if until else time.monotonic() - t0 >= seconds):
                 publisher.publish(state(i))
                 i += 1
                 time.sleep(0.0005)
-            sent[phase] = i - i0
-            if phase == 'stopped':
-                process.send_signal(signal.SIGCONT)
-        # while it was stopped: more than the loop's subscription depth, less than the writer's
-        assert CONTROL_QOS.depth < sent['stopped'] < SAMPLE_QOS.depth, sent
+            return i - i0
+
+        publish_for(0.5)
+        # While it is stopped the publisher must send more than the loop's subscription depth
+        # and less than the writer's. In CI once only 2 were sent in a 0.5 s stop: publish waited
+        # for the stopped reader (likely frozen holding Fast DDS's shared-memory port lock). A
+        # timer resumes the recorder whatever publish does, and such a stop is tried again.
+        for _ in range(3):
+            wait_until(lambda: received.get('count') == i, 120, what=f'the recorder to have {i}')
+            resumed = threading.Event()
+            process.send_signal(signal.SIGSTOP)
+            timer = threading.Timer(0.5, lambda: (process.send_signal(signal.SIGCONT),
+                                                  resumed.set()))
+            timer.start()
+            stops.append(publish_for(None, until=resumed))
+            timer.join()
+            if stops[-1] > CONTROL_QOS.depth:
+                break
+        publish_for(0.5)
+        assert CONTROL_QOS.depth < stops[-1] < SAMPLE_QOS.depth, stops
         # the writer resends what the stopped reader missed when its heartbeat says what it
         # holds (Fast DDS: every 3 s; 1 s after SIGCONT 871 of 2,083 were still missing): until
         # the recorder's /diagnostics count them all (120 s: a hang guard on a busy machine)
@@ -333,7 +349,6 @@ def test_a_stop_with_until_keeps_the_tail_a_stalled_recorder_had_not_received(ro
     the publisher goes on after it (as the loop holds the robots between trials), and the stop is
     sent the moment the recorder runs again. A stop at once cut such a tail (a counterpart bag of
     the transfer test ended 0.7 s early, mid-stroke)."""
-    import threading
     from mo2mo_ros.client.console import stop_request
     from mo2mo_ros.nodes.common import SAMPLE_QOS
     process = _recorder_process(tmp_path, 'tail')
