@@ -29,7 +29,7 @@ from mo2mo_ros.core.gan.config import parse_overrides  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.core.motion import Motion  # noqa: E402
 from mo2mo_ros.core.names import AXES, AXIS_LABELS, NON_EXPERT  # noqa: E402
-from mo2mo_ros.core.operator_model.profiles import find_character  # noqa: E402
+from mo2mo_ros.characters import find_character  # noqa: E402
 from mo2mo_ros.tools.characters import key  # noqa: E402
 from mo2mo_ros.tools.scoring import (GENERATED, floor_for, gap_closed,  # noqa: E402
                                      load_evaluation_config, score_trials, summarise_paired)

@@ -12,7 +12,8 @@ from mo2mo_ros.core.operator_model.hand import HandImpedance
 from mo2mo_ros.core.operator_model.plan import HandPlan
 from mo2mo_ros.core.operator_model.planner import (SHAPE_DEFAULTS, plan_counterpart, plan_writing,
                                                    systematic_shape, trial_task)
-from mo2mo_ros.core.operator_model.profiles import load_characters, load_profiles
+from mo2mo_ros.characters import load_characters
+from mo2mo_ros.core.operator_model.profiles import load_profiles
 
 SEEDS = (0, 1, 2)
 

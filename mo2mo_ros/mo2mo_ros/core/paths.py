@@ -5,6 +5,8 @@ import os
 import sys
 from pathlib import Path
 
+import yaml
+
 
 def config_dir() -> Path:
     """The package's config/ folder: $MO2MO_CONFIG_DIR if set, else the source tree's, else the
@@ -20,6 +22,12 @@ def config_dir() -> Path:
         return Path(get_package_share_directory('mo2mo_ros')) / 'config'
     except Exception:  # noqa: BLE001 - no ament index: fall back to the prefix's share/
         return Path(sys.prefix) / 'share' / 'mo2mo_ros' / 'config'
+
+
+def read_config_yaml(path: str | os.PathLike | None, default_name: str) -> dict:
+    """The YAML file at path, or config_dir()'s default_name when path is None or ''."""
+    with open(Path(path) if path else config_dir() / default_name, encoding='utf-8') as f:
+        return yaml.safe_load(f)
 
 
 def urdf_path() -> Path:

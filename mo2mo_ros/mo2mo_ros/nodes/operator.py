@@ -36,7 +36,8 @@ from mo2mo_ros.core.control_loop import ESTOP_LATCHED
 from mo2mo_ros.core.names import HAND_WRENCH, LEADER, POSITION_AXES, STATE, profile_key, robot_topic
 from mo2mo_ros.core.operator_model.hand import HandImpedance
 from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
-from mo2mo_ros.core.operator_model.profiles import find_character, load_characters, load_profiles
+from mo2mo_ros.characters import find_character, load_characters
+from mo2mo_ros.core.operator_model.profiles import load_profiles
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, GoalAnswers, ns_to_time,
                                     run_node, time_to_ns, when)

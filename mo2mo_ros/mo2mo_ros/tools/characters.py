@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from mo2mo_ros.core.operator_model.planner import plan_writing
-from mo2mo_ros.core.operator_model.profiles import find_character, load_characters
+from mo2mo_ros.characters import find_character, load_characters
 
 
 def key(character) -> str:
@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if not args.names:
-        from mo2mo_ros.core.kanjivg import KanjiNotFound, available
+        from mo2mo_ros.characters import KanjiNotFound, available
         for character in load_characters().values():
             print(describe(character))
         try:

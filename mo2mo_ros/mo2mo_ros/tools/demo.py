@@ -158,7 +158,7 @@ def unseen_character(client: GraphClient, out: Path, name: str, model: Path, red
     evaluation.yaml's seeds), written once by each skill, the non-expert's translated and replayed
     by the follower, and the non-expert trial's counterparts (the expert writing its task,
     counterpart_seeds) for the paired reference. Returns the trials and bags for the report."""
-    from mo2mo_ros.core.operator_model.profiles import find_character
+    from mo2mo_ros.characters import find_character
     from mo2mo_ros.tools.characters import key
     from mo2mo_ros.tools.scoring import load_evaluation_config
     evaluation = load_evaluation_config()

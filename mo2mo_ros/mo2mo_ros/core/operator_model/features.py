@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...characters import as_character
 from ..motion import Motion
+from ..runs import mask_runs
 from .plan import HandPlan
-from .profiles import as_character
 
 #: Band of physiological tremor [Hz] used by tremor_rms_mm / tremor_band_power_m2.
 TREMOR_BAND_HZ = (6.0, 12.0)
@@ -29,12 +30,6 @@ def _gaussian_smooth(x: np.ndarray, sigma_samples: float) -> np.ndarray:
     k = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma_samples) ** 2)
     k /= k.sum()
     return np.convolve(np.pad(x, half, mode='edge'), k, mode='valid')
-
-
-def mask_runs(mask: np.ndarray):
-    """[(start, end_exclusive)] of the True runs of mask."""
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
 def contact_segments(motion: Motion, contact_threshold_n: float = 0.1,

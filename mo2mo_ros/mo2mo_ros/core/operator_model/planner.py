@@ -15,7 +15,8 @@ import numpy as np
 from .builder import PlanBuilder
 from .geometry import smooth_noise, smoothstep, stroke_path
 from .plan import HandPlan, StrokeSpan, TrialTask
-from .profiles import Character, OperatorProfile, StrokeSpec, as_character, as_profile
+from ...characters import Character, StrokeSpec, as_character
+from .profiles import OperatorProfile, as_profile
 
 # Speed floor of a stroke's start/end ramps, relative to its steady speed: keeps time finite.
 _RAMP_FLOOR = 0.15

@@ -1,0 +1,173 @@
+"""The package's import graph by room (issue 32, docs/architecture.md): no import circle between
+rooms and no arrow from a domain room or core/ up to the adapters (nodes/, cli/, tools/, client/,
+testing/). Pure Python: the modules' own source read with ast, every import counted (a late
+import inside a function is still an arrow), nothing imported.
+
+A room is a sibling package of mo2mo_ros/mo2mo_ros (bags, characters, ...). core/ is the ground
+room of GROUND's modules; a core module not (yet) in GROUND counts as a room of its own
+('core.control'), so what still waits in core/ for its room cannot hide a circle. A shim left at
+an old path (a module whose docstring starts with 'Moved to mo2mo_ros.') is no arrow: it only
+keeps old importers working until they move.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / 'mo2mo_ros'
+ADAPTERS = {'nodes', 'cli', 'tools', 'client', 'testing'}
+#: The ground room: base types and helpers every room may use (core/).
+GROUND = {'__init__', 'motion', 'names', 'paths', 'progress', 'runs'}
+SHIM_MARK = 'Moved to mo2mo_ros.'
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix('').parts)
+    if parts[-1] == '__init__':
+        parts.pop()
+    return '.'.join(parts)
+
+
+def room_of(module: str) -> str | None:
+    """The room of a module 'mo2mo_ros.a.b...' ('a', or 'core.b' for core outside GROUND);
+    None for the package itself."""
+    parts = module.split('.')[1:]
+    if not parts:
+        return None
+    if parts[0] == 'core' and len(parts) > 1 and parts[1] not in GROUND:
+        return f'core.{parts[1]}'
+    return parts[0]
+
+
+def is_shim(tree: ast.Module) -> bool:
+    doc = ast.get_docstring(tree) or ''
+    return doc.startswith(SHIM_MARK)
+
+
+def imports_of(path: Path, tree: ast.Module) -> set[str]:
+    """Every mo2mo_ros module (or name in one) the file imports, absolute."""
+    here = module_name(path).split('.')
+    package = here if path.name == '__init__.py' else here[:-1]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name.split('.')[0] == 'mo2mo_ros')
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                target = '.'.join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ''
+            if target.split('.')[0] != 'mo2mo_ros':
+                continue
+            # `from mo2mo_ros import bags` / `from ..core import motion`: the names may be modules
+            found.update(f'{target}.{a.name}' for a in node.names)
+    return found
+
+
+def room_graph() -> tuple[dict, dict, list]:
+    """({room: {room it imports}}, {(from, to): [example 'module -> import']}, [shim modules])."""
+    graph, why, shims = {}, {}, []
+    for path in sorted(PACKAGE.rglob('*.py')):
+        tree = ast.parse(path.read_text(encoding='utf-8'), str(path))
+        name = module_name(path)
+        if is_shim(tree):
+            shims.append(name)
+            continue
+        source = room_of(name)
+        if source is None:
+            continue
+        graph.setdefault(source, set())
+        for target in imports_of(path, tree):
+            room = room_of(target)
+            if room is None or room == source:
+                continue
+            graph[source].add(room)
+            why.setdefault((source, room), []).append(f'{name} -> {target}')
+    return graph, why, shims
+
+
+def cycles(graph: dict) -> list[list[str]]:
+    """The strongly connected components of more than one room (Tarjan), each sorted."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def _circles_report(graph, why, circles):
+    return [f'{a} -> {b}: {why[(a, b)][0]}' for c in circles for a in c for b in graph[a]
+            if b in c]
+
+
+def test_no_import_circle_between_domain_rooms_and_core():
+    graph, why, _ = room_graph()
+    domain = {a: {b for b in bs if b.split('.')[0] not in ADAPTERS}
+              for a, bs in graph.items() if a.split('.')[0] not in ADAPTERS}
+    circles = cycles(domain)
+    detail = _circles_report(domain, why, circles)
+    assert not circles, f'import circles between rooms {circles}; break one arrow of: {detail}'
+
+
+@pytest.mark.xfail(strict=True, reason='issue 32, still open: nodes/common.py and client/graph.py '
+                   'import tools/ (claims, processes) while tools/ imports nodes/ and client/; '
+                   'when the shared code moves down, this passes: drop the mark')
+def test_no_import_circle_between_any_rooms():
+    graph, why, _ = room_graph()
+    circles = cycles(graph)
+    detail = _circles_report(graph, why, circles)
+    assert not circles, f'import circles between rooms {circles}; break one arrow of: {detail}'
+
+
+def test_no_arrow_from_a_domain_room_or_core_up_to_the_adapters():
+    graph, why, _ = room_graph()
+    up = [why[(a, b)][0] for a in sorted(graph) for b in sorted(graph[a])
+          if a.split('.')[0] not in ADAPTERS and b in ADAPTERS]
+    assert not up, (f'a domain room or core/ imports an adapter (nodes/cli/tools/client/testing): '
+                    f'{up}; move the shared code down into a room')
+
+
+def test_the_ground_room_imports_no_other_room():
+    graph, why, _ = room_graph()
+    assert not graph.get('core'), (f'core/ (the ground room: {sorted(GROUND)}) imports '
+                                   f'{[why[("core", b)][0] for b in sorted(graph["core"])]}; '
+                                   f'the ground room stands on nothing')
+
+
+def test_the_checker_sees_a_circle_and_an_arrow_up():
+    """The checker's own parts on a known graph: a circle a -> b -> a is found, a line is not."""
+    assert cycles({'a': {'b'}, 'b': {'a'}, 'c': {'a'}}) == [['a', 'b']]
+    assert cycles({'a': {'b'}, 'b': {'c'}}) == []
+    assert room_of('mo2mo_ros.core.motion') == 'core'
+    assert room_of('mo2mo_ros.core.control') == 'core.control'
+    assert room_of('mo2mo_ros.bags.reader') == 'bags'
+    probe = PACKAGE / 'bags' / 'probe.py'    # a path in the package, parsed, never written
+    tree = ast.parse('from ..nodes import common\nimport mo2mo_ros.tools.x\n'
+                     'def f():\n    from . import reader\n')
+    assert imports_of(probe, tree) == {'mo2mo_ros.nodes.common', 'mo2mo_ros.tools.x',
+                                       'mo2mo_ros.bags.reader'}
