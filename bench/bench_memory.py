@@ -5,14 +5,14 @@ what the controller holds to replay it, as peak RSS per hour of motion.
                                                             [--phases legacy,read,replay]
 
 ROS-free. A synthetic leader motion of --seconds at --rate Hz (the control period's rate) is
-written as a bag with the project's own writer (core.bag.write_motion, what the translator
+written as a bag with the project's own writer (bags.write_motion, what the translator
 writes and the controller replays), then each phase runs in a fresh process that reports its
 peak RSS (VmHWM, reset after its imports; resource.getrusage where there is none) above what it
 held after its imports:
   legacy  the read before issue 29, kept here as the baseline: the mcap library's
           iter_messages(log_time_order=False), which queues every chunk's messages before it
           yields one, and the samples kept as lists of Python objects
-  read    core.bag.read_motion as the controller and the translator call it (max_duration set):
+  read    bags.read_motion as the controller and the translator call it (max_duration set):
           one chunk at a time, decoded into preallocated numpy columns
   replay  read, then prepare_trajectory and build_replay_plan: what the controller holds from
           the goal to the start of a replay (the plan's arrays)
@@ -21,7 +21,7 @@ held after its imports:
           holds by the end of the replay
   translate  read as the translator node reads (legacy_translate: with the legacy read),
           translated by a generator of the shipped config (untrained: memory does not depend
-          on the weights) and written as a bag (core.bag.write_motion): what the translator
+          on the weights) and written as a bag (bags.write_motion): what the translator
           holds for one request
 Reports MB above the baseline, bytes per message, MB per hour of motion at --rate, and the
 seconds each took. --keep: keep the bag (its folder is printed) to rerun with --bag.
@@ -67,7 +67,7 @@ def make_bag(path: Path, seconds: float, rate: float) -> int:
     workspace, 1-2 N down), written in blocks so that building it costs little memory."""
     import numpy as np
     from mo2mo_ros.core.motion import Motion
-    from mo2mo_ros.core.bag import write_motion
+    from mo2mo_ros.bags import write_motion
     n = int(seconds * rate) + 1
     t = np.arange(n) / rate
     position = np.c_[0.02 * np.sin(0.5 * t), 0.02 * np.sin(0.3 * t), 0.002 + 0.001 * np.cos(t)]
@@ -80,7 +80,7 @@ def legacy_read(bag, topic: str, max_duration: float):
     """read_motion as it was before issue 29 (the baseline): mcap's iter_messages and lists."""
     import numpy as np
     from mcap.reader import make_reader
-    from mo2mo_ros.core.bag import decode_robot_state, read_metadata
+    from mo2mo_ros.bags import decode_robot_state, read_metadata
     from mo2mo_ros.core.motion import Motion
     info = read_metadata(bag)
     stamps, rows = [], []
@@ -120,7 +120,7 @@ def untrained_translator(folder: Path):
 def child(phase: str, bag: str, max_duration: float) -> None:
     """One phase in this (fresh) process: print its figures as JSON."""
     import gc
-    from mo2mo_ros.core.bag import read_motion
+    from mo2mo_ros.bags import read_motion
     from mo2mo_ros.core.control import CONTROL_PERIOD
     from mo2mo_ros.core.names import LEADER_MOTION
     from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
@@ -146,7 +146,7 @@ def child(phase: str, bag: str, max_duration: float) -> None:
         held['plan'] = build_replay_plan(prepared, start, period, limits=limits, prepared=True)
         del prepared
     elif phase == 'translate':
-        from mo2mo_ros.core.bag import write_motion
+        from mo2mo_ros.bags import write_motion
         translated = translator.translate(motion)
         write_motion(Path(bag).parent / f'translated_{time.time_ns()}', translated,
                      start_time_ns=motion.labels['start_time_ns'])

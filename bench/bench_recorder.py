@@ -3,7 +3,7 @@
     source scripts/setup.sh && python bench/bench_recorder.py [--seconds 3] [--topics 3]
 
 1. Writer alone, offline, the same serialized RobotState bytes (CPU bound):
-   a bare mcap.Writer, core.bag's BagWriter (rosbag2 layout, metadata) and BagRecording
+   a bare mcap.Writer, bags' BagWriter (rosbag2 layout, metadata) and BagRecording
    (BagWriter on its thread behind the queue, what the node uses). Ratio bare / ours.
 2. End to end over DDS: a publisher process sends --topics topics at increasing rates; the
    recorder node (in this process, spun by a SingleThreadedExecutor as `main` does) records;
@@ -37,8 +37,8 @@ def serialized_states(n: int) -> list[bytes]:
 
 def bench_writers(messages: list[bytes], topics: int, folder: Path) -> dict[str, float]:
     from mcap.writer import CompressionType, Writer
-    from mo2mo_ros.core.bag import (DEFAULT_CHUNK_SIZE, ROBOT_STATE_TYPE, BagRecording, BagWriter,
-                                    message_definition, qos_profile)
+    from mo2mo_ros.bags import (DEFAULT_CHUNK_SIZE, ROBOT_STATE_TYPE, BagRecording, BagWriter,
+                                message_definition, qos_profile)
     names = [f'/bench/t{k}' for k in range(topics)]
     rates = {}
 

@@ -16,11 +16,11 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from mo2mo_ros.core import bag as bag_io  # the module of the names below
-from mo2mo_ros.core.bag import (BagError, BagWriter, bag_cut_short, bag_is_complete,
-                                cut_short_labels, qos_profile, read_labels, read_motion,
-                                recover_bag, write_motion)
-from mo2mo_ros.core.bag.recovery import RECOVERED_WHY
+from mo2mo_ros import bags as bag_io  # the module of the names below
+from mo2mo_ros.bags import (BagError, BagWriter, bag_cut_short, bag_is_complete,
+                            cut_short_labels, qos_profile, read_labels, read_motion,
+                            recover_bag, write_motion)
+from mo2mo_ros.bags.recovery import RECOVERED_WHY
 from mo2mo_ros.core.motion import Motion
 
 MSG_DEFS = Path(__file__).resolve().parents[2] / 'mo2mo_msgs' / 'msg'   # the sibling package
@@ -301,9 +301,9 @@ def test_recover_truncated_bag(tmp_path, typestore):
 
 
 def test_a_bag_is_complete_when_its_writer_closed_it(tmp_path):
-    """core.bag.bag_is_complete (what transfer and the demo keep instead of recording again)
+    """bags.bag_is_complete (what transfer and the demo keep instead of recording again)
     reads no message: the metadata's count and the MCAP summary tell a closed bag."""
-    from mo2mo_ros.core.bag import bag_is_complete
+    from mo2mo_ros.bags import bag_is_complete
     path = tmp_path / 'closed'
     write_motion(path, make_motion(n=200), custom_data={'skill': 'expert'})
     assert bag_is_complete(path)
@@ -614,7 +614,7 @@ def _write_motion_in_a_process(path: Path, n: int, env: dict, file_size_limit: i
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the cap fails: EFBIG
             resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
     code = ('import sys, numpy as np\n'
-            'from mo2mo_ros.core.bag import write_motion\n'
+            'from mo2mo_ros.bags import write_motion\n'
             'from mo2mo_ros.core.motion import Motion\n'
             f't = np.arange({n}) / 1000.0\n'
             'write_motion(sys.argv[1], Motion(t, np.c_[t, t, t], np.c_[t, t, t]))\n')

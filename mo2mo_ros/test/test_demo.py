@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mo2mo_ros.core.bag import read_labels, read_motion
+from mo2mo_ros.bags import read_labels, read_motion
 from mo2mo_ros.core.calligraphy import ink_stats
 from mo2mo_ros.tools.scoring import GENERATED
 

@@ -14,7 +14,7 @@ from std_srvs.srv import Trigger
 from mo2mo_msgs.action import Replay, WriteCharacter
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
-from mo2mo_ros.core.bag import write_motion
+from mo2mo_ros.bags import write_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.nodes.bilateral_controller import BilateralControllerNode
 from mo2mo_ros.nodes.motion_copy_system import compose

@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock
 
 from mo2mo_msgs.msg import RobotState
 from mo2mo_msgs.srv import StartRecording, StopRecording
-from mo2mo_ros.core.bag import read_labels, read_metadata, read_motion
+from mo2mo_ros.bags import read_labels, read_metadata, read_motion
 from mo2mo_ros.nodes.recorder import RecorderNode
 from mo2mo_ros.testing import wait_until
 from mo2mo_ros.tools import bag_recover

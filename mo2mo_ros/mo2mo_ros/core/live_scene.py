@@ -400,7 +400,7 @@ def scene_of_motions(motions: Mapping, **scene_options) -> LiveScene:
 
 def main(argv=None) -> None:
     """Render a recorded demonstration as the live view shows it (at --until s, else its end)."""
-    from mo2mo_ros.core.bag import BagError, read_motion
+    from mo2mo_ros.bags import BagError, read_motion
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument('bag')
     parser.add_argument('output', help='PNG to write')

@@ -970,7 +970,7 @@ def load_labelled(bags, topic: str = LEADER_MOTION, label_key: str = 'skill',
     labelled 'generated'); a replay bag (named replay_*) is read on replay_topic (the follower
     writing the translation) and labelled '<its label> replay'. Bags of another character than
     `character` (when given) and bags without the topic are skipped with a note on stderr."""
-    from .bag import BagError, find_bags, read_labels, read_motion
+    from ..bags import BagError, find_bags, read_labels, read_motion
     grouped = {}
     wanted = find_character(character).name if character else None
     for bag in find_bags(bags):

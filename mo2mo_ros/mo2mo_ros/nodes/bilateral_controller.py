@@ -51,7 +51,7 @@ from std_srvs.srv import Trigger
 from mo2mo_msgs.action import Replay
 from mo2mo_msgs.msg import LoopStatus, RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
-from mo2mo_ros.core.bag import read_motion
+from mo2mo_ros.bags import read_motion
 from mo2mo_ros.core.control import BilateralController, ControllerConfig
 from mo2mo_ros.core.control_loop import (  # noqa: F401 - the modes, re-exported
     BILATERAL, IDLE, MOTION_COPY, RESUME_HINT, SAFETY_TICK, ControlLoop, Outputs)

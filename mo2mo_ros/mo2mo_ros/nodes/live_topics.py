@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from mo2mo_ros.core.bag import message_definition
+from mo2mo_ros.bags import message_definition
 from mo2mo_ros.core.names import (EXTERNAL_WRENCH, HAND_WRENCH, JOINT_STATES, LEADER, ROBOT_DESCRIPTION, ROLES,
                                    robot_topic)
 from mo2mo_ros.nodes.common import LATCHED_QOS

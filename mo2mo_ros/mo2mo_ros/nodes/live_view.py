@@ -37,7 +37,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mo2mo_msgs.msg import RobotState
-from mo2mo_ros.core.bag import BagError, decode_robot_state
+from mo2mo_ros.bags import BagError, decode_robot_state
 from mo2mo_ros.core.live_scene import (PLOT_SCHEMA, ROBOTS, STATE_TOPICS, LiveScene,
                                        frame_topic, to_scene_update)
 from mo2mo_ros.core.ws_front import SubprotocolFront

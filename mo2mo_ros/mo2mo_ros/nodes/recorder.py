@@ -6,14 +6,14 @@
     # has arrived, as a recorder behind a fast loop would otherwise cut the bag's tail
     # ~/abandon (StopRecording, the same fields): stop a recording whose trial did not end (its
     # client was interrupted): the bag is labelled cut short (custom_data complete: "false",
-    # interrupted: <why>; core.bag.cut_short_reason), so that no reader takes it for a trial
+    # interrupted: <why>; bags.cut_short_reason), so that no reader takes it for a trial
 
-A thin node over mo2mo_ros.core.bag. Why it takes messages itself instead of through an
+A thin node over mo2mo_ros.bags. Why it takes messages itself instead of through an
 executor callback: an rclpy executor costs ~80 us per callback, which caps a Python recorder near
 12 k msg/s on these machines; a dedicated thread that waits on its own wait set and drains each
 ready subscription with take_message() handles more than 30 k msg/s. The recording subscriptions
 therefore belong to a callback group that no executor runs (the node's services and timers stay
-on the executor as usual), and the bag is written by a further thread (core.bag's BagRecording) so
+on the executor as usual), and the bag is written by a further thread (bags' BagRecording) so
 that neither waits for the disk.
 
 Topics: `topics` (exact names) and/or `topic_regex`, minus `exclude_regex`; a periodic graph scan
@@ -29,7 +29,7 @@ topics with a single publisher).
 
 A bag cut short is labelled so (complete: "false", interrupted: <why>): stopped through
 ~/abandon, or the recorder shut down (SIGINT, SIGTERM) while a recording that ~/start began was
-running (one started by start_on_launch ends at shutdown: that is its stop). core.bag's
+running (one started by start_on_launch ends at shutdown: that is its stop). bags'
 bag_is_complete says False for it, train and evaluate skip it.
 
 ~/start refuses, saying why: a recording already running, a bag that exists, a bag_name that
@@ -74,9 +74,9 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 from mo2mo_msgs.srv import StartRecording, StopRecording
-from mo2mo_ros.core.bag import (COMPLETE_LABEL, COMPRESSIONS, INTERRUPTED_LABEL, METADATA_FILE,
-                                BagRecording, RecordingSummary, cut_short_labels, qos_profile,
-                                type_description_hash)
+from mo2mo_ros.bags import (COMPLETE_LABEL, COMPRESSIONS, INTERRUPTED_LABEL, METADATA_FILE,
+                            BagRecording, RecordingSummary, cut_short_labels, qos_profile,
+                            type_description_hash)
 from mo2mo_ros.core.names import (COMMAND, HAND_WRENCH, JOINT_STATES, ROBOT_DESCRIPTION, STATE, motion_topic,
                                    robot_topic)
 from mo2mo_ros.nodes.common import check_graph_free, report_start_failure

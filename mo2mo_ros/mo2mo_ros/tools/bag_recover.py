@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mo2mo_ros.core.bag import BagError, recover_bag
+from mo2mo_ros.bags import BagError, recover_bag
 
 
 def main(argv=None) -> int:

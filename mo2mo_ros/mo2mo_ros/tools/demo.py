@@ -36,7 +36,7 @@ from mo2mo_ros.client.console import (COUNTERPART, GoalInterrupted, GraphClient,
                                       interrupts_held, protocol, record_trials)
 from mo2mo_ros.client.graph import CONFIG_DIR, Graph
 from mo2mo_ros.client.watch import LoopStalled
-from mo2mo_ros.core.bag import BagError, bag_cut_short, bag_is_complete, read_labels, read_motion
+from mo2mo_ros.bags import BagError, bag_cut_short, bag_is_complete, read_labels, read_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import (AXES, AXIS_LABELS, EXPERT, FOLLOWER_MOTION, FOLLOWER_STATE,
                                    NON_EXPERT, VIRTUAL_LEADER_MOTION, profile_key)

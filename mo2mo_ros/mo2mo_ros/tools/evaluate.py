@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
-    from ..core.bag import cut_short_reason, find_bags, read_motion
+    from ..bags import cut_short_reason, find_bags, read_motion
     from ..core.gan.translate import Translator
     try:
         bags = []

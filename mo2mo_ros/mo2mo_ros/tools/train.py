@@ -44,8 +44,8 @@ def skill_of(motion: Motion) -> str | None:
 
 
 def load_demonstrations(bags, topic: str = LEADER_MOTION) -> dict[str, list[Motion]]:
-    """{'expert': [...], 'non-expert': [...]} read with core.bag; unlabelled bags are reported."""
-    from ..core.bag import cut_short_reason, read_motion  # lazy: not needed to train from Motions
+    """{'expert': [...], 'non-expert': [...]} read with bags; unlabelled bags are reported."""
+    from ..bags import cut_short_reason, read_motion  # lazy: not needed to train from Motions
     found = {skill: [] for skill in SKILLS}
     for bag in bags:
         motion = read_motion(bag, topic=topic)
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     import torch   # after the command line is parsed: --help answers at once
 
-    from ..core.bag import find_bags
+    from ..bags import find_bags
     from ..core.gan.config import load_config, parse_overrides
     from ..core.gan.trainer import train
     torch.set_num_threads(args.threads)

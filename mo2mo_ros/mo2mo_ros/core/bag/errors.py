@@ -1,5 +1,7 @@
-"""The one error of the bag package."""
+"""Moved to mo2mo_ros.bags.errors (issue 32): this old path is the same module until its last
+importer moves."""
+import sys
 
+from mo2mo_ros.bags import errors as _moved
 
-class BagError(ValueError):
-    """A bag that cannot be read or written as asked; the message says why."""
+sys.modules[__name__] = _moved
