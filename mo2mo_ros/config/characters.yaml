@@ -1,4 +1,4 @@
-# Stroke descriptions of the characters the synthetic operator writes (mo2mo_ros.core.operator_model).
+# Stroke descriptions of the characters the synthetic operator writes (mo2mo_ros.characters).
 #
 # Coordinates: a normalised box [0, 1] x [0, 1], x to the right, y UP (the robot frame's x/y, not
 # image rows). plan_writing() maps the box centre (0.5, 0.5) onto the character origin and the box

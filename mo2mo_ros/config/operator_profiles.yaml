@@ -1,4 +1,4 @@
-# Skill profiles of the synthetic operator (mo2mo_ros.core.operator_model). Plain YAML, not ROS
+# Skill profiles of the synthetic operator (mo2mo_ros.operator). Plain YAML, not ROS
 # parameters: the operator node reads a profile by name.
 #
 # The hand is an impedance to a planned path:

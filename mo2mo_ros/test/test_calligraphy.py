@@ -5,7 +5,7 @@ from PIL import Image
 
 from mo2mo_ros.core.calligraphy import ink_coverage, ink_stats, render_calligraphy
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.operator_model.planner import plan_writing
+from mo2mo_ros.operator.planner import plan_writing
 from mo2mo_ros.core.plots import plot_waveforms, plot_xy_trajectories, plot_xy_trajectory
 
 EXTENT = (-0.05, 0.05, -0.05, 0.05)

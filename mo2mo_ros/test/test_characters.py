@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from mo2mo_ros.characters import kanjivg
-from mo2mo_ros.core.operator_model.features import measure_features
-from mo2mo_ros.core.operator_model.planner import plan_writing, trial_layout
+from mo2mo_ros.operator.features import measure_features
+from mo2mo_ros.operator.planner import plan_writing, trial_layout
 from mo2mo_ros.characters import find_character, load_characters
 from mo2mo_ros.tools import characters as characters_tool
 from mo2mo_ros.tools.transfer import load_evaluation_config

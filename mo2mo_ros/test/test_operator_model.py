@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.operator_model.features import measure_features, stroke_endpoints
-from mo2mo_ros.core.operator_model.hand import HandImpedance
-from mo2mo_ros.core.operator_model.plan import HandPlan
-from mo2mo_ros.core.operator_model.planner import (SHAPE_DEFAULTS, plan_counterpart, plan_writing,
-                                                   systematic_shape, trial_task)
+from mo2mo_ros.operator.features import measure_features, stroke_endpoints
+from mo2mo_ros.operator.hand import HandImpedance
+from mo2mo_ros.operator.plan import HandPlan
+from mo2mo_ros.operator.planner import (SHAPE_DEFAULTS, plan_counterpart, plan_writing,
+                                        systematic_shape, trial_task)
 from mo2mo_ros.characters import load_characters
-from mo2mo_ros.core.operator_model.profiles import load_profiles
+from mo2mo_ros.operator.profiles import load_profiles
 
 SEEDS = (0, 1, 2)
 

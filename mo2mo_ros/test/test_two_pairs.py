@@ -11,7 +11,7 @@ from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.operator_model.features import contact_segments
+from mo2mo_ros.operator.features import contact_segments
 from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.core.names import COMMAND, HAND_WRENCH, STATE, motion_topic, robot_topic
 from mo2mo_ros.nodes.motion_copy_system import COMPONENTS, compose, pair_namespace

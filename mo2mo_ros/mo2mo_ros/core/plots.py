@@ -133,7 +133,7 @@ def plot_character_preview(character, plan, path, title: str | None = None) -> P
     (box units, y up), coloured by ending, numbered in stroke order, corners marked; right, one
     planned trial (a HandPlan) as the brush's pressure along the path (line width ~ down-force)."""
     fig, (ax, ax_plan) = plt.subplots(1, 2, figsize=(10, 5))
-    from .operator_model.geometry import stroke_path   # the operator's own spline, not a copy
+    from ..operator.geometry import stroke_path   # the operator's own spline, not a copy
     for number, spec in enumerate(character.strokes, 1):
         colour = _ENDING_COLOURS[spec.ending]
         xy, _, _ = stroke_path(spec.points, spec.corners)

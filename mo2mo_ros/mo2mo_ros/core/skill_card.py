@@ -38,7 +38,7 @@ import numpy as np
 
 from .motion import Motion
 from .names import FOLLOWER_MOTION, LEADER_MOTION
-from .operator_model.features import HESITATION_SPEED_FRACTION, TREMOR_BAND_HZ
+from ..operator.features import HESITATION_SPEED_FRACTION, TREMOR_BAND_HZ
 from ..characters import ENDINGS, Character, find_character
 
 

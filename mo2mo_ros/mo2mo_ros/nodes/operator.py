@@ -4,7 +4,7 @@ Subscribes /leader/state and answers each state with /leader/hand_wrench
 (geometry_msgs/WrenchStamped, same stamp, which lockstep simulation waits for); a re-announced
 state gets the same answer again. The names are relative (core/names.robot_topic): in namespace
 /pair2 they are /pair2/leader/state and /pair2/leader/hand_wrench. The hand is an
-impedance to a planned path (mo2mo_ros.core.operator_model); the plan comes from a character's
+impedance to a planned path (mo2mo_ros.operator); the plan comes from a character's
 strokes (config/characters.yaml) and a skill profile (config/operator_profiles.yaml).
 
 Action ~/write (mo2mo_msgs/WriteCharacter): write one character with a skill and a trial seed,
@@ -34,10 +34,10 @@ from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import LoopStatus, RobotState
 from mo2mo_ros.core.control_loop import ESTOP_LATCHED
 from mo2mo_ros.core.names import HAND_WRENCH, LEADER, POSITION_AXES, STATE, profile_key, robot_topic
-from mo2mo_ros.core.operator_model.hand import HandImpedance
-from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
+from mo2mo_ros.operator.hand import HandImpedance
+from mo2mo_ros.operator.planner import plan_writing, trial_task
 from mo2mo_ros.characters import find_character, load_characters
-from mo2mo_ros.core.operator_model.profiles import load_profiles
+from mo2mo_ros.operator.profiles import load_profiles
 from mo2mo_ros.core.robot_model import HOME, joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, GoalAnswers, ns_to_time,
                                     run_node, time_to_ns, when)

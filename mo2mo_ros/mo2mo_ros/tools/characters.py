@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mo2mo_ros.core.operator_model.planner import plan_writing
+from mo2mo_ros.operator.planner import plan_writing
 from mo2mo_ros.characters import find_character, load_characters
 
 
