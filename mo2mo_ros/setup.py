@@ -22,7 +22,7 @@ executables = {
     'characters': 'mo2mo_ros.tools.characters:main',
     'transfer': 'mo2mo_ros.tools.transfer:main',
     'check_driver': 'mo2mo_ros.tools.check_driver:main',
-    'generate_urdf': 'mo2mo_ros.core.urdf:main',
+    'generate_urdf': 'mo2mo_ros.tools.generate_urdf:main',
     # the command line of the whole graph: mo2mo up | status | write | ... (mo2mo_ros/cli)
     'mo2mo': 'mo2mo_ros.cli.main:main',
 }

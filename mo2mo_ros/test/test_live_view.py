@@ -556,7 +556,7 @@ def cdr_decoder(channel: dict):
 def test_a_foxglove_client_gets_the_standard_topics_of_the_views_pair_as_ros2_messages(ros):
     from mo2mo_msgs.msg import RobotCommand
     from mo2mo_ros.core.paths import urdf_path
-    from mo2mo_ros.core.urdf import prefixed
+    from mo2mo_ros.robots.urdf import prefixed
     from mo2mo_ros.nodes.sim_robot import SimRobotNode
     ns = f'{PAIR}/follower'
     base = [0.3, -0.2, 0.05]

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from mo2mo_ros.core.robot_model import BrushRobot, SensorConfig
+from mo2mo_ros.robots.robot_model import BrushRobot, SensorConfig
 
 N_STEPS = 10   # physics steps per control period: 1 ms at the model's 100 us timestep
 PRESS = np.array([0.3, -0.2, -2.0])   # actuator force [N]: slides the brush while pressing on paper

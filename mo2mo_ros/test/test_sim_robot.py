@@ -12,7 +12,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
-from mo2mo_ros.core.robot_model import BrushRobot, SensorConfig
+from mo2mo_ros.robots.robot_model import BrushRobot, SensorConfig
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
 from mo2mo_ros.testing import wait_until
 

@@ -17,8 +17,8 @@ from std_srvs.srv import Trigger
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
-from mo2mo_ros.core.robot_model import default_model_path
-from mo2mo_ros.core.urdf import TOOL_FRAME, generate_urdf, quat_to_rpy
+from mo2mo_ros.robots.robot_model import default_model_path
+from mo2mo_ros.robots.urdf import TOOL_FRAME, generate_urdf, quat_to_rpy
 from mo2mo_ros.nodes.motion_copy_system import compose
 from mo2mo_ros.nodes.sim_robot import SimRobotNode
 from mo2mo_ros.testing import GraphWatch, wait_until

@@ -15,9 +15,9 @@ from tf2_msgs.msg import TFMessage
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StartRecording, StopRecording
-from mo2mo_ros.core.frames import robot_frames
+from mo2mo_ros.robots.frames import robot_frames
 from mo2mo_ros.core.paths import urdf_path
-from mo2mo_ros.core.urdf import prefixed
+from mo2mo_ros.robots.urdf import prefixed
 from mo2mo_ros.nodes.common import LATCHED_QOS
 from mo2mo_ros.nodes.params import ParameterError
 from mo2mo_ros.nodes.recorder import RecorderNode

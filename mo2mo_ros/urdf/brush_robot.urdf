@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Generated from brush_robot.xml by `generate_urdf` (mo2mo_ros.core.urdf): do not edit; regenerate. -->
+<!-- Generated from brush_robot.xml by `generate_urdf` (mo2mo_ros.robots.urdf): do not edit; regenerate. -->
 <robot name="brush_robot">
   <link name="base_link"/>
   <link name="x_carriage">

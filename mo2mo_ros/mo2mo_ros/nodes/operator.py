@@ -38,7 +38,7 @@ from mo2mo_ros.operator.hand import HandImpedance
 from mo2mo_ros.operator.planner import plan_writing, trial_task
 from mo2mo_ros.characters import find_character, load_characters
 from mo2mo_ros.operator.profiles import load_profiles
-from mo2mo_ros.core.robot_model import HOME, joint_ranges
+from mo2mo_ros.robots.robot_model import HOME, joint_ranges
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, GoalAnswers, ns_to_time,
                                     run_node, time_to_ns, when)
 from mo2mo_ros.nodes.params import Param, declare_parameters

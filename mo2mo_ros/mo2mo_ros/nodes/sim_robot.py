@@ -92,14 +92,14 @@ from tf2_msgs.msg import TFMessage
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
 from mo2mo_ros.core.control import CONTROL_PERIOD
-from mo2mo_ros.core.frames import robot_frames
+from mo2mo_ros.robots.frames import robot_frames
 from mo2mo_ros.core.names import (COMMAND, EXTERNAL_WRENCH, HAND_WRENCH, JOINT_STATES, POSITION_AXES,
                                    ROBOT_DESCRIPTION, STATE)
 from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.core.reannounce import Reannouncer
-from mo2mo_ros.core.robot import MujocoRobot
-from mo2mo_ros.core.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
-from mo2mo_ros.core.urdf import BASE_LINK, TOOL_FRAME, prefixed
+from mo2mo_ros.robots.robot import MujocoRobot
+from mo2mo_ros.robots.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
+from mo2mo_ros.robots.urdf import BASE_LINK, TOOL_FRAME, prefixed
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, STEADY_CLOCK, TF_QOS,
                                     TF_STATIC_QOS, ReusedClock, ReusedRobotState, run_node,
                                     time_to_ns)
@@ -303,7 +303,7 @@ class SimRobotNode(Node):
     def set_max_hand_force(self, value: float) -> None:
         self.robot.set_max_hand_force(value)
 
-    # the robot's clock and counters (core/robot.py MujocoRobot), as this node's
+    # the robot's clock and counters (robots/robot.py MujocoRobot), as this node's
     @property
     def stamp_ns(self) -> int:
         return self.robot.stamp_ns

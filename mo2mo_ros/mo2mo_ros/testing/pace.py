@@ -32,8 +32,8 @@ def _work():
     if _loop is None:
         from mo2mo_ros.core.control import BilateralController, ControllerConfig
         from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop, Outputs
-        from mo2mo_ros.core.robot import MujocoRobot
-        from mo2mo_ros.core.robot_model import HOME
+        from mo2mo_ros.robots.robot import MujocoRobot
+        from mo2mo_ros.robots.robot_model import HOME
         robots = {role: MujocoRobot(role, home=HOME) for role in ('leader', 'follower')}
         answers = {}
 
