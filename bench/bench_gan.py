@@ -34,7 +34,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'mo2mo_ros'))   # the package folder: mo2mo_ros from this source tree
 
-from mo2mo_ros.core import dtw  # noqa: E402
+from mo2mo_ros.evaluation import dtw  # noqa: E402
 from mo2mo_ros.core.gan.checkpoint import save_checkpoint  # noqa: E402
 from mo2mo_ros.core.gan.config import load_config  # noqa: E402
 from mo2mo_ros.core.gan.dataset import Normaliser  # noqa: E402

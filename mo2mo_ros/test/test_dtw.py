@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from mo2mo_ros.core import dtw
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import AXES
+from mo2mo_ros.evaluation import dtw
 
 
 def _stroke(n, rng):

@@ -215,6 +215,20 @@ def test_command_line_without_bags_says_so_in_one_line(tmp_path, capsys):
     assert not (tmp_path / 'card').exists()
 
 
+def test_the_old_paths_are_the_evaluation_rooms_objects():
+    """core/skill_card and core/dtw moved to mo2mo_ros.evaluation (issue 32): the old paths, which
+    this file still imports, hand out the room's own objects (one METRICS registry, one main), so
+    an importer not yet moved sees no difference."""
+    from mo2mo_ros import evaluation
+    from mo2mo_ros.core import dtw as old_dtw
+    from mo2mo_ros.evaluation import dtw, metrics, plot
+    from mo2mo_ros.tools import skill_card as command_line
+    assert [name for name in evaluation.__all__
+            if getattr(sc, name) is not getattr(evaluation, name)] == []
+    assert sc.METRICS is metrics.METRICS and sc.plot_card is plot.plot_card
+    assert sc.main is command_line.main and old_dtw is dtw
+
+
 # ----------------------------------------------------------------------------------------------
 
 def bilateral_recording(plan) -> Motion:

@@ -318,7 +318,8 @@ def _unseen_card(character: str, glyph: str, motions: dict, figures: Path) -> li
     """The unseen character's skill card (core/skill_card, measured from the leader motions
     alone): its non-expert trial, the translation and the first counterpart as the reference;
     figures/skill_card_<character>.png, the figure a teacher reads."""
-    from mo2mo_ros.core.skill_card import format_card, plot_card, skill_card
+    from mo2mo_ros.evaluation import format_card, skill_card
+    from mo2mo_ros.evaluation.plot import plot_card
     if not motions['counterparts']:
         return []
     card = skill_card({'non-expert': [motions['non-expert']],

@@ -95,7 +95,8 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
     those characters of each label's CARD_KEYS (and of the ratios to the counterpart). Markdown
     and {character: card data, 'mean': ...}."""
 
-    from ..core.skill_card import METRICS, format_card, plot_card, skill_card
+    from ..evaluation import METRICS, format_card, skill_card
+    from ..evaluation.plot import plot_card
     sections, data, rows = [], {}, {}
     for character in characters:
         motions = recorded.get(character)
