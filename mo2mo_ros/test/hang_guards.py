@@ -16,8 +16,6 @@ import signal
 
 import pytest
 
-from mo2mo_ros.testing import pace
-
 #: [s] a test's budget on the reference machine unless it says otherwise: above the longest
 #: graph test (the lossy lockstep's two writings, 2.5 min idle here), so only a hang meets it
 DEFAULT_BUDGET_S = 600.0
@@ -39,6 +37,9 @@ def pytest_configure(config):
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item, nextitem):
     if item.get_closest_marker('timeout') is None:
+        # (here, not at the top: mo2mo_ros.testing imports rclpy, which a collection or a unit
+        # run need not load)
+        from mo2mo_ros.testing import pace
         marker = item.get_closest_marker('hang_guard')
         budget = float(marker.args[0]) if marker is not None else DEFAULT_BUDGET_S
         item.add_marker(pytest.mark.timeout(pace.hang_guard(budget), method='signal'))
