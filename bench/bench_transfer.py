@@ -42,7 +42,8 @@ from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.core.operator_model.planner import (plan_counterpart, plan_writing,  # noqa: E402
                                                    trial_task)
 from mo2mo_ros.core.operator_model.profiles import find_character, load_profiles  # noqa: E402
-from mo2mo_ros.tools.scoring import IDEAL_EXPERT  # noqa: E402
+from mo2mo_ros.tools.scoring import EXPERT_HAND, IDEAL_EXPERT  # noqa: E402
+from mo2mo_ros.translators.expert_hand import ExpertHand  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
                                       epochs_for, floor_for, format_paired_report, format_report,
                                       load_evaluation_config, score_trials, skill_cards,
@@ -179,7 +180,8 @@ def main(argv=None) -> int:
     tr_seeds = evaluation['training_seeds']
     experts = [m for c in training for m in trials(c, 'expert', tr_seeds['expert'])]
     non_experts = [m for c in training for m in trials(c, 'non_expert', tr_seeds['non_expert'])]
-    translators = {COPIED: NearestExpertCopy(experts, config)}
+    translators = {COPIED: NearestExpertCopy(experts, config),
+                   EXPERT_HAND: ExpertHand.fit(experts, non_experts, config.sample_rate_hz)}
     if not args.no_model:
         started = time.perf_counter()
         epochs, decay = epochs_for(config, len(training))

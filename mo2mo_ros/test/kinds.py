@@ -46,6 +46,7 @@ MODULES = {
     'test_control_loop.py': UNIT,
     'test_demo.py': GRAPH,
     'test_dtw.py': UNIT,
+    'test_expert_hand.py': UNIT,
     'test_executables.py': REPO,
     'test_gan.py': UNIT,
     'test_gan_stroke_features.py': UNIT,

@@ -129,6 +129,8 @@ FLOOR_AS_WRITTEN = 'second counterpart, as written'
 #: the expert's systematic skill and every random skill term at zero (bench_transfer's
 #: ideal_expert_profile). Its gap closed is above 1 where the floor is an ordinary expert trial.
 IDEAL_EXPERT = 'ideal expert (ceiling)'
+#: translators.expert_hand.ExpertHand's row: each stroke written again with the expert's hand
+EXPERT_HAND = 'expert hand'
 #: What a gap share means, said where it is defined and printed (gap_closed, the paired report).
 FLOOR_MEANING = ('the floor is one random second counterpart (another expert trial of this task, '
                  'another jitter seed), so a share of 1 means "as close as another expert trial", '

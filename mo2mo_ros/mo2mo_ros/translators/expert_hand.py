@@ -1,0 +1,456 @@
+"""The expert's hand: a translator that writes each stroke of the input again, as the training
+experts write strokes like it (issue 28 item 2).
+
+The task comes from the input, the skill from the model:
+
+* **task, kept from the input:** its strokes (contact runs, z below the paper plane) and air
+  moves, their order, the path each stroke draws, where it lies and how large it is, the rest
+  pose it starts and ends at;
+* **skill, regenerated:** each stroke's path made as steady as an expert's (the hand's tremor and
+  the hesitations' wobble smoothed out along the arc length, corners kept), its systematic shape
+  corrected (a linear map about the character's centroid, fitted on the training pairs), and it
+  is re-timed, re-pressed and re-lifted as the training expert's stroke that pairs with the
+  training non-expert stroke most like it: that expert stroke's progress along its path over
+  time, its down-force and depth, its touchdown and lift, the duration the nearest few such
+  strokes would take at the input stroke's length, and its tail (the last third: a sweep or a
+  hook) stretched as much as the expert's is longer than its pair's; air moves the same from
+  the expert's air moves. So a hook (hane) or a sweep
+  (harai) of the input is written as the expert wrote the hooks and sweeps it resembles, and no
+  hesitation survives;
+* **the lateral force follows from the motion** it produces, through per-axis dynamics fitted on
+  the training experts' own recordings: F = m a + c v + mu |Fz| v_hat + b (the hand accelerating
+  the robots and dragging the brush over the paper).
+
+Everything it knows is fitted from recorded training trials (`ExpertHand.fit`), nothing from the
+operator model's profiles, and it reads none of the input's labels but its skill: it runs on an
+unseen character as on a seen one. Its output is on the expert's timeline
+(labels['timeline'] 'expert'). The fitted model is data (`save` / `load`: JSON), never code.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.motion import Motion
+
+#: Samples per time-normalised template (progress, depth, down-force of one stroke or air move).
+TEMPLATE_POINTS = 64
+FORMAT = 'mo2mo_ros.expert_hand/1'
+
+
+@dataclass
+class Segment:
+    """One stroke (brush on the paper) or air move of a trial, sample range [start, end)."""
+    start: int
+    end: int
+    contact: bool
+
+
+def segments(motion: Motion, paper_z_m: float = 0.0, merge_gap_s: float = 0.05,
+             min_stroke_s: float = 0.03) -> list[Segment]:
+    """The trial's strokes (z below the paper plane; gaps shorter than merge_gap_s bridged,
+    specks shorter than min_stroke_s dropped) and the air moves around them, covering every
+    sample in order: [air, stroke, air, ..., stroke, air]."""
+    t, below = motion.t, motion.position[:, 2] < paper_z_m
+    edges = np.diff(np.concatenate([[0], below.astype(np.int8), [0]]))
+    runs = list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+    merged: list[list[int]] = []
+    for a, b in runs:
+        if merged and t[a] - t[merged[-1][1] - 1] <= merge_gap_s:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b])
+    strokes = [(a, b) for a, b in merged if t[b - 1] - t[a] >= min_stroke_s]
+    out, cursor = [], 0
+    for a, b in strokes:
+        out.append(Segment(cursor, a, False))
+        out.append(Segment(a, b, True))
+        cursor = b
+    out.append(Segment(cursor, len(t), False))
+    return out
+
+
+def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian low-pass along axis 0 (edges held), sigma in samples."""
+    if sigma < 0.5 or len(x) < 3:
+        return x.copy()
+    half = int(np.ceil(3 * sigma))
+    k = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
+    k /= k.sum()
+    padded = np.pad(x, [(half, half)] + [(0, 0)] * (x.ndim - 1), mode='edge')
+    return np.apply_along_axis(lambda c: np.convolve(c, k, mode='valid'), 0, padded)
+
+
+def _arc(xy: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+
+
+def _template(values: np.ndarray) -> np.ndarray:
+    """values (n, ...) resampled onto TEMPLATE_POINTS points of normalised time."""
+    u = np.linspace(0, 1, len(values))
+    grid = np.linspace(0, 1, TEMPLATE_POINTS)
+    values = values.reshape(len(values), -1)
+    return np.column_stack([np.interp(grid, u, values[:, k]) for k in range(values.shape[1])])
+
+
+def _progress(xy: np.ndarray) -> np.ndarray:
+    """Normalised arc length over the samples, 0 -> 1 (a segment that does not move: linear)."""
+    s = _arc(xy)
+    return s / s[-1] if s[-1] > 1e-9 else np.linspace(0, 1, len(xy))
+
+
+def stroke_features(xy: np.ndarray) -> np.ndarray:
+    """What pairs an input stroke with the training strokes like it: its length [m], the unit
+    vector from start to end, and the turn of its last third (the heading change, radians, signed;
+    a hook's flick) and the straightness (chord / length)."""
+    s = _arc(xy)
+    length = s[-1]
+    chord = xy[-1] - xy[0]
+    direction = chord / max(np.linalg.norm(chord), 1e-9)
+    if length < 1e-6 or len(xy) < 4:
+        return np.array([length, *direction, 0.0, 1.0])
+    at = lambda f: xy[np.searchsorted(s, f * length).clip(0, len(xy) - 1)]  # noqa: E731
+    a, b, c = at(0.5), at(0.8), xy[-1]
+    h1, h2 = b - a, c - b
+    turn = np.arctan2(h1[0] * h2[1] - h1[1] * h2[0], h1 @ h2) if min(
+        np.linalg.norm(h1), np.linalg.norm(h2)) > 1e-6 else 0.0
+    return np.array([length, *direction, turn, np.linalg.norm(chord) / length])
+
+
+@dataclass
+class SegmentSkill:
+    """How a training expert wrote one stroke or air move: duration [s], path length [m], its
+    progress along the path over normalised time, and its depth z [m] and forces [N] over
+    normalised time (templates of TEMPLATE_POINTS). `key`: the paired non-expert segment's
+    stroke_features (what an input stroke is matched on)."""
+    duration: float
+    length: float
+    progress: np.ndarray
+    z: np.ndarray
+    fz: np.ndarray
+    key: np.ndarray
+
+    def as_dict(self) -> dict:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in vars(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> 'SegmentSkill':
+        return cls(float(d['duration']), float(d['length']),
+                   *(np.asarray(d[k], float) for k in ('progress', 'z', 'fz', 'key')))
+
+
+def _segment_skill(expert: Motion, seg: Segment, key: np.ndarray) -> SegmentSkill:
+    """How the expert wrote `seg` (an air move holds its lift, hover pause and touchdown)."""
+    a, b = seg.start, seg.end
+    xy = expert.position[a:b, :2]
+    return SegmentSkill(duration=float(expert.t[b - 1] - expert.t[a]), length=float(_arc(xy)[-1]),
+                        progress=_template(_progress(xy))[:, 0],
+                        z=_template(expert.position[a:b, 2])[:, 0],
+                        fz=_template(expert.force[a:b, 2])[:, 0], key=key)
+
+
+def _fit_dynamics(motions: list[Motion], sigma: float) -> np.ndarray:
+    """(2, 4) per lateral axis [m, c, mu, b]: F = m a + c v + mu |Fz| v_hat + b, least squares
+    over every sample of `motions` (velocity and acceleration from the smoothed position)."""
+    rows, targets = [[], []], [[], []]
+    for m in motions:
+        dt = float(np.median(np.diff(m.t)))
+        p = _smooth(m.position[:, :2], sigma)
+        v = np.gradient(p, dt, axis=0)
+        acc = np.gradient(v, dt, axis=0)
+        speed = np.maximum(np.linalg.norm(v, axis=1), 1e-3)
+        for k in range(2):
+            rows[k].append(np.column_stack([acc[:, k], v[:, k],
+                                            np.abs(m.force[:, 2]) * v[:, k] / speed,
+                                            np.ones(len(m))]))
+            targets[k].append(m.force[:, k])
+    return np.array([np.linalg.lstsq(np.concatenate(rows[k]), np.concatenate(targets[k]),
+                                     rcond=None)[0] for k in range(2)])
+
+
+def _fit_shape_map(pairs: list[tuple[Motion, Motion]], paper_z_m: float) -> np.ndarray:
+    """(2, 2) linear map A, expert ~= A @ non-expert, of the stroke samples about each trial's
+    centroid, matched by stroke and normalised arc length (pairs with the same stroke count)."""
+    src, dst = [], []
+    for non_expert, expert in pairs:
+        strokes_n = [s for s in segments(non_expert, paper_z_m) if s.contact]
+        strokes_e = [s for s in segments(expert, paper_z_m) if s.contact]
+        if len(strokes_n) != len(strokes_e) or not strokes_n:
+            continue
+        cn = np.concatenate([non_expert.position[s.start:s.end, :2] for s in strokes_n]).mean(0)
+        ce = np.concatenate([expert.position[s.start:s.end, :2] for s in strokes_e]).mean(0)
+        for sn, se in zip(strokes_n, strokes_e):
+            for motion, seg, centre, out in ((non_expert, sn, cn, src), (expert, se, ce, dst)):
+                xy = motion.position[seg.start:seg.end, :2]
+                out.append(_resample_by_arc(xy, 16) - centre)
+    if not src:
+        return np.eye(2)
+    x, y = np.concatenate(src), np.concatenate(dst)
+    return np.linalg.lstsq(x, y, rcond=None)[0].T
+
+
+def _slope(library: list[SegmentSkill]) -> float:
+    """d duration / d length [s/m] over a library of segments (least squares; 0 if too few)."""
+    if len(library) < 3:
+        return 0.0
+    lengths = np.array([s.length for s in library])
+    durations = np.array([s.duration for s in library])
+    if np.ptp(lengths) < 1e-6:
+        return 0.0
+    return float(np.polyfit(lengths, durations, 1)[0])
+
+
+def _resample_by_arc(xy: np.ndarray, n: int) -> np.ndarray:
+    s = _progress(xy)
+    grid = np.linspace(0, 1, n)
+    return np.column_stack([np.interp(grid, s, xy[:, k]) for k in range(2)])
+
+
+#: The kinds of segment a trial is made of, in the library's keys.
+KINDS = ('approach', 'stroke', 'air', 'return')
+
+
+def _kind(k: int, segs: list[Segment]) -> str:
+    return ('stroke' if segs[k].contact else 'approach' if k == 0 else
+            'return' if k == len(segs) - 1 else 'air')
+
+
+def _move_key(xy: np.ndarray) -> np.ndarray:
+    """What pairs an air move (or the approach, the return) with the expert's: its stroke
+    features with the turn and straightness of the start-to-end line (length, direction)."""
+    gap = xy[-1] - xy[0]
+    distance = float(np.linalg.norm(gap))
+    return np.array([distance, *(gap / max(distance, 1e-9)), 0.0, 1.0])
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    return 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5
+
+
+@dataclass
+class ExpertHand:
+    """The fitted model (see the module docstring). Fields are plain arrays and numbers."""
+    rate_hz: float
+    paper_z_m: float
+    #: {kind (KINDS): the training experts' segments of that kind, each keyed by its paired
+    #: non-expert segment}
+    library: dict
+    shape_map: np.ndarray                       # (2, 2)
+    dynamics: np.ndarray                        # (2, 4) [m kg, c N s/m, mu, b N] per axis
+    #: {kind: d duration / d length [s/m] over its library (least squares)}: a matched
+    #: segment's duration is moved by it to the input's length
+    slopes: dict
+    #: {kind: (5,) the spread of the library's keys, what a key distance is measured in}
+    feature_scale: dict
+    path_smoothing_m: float = 0.002             # arc-length sigma of the steadied path [m]
+    #: [s] time sigma of the smoothing of the position before its velocity and acceleration
+    #: are taken, for the lateral force (the same in fit and translate)
+    force_smoothing_s: float = 0.05
+    #: the last share of a stroke's arc length that is stretched as the expert's strokes like it
+    #: are longer or shorter (sweeps and hooks: harai, hane) ...
+    tail_fraction: float = 0.35
+    #: ... beyond the typical expert / non-expert stroke length ratio (the training strokes'
+    #: median, what the shape map already applies)
+    typical_ratio: float = 1.0
+    #: how many of the nearest training segments the duration is the mean of (the templates
+    #: are the nearest one's)
+    neighbours: int = 5
+    path = sha256 = None                        # a loaded model's file (translator node)
+
+    # ------------------------------------------------------------------------------------------
+    @classmethod
+    def fit(cls, experts: list[Motion], non_experts: list[Motion], rate_hz: float = 100.0,
+            paper_z_m: float = 0.0) -> 'ExpertHand':
+        """Fit on recorded training trials: each non-expert trial is paired with the expert
+        trials of its own character (labels['task']) that have as many strokes; segment k of
+        one pairs with segment k of the other."""
+        experts = [m.resampled(rate_hz) for m in experts]
+        non_experts = [m.resampled(rate_hz) for m in non_experts]
+        by_task: dict = {}
+        for m in experts:
+            by_task.setdefault(m.labels.get('task'), []).append(m)
+        library: dict = {kind: [] for kind in KINDS}
+        pairs = []
+        for non_expert in non_experts:
+            segs_n = segments(non_expert, paper_z_m)
+            for expert in by_task.get(non_expert.labels.get('task'), []):
+                segs_e = segments(expert, paper_z_m)
+                if len(segs_e) != len(segs_n):
+                    continue
+                pairs.append((non_expert, expert))
+                for k, (sn, se) in enumerate(zip(segs_n, segs_e)):
+                    kind = _kind(k, segs_n)
+                    xy = non_expert.position[sn.start:sn.end, :2]
+                    if len(xy) < 2 or se.end - se.start < 2:
+                        continue
+                    key = stroke_features(xy) if kind == 'stroke' else _move_key(xy)
+                    library[kind].append(_segment_skill(expert, se, key))
+        if not library['stroke']:
+            raise ValueError('ExpertHand.fit: no training pair with the same number of strokes '
+                             '(the trials need labels["task"] and brush contact below '
+                             f'paper_z_m={paper_z_m} m)')
+        scale = {kind: (np.maximum(np.array([s.key for s in lib]).std(0), 1e-6) if lib else
+                        np.ones(5)) for kind, lib in library.items()}
+        return cls(rate_hz=rate_hz, paper_z_m=paper_z_m, library=library,
+                   shape_map=_fit_shape_map(pairs, paper_z_m),
+                   dynamics=_fit_dynamics(experts, sigma=cls.force_smoothing_s * rate_hz),
+                   typical_ratio=float(np.median([s.length / s.key[0] for s in library['stroke']
+                                                  if s.key[0] > 1e-6] or [1.0])),
+                   slopes={kind: _slope(lib) for kind, lib in library.items()},
+                   feature_scale=scale)
+
+    # ------------------------------------------------------------------------------------------
+    def _nearest(self, kind: str, key: np.ndarray) -> list[SegmentSkill]:
+        """The library's segments of `kind` nearest to key, nearest first (neighbours of them)."""
+        library = self.library[kind] or self.library['air'] or self.library['stroke']
+        keys = np.array([s.key for s in library])
+        d = (((keys - key) / self.feature_scale[kind]) ** 2).sum(1)
+        return [library[k] for k in np.argsort(d, kind='stable')[:self.neighbours]]
+
+    def translate(self, motion: Motion) -> Motion:
+        m = motion.resampled(self.rate_hz)
+        segs = segments(m, self.paper_z_m)
+        contact = [s for s in segs if s.contact]
+        if not contact:
+            raise ValueError('ExpertHand.translate: the input never touches the paper (no z '
+                             f'below paper_z_m={self.paper_z_m} m): nothing to write')
+        # the task's geometry: the input's path, shape-corrected about the character's centroid
+        # (the rest pose, layout, stays where it is: the correction fades in over the approach
+        # and out over the return)
+        centre = np.concatenate([m.position[s.start:s.end, :2] for s in contact]).mean(0)
+        xy_in = m.position[:, :2]
+        mapped = centre + (xy_in - centre) @ self.shape_map.T
+        weight = np.ones(len(m))
+        first, last = segs[0], segs[-1]
+        weight[first.start:first.end] = _smoothstep(_progress(xy_in[first.start:first.end]))
+        weight[last.start:last.end] = 1 - _smoothstep(_progress(xy_in[last.start:last.end]))
+        geometry = xy_in + weight[:, None] * (mapped - xy_in)
+        pieces = [self._write(_kind(k, segs), geometry[seg.start:seg.end])
+                  for k, seg in enumerate(segs)]
+        # pin the depth of each air piece's ends to its neighbours' (rest, strokes)
+        for k, seg in enumerate(segs):
+            if seg.contact:
+                continue
+            xy, z, fz = pieces[k]
+            z_from = pieces[k - 1][1][-1] if k > 0 else m.position[0, 2]
+            z_to = pieces[k + 1][1][0] if k + 1 < len(segs) else m.position[-1, 2]
+            u = np.linspace(0, 1, len(z))
+            pieces[k] = (xy, z + (z_from - z[0]) * (1 - u) + (z_to - z[-1]) * u, fz)
+        xy = np.concatenate([p[0] for p in pieces])
+        position = np.column_stack([xy, np.concatenate([p[1] for p in pieces])])
+        fz = np.concatenate([p[2] for p in pieces])
+        force = np.column_stack([self._lateral_force(position, fz), fz])
+        t = m.t[0] + np.arange(len(position)) / self.rate_hz
+        labels = {**{k: v for k, v in motion.labels.items() if k in ('task', 'trial', 'bag')},
+                  'skill': 'generated', 'timeline': 'expert', 'translator': 'expert_hand'}
+        return Motion(t, position, force, labels)
+
+    def _write(self, kind: str, path_in: np.ndarray):
+        """One segment of the input written as the nearest expert segment of its kind: along
+        the steadied input path, with that segment's progress over time, its duration moved to
+        this length, its depth and its down-force. Returns (xy (n, 2), z (n,), fz (n,))."""
+        path = self._steady(path_in) if len(path_in) >= 4 else np.asarray(path_in, float)
+        key = stroke_features(path) if kind == 'stroke' else _move_key(path)
+        nearest = self._nearest(kind, key)
+        skill = nearest[0]
+        if kind == 'stroke' and self.tail_fraction > 0 and skill.key[0] > 1e-6:
+            path = self._retail(path, skill.length / skill.key[0] / self.typical_ratio)
+        s_path = _arc(path)
+        length = s_path[-1]
+        duration = max(float(np.mean([s.duration + self.slopes[kind] * (length - s.length)
+                                      for s in nearest])), 3 / self.rate_hz)
+        n = max(int(round(duration * self.rate_hz)), 2)
+        u = np.linspace(0, 1, n)
+        grid = np.linspace(0, 1, TEMPLATE_POINTS)
+        progress = np.interp(u, grid, skill.progress)
+        if length > 1e-9:
+            xy = np.column_stack([np.interp(progress * length, s_path, path[:, k])
+                                  for k in range(2)])
+        else:
+            xy = np.repeat(path[:1], n, axis=0)
+        return xy, np.interp(u, grid, skill.z), np.interp(u, grid, skill.fz)
+
+    def _retail(self, path: np.ndarray, ratio: float) -> np.ndarray:
+        """The stroke's last tail_fraction of arc length stretched by ratio about where it begins
+        (a sweep or hook drawn as long as the expert draws the strokes like it)."""
+        s = _arc(path)
+        if s[-1] < 1e-6 or len(path) < 4:
+            return path
+        ratio = float(np.clip(ratio, 0.5, 2.0))
+        k = int(np.searchsorted(s, (1 - self.tail_fraction) * s[-1]))
+        out = path.copy()
+        out[k:] = path[k] + (path[k:] - path[k]) * ratio
+        return out
+
+    def _steady(self, xy: np.ndarray) -> np.ndarray:
+        """The path smoothed along its arc length (sigma path_smoothing_m), its ends kept: the
+        tremor and a hesitation's wobble go, the strokes' corners and shape stay."""
+        s = _arc(xy)
+        if s[-1] < 1e-6 or len(xy) < 4 or self.path_smoothing_m <= 0:
+            return xy.copy()
+        step = 0.0002
+        grid = np.arange(0, s[-1] + step / 2, step)
+        even = np.column_stack([np.interp(grid, s, xy[:, k]) for k in range(2)])
+        smooth = _smooth(even, self.path_smoothing_m / step)
+        # keep the ends where they were (the stroke's placement and length are task)
+        w = np.clip(np.minimum(grid, grid[-1] - grid) / (2 * self.path_smoothing_m), 0, 1)[:, None]
+        return w * smooth + (1 - w) * even
+
+    def _lateral_force(self, position: np.ndarray, fz: np.ndarray) -> np.ndarray:
+        dt = 1.0 / self.rate_hz
+        p = _smooth(position[:, :2], self.force_smoothing_s * self.rate_hz)
+        v = np.gradient(p, dt, axis=0)
+        acc = np.gradient(v, dt, axis=0)
+        speed = np.maximum(np.linalg.norm(v, axis=1), 1e-3)
+        out = np.empty((len(position), 2))
+        for k in range(2):
+            m_, c, mu, b = self.dynamics[k]
+            out[:, k] = m_ * acc[:, k] + c * v[:, k] + mu * np.abs(fz) * v[:, k] / speed + b
+        return out
+
+    # ------------------------------------------------------------------------------------------
+    def save(self, path) -> Path:
+        path = Path(path)
+        data = {'format': FORMAT, 'rate_hz': self.rate_hz, 'paper_z_m': self.paper_z_m,
+                'path_smoothing_m': self.path_smoothing_m,
+                'force_smoothing_s': self.force_smoothing_s, 'tail_fraction': self.tail_fraction,
+                'typical_ratio': self.typical_ratio, 'neighbours': self.neighbours,
+                'shape_map': self.shape_map.tolist(),
+                'dynamics': self.dynamics.tolist(), 'slopes': self.slopes,
+                'feature_scale': {k: v.tolist() for k, v in self.feature_scale.items()},
+                'library': {k: [s.as_dict() for s in lib] for k, lib in self.library.items()}}
+        path.write_text(json.dumps(data))
+        return path
+
+    @classmethod
+    def load(cls, path) -> 'ExpertHand':
+        """The model saved at path (JSON, read as data). ValueError naming the file if it is
+        not one (another format, torn, a field missing or of the wrong shape)."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise ValueError(f'{path}: cannot read an expert-hand model: {error}') from None
+        if not isinstance(data, dict) or data.get('format') != FORMAT:
+            raise ValueError(f'{path}: not an expert-hand model (format '
+                             f'{data.get("format") if isinstance(data, dict) else None!r}, '
+                             f'expected {FORMAT!r}; ExpertHand.save writes one)')
+        try:
+            return cls(rate_hz=float(data['rate_hz']), paper_z_m=float(data['paper_z_m']),
+                       library={k: [SegmentSkill.from_dict(s) for s in data['library'].get(k, [])]
+                                for k in KINDS},
+                       shape_map=np.asarray(data['shape_map'], float).reshape(2, 2),
+                       dynamics=np.asarray(data['dynamics'], float).reshape(2, 4),
+                       slopes={k: float(data['slopes'][k]) for k in KINDS},
+                       feature_scale={k: np.asarray(data['feature_scale'][k], float)
+                                      for k in KINDS},
+                       path_smoothing_m=float(data['path_smoothing_m']),
+                       force_smoothing_s=float(data['force_smoothing_s']),
+                       tail_fraction=float(data['tail_fraction']),
+                       typical_ratio=float(data['typical_ratio']),
+                       neighbours=int(data['neighbours']))
+        except (KeyError, TypeError, ValueError, AttributeError) as error:
+            raise ValueError(f'{path}: a broken expert-hand model ({type(error).__name__}: '
+                             f'{error})') from None
