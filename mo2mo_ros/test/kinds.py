@@ -42,6 +42,7 @@ MODULES = {
     'test_cli_habits.py': GRAPH,
     'test_cli_verbs.py': GRAPH,
     'test_colcon.py': REPO,
+    'test_compiled_loop.py': UNIT,
     'test_control.py': UNIT,
     'test_control_loop.py': UNIT,
     'test_demo.py': GRAPH,
