@@ -13,14 +13,16 @@ import yaml
 
 from mo2mo_ros.core.gan.config import load_config
 from mo2mo_ros.core.operator_model.planner import plan_counterpart, plan_writing
-from mo2mo_ros.core.names import AXES
+from mo2mo_ros.bags import read_motion
+from mo2mo_ros.core.names import AXES, LEADER_MOTION
 from mo2mo_ros.tools.evaluate import BASELINE
 from mo2mo_ros.tools.scoring import gap_interval
-from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, FLOOR, FLOOR_AS_WRITTEN, GENERATED,
-                                      NearestExpertCopy, epochs_for, format_paired_report,
-                                      format_report, gap_closed, load_evaluation_config,
-                                      score_character, score_trials, summarise,
-                                      summarise_paired)
+from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, EXPERT_HAND, FLOOR, FLOOR_AS_WRITTEN,
+                                      GENERATED, NearestExpertCopy, epochs_for,
+                                      format_paired_report, format_report, gap_closed,
+                                      load_evaluation_config, score_character, score_trials,
+                                      summarise, summarise_paired)
+from mo2mo_ros.translators.expert_hand import ExpertHand
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_GAN = dict(window=128, train_window_step=16, translate_window_step=32, ngf=8, ndf=8,
@@ -120,7 +122,7 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     check_recorded_counterparts(out / 'bags', 'u4e00', 'non-expert_u4e00_1001', 9101)
     result = json.loads((out / 'transfer.json').read_text())
     assert result['held_out'] == ['u4e00']
-    for name in (GENERATED, COPIED):   # (one expert trial each: no ANOTHER_EXPERT here)
+    for name in (GENERATED, COPIED, EXPERT_HAND):   # (one expert trial each: no ANOTHER_EXPERT)
         ratios = result['characters']['u4e00'][name]['mean']
         assert len(ratios) == 6 and np.all(np.isfinite(list(ratios.values())))
     # 十's expert copied onto 一 writes the wrong character: farther than the non-expert in x-y
@@ -131,8 +133,12 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     assert paired['held_out'] == ['u4e00'] and len(paired['trials']['u4e00']) == 1
     trial, = paired['trials']['u4e00']
     assert trial['counterpart'] == 'counterpart_non-expert_u4e00_1001_1'
-    for name in (GENERATED, COPIED, FLOOR, FLOOR_AS_WRITTEN):
+    for name in (GENERATED, COPIED, EXPERT_HAND, FLOOR, FLOOR_AS_WRITTEN):
         assert np.all(np.isfinite(list(trial['ratios'][name].values()))), name
+    # the expert hand, fitted on the recorded training bags, is saved as data and loads again
+    assert ExpertHand.load(out / 'expert_hand.json').translate(
+        read_motion(out / 'bags' / 'non-expert_u4e00_1001', LEADER_MOTION)).labels[
+            'timeline'] == 'expert'
     # an expert of this task is closer than the non-expert along 一's one horizontal stroke and in
     # pressure; across it (y) both differ by jitter alone (y 1.17 and 1.24 in two runs, < 1 in others)
     assert max(trial['ratios'][FLOOR][a] for a in ('x', 'z', 'fz')) < 1.0, trial['ratios'][FLOOR]

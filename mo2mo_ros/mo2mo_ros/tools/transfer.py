@@ -19,7 +19,9 @@ checks it on the characters of config/evaluation.yaml, which share no glyph with
    share of 1 is "as close as another expert trial", not the best, so more than 1 is reachable);
    and, as the paper-comparison row, against the nearest expert trial of its own character
    (Table II). Beside the model, on the same trials: the nearest training expert copied as is
-   (no model: what replaying an expert gives), and with --upper K a model trained on that
+   (no model: what replaying an expert gives), the expert hand (translators.expert_hand, issue
+   28: each stroke written again with the training experts' hand, fitted on the same training
+   bags in seconds and saved as expert_hand.json), and with --upper K a model trained on that
    character itself (for the first K held-out characters);
 4. write transfer_report.md and transfer.json: per character the ratios of the mean distances
    to the non-expert's, its worst trial, the gap closed, the mean over the held-out set, and the
@@ -37,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.names import LEADER_MOTION, NON_EXPERT, SKILLS, profile_key
-from .scoring import (ANOTHER_EXPERT, BASELINE, COPIED, FLOOR,  # noqa: F401
+from .scoring import (ANOTHER_EXPERT, BASELINE, COPIED, EXPERT_HAND, FLOOR,  # noqa: F401
                       FLOOR_AS_WRITTEN, GENERATED, TARGET_EACH, TARGET_GAP_EACH, TARGET_GAP_MEAN,
                       TARGET_MEAN, UPPER, NearestExpertCopy, dtw_table, epochs_for, floor_for,
                       format_paired_report, format_report, gap_closed, load_evaluation_config,
@@ -81,6 +83,16 @@ def recorded_motions(bags: Path, trials) -> dict:
         else:
             own[trial.skill].append(motion)
     return found
+
+
+def fit_expert_hand(recorded: dict, characters, rate_hz: float, out: Path):
+    """translators.expert_hand.ExpertHand fitted on the recorded training trials of
+    `characters` (recorded_motions' dict), saved as out/expert_hand.json (data, never code)."""
+    from ..translators.expert_hand import ExpertHand
+    hand = ExpertHand.fit([m for c in characters for m in recorded[c]['expert']],
+                          [m for c in characters for m in recorded[c]['non-expert']], rate_hz)
+    hand.save(out / 'expert_hand.json')
+    return hand
 
 
 #: The skill card's columns the transfer report averages over the held-out characters
@@ -230,6 +242,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         model, experts = trained(train_keys, 'gan')
     references = {GENERATED: model, COPIED: NearestExpertCopy(experts, model.config)}
+    try:
+        references[EXPERT_HAND] = fit_expert_hand(recorded_train, train_keys,
+                                                  model.config.sample_rate_hz, out)
+    except ValueError as error:   # e.g. no training pair with as many strokes: a row less
+        log(f'{EXPERT_HAND}: not fitted ({error}); its row is left out')
     per_character, paired = {}, {}
     for character, motions in recorded_eval.items():
         translators = dict(references)
