@@ -1,7 +1,8 @@
 """Closed-loop lockstep control rate over DDS, beside a bare rclpy ping-pong measured in the same run.
 
     source scripts/setup.sh && python bench/bench_control_loop.py [--seconds 3] [--with-operator]
-        [--rt-seconds 60] [--busy 2] [--skip pingpong processes inprocess robotloop realtime]
+        [--rt-seconds 60] [--busy 2] [--skip pingpong processes inprocess robotloop realtime
+        compiled]
 
 The loop is the real graph: leader and follower sim_robot, bilateral_controller in bilateral mode,
 lockstep (each sim advances one control period when the command stamped with its state arrives;
@@ -29,6 +30,12 @@ one round trip sim -> controller -> sim, so the bare reference is a ping-pong ro
 (e) robot_loop in real time at 1 kHz for --rt-seconds (60), alone and beside --busy (2) busy
     processes: missed periods (deadlines skipped / all), jitter p99 (change of the start lateness
     between consecutive periods), start lateness p99 / max, overruns; the load average is printed.
+(f) the per-period work compiled (mo2mo_ros/control: _periods.c against the mujoco wheel's
+    libmujoco) beside its Python reference (PythonPeriods: core/ in Python), the same periods
+    (two MujocoRobot with their sensor model, the bilateral law through ControlLoop, the hand's
+    force) at 100 us and 1 ms, in calls of 1,000 periods, each period recorded; the two measured
+    in alternating windows of the same run. Target: compiled >= 10x the Python periods/s (at
+    100 us: at 1 ms, 10 mj_step substeps a robot are most of a compiled period).
 
 Ratios: loop period / bare round trip (mean, i.e. bare round trips per s / loop periods per s),
 and latency / bare one-way (half the round trip). Private DDS domain on localhost; every
@@ -537,6 +544,42 @@ def bench_work_alone(period: float, seconds: float):
             'cpu': {'process': (time.process_time() - cpu0) / window}, 'note': ''}
 
 
+def bench_periods(period: float, seconds: float, rounds: int = 3):
+    """(f): periods/s and CPU per period of PythonPeriods and CompiledPeriods (control/compiled.py)
+    on twin robots and loops, bilateral, the operator's hand a constant push (HandInput), calls of
+    1,000 periods; `rounds` alternating windows of seconds / rounds each, so that a load change
+    during the run reaches both."""
+    import numpy as np
+    from mo2mo_ros.control.compiled import CompiledPeriods, HandInput, PythonPeriods
+    from mo2mo_ros.core.control import BilateralController, ControllerConfig
+    from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop
+    from mo2mo_ros.operator.hand import HandImpedance
+    from mo2mo_ros.robots import HOME, MujocoRobot
+    batch = 1000
+    plan = np.tile([*HOME[:2], 0.0, 0.0, 0.0, 0.0, 1.5], (batch, 1))  # down onto the paper
+    hand = HandInput(HandImpedance(), plan)
+    runners = {}
+    for kind in (PythonPeriods, CompiledPeriods):
+        robots = {r: MujocoRobot(r, period, home=HOME) for r in ('leader', 'follower')}
+        loop = ControlLoop(BilateralController(ControllerConfig(period=period)))
+        loop.set_mode(BILATERAL)
+        runners[kind.__name__] = kind(loop, robots)
+    totals = {name: [0, 0.0, 0.0] for name in runners}   # periods, wall, CPU
+    for _ in range(rounds):
+        for name, runner in runners.items():
+            cpu0, t0 = time.process_time(), time.perf_counter()
+            deadline = t0 + seconds / rounds
+            while True:
+                runner.run(batch, hand=hand)
+                totals[name][0] += batch
+                if time.perf_counter() >= deadline:
+                    break
+            totals[name][1] += time.perf_counter() - t0
+            totals[name][2] += time.process_time() - cpu0
+    return [{'name': name, 'period': period, 'rate': n / wall, 'cpu_us': cpu / n * 1e6}
+            for name, (n, wall, cpu) in totals.items()]
+
+
 def bench_robot_loop(period: float, seconds: float, procs: Processes, sync_mode='lockstep',
                      observer=True, divisor=1, priority=0):
     """robot_loop in this process (no operator: as (b)), every sample published; with a
@@ -654,7 +697,8 @@ def main() -> None:
     parser.add_argument('--executors', nargs='+', default=['single', 'events'],
                         choices=['single', 'multi', 'events'])
     parser.add_argument('--skip', nargs='*', default=[],
-                        choices=['pingpong', 'processes', 'inprocess', 'robotloop', 'realtime'])
+                        choices=['pingpong', 'processes', 'inprocess', 'robotloop', 'realtime',
+                                 'compiled'])
     parser.add_argument('--rt-seconds', type=float, default=60.0,
                         help='window of the real-time rows (robot_loop at 1 kHz)')
     parser.add_argument('--busy', type=int, default=2,
@@ -703,6 +747,16 @@ def main() -> None:
                 composed.append(bench_work_alone(period, options.seconds))
                 composed.append(bench_robot_loop(period, options.seconds, procs))
             composed.append(bench_robot_loop(1e-4, options.seconds, procs, observer=False))
+        periods = []
+        if 'compiled' not in options.skip:
+            for period in (1e-4, 1e-3):
+                print(f'(f) the per-period work, compiled and Python, {period * 1e6:g} us ...',
+                      flush=True)
+                load_f = os.getloadavg()[0]
+                rows = bench_periods(period, options.seconds * 2)
+                for row in rows:
+                    row['load'] = load_f
+                periods += rows
         realtime = []
         if 'realtime' not in options.skip:
             for priority in options.priorities:
@@ -807,6 +861,25 @@ def main() -> None:
                   f'trip: {a:.2f}x -> {"met" if a >= 2 else "NOT met"}; within 2x of the work '
                   f'alone: {b:.2f}x -> {"met" if b <= 2 else "NOT met"}; RTF '
                   f'{target["rate"] * 1e-4:.2f}')
+    if periods:
+        print('\n(f) the per-period work (no ROS): control/compiled.py, compiled (_periods.c) beside '
+              'its Python reference, the same periods, alternating windows of this run')
+        print(f'   {"":40s} {"period":>7s} {"load":>5s} {"periods/s":>9s} {"RTF":>6s} '
+              f'{"CPU/period":>10s} {"/Python":>8s}')
+        for r in periods:
+            python = next(p for p in periods if p['name'] == 'PythonPeriods'
+                          and p['period'] == r['period'])
+            print(f'   {r["name"]:40s} {r["period"] * 1e6:5.0f}us {r["load"]:5.1f} {r["rate"]:9.0f} '
+                  f'{r["rate"] * r["period"]:6.2f} {r["cpu_us"]:8.1f}us '
+                  f'{r["rate"] / python["rate"]:7.1f}x')
+        for period in sorted({r['period'] for r in periods}):
+            python, fast = (next(p for p in periods if p['name'] == name and p['period'] == period)
+                            for name in ('PythonPeriods', 'CompiledPeriods'))
+            ratio = fast['rate'] / python['rate']
+            print(f'   target, compiled >= 10x the Python work at {period * 1e6:g} us: {ratio:.1f}x -> '
+                  f'{"met" if ratio >= 10 else "NOT met"}')
+        print('   at 1 ms a period is 10 MuJoCo substeps a robot (0.1 ms timestep): mj_step is most '
+              'of a compiled period there, the law and the sensors most of a Python one')
     if realtime:
         print('\n(e) real time, robot_loop at 1 kHz (steady clock, own thread, gc out of the loop)')
         print(f'   {"":72s} {"load":>5s} {"periods/s":>9s} {"missed":>8s} {"jitter p99":>10s} '
