@@ -128,6 +128,12 @@ for ep in md.distribution('mo2mo_ros').entry_points.select(group='console_script
 PY
     _mo2mo_mark package "$pkg_hash"
   fi
+  # the loop's compiled per-period work (mo2mo_ros/control/_periods.c, ~2 s; rebuilt only when its
+  # source, flags or libmujoco change): now rather than at its first use. Not fatal: without a C
+  # compiler everything but the compiled periods works, and their first use says how to fix it
+  [ "$CHECK_ONLY" = 1 ] || MO2MO_CONTROL_BUILD="$MO2MO_ROOT/build/mo2mo_control" \
+    "$VENV/bin/python" -m mo2mo_ros.control.compiled --build > /dev/null \
+    || _mo2mo_log "the compiled control loop was not built (the line above says why)"
   [ "$CHECK_ONLY" = 1 ] || _mo2mo_log "environment ready in $((SECONDS - t0)) s ($VENV)"
 }
 
