@@ -101,10 +101,11 @@ class Twin:
         self.stamps.append(result.stamps)
         return result
 
-    def run_plan(self, plan, impedance, chunk, extra=0):
-        """The operator writing `plan` from the next period, in calls of `chunk` periods."""
+    def run_plan(self, plan, impedance, chunk, extra=0, periods=None):
+        """The operator writing `plan` from the next period, in calls of `chunk` periods: all of
+        it and `extra` periods after, or its first `periods`."""
         start = self.stamp_ns
-        total = int(round(plan.duration / self.loop.config.period)) + extra
+        total = periods or int(round(plan.duration / self.loop.config.period)) + extra
         while total > 0:
             n = min(chunk, total)
             stamps = self.stamp_ns + self.loop.period_ns * np.arange(n)
@@ -290,7 +291,7 @@ def test_estop_and_resume_equal(writing):
 
     def scenario(t):
         t.loop.set_mode(BILATERAL)
-        t.run_plan(plan, impedance, chunk=800)
+        t.run_plan(plan, impedance, chunk=800, periods=2500)   # stopped while writing
         t.loop.estop(now=t.now, wall=1.7e9)
         t.run(600, HandInput(impedance, np.tile([0.12, 0.08, 0.0, 0, 0, 0, 2.0], (600, 1))))
         assert not t.loop.request_mode(BILATERAL)[0]  # latched
@@ -334,7 +335,7 @@ def test_perturbed_twins_are_told_apart(writing):
 
     def scenario(t):
         t.loop.set_mode(BILATERAL)
-        t.run_plan(plan, impedance, chunk=1000)
+        t.run_plan(plan, impedance, chunk=1000, periods=2000)
     python = Twin(PythonPeriods)
     scenario(python)
     for perturbed in ({'kp': 1200.0 * (1 + 1e-6)}, {'seed': 1}, {'dob_pole': 200.0 + 1e-6}):
