@@ -34,7 +34,18 @@ from mo2mo_ros.robots import HOME, MujocoRobot, SensorConfig
 
 # The library is built here, when the module is collected, not inside a test: a unit test starts
 # no process, and a fresh clone's first use compiles (scripts/setup.sh builds it ahead of time).
-compiled.load()
+# A build that fails fails this module's tests, saying why, not the whole suite's collection.
+try:
+    compiled.load()
+    NOT_BUILT = ''
+except RuntimeError as error:
+    NOT_BUILT = str(error)
+
+
+@pytest.fixture(autouse=True)
+def built():
+    if NOT_BUILT:
+        pytest.fail(f'the compiled loop could not be built: {NOT_BUILT}', pytrace=False)
 
 PERIOD = 1e-3
 #: the conformance bound: every recorded value and every state agree this closely
