@@ -209,6 +209,11 @@ def _resample_by_arc(xy: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.interp(grid, s, xy[:, k]) for k in range(2)])
 
 
+#: A key's features (stroke_features: length, direction x, y, end turn, straightness) weighed in
+#: the distance to the library's, each in units of its spread: the length counts three times
+#: (the nearest segments then need less of a duration correction; tuning characters, 2026-12-22)
+KEY_WEIGHTS = np.array([3.0, 1.0, 1.0, 1.0, 1.0])
+
 #: The kinds of segment a trial is made of, in the library's keys.
 KINDS = ('approach', 'stroke', 'air', 'return')
 
@@ -307,7 +312,7 @@ class ExpertHand:
         """The library's segments of `kind` nearest to key, nearest first (neighbours of them)."""
         library = self.library[kind] or self.library['air'] or self.library['stroke']
         keys = np.array([s.key for s in library])
-        d = (((keys - key) / self.feature_scale[kind]) ** 2).sum(1)
+        d = (((keys - key) / self.feature_scale[kind] * KEY_WEIGHTS) ** 2).sum(1)
         return [library[k] for k in np.argsort(d, kind='stable')[:self.neighbours]]
 
     def translate(self, motion: Motion) -> Motion:
