@@ -39,6 +39,7 @@ MODULES = {
     'test_characters.py': UNIT,
     'test_check_driver.py': GRAPH,
     'test_cli.py': GRAPH,
+    'test_cli_daemon.py': GRAPH,
     'test_cli_habits.py': GRAPH,
     'test_cli_verbs.py': GRAPH,
     'test_colcon.py': REPO,

@@ -139,7 +139,7 @@ def test_without_a_graph_it_says_what_to_start():
     # after NO_GRAPH_S, a line that none is seen (the wait goes on: a graph composed in-process
     # or on another host claims nothing on this host)
     waited = mo2mo('status', '--ns', '/nobody_here', '--timeout', '8', timeout=120)
-    assert waited.returncode == 1 and 'none seen in 5 s' in waited.stderr, waited.stderr
+    assert waited.returncode == 1 and 'none seen in 4 s' in waited.stderr, waited.stderr
     assert 'no graph on ROS_DOMAIN_ID=' in waited.stderr, waited.stderr
     assert '/nobody_here/bilateral_controller/status after 8 s' in waited.stderr
 

@@ -13,8 +13,10 @@ from mo2mo_ros.cli.registry import CliError
 #: How often a discovery wait looks again [s]
 POLL_S = 0.05
 #: [s] a wait for the graph that has found nothing says so after this long (and keeps waiting
-#: for --timeout: the graph may be on another host, discovery may be slow)
-NO_GRAPH_S = 5.0
+#: for --timeout: the graph may be on another host, discovery may be slow): with the process's
+#: start, the line comes within 5 s of the command (issue 30); discovery on one host takes
+#: 0.2-0.7 s, or up to 2.7 s when a peer's next announcement is waited for (tools/claims.py)
+NO_GRAPH_S = 4.0
 
 
 def hint(args) -> str:
@@ -49,7 +51,12 @@ def of_the_graph(client, servers) -> bool:
     """Whether every server (service or action client) is of a mo2mo graph node: its name is
     <node>/<leaf> with <node> one of GRAPH_NODES (a wait for another node says nothing early)."""
     from rclpy.action import ActionClient
-    names = [c._action_name if isinstance(c, ActionClient) else c.srv_name for c in servers]
+    return names_of_the_graph([c._action_name if isinstance(c, ActionClient) else c.srv_name
+                               for c in servers])
+
+
+def names_of_the_graph(names) -> bool:
+    """of_the_graph on the servers' names."""
     return bool(names) and all(n.count('/') >= 2 and n.rsplit('/', 2)[-2] in GRAPH_NODES
                                for n in names)
 
@@ -91,6 +98,115 @@ def wait_for(args, client, *servers) -> None:
         client.wait_for(max(0.0, args.timeout - (time.monotonic() - start)), *servers)
     except TimeoutError as error:
         raise CliError(f'{error}: {hint(args)}') from None
+
+
+#: [s] a daemon that does not answer a ping within this is passed by (the verb goes direct)
+DAEMON_PING_S = 2.0
+
+
+def through_daemon(args) -> bool:
+    """Whether this verb asks the graph daemon (cli/daemon.py): not --no-daemon, and one for
+    this environment's key answers (started by `mo2mo daemon start`; a verb starts none: no
+    process outlives a call unasked)."""
+    from mo2mo_ros.cli import daemon
+    if daemon.disabled(args):
+        return False
+    answer = daemon.ping(DAEMON_PING_S)
+    return answer is not None and answer.get('key') == daemon.key()
+
+
+def either(args, body, mutates: bool = False):
+    """body(True): the verb through the daemon, where one answers; body(False): direct, also
+    when the daemon is gone before a request reached it (DaemonUnavailable), and, for a verb
+    that changes nothing, when it took a request and did not answer (DaemonLost) or refused it
+    (DaemonRefused: a daemon of another version). A verb that changes something is not sent
+    twice: a request the daemon took and did not answer is an error saying so."""
+    from mo2mo_ros.cli import daemon
+    if through_daemon(args):
+        try:
+            return body(True)
+        except daemon.DaemonUnavailable:
+            pass
+        except (daemon.DaemonLost, daemon.DaemonRefused) as lost:
+            if mutates:
+                raise CliError(f'{lost}: what was asked may be done; check it (`mo2mo daemon '
+                               'stop`, or --no-daemon: ask the graph directly)') from None
+    return body(False)
+
+
+def srv_type_name(srv_class) -> str:
+    """std_srvs.srv.Trigger -> 'std_srvs/srv/Trigger'."""
+    return f'{srv_class.__module__.split(".")[0]}/srv/{srv_class.__name__}'
+
+
+def daemon_call(args, service: str, srv_class, request, timeout: float = 60.0,
+                wait: float | None = None):
+    """The response of service (a srv_class) to request, through the daemon: it waits for the
+    service within --timeout (wait: instead) as wait_for does (after NO_GRAPH_S, a line that
+    none is seen yet), then for the answer within timeout [s]."""
+    from mo2mo_ros.cli import daemon
+    wait = args.timeout if wait is None else wait
+    start = time.monotonic()
+
+    def ask(seconds: float):
+        reply = daemon.request('call', seconds + timeout + daemon.ANSWER_MARGIN_S,
+                               service=service, type=srv_type_name(srv_class),
+                               request=to_plain(request), wait=seconds, timeout=timeout)
+        return from_plain(srv_class.Response, reply['response'])
+    try:
+        if names_of_the_graph([service]) and wait > NO_GRAPH_S and not graph_on_this_host(args):
+            try:
+                return ask(NO_GRAPH_S)
+            except daemon.DaemonRefused as refused:
+                if refused.kind != 'no_service':
+                    raise
+                say_still_looking(args)
+        return ask(max(0.0, wait - (time.monotonic() - start)))
+    except daemon.DaemonRefused as refused:
+        if refused.kind == 'no_service':
+            raise CliError(f'no service {service} after {wait:.0f} s: {hint(args)}') from None
+        raise CliError(f'{service}: {refused}') from None
+
+
+@contextmanager
+def caller(args, what: str, via_daemon: bool):
+    """call(service, srv_class, request) -> its response: through the daemon, or from a
+    session of this process (each service waited for with wait_for on its first call)."""
+    if via_daemon:
+        yield lambda service, srv_class, request: daemon_call(args, service, srv_class, request)
+        return
+    with session(args, what) as client:
+        clients = {}
+
+        def call(service, srv_class, request):
+            if service not in clients:
+                clients[service] = client.create_client(srv_class, service)
+                wait_for(args, client, clients[service])
+            return client.call(clients[service], request)
+        yield call
+
+
+def daemon_status(args, patient: bool = False, clock: bool = True, window: float = 1.0) -> dict:
+    """wait_status through the daemon: its answer ({'status': LoopStatus as a dict, and with
+    clock the /clock samples [[wall s, ns]] over window s, 'clock_wait', 'nodes'})."""
+    from mo2mo_ros.cli import daemon
+    start = time.monotonic()
+    namespace = '/' + args.ns.strip('/')
+
+    def ask(wait: float) -> dict:
+        return daemon.request('status', wait + window + 2 + daemon.ANSWER_MARGIN_S,
+                              ns=namespace, wait=wait, ready=patient, clock=clock,
+                              window=window)
+    first = args.timeout if patient else min(args.timeout, NO_GRAPH_S)
+    reply = ask(first)
+    if reply['status'] is None and first < args.timeout:
+        if not graph_on_this_host(args):
+            say_still_looking(args)
+        reply = ask(max(0.0, args.timeout - (time.monotonic() - start)))
+    if reply['status'] is None:
+        from mo2mo_ros.client.watch import status_topic
+        raise CliError(f'no {status_topic(args.ns)} after {args.timeout:.0f} s: ' + hint(args))
+    return reply
 
 
 def wait_status(args, client, patient: bool = False):
@@ -166,6 +282,41 @@ def to_plain(value):
     if isinstance(value, bytes):
         return list(value)
     return value
+
+
+def _element_class(type_name: str):
+    """'sequence<rcl_interfaces/Parameter>', 'pkg/Name[3]', 'pkg/Name' -> the message class, or
+    None for a primitive (or a sequence of them)."""
+    inner = type_name.removeprefix('sequence<').split('>')[0].split('[')[0].split(',')[0]
+    if '/' not in inner:
+        return None
+    package, name = inner.split('/')[0], inner.split('/')[-1]
+    return message_class(f'{package}/msg/{name}')
+
+
+def from_plain(message_class_, value):
+    """The message of message_class_ whose fields are the plain dict value (to_plain's inverse;
+    fields left out keep their defaults). ValueError naming a field that is not the type's."""
+    message = message_class_()
+    if not isinstance(value, dict):
+        raise ValueError(f'{message_class_.__name__}: expected its fields as an object')
+    fields = message_class_.get_fields_and_field_types()
+    for name, field_value in value.items():
+        if name not in fields:
+            raise ValueError(f'{message_class_.__name__} has no field {name!r}')
+        element = _element_class(fields[name])
+        if element is None:
+            if fields[name] == 'octet':               # to_plain: bytes -> [int]
+                field_value = bytes(field_value)
+            elif 'octet' in fields[name]:              # a sequence / array: [bytes] -> [[int]]
+                field_value = [bytes(v) if isinstance(v, list) else bytes([v])
+                               for v in field_value]
+            setattr(message, name, field_value)
+        elif isinstance(field_value, list):
+            setattr(message, name, [from_plain(element, v) for v in field_value])
+        else:
+            setattr(message, name, from_plain(element, field_value))
+    return message
 
 
 def to_yaml(value) -> str:

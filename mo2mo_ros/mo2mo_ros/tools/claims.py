@@ -46,7 +46,11 @@ def _lock_struct(kind: int) -> bytes:
 def holder(domain: str, name: str) -> int | None:
     """The pid of the process that holds name's claim on domain (another process), else None.
     Only looks (F_GETLK): takes nothing, so it cannot make a starting node fail."""
-    path = claim_path(domain, name)
+    return holder_of_lock_file(claim_path(domain, name))
+
+
+def holder_of_lock_file(path: Path) -> int | None:
+    """The pid of another process holding a write lock on the file at path, else None."""
     try:
         fd = os.open(path, os.O_RDONLY)
     except OSError:

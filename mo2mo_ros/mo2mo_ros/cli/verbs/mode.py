@@ -15,33 +15,46 @@ def add_arguments(parser) -> None:
                              'mode in force)')
 
 
-def run(args) -> int:
+def say_mode(status: dict) -> int:
+    from mo2mo_ros.core.control_loop import ESTOP_LATCHED
+    print(status['mode'])
+    if status['message'].startswith(ESTOP_LATCHED):   # (stdout: the mode alone)
+        print(status['message'], file=sys.stderr)
+    return 0
+
+
+def show(args, via_daemon: bool) -> int:
+    from mo2mo_ros.cli.ros import daemon_status, session, to_plain, wait_status
+    if via_daemon:
+        return say_mode(daemon_status(args, clock=False)['status'])
+    with session(args, 'mode') as client:
+        return say_mode(to_plain(wait_status(args, client)))
+
+
+def switch(args, via_daemon: bool) -> int:
     from mo2mo_msgs.srv import SetMode
     from std_srvs.srv import Trigger
 
-    from mo2mo_ros.cli.ros import session, wait_for, wait_status
-    from mo2mo_ros.client.console import graph_name
-    from mo2mo_ros.core.control_loop import ESTOP_LATCHED
-    with session(args, 'mode') as client:
-        if args.mode is None:
-            status = wait_status(args, client)
-            print(status.mode)
-            if status.message.startswith(ESTOP_LATCHED):   # (stdout: the mode alone)
-                print(status.message, file=sys.stderr)
-            return 0
-        resume = client.create_client(Trigger, graph_name(client.namespace,
-                                                          'bilateral_controller/resume'))
-        wait_for(args, client, resume, client.set_mode)
-        resumed = client.call(resume, Trigger.Request())
+    from mo2mo_ros.cli.ros import caller, resolve
+    with caller(args, 'mode', via_daemon) as call:
+        resumed = call(resolve(args, 'bilateral_controller/resume'), Trigger, Trigger.Request())
         if not resumed.success:
             raise CliError(f'resume refused: {resumed.message}')
         if resumed.message != 'no e-stop latched':
             print(resumed.message)
-        answer = client.call(client.set_mode, SetMode.Request(mode=args.mode))
+        answer = call(resolve(args, 'bilateral_controller/set_mode'), SetMode,
+                      SetMode.Request(mode=args.mode))
     if not answer.success:
         raise CliError(f'mode {args.mode} refused: {answer.message}')
     print(answer.message or f'mode {answer.mode}')
     return 0
+
+
+def run(args) -> int:
+    from mo2mo_ros.cli.ros import either
+    if args.mode is None:
+        return either(args, lambda via_daemon: show(args, via_daemon))
+    return either(args, lambda via_daemon: switch(args, via_daemon), mutates=True)
 
 
 VERB = Verb('mode', "the controller's mode, or switch it (ends a latched e-stop): idle | bilateral",

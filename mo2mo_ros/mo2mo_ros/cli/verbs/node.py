@@ -3,7 +3,8 @@ services and actions, as `ros2 node list` / `ros2 node info` print them. Hidden 
 starting with '_', as live_view's _live_view_taps) are left out of the list unless --all, hidden
 topics and services (an action's /<action>/_action/*) out of info unless --include-hidden: the
 action is listed under Action Servers / Clients. This command's own node is never listed.
-Discovery is done when nothing changed for --settle s (within --timeout), as in `mo2mo topics`."""
+Discovery is done when nothing changed for --settle s (within --timeout), as in `mo2mo topics`;
+through the graph daemon where one runs (mo2mo daemon), whose graph has settled already."""
 from __future__ import annotations
 
 import time
@@ -51,10 +52,22 @@ def other_nodes(client) -> list[str]:
                               client.get_node_names_and_namespaces()) if n != own)
 
 
+def hidden_daemons(nodes: list[str]) -> list[str]:
+    """nodes without the graph daemon's own (cli/daemon.py), as a node's own is left out."""
+    from mo2mo_ros.cli.daemon import NAME_PREFIX
+    return [n for n in nodes if not n.rsplit('/', 1)[-1].startswith(NAME_PREFIX)]
+
+
 def run_list(args, client) -> int:
+    from mo2mo_ros.cli import daemon
     from mo2mo_ros.cli.introspect import is_hidden
     from mo2mo_ros.cli.ros import hint
-    nodes = settled(args, client, lambda: other_nodes(client), ready=bool)
+    if client is None:
+        nodes = daemon.request('nodes', args.timeout + daemon.ANSWER_MARGIN_S,
+                               settle=args.settle, timeout=args.timeout)['nodes']
+    else:
+        nodes = settled(args, client, lambda: other_nodes(client), ready=bool)
+    nodes = hidden_daemons(nodes)
     if not nodes:
         raise CliError(f'no node in the graph after {args.timeout:.0f} s: {hint(args)}')
     shown = [n for n in nodes if args.all or not is_hidden(n)]
@@ -83,20 +96,32 @@ def endpoints(client, name: str, include_hidden: bool) -> dict[str, list[tuple[s
 
 
 def run_info(args, client) -> int:
+    from mo2mo_ros.cli import daemon
     from mo2mo_ros.cli.ros import hint, resolve
     if not args.name:
         raise CliError('node info needs NAME, e.g. mo2mo node info /bilateral_controller '
                        '(mo2mo node list names them)')
     name = resolve(args, args.name)
-    present = settled(args, client, lambda: name in other_nodes(client), ready=bool)
+    if client is None:
+        try:
+            reply = daemon.request('node_info', args.timeout + daemon.ANSWER_MARGIN_S, name=name,
+                                   include_hidden=args.include_hidden, settle=args.settle,
+                                   timeout=args.timeout)
+        except daemon.DaemonRefused as refused:
+            raise CliError(str(refused)) from None
+        present, nodes = reply['present'], hidden_daemons(reply.get('nodes', []))
+        found = reply.get('endpoints', {})
+    else:
+        present = settled(args, client, lambda: name in other_nodes(client), ready=bool)
+        nodes = hidden_daemons(other_nodes(client)) if not present else []
     if not present:
-        nodes = other_nodes(client)
         raise CliError(f'no node {name} in the graph after {args.timeout:.0f} s '
                        + (f'(it has: {" ".join(nodes)})' if nodes else f': {hint(args)}'))
-    try:
-        found = settled(args, client, lambda: endpoints(client, name, args.include_hidden))
-    except Exception as error:  # noqa: BLE001 - rclpy's NodeNameNonExistentError: it went away
-        raise CliError(f'node {name} left the graph while it was read ({error})') from None
+    if client is not None:
+        try:
+            found = settled(args, client, lambda: endpoints(client, name, args.include_hidden))
+        except Exception as error:  # noqa: BLE001 - rclpy's NodeNameNonExistentError: it went away
+            raise CliError(f'node {name} left the graph while it was read ({error})') from None
     lines = [name]
     for section, entries in found.items():
         lines.append(f'  {section}:')
@@ -106,11 +131,17 @@ def run_info(args, client) -> int:
 
 
 def run(args) -> int:
-    from mo2mo_ros.cli.ros import session
+    from mo2mo_ros.cli.ros import either, session
     if args.action == 'list' and args.name:
         raise CliError(f'node list takes no NAME ({args.name!r}): mo2mo node info {args.name}')
-    with session(args, 'node') as client:
-        return run_list(args, client) if args.action == 'list' else run_info(args, client)
+    verb = run_list if args.action == 'list' else run_info
+
+    def body(via_daemon: bool) -> int:
+        if via_daemon:
+            return verb(args, None)
+        with session(args, 'node') as client:
+            return verb(args, client)
+    return either(args, body)
 
 
 VERB = Verb('node', 'the nodes of the graph (list; -a: hidden ones too), a node\'s topics, '

@@ -88,13 +88,7 @@ def nested(values: dict) -> dict:
 
 
 def run(args) -> int:
-    import yaml
-    from rcl_interfaces.msg import Parameter as ParameterMsg
-    from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
-                                    SetParameters)
-    from rclpy.parameter import get_parameter_value, parameter_value_to_python
-
-    from mo2mo_ros.cli.ros import resolve, session, wait_for
+    from mo2mo_ros.cli.ros import either, resolve
     node = resolve(args, args.node)
     if args.action == 'set' and len(args.rest) != 2:
         raise CliError('params set needs NAME VALUE: mo2mo params set /translator model m.safetensors')
@@ -103,26 +97,41 @@ def run(args) -> int:
     if args.action == 'describe' and not args.rest:
         raise CliError('params describe needs NAME...: mo2mo params describe /bilateral_controller kp '
                        '(mo2mo params list NODE lists them)')
-    with session(args, 'params') as client:
-        services = {kind: client.create_client(srv, f'{node}/{kind}') for kind, srv in (
-            ('list_parameters', ListParameters), ('get_parameters', GetParameters),
-            ('set_parameters', SetParameters), ('describe_parameters', DescribeParameters))}
-        try:
-            wait_for(args, client, *services.values())
-        except CliError as error:
-            raise CliError(f'{error} (is {node} the node\'s full name? `mo2mo status` lists them)') \
-                from None
+    return either(args, lambda via_daemon: run_on(args, node, via_daemon),
+                  mutates=args.action == 'set')
+
+
+def run_on(args, node: str, via_daemon: bool) -> int:
+    """The verb, its calls through the daemon or from this process (cli/ros.caller)."""
+    import yaml
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
+                                    SetParameters)
+    from rclpy.parameter import get_parameter_value, parameter_value_to_python
+
+    from mo2mo_ros.cli.ros import caller
+    kinds = {'list_parameters': ListParameters, 'get_parameters': GetParameters,
+             'set_parameters': SetParameters, 'describe_parameters': DescribeParameters}
+    with caller(args, 'params', via_daemon) as raw_call:
+        def call(kind, request):
+            try:
+                return raw_call(f'{node}/{kind}', kinds[kind], request)
+            except CliError as error:
+                if 'no service' not in str(error):
+                    raise
+                raise CliError(f'{error} (is {node} the node\'s full name? `mo2mo status` lists '
+                               'them)') from None
         if args.action == 'set':
             name, text = args.rest
-            described = client.call(services['describe_parameters'],
-                                    DescribeParameters.Request(names=[name])).descriptors
+            described = call('describe_parameters',
+                             DescribeParameters.Request(names=[name])).descriptors
             declared = (0 if not described or described[0].dynamic_typing
                         else described[0].type)
             try:
                 value = converted(name, text, get_parameter_value(text), declared)
             except ValueError as error:
                 raise CliError(f'{node} refused {name}={text}: {error}') from None
-            answer = client.call(services['set_parameters'], SetParameters.Request(
+            answer = call('set_parameters', SetParameters.Request(
                 parameters=[ParameterMsg(name=name, value=value)]))
             result = answer.results[0]
             if not result.successful:
@@ -130,31 +139,29 @@ def run(args) -> int:
             print(f'{name}: set')
             return 0
         if args.action == 'list':
-            listed = client.call(services['list_parameters'], ListParameters.Request(
-                prefixes=list(args.rest)))
+            listed = call('list_parameters', ListParameters.Request(prefixes=list(args.rest)))
             for name in sorted(listed.result.names):
                 print(f'  {name}')
             return 0
         if args.action == 'describe':
-            listed = set(client.call(services['list_parameters'],
-                                     ListParameters.Request()).result.names)
+            listed = set(call('list_parameters', ListParameters.Request()).result.names)
             unknown = [n for n in args.rest if n not in listed]
             if unknown:   # rclpy answers a describe of an undeclared name with an error
                 raise CliError(f'{node} has no parameter {", ".join(unknown)} (`mo2mo params '
                                f'list {node}` lists them)')
-            described = client.call(services['describe_parameters'],
-                                    DescribeParameters.Request(names=list(args.rest)))
+            described = call('describe_parameters',
+                             DescribeParameters.Request(names=list(args.rest)))
             for descriptor in described.descriptors:
                 print('\n'.join(describe_lines(descriptor)))
             return 0
         names = list(args.rest)
         if not names:
-            listed = client.call(services['list_parameters'], ListParameters.Request())
+            listed = call('list_parameters', ListParameters.Request())
             names = sorted(listed.result.names)
-        answer = client.call(services['get_parameters'], GetParameters.Request(names=names))
+        answer = call('get_parameters', GetParameters.Request(names=names))
         if len(answer.values) != len(names):   # rclpy answers no value at all when one of the
-            listed = set(client.call(services['list_parameters'],   # names is not declared
-                                     ListParameters.Request()).result.names)
+            listed = set(call('list_parameters',   # names is not declared
+                              ListParameters.Request()).result.names)
             raise CliError(f'{node} has no parameter '
                            f'{", ".join(n for n in names if n not in listed)} (`mo2mo params get '
                            f'{node}` lists them all)')
