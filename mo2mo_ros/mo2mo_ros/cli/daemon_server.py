@@ -41,6 +41,8 @@ LOOK_S = 0.2
 CLOCK_LEASE_S = 120.0
 #: a verb's own node (cli/ros.session: mo2mo_<verb>_<pid>)
 CLI_NODE = re.compile(r'^(/.*)?/mo2mo_[a-z_]+_[0-9]+$')
+#: a name of that node's own (its parameter services: /mo2mo_status_123/get_parameters)
+CLI_NAME = re.compile(r'/mo2mo_[a-z_]+_[0-9]+/')
 #: [s] the /clock samples kept
 CLOCK_KEEP_S = 30.0
 
@@ -115,14 +117,17 @@ class GraphDaemon:
         """The graph's signature every LOOK_S: when it last changed, whether it is empty."""
         while not self.stop.wait(LOOK_S):
             try:
-                topics = sorted((k, tuple(v)) for k, v in self.node.get_topic_names_and_types())
+                topics = sorted((k, tuple(v)) for k, v in self.node.get_topic_names_and_types()
+                                if not CLI_NAME.search(k))
                 services = sorted((k, tuple(v)) for k, v in
-                                  self.node.get_service_names_and_types())
+                                  self.node.get_service_names_and_types()
+                                  if not CLI_NAME.search(k))
                 others = self.others()
             except Exception:   # noqa: BLE001 - rclpy shutting down under it
                 continue
             # a verb's own node coming and going (mo2mo_<verb>_<pid>, --no-daemon or another
-            # user's) changes nothing of the graph: it would make every answer wait a settle
+            # user's) and its parameter services change nothing of the graph: they would make
+            # every answer wait a settle
             signature = (topics, services, [n for n in others if not CLI_NODE.match(n)])
             now = time.monotonic()
             if signature != self.signature:
