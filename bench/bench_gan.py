@@ -205,7 +205,7 @@ def protocol_draws(data: str, draws: int = 1, character: str = 'ei'):
     last trial of each skill held out; or a folder of recorded bags (the demo's bags/):
     `draws` cross-validation folds (crossval_folds; 1 = the split of `train --holdout 1`)."""
     if data not in ('ideal', 'recorded-like'):
-        from mo2mo_ros.core.bag import find_bags
+        from mo2mo_ros.bags import find_bags
         from mo2mo_ros.tools.train import load_demonstrations, split_holdout
         demos = load_demonstrations(find_bags([data]))
         # the protocol's character only (the demo's bags also hold its unseen character)

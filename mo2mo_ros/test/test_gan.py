@@ -817,7 +817,7 @@ def bags_and_config(tmp_path, config, trials: int, seed: int):
     """tmp_path/bags/<skill>_<trial> of `trials` synthetic demonstrations per skill, and the
     config written to tmp_path/small.yaml (returned)."""
     import yaml
-    from mo2mo_ros.core.bag import write_motion
+    from mo2mo_ros.bags import write_motion
     experts, non_experts = demonstrations(n_expert=trials, n_non_expert=trials, expert_s=1.6, seed=seed)
     for motion in experts + non_experts:
         write_motion(tmp_path / 'bags' / f"{motion.labels['skill']}_{motion.labels['trial']}",
@@ -852,7 +852,7 @@ def test_evaluate_scores_each_character_against_its_own_experts(trained, demos):
 
 def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, config):
     import sys
-    # core.bag finds the RobotState definition through the ament index of this environment
+    # mo2mo_ros.bags finds the RobotState definition through the ament index of this environment
     monkeypatch.setenv('AMENT_PREFIX_PATH', __import__('os').environ.get('AMENT_PREFIX_PATH')
                        or sys.prefix)
     from mo2mo_ros.tools import evaluate, train as train_cli

@@ -87,7 +87,7 @@ import yaml
 from mo2mo_msgs.action import Replay
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
-from mo2mo_ros.core.bag import ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile, \
+from mo2mo_ros.bags import ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile, \
     write_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.paths import config_dir

@@ -191,7 +191,7 @@ def test_a_metric_is_one_registered_function():
 
 
 def test_command_line_reads_bags_by_label(tmp_path):
-    from mo2mo_ros.core.bag import write_motion
+    from mo2mo_ros.bags import write_motion
     for skill, profile, seed in (('expert', 'expert', 1), ('non-expert', 'non_expert', 101)):
         write_motion(tmp_path / 'bags' / f'{skill}_ei_1', recorded('ei', profile, seed)
                      .resampled(1000.0), custom_data={'skill': skill, 'task': 'ei', 'trial': 1})
@@ -204,7 +204,7 @@ def test_command_line_reads_bags_by_label(tmp_path):
 
 
 def test_command_line_without_bags_says_so_in_one_line(tmp_path, capsys):
-    """A folder with no bag in it (core.bag.find_bags, the one the train command uses too) and a
+    """A folder with no bag in it (bags.find_bags, the one the train command uses too) and a
     path that is neither: one line on stderr naming it, exit 1, no card written."""
     (tmp_path / 'empty').mkdir()
     for path, says in ((tmp_path / 'empty', 'no bag (folder with metadata.yaml) under'),

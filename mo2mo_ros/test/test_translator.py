@@ -24,8 +24,8 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, Paramet
 from rcl_interfaces.srv import SetParameters
 
 from mo2mo_msgs.srv import Translate
-from mo2mo_ros.core.bag import (ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile,
-                                read_labels, read_motion, write_motion)
+from mo2mo_ros.bags import (ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile,
+                            read_labels, read_motion, write_motion)
 from mo2mo_ros.core.gan.checkpoint import file_sha256
 from mo2mo_ros.core.gan.config import load_config
 from mo2mo_ros.core.gan.trainer import train

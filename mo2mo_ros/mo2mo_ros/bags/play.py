@@ -78,7 +78,7 @@ def play(messages: Callable[[], Iterable[tuple[str, bytes, int]]], publish, rate
 
 def bag_messages(bag, topics: Iterable[str] | None = None):
     """messages() for play: (topic, CDR bytes, log time [ns]) of the bag's messages in file
-    order (core.bag.reader: one chunk in memory at a time)."""
+    order (bags.reader: one chunk in memory at a time)."""
     wanted = None if topics is None else list(topics)
 
     def messages():

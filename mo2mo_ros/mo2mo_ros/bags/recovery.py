@@ -31,7 +31,7 @@ MCAP_MAGIC = b'\x89MCAP0\r\n'
 BACKUP_SUFFIX = '.orig'
 #: why a recovered bag is labelled cut short: its writer never closed it, so the recording did
 #: not end as a trial ends and its last, unflushed chunk is gone (train, evaluate and a resumed
-#: transfer or demo never take it for a whole trial: core/bag/completeness.py)
+#: transfer or demo never take it for a whole trial: bags/completeness.py)
 RECOVERED_WHY = 'recovered by bag recover: its writer never closed it, the last chunk was lost'
 _HEADER_OPCODE = 0x01
 _MAX_HEADER_LENGTH = 1 << 20   # [bytes] a Header record holds two short strings

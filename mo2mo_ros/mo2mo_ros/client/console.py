@@ -8,7 +8,7 @@ What the console starts it owns: Ctrl-C or SIGTERM (KeyboardInterrupt, under
 console(ros_signal_handlers=False)) during a goal cancels it and waits, bounded and saying so,
 for its end and for both robots at rest (stop_goal), then raises GoalInterrupted; a recording
 whose goal did not succeed is stopped through the recorder's ~/abandon, its bag labelled cut
-short (core.bag.cut_short_reason), so that a resumed run records that trial again.
+short (bags.cut_short_reason), so that a resumed run records that trial again.
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ from std_srvs.srv import SetBool, Trigger
 from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
-from mo2mo_ros.core.bag import bag_cut_short, bag_is_complete
+from mo2mo_ros.bags import bag_cut_short, bag_is_complete
 from mo2mo_ros.core.names import EXPERT, NON_EXPERT, ROLES, STATE, robot_topic
 from mo2mo_ros.core.progress import progress_bar
 

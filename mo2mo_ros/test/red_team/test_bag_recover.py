@@ -18,8 +18,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from mo2mo_ros.cli.main import main as mo2mo_main
-from mo2mo_ros.core.bag import (ROBOT_STATE_TYPE, BagWriter, decode_robot_state,
-                                encode_robot_state, qos_profile)
+from mo2mo_ros.bags import (ROBOT_STATE_TYPE, BagWriter, decode_robot_state,
+                            encode_robot_state, qos_profile)
 
 MO2MO = Path(sys.executable).parent / 'mo2mo'
 TOPICS = ('/motion/leader', '/motion/follower')

@@ -3,7 +3,7 @@
 Ctrl-C (SIGINT) or SIGTERM of `mo2mo write --record` / `mo2mo replay --record` cancels the goal
 and waits, bounded and saying so, for the robots to come to rest (the leader stops moving once
 the CLI has exited); the bag of a trial that did not end is labelled cut short (custom_data
-complete: "false", interrupted: <why>), which core.bag.bag_is_complete, the trial reader of a
+complete: "false", interrupted: <why>), which bags.bag_is_complete, the trial reader of a
 resumed transfer / demo (client.console.trials_to_record) and train / evaluate all honour: a
 resumed run records that trial again, training skips it saying why. The recorder labels a bag
 so when ~/abandon stops it or it shuts down under a recording that ~/start began.
@@ -24,8 +24,8 @@ from diagnostic_msgs.msg import KeyValue
 from mo2mo_msgs.msg import RobotState
 from mo2mo_msgs.srv import StartRecording, StopRecording
 from mo2mo_ros.client.console import Trial, trials_to_record
-from mo2mo_ros.core.bag import (COMPLETE_LABEL, INTERRUPTED_LABEL, bag_cut_short, bag_is_complete,
-                                cut_short_labels, cut_short_reason, read_labels, write_motion)
+from mo2mo_ros.bags import (COMPLETE_LABEL, INTERRUPTED_LABEL, bag_cut_short, bag_is_complete,
+                            cut_short_labels, cut_short_reason, read_labels, write_motion)
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.testing import wait_until
 from mo2mo_ros.testing.cli_graph import up_graph

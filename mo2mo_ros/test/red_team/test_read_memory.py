@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from mo2mo_ros.core.bag import (ROBOT_STATE_TYPE, BagWriter, decode_robot_state,
-                                encode_robot_state, qos_profile, read_motion, write_motion)
-from mo2mo_ros.core.bag.reader import READ_BYTES_PER_MESSAGE
+from mo2mo_ros.bags import (ROBOT_STATE_TYPE, BagWriter, decode_robot_state,
+                            encode_robot_state, qos_profile, read_motion, write_motion)
+from mo2mo_ros.bags.reader import READ_BYTES_PER_MESSAGE
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.replay import build_replay_plan
 
@@ -89,7 +89,7 @@ def test_a_replay_plan_stepped_to_its_end_keeps_sums_not_a_list_per_period():
 
 def with_rosbags(path: Path, topic: str = TOPIC):
     """(stamps, position, force) in file order, the stamps' first sample kept, sorted: what
-    read_motion must give (rosbags reads the messages, core.bag's codec decodes them)."""
+    read_motion must give (rosbags reads the messages, the bags room's codec decodes them)."""
     rows = {}
     with Reader(path) as reader:
         for connection, _t, raw in reader.messages():

@@ -8,7 +8,7 @@ not refused because the bag exists; `translate` without a model names the CLI's 
 
 Real parts: `mo2mo up`'s graph in its own processes on the test run's private DDS domain, the
 installed `mo2mo` console script in subprocesses, a goal of this test's own sent over DDS, MCAP
-bags written by core.bag and read back from disk."""
+bags written by mo2mo_ros.bags and read back from disk."""
 from __future__ import annotations
 
 
@@ -20,7 +20,7 @@ from rclpy.action import ActionClient
 
 from mo2mo_ros.cli.reasons import logger_name, reason_in
 from mo2mo_ros.cli.verbs.write import skill_name
-from mo2mo_ros.core.bag import write_motion
+from mo2mo_ros.bags import write_motion
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.robot_model import HOME
 from mo2mo_ros.testing import wait_until
