@@ -159,7 +159,7 @@ def recorded_like(plan, mass=PAIR_MASS_KG, paper_stiffness=1000.0, paper_damping
     the follower, and the recorded force is the hand's (pushing down: Fz < 0; it includes the
     push that accelerates the masses). Against a recorded demo of the same plan it tracks the
     position to ~1 mm and the force with correlation ~0.7; it is for benchmarking only."""
-    from mo2mo_ros.core.operator_model.hand import HandImpedance
+    from mo2mo_ros.operator.hand import HandImpedance
     hand = HandImpedance.from_profile(plan.profile)
     mass = np.asarray(mass, float)
     dt = 1.0 / plan.rate_hz
@@ -221,7 +221,7 @@ def protocol_motions(data: str, seed_offset: int = 0, character: str = 'ei'):
     """((train experts, train non-experts), (held-out experts, held-out non-experts)) of the
     paper protocol on synthetic data: 'ideal' or 'recorded-like' (see protocol_draws).
     seed_offset shifts every seed (another draw of the same protocol)."""
-    from mo2mo_ros.core.operator_model.planner import plan_writing
+    from mo2mo_ros.operator.planner import plan_writing
 
     def trial(profile, seed):
         plan = plan_writing(character, profile, seed=seed + seed_offset, origin=DEMO_ORIGIN,

@@ -11,7 +11,7 @@ from mo2mo_ros.core.gan.stroke_features import (ENDINGS, FEATURE_CHANNELS, featu
                                                 intended_ending, stroke_features)
 from mo2mo_ros.core.gan.trainer import train
 from mo2mo_ros.core.gan.translate import Translator
-from mo2mo_ros.core.operator_model.planner import plan_writing
+from mo2mo_ros.operator.planner import plan_writing
 from mo2mo_ros.evaluation import segment_strokes
 
 from synthetic_strokes import demonstrations

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from mo2mo_ros.core.names import AXES
-from mo2mo_ros.core.operator_model.planner import plan_writing, trial_task
-from mo2mo_ros.core.operator_model.profiles import load_profiles
+from mo2mo_ros.operator.planner import plan_writing, trial_task
+from mo2mo_ros.operator.profiles import load_profiles
 from mo2mo_ros.tools.scoring import (BASELINE, FLOOR, GENERATED, IDEAL_EXPERT,
                                      format_paired_report, gap_closed, gap_interval,
                                      summarise_paired)

@@ -1,4 +1,4 @@
-"""core/skill_card on real parts: planned trials (operator_model.plan_writing) as a leader records
+"""core/skill_card on real parts: planned trials (operator.plan_writing) as a leader records
 them (its force convention, the hand's push on the moving masses, the sensors' noise), with
 faults injected one at a time so that each metric is seen to count them, and one trial recorded
 through the real bilateral loop (MuJoCo leader and follower, the controller, the hand), no ROS."""
@@ -7,10 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from mo2mo_ros.characters import find_character
 from mo2mo_ros.core import skill_card as sc
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.operator_model.planner import plan_writing
-from mo2mo_ros.core.operator_model.profiles import find_character, load_profiles
+from mo2mo_ros.operator import load_profiles, plan_writing
 
 #: Moving mass the hand accelerates in z under bilateral control, leader + follower
 #: (config/bilateral_controller.yaml's nominal 0.3 kg each): its m a is the +-1.7 N force spike
@@ -238,7 +238,7 @@ def bilateral_recording(plan) -> Motion:
     following the plan; position as the leader's encoder reads it, force as the controller
     estimates it (RFOB)."""
     from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
-    from mo2mo_ros.core.operator_model.hand import HandImpedance
+    from mo2mo_ros.operator.hand import HandImpedance
     from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig
     config = ControllerConfig()
     leader = BrushRobot(False, sensors=SensorConfig(encoder_noise=ENCODER_NOISE_M,

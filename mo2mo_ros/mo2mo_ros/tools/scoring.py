@@ -156,8 +156,7 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
     for key in ('training_seeds', 'evaluation_seeds'):
         if set(data[key]) != {profile_key(s) for s in SKILLS}:
             raise ValueError(f'{path}: {key} needs {" and ".join(map(profile_key, SKILLS))} seed lists')
-    from ..core.kanjivg import elements
-    from ..core.operator_model.profiles import find_character
+    from ..characters import elements, find_character
     parts = {name: elements(find_character(name).glyph)
              for name in data['training_characters'] + data['held_out_characters']}
     for name in data['held_out_characters']:
