@@ -342,7 +342,7 @@ def node_command(executable: str) -> list[str]:
 
 
 def sim_args(role: str, period: float, with_operator: bool) -> list[str]:
-    from mo2mo_ros.core.robot_model import HOME
+    from mo2mo_ros.robots.robot_model import HOME
     args = ['-r', f'__ns:=/{role}', '--params-file', str(CONFIG / f'sim_{role}.yaml'),
             '-p', f'control_period:={period!r}', '-p', f'home:={list(HOME)}']
     if role == 'leader' and not with_operator:
@@ -517,8 +517,8 @@ def bench_work_alone(period: float, seconds: float):
     write, as robot_loop runs it (bilateral, no hand)."""
     from mo2mo_ros.core.control import BilateralController, ControllerConfig
     from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop, Outputs
-    from mo2mo_ros.core.robot import MujocoRobot
-    from mo2mo_ros.core.robot_model import HOME
+    from mo2mo_ros.robots.robot import MujocoRobot
+    from mo2mo_ros.robots.robot_model import HOME
     robots = {r: MujocoRobot(r, period, home=HOME) for r in ('leader', 'follower')}
     answers = {}
 
@@ -589,7 +589,7 @@ def bench_robot_loop(period: float, seconds: float, procs: Processes, sync_mode=
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
-    from mo2mo_ros.core.robot_model import HOME
+    from mo2mo_ros.robots.robot_model import HOME
     from mo2mo_ros.nodes.robot_loop import compose_loop
     ctx = Context()
     rclpy.init(context=ctx)

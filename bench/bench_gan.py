@@ -41,7 +41,7 @@ from mo2mo_ros.core.gan.dataset import Normaliser  # noqa: E402
 from mo2mo_ros.core.gan.model import Pix2Pix1d  # noqa: E402
 from mo2mo_ros.core.gan.trainer import resolve_device  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
-from mo2mo_ros.core.robot_model import HOME  # noqa: E402
+from mo2mo_ros.robots.robot_model import HOME  # noqa: E402
 from mo2mo_ros.core.motion import Motion  # noqa: E402
 from mo2mo_ros.core.names import AXES, AXIS_LABELS  # noqa: E402
 from mo2mo_ros.core.windowing import MinMax  # noqa: E402

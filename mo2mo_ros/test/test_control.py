@@ -5,7 +5,7 @@ import pytest
 
 from mo2mo_ros.core.control import BilateralController, ControllerConfig, GRAVITY
 from mo2mo_ros.core.replay import TrajectoryLimits
-from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
+from mo2mo_ros.robots.robot_model import BrushRobot, PaperContact
 
 HOME = [0.05, 0.05, 0.01]
 

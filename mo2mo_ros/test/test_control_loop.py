@@ -1,4 +1,4 @@
-"""The robot seam and the controller's loop logic without ROS: core/robot.py MujocoRobot (its input
+"""The robot seam and the controller's loop logic without ROS: robots/robot.py MujocoRobot (its input
 checks, sensors and clock) and core/control_loop.py ControlLoop (lockstep matching, re-announced
 and late states, period check, hold, watchdog, e-stop, mode requests), driven by plain calls as
 the composed loop drives them; and the two together closing the bilateral loop."""
@@ -7,8 +7,8 @@ import pytest
 
 from mo2mo_ros.core.control import BilateralController, ControllerConfig
 from mo2mo_ros.core.control_loop import BILATERAL, IDLE, ControlLoop, Outputs
-from mo2mo_ros.core.robot import CLAMPED, NOT_FINITE, MujocoRobot
-from mo2mo_ros.core.robot_model import HOME
+from mo2mo_ros.robots.robot import CLAMPED, NOT_FINITE, MujocoRobot
+from mo2mo_ros.robots.robot_model import HOME
 
 PERIOD = 1e-3
 PERIOD_NS = 1_000_000

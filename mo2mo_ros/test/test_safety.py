@@ -23,7 +23,7 @@ from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfi
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.replay import (TrajectoryLimits, acceleration, build_replay_plan,
                                    check_trajectory)
-from mo2mo_ros.core.robot_model import BrushRobot, PaperContact
+from mo2mo_ros.robots.robot_model import BrushRobot, PaperContact
 from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.nodes.bilateral_controller import MIN_EASE_IN, BilateralControllerNode
 from mo2mo_ros.nodes.motion_copy_system import COMPONENTS

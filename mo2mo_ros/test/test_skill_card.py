@@ -239,7 +239,7 @@ def bilateral_recording(plan) -> Motion:
     estimates it (RFOB)."""
     from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
     from mo2mo_ros.operator.hand import HandImpedance
-    from mo2mo_ros.core.robot_model import BrushRobot, PaperContact, SensorConfig
+    from mo2mo_ros.robots.robot_model import BrushRobot, PaperContact, SensorConfig
     config = ControllerConfig()
     leader = BrushRobot(False, sensors=SensorConfig(encoder_noise=ENCODER_NOISE_M,
                                                     force_noise=FORCE_NOISE_N, seed=1))

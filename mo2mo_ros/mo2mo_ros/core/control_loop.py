@@ -9,7 +9,7 @@ per period and on the steady clock. It is driven by calls and answers through an
     loop.tick(now)                        # every SAFETY_TICK s of steady clock: stall, hold, watchdog
 
 Units: stamps t [ns] of the robots' clock (sim time in lockstep), now [s] of a steady clock,
-positions [m], forces [N] (signs: core/robot.py). The rules (docs/robot_loop.md):
+positions [m], forces [N] (signs: robots/robot.py). The rules (docs/robot_loop.md):
 
 - lockstep: period k is answered once every robot in `robots` has sent its state stamped t_k;
   robots at different periods are answered alone (idle law) until they meet; a state stamped as

@@ -7,7 +7,7 @@ The same four nodes as motion_copy_system (leader and follower sim_robot, bilate
 operator, each with its parameters file, services, actions, parameters and diagnostics), composed
 in one process, but the control links are not topics: one thread runs, per control period,
 
-    read both robots (core/robot.py MujocoRobot.read)  ->  the operator's hand force (its
+    read both robots (robots/robot.py MujocoRobot.read)  ->  the operator's hand force (its
     hand_force(), ROS-free core)  ->  the controller's ControlLoop.receive (core/control_loop.py:
     the law, lockstep matching, hold, watchdog)  ->  write both robots (MujocoRobot.write)
 

@@ -22,7 +22,7 @@ from mo2mo_ros.cli.reasons import logger_name, reason_in
 from mo2mo_ros.cli.verbs.write import skill_name
 from mo2mo_ros.bags import write_motion
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.robot_model import HOME
+from mo2mo_ros.robots.robot_model import HOME
 from mo2mo_ros.testing import wait_until
 from mo2mo_ros.testing.cli_graph import up_graph
 
