@@ -11,7 +11,7 @@ train_window_step: 16        # d while cutting training windows (small d = more,
                              # 32 halves the training time, x ratio 0.57 -> 0.68 in cross-validation)
 translate_window_step: 32    # d while translating; the overlap n - d is cross-faded by Eq. (6)
 dtw_window_s: null           # Sakoe-Chiba band for pairing/alignment [s]; null = unconstrained
-                             # (same definition as evaluation: see mo2mo_ros/core/dtw.py)
+                             # (same definition as evaluation: see mo2mo_ros/evaluation/dtw.py)
 pairing: all                 # nearest: each non-expert trial is paired with the expert trial at the
                              # smallest x+y DTW distance (paper); all: with every expert trial, so
                              # G learns what the experts share, not one trial's quirks (2x windows)

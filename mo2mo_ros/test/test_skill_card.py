@@ -1,16 +1,21 @@
-"""core/skill_card on real parts: planned trials (operator.plan_writing) as a leader records
-them (its force convention, the hand's push on the moving masses, the sensors' noise), with
-faults injected one at a time so that each metric is seen to count them, and one trial recorded
-through the real bilateral loop (MuJoCo leader and follower, the controller, the hand), no ROS."""
+"""The skill card (mo2mo_ros.evaluation) on real parts: planned trials (operator.plan_writing)
+as a leader records them (its force convention, the hand's push on the moving masses, the
+sensors' noise), with faults injected one at a time so that each metric is seen to count them,
+and one trial recorded through the real bilateral loop (MuJoCo leader and follower, the
+controller, the hand), no ROS."""
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from mo2mo_ros.characters import find_character
-from mo2mo_ros.core import skill_card as sc
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.evaluation import (METRICS, analyse, format_card, metric, pressing_force,
+                                  skill_card, writing_metrics)
+from mo2mo_ros.evaluation.plot import plot_card
+from mo2mo_ros.evaluation.strokes import _runs
 from mo2mo_ros.operator import load_profiles, plan_writing
+from mo2mo_ros.tools.skill_card import main as skill_card_main
 
 #: Moving mass the hand accelerates in z under bilateral control, leader + follower
 #: (config/bilateral_controller.yaml's nominal 0.3 kg each): its m a is the +-1.7 N force spike
@@ -75,47 +80,47 @@ def endings_right(writing):
 def test_pressing_force_is_positive_in_either_convention():
     ideal = plan_writing('ei', 'expert', seed=1).as_ideal_motion()     # follower: Fz > 0
     leader = as_leader(ideal)                                          # leader: Fz < 0
-    assert sc.pressing_force(ideal).max() > 1.0
-    np.testing.assert_allclose(sc.pressing_force(leader), -leader.force[:, 2])
+    assert pressing_force(ideal).max() > 1.0
+    np.testing.assert_allclose(pressing_force(leader), -leader.force[:, 2])
     writing = ideal.force[:, 2] > 0.5
-    assert np.median(sc.pressing_force(leader)[writing]) > 0.5
+    assert np.median(pressing_force(leader)[writing]) > 0.5
 
 
 @pytest.mark.parametrize('seed', [1, 2, 3])
 def test_an_expert_as_recorded_writes_one_contact_per_stroke_and_every_ending(seed):
     motion = recorded(seed=seed)
     # the noise and the leader's inertial spikes are real: a plain threshold splits the strokes
-    raw = sc._runs(sc.pressing_force(motion) > 0.1)
+    raw = _runs(pressing_force(motion) > 0.1)
     assert len(raw) > 5
-    writing = sc.analyse(motion, 'ei')
+    writing = analyse(motion, 'ei')
     assert [len(s.contacts) for s in writing.strokes] == [1] * 5
     assert [s.ending for s in writing.strokes] == ['tome', 'hane', 'harai', 'harai', 'harai']
-    metrics = sc.writing_metrics(writing)
+    metrics = writing_metrics(writing)
     assert metrics['hesitations'] == [0.0] * 5
     assert metrics['blots'] == [0.0] * 5
 
 
 def test_the_non_experts_weak_endings_hesitations_and_tremor_show():
-    expert = [sc.analyse(recorded('ei', 'expert', s), 'ei') for s in (1, 2)]
-    non_expert = [sc.analyse(recorded('ei', 'non_expert', s), 'ei') for s in (101, 102)]
+    expert = [analyse(recorded('ei', 'expert', s), 'ei') for s in (1, 2)]
+    non_expert = [analyse(recorded('ei', 'non_expert', s), 'ei') for s in (101, 102)]
     for seed, w in zip((101, 102), non_expert):
         assert len(w.strokes) == 5
         # its tome is a stop (right); its harai and its stub of a hane stop too (wrong)
         assert [s.ending for s in w.strokes] == ['tome'] * 5
         planned = len(plan_writing('ei', 'non_expert', seed=seed).hesitations)
-        found = sum(sc.writing_metrics(w)['hesitations'])
+        found = sum(writing_metrics(w)['hesitations'])
         assert planned >= 2 and found >= planned - 1
-    tremor = {name: np.mean([sc.writing_metrics(w)['tremor_mm'] for w in ws])
+    tremor = {name: np.mean([writing_metrics(w)['tremor_mm'] for w in ws])
               for name, ws in (('expert', expert), ('non-expert', non_expert))}
     assert tremor['non-expert'] > 2 * tremor['expert']
 
 
 def test_an_injected_hesitation_is_counted_on_its_stroke():
-    clean = sc.writing_metrics(sc.analyse(recorded(), 'ei'))['hesitations']
-    halted = sc.writing_metrics(sc.analyse(recorded(stop_s=0.3, stop_stroke=2), 'ei'))
+    clean = writing_metrics(analyse(recorded(), 'ei'))['hesitations']
+    halted = writing_metrics(analyse(recorded(stop_s=0.3, stop_stroke=2), 'ei'))
     assert clean == [0.0] * 5
     assert halted['hesitations'] == [0.0, 0.0, 1.0, 0.0, 0.0]
-    short = sc.writing_metrics(sc.analyse(recorded(stop_s=0.08, stop_stroke=2), 'ei'))
+    short = writing_metrics(analyse(recorded(stop_s=0.08, stop_stroke=2), 'ei'))
     assert short['hesitations'] == [0.0] * 5       # a pause for a gather is no hesitation
 
 
@@ -126,68 +131,68 @@ def test_a_harai_cut_to_a_tome_and_a_missing_hane_are_recognised_wrong():
                                                      'harai': non_expert.endings['harai'],
                                                      'hane': non_expert.endings['hane']})
     plan = plan_writing('ei', blunt, seed=1)
-    writing = sc.analyse(as_leader(plan.as_ideal_motion()), 'ei')
+    writing = analyse(as_leader(plan.as_ideal_motion()), 'ei')
     assert [s.ending for s in writing.strokes] == ['tome'] * 5
     assert endings_right(writing) == [True, False, False, False, False]
-    assert sc.writing_metrics(writing)['ending_right'] == [1.0, 0.0, 0.0, 0.0, 0.0]
+    assert writing_metrics(writing)['ending_right'] == [1.0, 0.0, 0.0, 0.0, 0.0]
 
 
 def test_sensor_chatter_is_bridged_but_a_lift_mid_stroke_is_not():
-    chatter = sc.analyse(recorded(lift=(0.0, 0.02)), 'ei')     # force lost for 20 ms, tip down
+    chatter = analyse(recorded(lift=(0.0, 0.02)), 'ei')     # force lost for 20 ms, tip down
     assert [len(s.contacts) for s in chatter.strokes] == [1] * 5
-    lifted = sc.analyse(recorded(lift=(0.002, 0.15)), 'ei')    # 2 mm up for 150 ms
+    lifted = analyse(recorded(lift=(0.002, 0.15)), 'ei')    # 2 mm up for 150 ms
     assert [len(s.contacts) for s in lifted.strokes] == [1, 1, 2, 1, 1]
-    metrics = sc.writing_metrics(lifted)
+    metrics = writing_metrics(lifted)
     assert metrics['one_contact'] == [1.0, 1.0, 0.0, 1.0, 1.0]
     assert metrics['stroke_count_right'] == 100.0
     # lifted to hover height it is two strokes: the count is wrong, and the character's five
     # strokes are still found among the six by their start and end points
-    high = sc.analyse(recorded(lift=(0.008, 0.3)), 'ei')
+    high = analyse(recorded(lift=(0.008, 0.3)), 'ei')
     assert len(high.strokes) == 6
-    assert sc.writing_metrics(high)['stroke_count_right'] == 0.0
+    assert writing_metrics(high)['stroke_count_right'] == 0.0
     assert sorted(s.spec_index for s in high.strokes if s.spec_index is not None) == \
         [0, 1, 2, 3, 4]
 
 
 def test_a_pressure_spike_mid_stroke_is_a_blot():
-    clean = sc.writing_metrics(sc.analyse(recorded(), 'ei'))['blots']
-    spiked = sc.writing_metrics(sc.analyse(recorded(blot_n=1.0, blot_stroke=4), 'ei'))['blots']
+    clean = writing_metrics(analyse(recorded(), 'ei'))['blots']
+    spiked = writing_metrics(analyse(recorded(blot_n=1.0, blot_stroke=4), 'ei'))['blots']
     assert clean == [0.0] * 5
     assert spiked == [0.0, 0.0, 0.0, 0.0, 1.0]
     # the same spike at a corner is the corner's re-press, skill (stroke 3 turns at its middle)
-    cornered = sc.writing_metrics(sc.analyse(recorded(blot_n=1.0, blot_stroke=2), 'ei'))
+    cornered = writing_metrics(analyse(recorded(blot_n=1.0, blot_stroke=2), 'ei'))
     assert cornered['blots'] == [0.0] * 5
 
 
 def test_card_table_ratios_and_figure(tmp_path):
     motions = {'expert': [recorded('ei', 'expert', s) for s in (1, 2)],
                'non-expert': [recorded('ei', 'non_expert', s) for s in (101, 102)]}
-    card = sc.skill_card(motions, 'ei', reference_label='expert')
+    card = skill_card(motions, 'ei', reference_label='expert')
     expert, non_expert = card.labels['expert'], card.labels['non-expert']
     assert expert.summary['ending_right'] == 100.0 and non_expert.summary['ending_right'] == 20.0
     assert expert.summary['one_contact'] == 100.0
     assert expert.summary['pressure_r'] > 0.9 > non_expert.summary['pressure_r']
     assert non_expert.versus['duration_s'] > 1.15 and expert.versus['duration_s'] == 1.0
-    text = sc.format_card(card)
+    text = format_card(card)
     assert '| non-expert | 2 | 20 | 100 |' in text
     assert 'writing duration / expert' in text and 'blots / trial - expert' in text
-    png = sc.plot_card(card, tmp_path / 'card.png')
+    png = plot_card(card, tmp_path / 'card.png')
     assert png.stat().st_size > 10_000
     data = card.as_dict()
     assert data['labels']['non-expert']['per_stroke'][2]['endings']['tome'] == 2
 
 
 def test_a_metric_is_one_registered_function():
-    @sc.metric('test_strokes_found', 'strokes found', '', 'writing', 'mean')
+    @metric('test_strokes_found', 'strokes found', '', 'writing', 'mean')
     def _strokes_found(writing, context):
         """Strokes found in the trial."""
         return float(len(writing.strokes))
     try:
-        card = sc.skill_card({'expert': [recorded()]}, 'ei')
+        card = skill_card({'expert': [recorded()]}, 'ei')
         assert card.labels['expert'].summary['test_strokes_found'] == 5.0
-        assert 'strokes found' in sc.format_card(card)
+        assert 'strokes found' in format_card(card)
     finally:
-        del sc.METRICS['test_strokes_found']
+        del METRICS['test_strokes_found']
 
 
 def test_command_line_reads_bags_by_label(tmp_path):
@@ -196,8 +201,8 @@ def test_command_line_reads_bags_by_label(tmp_path):
         write_motion(tmp_path / 'bags' / f'{skill}_ei_1', recorded('ei', profile, seed)
                      .resampled(1000.0), custom_data={'skill': skill, 'task': 'ei', 'trial': 1})
     out = tmp_path / 'card'
-    assert sc.main([str(tmp_path / 'bags'), '--character', '永', '--reference-label', 'expert',
-                    '--out', str(out)]) == 0
+    assert skill_card_main([str(tmp_path / 'bags'), '--character', '永',
+                            '--reference-label', 'expert', '--out', str(out)]) == 0
     text = (out / 'skill_card.md').read_text()
     assert '| expert | 1 | 100 | 100 |' in text and '| non-expert | 1 | 20 |' in text
     assert (out / 'skill_card_ei.png').exists() and (out / 'skill_card.json').exists()
@@ -209,24 +214,19 @@ def test_command_line_without_bags_says_so_in_one_line(tmp_path, capsys):
     (tmp_path / 'empty').mkdir()
     for path, says in ((tmp_path / 'empty', 'no bag (folder with metadata.yaml) under'),
                        (tmp_path / 'missing', 'is neither a bag nor a folder of bags')):
-        assert sc.main([str(path), '--out', str(tmp_path / 'card')]) == 1
+        assert skill_card_main([str(path), '--out', str(tmp_path / 'card')]) == 1
         error = capsys.readouterr().err
         assert error.startswith('skill_card: ') and says in error and error.count('\n') == 1
     assert not (tmp_path / 'card').exists()
 
 
-def test_the_old_paths_are_the_evaluation_rooms_objects():
-    """core/skill_card and core/dtw moved to mo2mo_ros.evaluation (issue 32): the old paths, which
-    this file still imports, hand out the room's own objects (one METRICS registry, one main), so
-    an importer not yet moved sees no difference."""
-    from mo2mo_ros import evaluation
+def test_the_old_dtw_path_is_the_evaluation_rooms_module():
+    """core/dtw moved to mo2mo_ros.evaluation (issue 32); its old path, kept while
+    nodes/translator.py imports it, is the room's module itself, so that importer sees no
+    difference."""
     from mo2mo_ros.core import dtw as old_dtw
-    from mo2mo_ros.evaluation import dtw, metrics, plot
-    from mo2mo_ros.tools import skill_card as command_line
-    assert [name for name in evaluation.__all__
-            if getattr(sc, name) is not getattr(evaluation, name)] == []
-    assert sc.METRICS is metrics.METRICS and sc.plot_card is plot.plot_card
-    assert sc.main is command_line.main and old_dtw is dtw
+    from mo2mo_ros.evaluation import dtw
+    assert old_dtw is dtw
 
 
 # ----------------------------------------------------------------------------------------------
@@ -268,10 +268,10 @@ def bilateral_recording(plan) -> Motion:
 def test_an_expert_recorded_through_the_bilateral_loop():
     motion = bilateral_recording(plan_writing('ei', 'expert', seed=1, origin=(0.10, 0.10),
                                               rest=(0.145, 0.055, 0.02)))
-    assert len(sc._runs(sc.pressing_force(motion) > 0.1)) > 5    # what a threshold finds
-    writing = sc.analyse(motion, find_character('ei'))
+    assert len(_runs(pressing_force(motion) > 0.1)) > 5    # what a threshold finds
+    writing = analyse(motion, find_character('ei'))
     assert [len(s.contacts) for s in writing.strokes] == [1] * 5
     assert [s.ending for s in writing.strokes] == ['tome', 'hane', 'harai', 'harai', 'harai']
-    metrics = sc.writing_metrics(writing)
+    metrics = writing_metrics(writing)
     assert sum(metrics['hesitations']) == 0 and sum(metrics['blots']) == 0
     assert 5.0 < metrics['jerk_rms'] < 100.0

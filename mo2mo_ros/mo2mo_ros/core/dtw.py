@@ -1,5 +1,5 @@
-"""Moved to mo2mo_ros.evaluation.dtw (issue 32): this old path is the same module until its last
-importer moves."""
+"""Moved to mo2mo_ros.evaluation.dtw (issue 32): this old path is the same module, kept until its
+last importer (nodes/translator.py) moves."""
 import sys
 
 from mo2mo_ros.evaluation import dtw as _moved

@@ -315,7 +315,7 @@ def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list
 
 
 def _unseen_card(character: str, glyph: str, motions: dict, figures: Path) -> list[str]:
-    """The unseen character's skill card (core/skill_card, measured from the leader motions
+    """The unseen character's skill card (evaluation/, measured from the leader motions
     alone): its non-expert trial, the translation and the first counterpart as the reference;
     figures/skill_card_<character>.png, the figure a teacher reads."""
     from mo2mo_ros.evaluation import format_card, skill_card

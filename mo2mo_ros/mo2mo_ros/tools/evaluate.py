@@ -8,7 +8,7 @@ Each held-out non-expert trial is translated by the model and scored, with the n
 itself, against the held-out expert trial of its own character nearest to it (the pairing
 distance of training). Bags of several characters give a table per character and the mean over
 characters (`transfer` runs the whole held-out protocol).
-Distances follow mo2mo_ros.core.dtw.DEFINITION on motions resampled to the model's rate;
+Distances follow mo2mo_ros.evaluation.dtw.DEFINITION on motions resampled to the model's rate;
 ratios are candidate / non-expert, beside the paper's. Target of the project: every ratio of
 the generated motion <= 0.70.
 

@@ -13,9 +13,9 @@ import warnings
 import numpy as np
 import yaml
 
-from ..core import dtw
 from ..core.motion import Motion
 from ..core.names import AXES, AXIS_LABELS, NON_EXPERT, SKILLS, profile_key
+from ..evaluation import dtw
 from ..core.translation import MotionTranslator
 
 

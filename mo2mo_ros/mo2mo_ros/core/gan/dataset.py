@@ -2,7 +2,7 @@
 
 1. Every motion is resampled to config.sample_rate_hz (paper: 100 Hz).
 2. Each non-expert demonstration is paired with the expert demonstration at the smallest
-   pairing distance (per-axis DTW on x plus y, the definition of mo2mo_ros.core.dtw), or with
+   pairing distance (per-axis DTW on x plus y, the definition of mo2mo_ros.evaluation.dtw), or with
    every expert demonstration (config.pairing: all).
 3. The expert is aligned onto the non-expert's time axis along the joint DTW path of the
    brush-tip position (config.alignment_axes: x, y as the pairing, or x, y, z so that touchdown,
@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .. import dtw
+from ...evaluation import dtw
 from ..motion import Motion
 from ..names import AXES
 from ..windowing import MIN_SPAN, MinMax, cut_windows, gaussian_smoothed, window_anchors

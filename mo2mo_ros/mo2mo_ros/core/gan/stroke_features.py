@@ -1,7 +1,7 @@
 """Stroke-aware conditioning channels of the generator (config.stroke_features), computed from
 the input motion alone: never from the plan, never from the expert.
 
-'phase': contact (1 while the brush is on the paper, core.skill_card's noise-robust contact
+'phase': contact (1 while the brush is on the paper, evaluation.strokes' noise-robust contact
 segmentation) and the phase within the stroke (0 at its touchdown, rising linearly to 1 at its
 lift, 0 in the air). 'phase_ending': and three one-hot channels of the ending the stroke is meant
 to have (tome, hane, harai), recognised from the input stroke's geometry by intended_ending,
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..motion import Motion
-from ..skill_card import segment_strokes
+from ...evaluation.strokes import segment_strokes
 
 #: config.stroke_features' values and the channels each adds
 FEATURE_CHANNELS = {'none': 0, 'phase': 2, 'phase_ending': 5}
