@@ -1,4 +1,4 @@
-"""The package's import graph by room (issue 32, docs/architecture.md): no import circle between
+"""The package's import graph by room (issue 32, README.md's Layout): no import circle between
 rooms and no arrow from a domain room or core/ up to the adapters (nodes/, cli/, tools/, client/,
 testing/). Pure Python: the modules' own source read with ast, every import counted (a late
 import inside a function is still an arrow), nothing imported.

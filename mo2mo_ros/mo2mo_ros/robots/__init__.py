@@ -8,7 +8,7 @@
 - frames: the TF frames of the compiled model, named as the URDF's links.
 
 The seam: `from mo2mo_ros.robots import Robot, MujocoRobot`. A new robot driver is one module
-here implementing Robot (docs/architecture.md).
+here implementing Robot (docs/driver_contract.md; the rooms: README.md, Layout).
 """
 from mo2mo_ros.robots.frames import Frame, robot_frames
 from mo2mo_ros.robots.robot import (CLAMPED, NOT_FINITE, HardwareRobotTemplate, MujocoRobot, Robot,
