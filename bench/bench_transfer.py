@@ -39,9 +39,9 @@ from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: 
 from mo2mo_ros.core.gan.config import load_config, parse_overrides  # noqa: E402
 from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
-from mo2mo_ros.core.operator_model.planner import (plan_counterpart, plan_writing,  # noqa: E402
-                                                   trial_task)
-from mo2mo_ros.core.operator_model.profiles import find_character, load_profiles  # noqa: E402
+from mo2mo_ros.operator.planner import plan_counterpart, plan_writing, trial_task  # noqa: E402
+from mo2mo_ros.characters import find_character  # noqa: E402
+from mo2mo_ros.operator.profiles import load_profiles  # noqa: E402
 from mo2mo_ros.tools.scoring import EXPERT_HAND, IDEAL_EXPERT  # noqa: E402
 from mo2mo_ros.translators.expert_hand import ExpertHand  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
@@ -51,7 +51,7 @@ from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # n
 
 TUNING_SEEDS = {'expert': [7001, 7002], 'non_expert': [7101, 7102]}
 #: The non-expert's shape errors that are the same in every trial (config/operator_profiles.yaml),
-#: and those of its trial-to-trial variation that are skill (operator_model.TrialTask: how
+#: and those of its trial-to-trial variation that are skill (operator.TrialTask: how
 #: consistently a writer proportions and slants a character is skill)
 SYSTEMATIC_SHAPE = ('width_factor', 'height_factor', 'slant', 'harai_length_factor',
                     'hane_length_factor')
@@ -111,7 +111,7 @@ class ShapeOracle:
     def __init__(self, keys):
         task = [k for k in keys if k in TASK_SHAPE]
         if task:
-            raise ValueError(f'ShapeOracle keys {task} are task (operator_model.TrialTask: the '
+            raise ValueError(f'ShapeOracle keys {task} are task (operator.TrialTask: the '
                              "trial's scale and placement), not skill: leave them out of keys")
         profiles = load_profiles()
         non_expert, expert = profiles['non_expert'], profiles['expert']

@@ -20,7 +20,7 @@ import time
 import pytest
 
 from mo2mo_ros.cli.registry import discover, split_ros_args
-from mo2mo_ros.core.bag import read_labels
+from mo2mo_ros.bags import read_labels
 
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
 from test_transfer import SMALL_GAN

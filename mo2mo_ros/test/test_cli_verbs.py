@@ -51,7 +51,7 @@ def test_evaluate_says_a_splits_held_out_list_is_empty(tmp_path):
 # ----------------------------------------------------------------------------------------------
 
 def test_play_publishes_each_message_when_due_at_the_rate_and_the_clock_never_goes_back():
-    from mo2mo_ros.core.bag.play import play
+    from mo2mo_ros.bags.play import play
     wall = [100.0]
     published, clock = [], []
 
@@ -119,7 +119,7 @@ def test_params_list_and_describe_as_ros2_param_does(graph):
 
 
 def test_record_start_records_the_topics_or_regex_asked_and_joint_states_by_default(graph):
-    from mo2mo_ros.core.bag import topic_names
+    from mo2mo_ros.bags import topic_names
     out = graph
     default = mo2mo('params', 'get', '/recorder', 'topics').stdout
     for name, choice in (('only_two', ['--topics', '/clock', 'follower/joint_states']),
@@ -154,7 +154,7 @@ def test_bag_play_republishes_on_the_stamps_with_a_clock_and_loops_until_ctrl_c(
     from rosgraph_msgs.msg import Clock
 
     from mo2mo_msgs.msg import RobotState
-    from mo2mo_ros.core.bag import write_motion
+    from mo2mo_ros.bags import write_motion
     from mo2mo_ros.core.motion import Motion
     from mo2mo_ros.testing import wait_until
     n, start_ns = 200, 1_700_000_000 * 1_000_000_000   # sim time is near 0: told apart

@@ -220,15 +220,6 @@ def test_command_line_without_bags_says_so_in_one_line(tmp_path, capsys):
     assert not (tmp_path / 'card').exists()
 
 
-def test_the_old_dtw_path_is_the_evaluation_rooms_module():
-    """core/dtw moved to mo2mo_ros.evaluation (issue 32); its old path, kept while
-    nodes/translator.py imports it, is the room's module itself, so that importer sees no
-    difference."""
-    from mo2mo_ros.core import dtw as old_dtw
-    from mo2mo_ros.evaluation import dtw
-    assert old_dtw is dtw
-
-
 # ----------------------------------------------------------------------------------------------
 
 def bilateral_recording(plan) -> Motion:

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.operator_model.planner import plan_counterpart, plan_writing
+from mo2mo_ros.operator.planner import plan_counterpart, plan_writing
 from mo2mo_ros.bags import read_motion
 from mo2mo_ros.core.names import AXES, LEADER_MOTION
 from mo2mo_ros.tools.evaluate import BASELINE
@@ -241,7 +241,7 @@ def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
     text = ''.join(seen)
     assert code == 130 and 'interrupted' in text and 'graph stopped' in text, text
     from mo2mo_ros.client.console import Trial, trials_to_record
-    from mo2mo_ros.core.bag import bag_cut_short, bag_is_complete
+    from mo2mo_ros.bags import bag_cut_short, bag_is_complete
     assert not bag_is_complete(first) and bag_cut_short(first), text
     trial = Trial('expert', 1, 'ju', seed=1)
     assert trials_to_record([trial], out / 'bags', redo=False) == [trial]
@@ -253,7 +253,7 @@ def check_recorded_counterparts(bags, character, trial_bag, trial_seed):
     """Recorded through the graph, each counterpart is labelled as the counterpart of its trial
     and written where its plan puts it (the trial's placement and size): the follower's
     strokes lie along its plan's, not along an ordinary expert trial's of that seed."""
-    from mo2mo_ros.core.bag import read_labels, read_motion
+    from mo2mo_ros.bags import read_labels, read_motion
     operator = yaml.safe_load((ROOT / 'config' / 'operator.yaml').read_text())
     operator = next(iter(operator.values()))['ros__parameters']
     where = {k: operator[k] for k in ('origin', 'size', 'rest')}

@@ -92,7 +92,7 @@ class Trial:
 
 def counterparts(trial: Trial, seeds, skill: str = EXPERT) -> list[Trial]:
     """The counterparts of `trial` with these jitter seeds (numbered 1, 2, ...): `skill` writing
-    its task (operator_model.TrialTask)."""
+    its task (operator.TrialTask)."""
     return [Trial(skill, k, trial.character, seed=seed, counterpart_of=trial)
             for k, seed in enumerate(seeds, 1)]
 

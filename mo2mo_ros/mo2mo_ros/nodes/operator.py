@@ -10,7 +10,7 @@ strokes (config/characters.yaml) and a skill profile (config/operator_profiles.y
 Action ~/write (mo2mo_msgs/WriteCharacter): write one character with a skill and a trial seed,
 from the first period after the goal; a goal sent before any leader state waits for one up to
 peer_timeout. With task_skill set, the goal is a counterpart: the skill writing the task
-(placement, size: operator_model.plan.TrialTask) of the trial (character, task_skill, task_seed) as
+(placement, size: operator.plan.TrialTask) of the trial (character, task_skill, task_seed) as
 this node would plan it (same origin and size), with `seed` as its jitter seed.
 Between writings the hand holds the leader where the last writing left it (hold_between_trials)
 or lets go (zero force). While the controller's e-stop is latched (its ~/status, in this node's

@@ -15,7 +15,7 @@ pipe) is said to be what it is, and a checkpoint whose normaliser spans nothing 
 A request is bounded in time and memory by what is read, never by what metadata.yaml claims:
 a bag whose files on disk exceed `max_input_size` [MB] is refused before it is read; while it is
 read, a motion whose stamps span more than `max_duration` [s] or with more than `max_messages`
-messages on the topic is refused at that message (core.bag.read_motion streams and stops there).
+messages on the topic is refused at that message (bags.read_motion streams and stops there).
 Each limit has a hard ceiling in its descriptor (MAX_DURATION_CEILING, MAX_MESSAGES_CEILING,
 MAX_INPUT_SIZE_CEILING below): a live set beyond it is refused. The per-axis DTW summary
 (dtw_to_input) is computed as the evaluation tables are, on both motions resampled to the model's
@@ -53,9 +53,9 @@ import torch
 
 from mo2mo_msgs.msg import AxisSummary
 from mo2mo_msgs.srv import Translate
-from mo2mo_ros.core.bag import (METADATA_FILE, read_labels, read_metadata, read_motion,
-                                write_motion)
-from mo2mo_ros.core.dtw import axis_distance
+from mo2mo_ros.bags import (METADATA_FILE, read_labels, read_metadata, read_motion,
+                            write_motion)
+from mo2mo_ros.evaluation.dtw import axis_distance
 from mo2mo_ros.core.gan import networks
 from mo2mo_ros.core.gan.checkpoint import load_checkpoint, not_a_regular_file
 from mo2mo_ros.core.gan.translate import Translator

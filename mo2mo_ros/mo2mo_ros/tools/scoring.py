@@ -511,7 +511,7 @@ def format_paired_report(summary: dict) -> str:
     ceiling = summary.get('held_out_ceiling_share', {})
     lines = ['## Paired reference: every candidate against the counterpart', '',
              'The counterpart is the expert writing this very trial\'s task (its placement and '
-             'size, operator_model.TrialTask) with its own skill and jitter. r = d(candidate, '
+             'size, operator.TrialTask) with its own skill and jitter. r = d(candidate, '
              'counterpart) / d(non-expert, counterpart) per axis (ratio of the mean distances '
              'per character, then the mean over characters); the floor is the second '
              'counterpart (another jitter seed), ' + (

@@ -11,9 +11,9 @@ checks it on the characters of config/evaluation.yaml, which share no glyph with
 2. train a model on the training set (the `train` pipeline, config/gan.yaml; with C training
    characters 1/C of its epochs, see epochs_for), or use --model;
 3. score each evaluation non-expert trial against its *counterpart* (the paired reference: the
-   expert writing this very trial's task, operator_model.TrialTask, recorded through the graph
+   expert writing this very trial's task, operator.TrialTask, recorded through the graph
    with counterpart_seeds; the ratio r = d(candidate, counterpart) / d(non-expert,
-   counterpart) per axis, mo2mo_ros.core.dtw), with the floor = the second counterpart (another
+   counterpart) per axis, mo2mo_ros.evaluation.dtw), with the floor = the second counterpart (another
    jitter seed) scored the same way and the share of the gap closed (1 - r) / (1 - floor)
    (scoring.GAP_DEFINITION: the headline is the share of the mean gap; scoring.FLOOR_MEANING: a
    share of 1 is "as close as another expert trial", not the best, so more than 1 is reachable);
@@ -55,7 +55,7 @@ def transfer_trials(characters, seeds: dict, number_from: int = 1, counterpart_s
     trial followed by its counterparts."""
     from .characters import key
     from ..client.console import Trial, counterparts
-    from ..core.operator_model.profiles import find_character
+    from ..characters import find_character
     out = []
     for name in characters:
         character = key(find_character(name))
@@ -71,7 +71,7 @@ def transfer_trials(characters, seeds: dict, number_from: int = 1, counterpart_s
 def recorded_motions(bags: Path, trials) -> dict:
     """{character: {'expert': [...], 'non-expert': [...], 'counterparts': {non-expert bag:
     [its counterparts in order]}}} of the recorded trials (leader motions)."""
-    from ..core.bag import read_motion
+    from ..bags import read_motion
     found = {}
     for trial in trials:
         motion = read_motion(bags / trial.bag_name, LEADER_MOTION)
@@ -101,7 +101,7 @@ CARD_KEYS = ('ending_right', 'one_contact', 'hesitations', 'blots', 'pressure_r'
 
 
 def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, dict]:
-    """The skill card (core/skill_card) of each of `characters` that has counterparts: its
+    """The skill card (mo2mo_ros.evaluation) of each of `characters` that has counterparts: its
     non-expert trials, their translations by `model` and their first counterparts, scored against
     the counterpart, with a figure each (figures/skill_card_<character>.png); then the mean over
     those characters of each label's CARD_KEYS (and of the ratios to the counterpart). Markdown
@@ -140,7 +140,7 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
         k for k in mean[GENERATED] if k not in CARD_KEYS]
     head = [METRICS[k].title if k in METRICS else
             f'{METRICS[k.split(" / ")[0]].title} / counterpart' for k in columns]
-    lines = [f'Skill card, mean over {len(data) - 1} held-out characters (core/skill_card; '
+    lines = [f'Skill card, mean over {len(data) - 1} held-out characters (mo2mo_ros.evaluation; '
              'measured from the motions alone, the counterpart as reference):', '',
              '| label | ' + ' | '.join(head) + ' |', '|---' * (len(columns) + 1) + '|']
     for label, values in mean.items():
@@ -176,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from ..core.gan.config import load_config, parse_overrides
     from ..core.gan.translate import Translator
-    from ..core.operator_model.profiles import find_character
+    from ..characters import find_character
     from ..client.console import console, record_trials, trials_to_record
     from ..client.graph import Graph, log
     from ..client.watch import LoopStalled

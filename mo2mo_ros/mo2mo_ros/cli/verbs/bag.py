@@ -3,7 +3,7 @@ here; recover: tools/bag_recover (a bag whose recorder was killed; the files it 
 kept as <name>.orig, a file that is not MCAP or a bag with nothing to recover is refused);
 play: the bag's topics published again on their stamps (as `ros2 bag play`): --rate, --loop,
 --clock publishes /clock from them (rosgraph_msgs/Clock), --topics a subset; Ctrl-C stops it
-(exit 130). The timing is core/bag/play.py's; here the publishers."""
+(exit 130). The timing is bags/play.py's; here the publishers."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -58,7 +58,7 @@ def latched(topic_metadata: dict) -> bool:
 
 
 def play_bag(args) -> int:
-    """bag play: publishers of the bag's topics (and /clock), core.bag.play's timing."""
+    """bag play: publishers of the bag's topics (and /clock), bags.play's timing."""
     import time
 
     from rclpy.executors import SingleThreadedExecutor
@@ -66,8 +66,8 @@ def play_bag(args) -> int:
 
     from mo2mo_ros.cli.ros import message_class
     from mo2mo_ros.client.console import console
-    from mo2mo_ros.core.bag import BagError, read_metadata
-    from mo2mo_ros.core.bag.play import bag_messages, play
+    from mo2mo_ros.bags import BagError, read_metadata
+    from mo2mo_ros.bags.play import bag_messages, play
     if not (args.bag / 'metadata.yaml').is_file():
         raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
     try:
@@ -120,7 +120,7 @@ def play_bag(args) -> int:
 
 
 def run(args) -> int:
-    from mo2mo_ros.core.bag import BagError, read_labels, read_metadata, recover_bag
+    from mo2mo_ros.bags import BagError, read_labels, read_metadata, recover_bag
     if args.action == 'play':
         return play_bag(args)
     if args.action == 'recover':   # as tools/bag_recover does, its errors in the CLI's one line

@@ -46,8 +46,8 @@ def check_bag(bag: Path, topic: str) -> None:
     """CliError, saying why and what to give, unless bag is a readable rosbag2 folder holding
     topic (given: relative names are the graph's namespace's, so its tail is matched) or, with
     none given, a RobotState topic for the controller's trajectory_topic."""
-    from mo2mo_ros.core.bag import BagError, topic_names
-    from mo2mo_ros.core.bag.codec import ROBOT_STATE_TYPE
+    from mo2mo_ros.bags import BagError, topic_names
+    from mo2mo_ros.bags.codec import ROBOT_STATE_TYPE
     if not bag.exists():
         raise CliError(f'no bag {bag}: no such folder (give a rosbag2 folder, with its '
                        'metadata.yaml; mo2mo bag info BAG shows one)')

@@ -46,7 +46,7 @@ def character_key(name: str, characters_file: str = '') -> str:
     """The bag-name-safe key of a character ('永' -> 'ei') as the operator finds it (its
     characters_file, '' the package's, then KanjiVG); CliError saying why and what to look at
     where it knows none (find_character's KeyError; a KanjiVG entry it cannot plan)."""
-    from mo2mo_ros.core.operator_model.profiles import find_character, load_characters
+    from mo2mo_ros.characters import find_character, load_characters
     from mo2mo_ros.tools.characters import key
     try:
         characters = load_characters(characters_file or None)

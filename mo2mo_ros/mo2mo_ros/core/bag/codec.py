@@ -1,7 +1,0 @@
-"""Moved to mo2mo_ros.bags.codec (issue 32): this old path is the same module until its last
-importer moves."""
-import sys
-
-from mo2mo_ros.bags import codec as _moved
-
-sys.modules[__name__] = _moved
