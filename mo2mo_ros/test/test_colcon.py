@@ -177,7 +177,10 @@ def test_colcon_test_result_reports_a_failure_as_a_failure(workspace):
     count = int(re.search(r'(\d+) tests, 0 errors, 0 failures', passed.stdout).group(1))
     assert count > 0, passed.stdout
     probe = ws / 'src/mo2mo_ros/mo2mo_ros/test/test_colcon_probe.py'
-    probe.write_text('def test_passes():\n    assert 1 + 1 == 2\n\n\ndef test_fails():\n    assert 1 + 1 == 3\n')
+    # its kind marked in the module (test/kinds.py: a module of neither table fails the run)
+    probe.write_text('import pytest\n\npytestmark = pytest.mark.unit\n\n\n'
+                     'def test_passes():\n    assert 1 + 1 == 2\n\n\n'
+                     'def test_fails():\n    assert 1 + 1 == 3\n')
     try:
         result, text = colcon_test(ws, env, '--return-code-on-test-failure', '--pytest-args', real,
                                    probe.relative_to(probe.parents[1]).as_posix())
