@@ -152,23 +152,24 @@ def _segment_skill(expert: Motion, seg: Segment, key: np.ndarray) -> SegmentSkil
                         fz=_template(expert.force[a:b, 2])[:, 0], key=key)
 
 
+def _regressors(xy: np.ndarray, fz: np.ndarray, dt: float, sigma: float) -> np.ndarray:
+    """(n, 2, 4) per sample and lateral axis the terms of F = m a + c v + mu |Fz| v_hat + b:
+    [a, v, |Fz| v_hat, 1], velocity and acceleration from the position smoothed by sigma
+    samples."""
+    v = np.gradient(_smooth(xy, sigma), dt, axis=0)
+    acc = np.gradient(v, dt, axis=0)
+    v_hat = v / np.maximum(np.linalg.norm(v, axis=1), 1e-3)[:, None]
+    return np.stack([acc, v, np.abs(fz)[:, None] * v_hat, np.ones_like(v)], axis=-1)
+
+
 def _fit_dynamics(motions: list[Motion], sigma: float) -> np.ndarray:
-    """(2, 4) per lateral axis [m, c, mu, b]: F = m a + c v + mu |Fz| v_hat + b, least squares
-    over every sample of `motions` (velocity and acceleration from the smoothed position)."""
-    rows, targets = [[], []], [[], []]
-    for m in motions:
-        dt = float(np.median(np.diff(m.t)))
-        p = _smooth(m.position[:, :2], sigma)
-        v = np.gradient(p, dt, axis=0)
-        acc = np.gradient(v, dt, axis=0)
-        speed = np.maximum(np.linalg.norm(v, axis=1), 1e-3)
-        for k in range(2):
-            rows[k].append(np.column_stack([acc[:, k], v[:, k],
-                                            np.abs(m.force[:, 2]) * v[:, k] / speed,
-                                            np.ones(len(m))]))
-            targets[k].append(m.force[:, k])
-    return np.array([np.linalg.lstsq(np.concatenate(rows[k]), np.concatenate(targets[k]),
-                                     rcond=None)[0] for k in range(2)])
+    """(2, 4) per lateral axis [m, c, mu, b] (_regressors' terms), least squares over every
+    sample of `motions`."""
+    terms = [_regressors(m.position[:, :2], m.force[:, 2], float(np.median(np.diff(m.t))), sigma)
+             for m in motions]
+    rows, targets = np.concatenate(terms), np.concatenate([m.force[:, :2] for m in motions])
+    return np.array([np.linalg.lstsq(rows[:, k], targets[:, k], rcond=None)[0]
+                     for k in range(2)])
 
 
 def _fit_shape_map(pairs: list[tuple[Motion, Motion]], paper_z_m: float) -> np.ndarray:
@@ -405,16 +406,9 @@ class ExpertHand:
         return w * smooth + (1 - w) * even
 
     def _lateral_force(self, position: np.ndarray, fz: np.ndarray) -> np.ndarray:
-        dt = 1.0 / self.rate_hz
-        p = _smooth(position[:, :2], self.force_smoothing_s * self.rate_hz)
-        v = np.gradient(p, dt, axis=0)
-        acc = np.gradient(v, dt, axis=0)
-        speed = np.maximum(np.linalg.norm(v, axis=1), 1e-3)
-        out = np.empty((len(position), 2))
-        for k in range(2):
-            m_, c, mu, b = self.dynamics[k]
-            out[:, k] = m_ * acc[:, k] + c * v[:, k] + mu * np.abs(fz) * v[:, k] / speed + b
-        return out
+        terms = _regressors(position[:, :2], fz, 1.0 / self.rate_hz,
+                            self.force_smoothing_s * self.rate_hz)
+        return (terms * self.dynamics).sum(-1)
 
     # ------------------------------------------------------------------------------------------
     def save(self, path) -> Path:
