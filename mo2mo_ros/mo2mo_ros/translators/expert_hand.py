@@ -49,11 +49,13 @@ class Segment:
     contact: bool
 
 
-def segments(motion: Motion, paper_z_m: float = 0.0, merge_gap_s: float = 0.05,
+def segments(motion: Motion, paper_z_m: float = 0.0, merge_gap_s: float = 0.15,
              min_stroke_s: float = 0.03) -> list[Segment]:
     """The trial's strokes (z below the paper plane; gaps shorter than merge_gap_s bridged,
     specks shorter than min_stroke_s dropped) and the air moves around them, covering every
-    sample in order: [air, stroke, air, ..., stroke, air]."""
+    sample in order: [air, stroke, air, ..., stroke, air]. A non-expert's brief lift inside a
+    stroke (40-60 ms in graph bags) is no air move (those last 0.5 s or more): were it one, the
+    trial would have more segments than the expert's and pair with none."""
     t, below = motion.t, motion.position[:, 2] < paper_z_m
     edges = np.diff(np.concatenate([[0], below.astype(np.int8), [0]]))
     runs = list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
