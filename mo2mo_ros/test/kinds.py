@@ -53,6 +53,7 @@ MODULES = {
     'test_gan.py': UNIT,
     'test_gan_stroke_features.py': UNIT,
     'test_goal_resend.py': GRAPH,
+    'test_headless.py': UNIT,
     'test_graph_processes.py': GRAPH,
     'test_harness.py': GRAPH,
     'test_import_rooms.py': REPO,
@@ -77,6 +78,7 @@ MODULES = {
     'test_tf.py': GRAPH,
     'test_transfer.py': UNIT,
     'test_translator.py': GRAPH,
+    'test_translators.py': UNIT,
     'test_two_pairs.py': GRAPH,
     'test_windowing.py': UNIT,
     'red_team/test_bag_recover.py': UNIT,
@@ -96,6 +98,8 @@ TESTS = {
     # a subprocess in a ROS-free module: a writer under a file-size limit, the CLI, training
     'test_bag_io.py::test_a_write_that_fails_part_way_leaves_nothing_it_made': GRAPH,
     'test_gan.py::test_train_into_a_log_writes_a_line_per_epoch_and_no_bar': GRAPH,
+    'test_translators.py::test_train_fits_an_expert_hand_from_bags_without_torch': GRAPH,
+    'test_headless.py::test_a_trial_headless_matches_the_graph_on_the_written_span': GRAPH,
     'test_transfer.py::test_transfer_command_reduced_end_to_end': GRAPH,
     'test_transfer.py::test_transfer_interrupted_stops_its_graph_and_resumes_without_one': GRAPH,
     'test_live_view.py::test_the_executable_serves_a_client_stops_on_sigint_and_refuses_bad_parameters':

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.translation import MotionTranslator
+from mo2mo_ros.translators import MotionTranslator
 from mo2mo_ros.evaluation import dtw
 from mo2mo_ros.operator.planner import plan_counterpart, plan_writing
 from mo2mo_ros.translators.expert_hand import FORMAT, ExpertHand, segments

@@ -83,7 +83,7 @@ def test_residual_generator_starts_as_the_identity(config):
 
 def test_generators_by_name_behind_one_translator_interface(tmp_path, config, demos):
     from mo2mo_ros.core.gan.config import GENERATOR_NAMES
-    from mo2mo_ros.core.translation import MotionTranslator
+    from mo2mo_ros.translators import MotionTranslator
     from mo2mo_ros.tools.transfer import NearestExpertCopy
     assert set(networks.GENERATORS) == set(GENERATOR_NAMES)
     x = 0.1 + 0.8 * torch.rand(2, 6, 70)

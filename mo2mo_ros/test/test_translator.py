@@ -33,9 +33,13 @@ from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.nodes.translator import (MAX_DURATION_CEILING, MAX_INPUT_SIZE_CEILING,
                                         MAX_MESSAGES_CEILING, TranslatorNode)
 from mo2mo_ros.testing import wait_until
+from mo2mo_ros.translators import TRANSLATORS, TranslatorKind, register_translator
+from mo2mo_ros.translators.expert_hand import ExpertHand
 
 from synthetic_strokes import demonstrations
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
+from test_expert_hand import RATE, trials
+from test_translators import MAGIC, load_mirror
 
 torch.set_num_threads(1)
 SMALL = dict(window=64, train_window_step=16, translate_window_step=16, ngf=8, ndf=8,
@@ -183,6 +187,51 @@ def test_a_translator_in_a_namespace_translates_its_pairs_topic(ros, workspace, 
     root_pair = Translate.Request(input_bag=str(workspace['bags'] / 'novice'), output_bag='root')
     answer = ros.call(client, root_pair, timeout=60)
     assert not answer.success and "no topic '/pair2/motion/leader'" in answer.message, answer.message
+
+
+
+def test_every_kind_of_translator_file_is_served_the_same_way(translator, workspace,
+                                                               typestore):  # noqa: F811
+    """The node loads a model by what its file is (translators.load_translator): the expert
+    hand's JSON and a kind registered in this process are served as the GAN checkpoint is."""
+    root = workspace['root']
+    hand = ExpertHand.fit(trials('ju', 'expert', (1, 2)), trials('ju', 'non_expert', (21, 22)),
+                          RATE).save(root / 'served_expert_hand.json')
+    non_expert = trials('ju', 'non_expert', (23,))[0]
+    write_motion(workspace['bags'] / 'ju_23', non_expert,
+                 custom_data={'skill': 'non-expert', 'task': 'ju'})
+    answer = translator(input_bag=str(workspace['bags'] / 'ju_23'), output_bag='by_hand',
+                        model=str(hand))
+    assert answer.success, answer.message
+    counts, _ = read_with_rosbags(typestore, workspace['out'] / 'by_hand')   # independent reader
+    assert counts == {'/motion/leader': answer.num_samples}
+    out, labels = read_motion(answer.output_bag), read_labels(answer.output_bag)
+    assert labels['translator'] == 'expert_hand' and labels['model_sha256'] == file_sha256(hand)
+    assert labels['skill'] == 'generated' and labels['task'] == 'ju' and out.is_finite()
+    assert all(np.isfinite(s.dtw_to_input) for s in answer.summary)
+    # on the expert's timeline: not the input's length (the non-expert is slower)
+    assert abs(out.duration - non_expert.duration) > 0.1, (out.duration, non_expert.duration)
+
+    register_translator(TranslatorKind('mirror', 'a test file', lambda head: head.startswith(MAGIC),
+                                       load_mirror))
+    try:
+        mirror = root / 'served.mirror'
+        mirror.write_bytes(MAGIC + b'1.0')
+        answer = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag='mirrored',
+                            model=str(mirror))
+        assert answer.success, answer.message
+        assert read_labels(answer.output_bag)['translator'] == 'mirror'
+        moved = read_motion(answer.output_bag).position[:, 0]
+        source = workspace['non_expert'].position[:, 0]
+        np.testing.assert_allclose(moved - source[0], source[0] - source, atol=1e-9)
+    finally:
+        TRANSLATORS.pop('mirror', None)
+    unknown = root / 'notes.txt'
+    unknown.write_text('hello')
+    answer = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag='unknown',
+                        model=str(unknown))
+    assert not answer.success and 'no translator file' in answer.message and \
+        'expert_hand' in answer.message, answer.message
 
 
 @pytest.mark.parametrize('fields, complaint', [

@@ -1,7 +1,9 @@
 """Where the package's files are found: the one home of the config/ folder lookup. ROS-free."""
 from __future__ import annotations
 
+import hashlib
 import os
+import stat
 import sys
 from pathlib import Path
 
@@ -41,3 +43,27 @@ def urdf_path() -> Path:
     except Exception:  # noqa: BLE001 - no ament index: the source tree's
         pass
     return Path(__file__).resolve().parents[2] / 'urdf' / 'brush_robot.urdf'
+
+
+def not_a_regular_file(path) -> str | None:
+    """What path is when it exists but is not a regular file ('a folder', 'a character device'
+    ...), else None. Checked before opening: /dev/zero reads forever, a named pipe blocks."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    for test, kind in ((stat.S_ISREG, None), (stat.S_ISDIR, 'a folder'),
+                       (stat.S_ISCHR, 'a character device'), (stat.S_ISBLK, 'a block device'),
+                       (stat.S_ISFIFO, 'a named pipe'), (stat.S_ISSOCK, 'a socket')):
+        if test(mode):
+            return kind
+    return 'not a regular file'
+
+
+def file_sha256(path) -> str:
+    """SHA-256 of a file (a model: recorded by the translator beside its outputs)."""
+    digest = hashlib.sha256()
+    with open(path, 'rb') as stream:
+        for block in iter(lambda: stream.read(1 << 20), b''):
+            digest.update(block)
+    return digest.hexdigest()

@@ -1,4 +1,8 @@
-"""translator: the GAN motion translation service.
+"""translator: the motion translation service.
+
+It serves any translator file the package knows (translators.load_translator: a GAN checkpoint
+from `mo2mo train`, an expert hand's JSON from `mo2mo train --translator expert_hand` or
+`transfer`), recognised from the file itself.
 
 Service ~/translate (mo2mo_msgs/Translate): a recorded non-expert bag in, a bag out holding the
 translated leader trajectory on the same topic and message type (mo2mo_msgs/RobotState on
@@ -11,6 +15,7 @@ confined to output_dir: a path that escapes it, a name with a control character 
 a path inside an existing bag's folder are refused, and a failed request leaves no output behind,
 so that it can be retried under the same name. A model that is not a regular file (/dev/zero, a
 pipe) is said to be what it is, and a checkpoint whose normaliser spans nothing is refused.
+torch is imported only when a GAN checkpoint is loaded.
 
 A request is bounded in time and memory by what is read, never by what metadata.yaml claims:
 a bag whose files on disk exceed `max_input_size` [MB] is refused before it is read; while it is
@@ -18,10 +23,11 @@ read, a motion whose stamps span more than `max_duration` [s] or with more than 
 messages on the topic is refused at that message (bags.read_motion streams and stops there).
 Each limit has a hard ceiling in its descriptor (MAX_DURATION_CEILING, MAX_MESSAGES_CEILING,
 MAX_INPUT_SIZE_CEILING below): a live set beyond it is refused. The per-axis DTW summary
-(dtw_to_input) is computed as the evaluation tables are, on both motions resampled to the model's
-rate, within a Sakoe-Chiba band of one model window (the translation keeps the input's time
-stamps, so it never warps further): O(N * window) instead of O(N^2), seconds for a 10-minute
-recording.
+(dtw_to_input) is computed as the evaluation tables are, on both motions resampled to the
+translator's rate, within a Sakoe-Chiba band about the diagonals (Loaded.band: one GAN window,
+whose translation keeps the input's time stamps and never warps further; a second of the expert
+hand's, which writes on the expert's timeline): O(N * band) instead of O(N^2), seconds for a
+10-minute recording.
 
 One translation at a time, in a worker thread: the service callback is a coroutine that awaits
 it, so the node's executor goes on answering meanwhile (parameter services, and a second
@@ -49,25 +55,19 @@ import unicodedata
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-import torch
 
 from mo2mo_msgs.msg import AxisSummary
 from mo2mo_msgs.srv import Translate
 from mo2mo_ros.bags import (METADATA_FILE, read_labels, read_metadata, read_motion,
                             write_motion)
 from mo2mo_ros.evaluation.dtw import axis_distance
-from mo2mo_ros.core.gan import networks
-from mo2mo_ros.core.gan.checkpoint import load_checkpoint, not_a_regular_file
-from mo2mo_ros.core.gan.translate import Translator
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import AXES, LEADER, motion_topic
+from mo2mo_ros.core.paths import not_a_regular_file
+from mo2mo_ros.translators import Loaded, load_translator
 from mo2mo_ros.nodes.common import run_node, wait_for_condition
 from mo2mo_ros.nodes.params import TOPIC_NAME, Param, bag_topic, declare_parameters
 
-#: Most samples at the model's rate one request may translate (a checkpoint asking for 1 MHz).
-MAX_MODEL_SAMPLES = 2_000_000
-#: Most values in the generator's input windows of one request (800 MB as float64).
-MAX_WINDOW_VALUES = 100_000_000
 #: [s] ceiling of max_duration: 30 minutes, three times the longest lesson the tests translate
 #: (10 minutes at 1 kHz: ~15 s and ~0.4 GB here); a 1-hour bag took 328 s and 2.7 GB.
 MAX_DURATION_CEILING = 1800.0
@@ -127,24 +127,6 @@ def input_size_mb(bag_path) -> float:
     return total / 1e6
 
 
-def check_generator_fits(path) -> None:
-    """Refuse a checkpoint whose config asks for another generator than its weights hold (ngf =
-    1e6 beside the weights of ngf = 8) before allocating it: the network is first built on the
-    meta device, which allocates nothing, and its shapes compared with the file's."""
-    checkpoint = load_checkpoint(path)  # FileNotFoundError / ValueError say what is wrong
-    with torch.device('meta'):
-        wanted = {k: tuple(v.shape) for k, v in networks.define_G(checkpoint.config)
-                  .state_dict().items()}
-    held = {k: tuple(v.shape) for k, v in checkpoint.generator_state.items()}
-    if wanted != held:
-        def size(shapes):
-            return sum(math.prod(shape) for shape in shapes.values())
-        raise ValueError(f'its config (ngf {checkpoint.config.ngf}, unet_levels '
-                         f'{checkpoint.config.unet_levels}) asks for a generator of '
-                         f'{size(wanted):,} values; its weights hold {size(held):,} that do not '
-                         'fit it (refused before allocating)')
-
-
 def axis_summaries(before: Motion, after: Motion, rate_hz: float,
                    band: int) -> list[AxisSummary]:
     """Per-axis ranges (as recorded) and DTW distances at `rate_hz` within a `band`-sample
@@ -165,6 +147,7 @@ def _device_check(device: str) -> str | None:
     """A CUDA device must be there: a translator whose every request would fail is a broken node."""
     if not device.startswith('cuda'):
         return None
+    import torch  # only a CUDA device asks for it
     if not torch.cuda.is_available():
         return 'CUDA is not available on this machine (use cpu)'
     index = int(device.partition(':')[2] or 0)
@@ -175,14 +158,15 @@ def _device_check(device: str) -> str | None:
 
 def parameters() -> list[Param]:
     return [
-        Param('model', '', "safetensors checkpoint from `train`, loaded at start; '' = requests "
-              'name one'),
+        Param('model', '', "translator file loaded at start: a GAN checkpoint (safetensors, "
+              "`mo2mo train`) or an expert hand (JSON, `mo2mo train --translator expert_hand`); "
+              "'' = requests name one"),
         Param('output_dir', os.environ.get('MO2MO_OUTPUT_DIR', 'output') + '/translations',
               'translated bags are confined to this folder (MO2MO_OUTPUT_DIR sets the default)',
               live=True),
         Param('topic', motion_topic(LEADER), "leader trajectory topic read and written; "
               "relative: in the translator's namespace", pattern=TOPIC_NAME, live=True),
-        Param('device', 'cpu', 'torch device of the model', pattern=r'cpu|cuda(:[0-9]+)?',
+        Param('device', 'cpu', 'torch device of a GAN model', pattern=r'cpu|cuda(:[0-9]+)?',
               allowed_note='cpu, cuda or cuda:<index>', check=_device_check),
         Param('max_duration', 600.0, 'a recording whose stamps span longer is refused as it is '
               "read (judged on the stamps read, not metadata.yaml's claim); hard ceiling "
@@ -199,7 +183,8 @@ def parameters() -> list[Param]:
               f'ceiling {MAX_INPUT_SIZE_CEILING:g} MB', 'MB', low=0.0, low_open=True,
               high=MAX_INPUT_SIZE_CEILING, live=True,
               allowed_note='a 10-minute recording of every topic at 1 kHz is ~0.5 GB'),
-        Param('threads', 1, 'torch CPU threads (2 ran 7-9x slower on a busy 2-core machine)',
+        Param('threads', 1, "a GAN's torch CPU threads (2 ran 7-9x slower on a busy 2-core "
+              'machine)',
               'threads', low=1),
     ]
 
@@ -227,15 +212,15 @@ class TranslatorNode(Node):
         self.working_on = ('', 0.0)  # (input bag, time.monotonic() at its start)
         self.closing = threading.Event()
         self.writing = threading.Event()  # the worker is writing the output bag
-        torch.set_num_threads(values['threads'])  # more only pays on an idle machine (train --threads)
+        self.threads = values['threads']
         self.output_dir = Path(values['output_dir']).expanduser().resolve()
-        self.models: dict[str, Translator] = {}
+        self.models: dict[str, Loaded] = {}
         self.default_model = None
         if model:
             # A model named at start must load: a translator without its model is a broken node.
             self.default_model = self.load_model(model)
-            self.get_logger().info(f'model {model} (sha256 {self.default_model.sha256[:12]}), '
-                                   f'window {self.default_model.config.window} samples')
+            self.get_logger().info(f'model {model}: {self.default_model.kind} (sha256 '
+                                   f'{self.default_model.sha256[:12]})')
         else:
             self.get_logger().warning('no model parameter: every request must name a model')
         # reentrant: while a request awaits its worker, the default (mutually exclusive) group
@@ -245,20 +230,19 @@ class TranslatorNode(Node):
                             callback_group=ReentrantCallbackGroup())
         self.get_logger().info(f'translator ready; outputs under {self.output_dir}')
 
-    def load_model(self, path: str) -> Translator:
+    def load_model(self, path: str) -> Loaded:
         given = Path(path).expanduser()
         key = str(given.resolve())
         if key not in self.models:
             if given.is_dir():
-                raise TranslationRequestError(f'model {path!r} is a folder, not a checkpoint file')
+                raise TranslationRequestError(f'model {path!r} is a folder, not a translator file')
             kind = not_a_regular_file(given)  # /dev/zero reads forever, a pipe blocks an open
             if kind is not None:
-                raise TranslationRequestError(f'model {path!r} is {kind}, not a checkpoint file')
+                raise TranslationRequestError(f'model {path!r} is {kind}, not a translator file')
             if not given.exists():
                 raise TranslationRequestError(f'model {path!r} does not exist')
             try:
-                check_generator_fits(key)
-                self.models[key] = Translator.load(key, device=self.device)
+                self.models[key] = load_translator(key, device=self.device, threads=self.threads)
             except FileNotFoundError:
                 raise TranslationRequestError(f'model {path!r} does not exist') from None
             except (ValueError, RuntimeError, MemoryError) as error:  # torch: no such device
@@ -360,32 +344,22 @@ class TranslatorNode(Node):
         if not motion.is_finite():
             raise TranslationRequestError(f'{request.input_bag} holds NaN or inf samples on {topic}')
         if motion.duration < model.min_duration_s:
-            raise TranslationRequestError(
-                f'motion of {motion.duration:.2f} s is shorter than one model window '
-                f'({model.min_duration_s:.2f} s)')
-        rate = model.config.sample_rate_hz
-        if motion.duration * rate > MAX_MODEL_SAMPLES:
-            raise TranslationRequestError(
-                f'motion of {motion.duration:.1f} s at the model rate of {rate:g} Hz is more than '
-                f'{MAX_MODEL_SAMPLES:,} samples')
-        window, step = model.config.window, model.config.translate_window_step
-        windows = max(1, (int(motion.duration * rate) - window) // step + 2)
-        if windows * window * len(AXES) > MAX_WINDOW_VALUES:
-            raise TranslationRequestError(
-                f'motion of {motion.duration:.1f} s would be cut into {windows:,} windows of '
-                f'{window} samples (model translate_window_step {step}): more than '
-                f'{MAX_WINDOW_VALUES:,} values')
+            least = 'one model window' if model.kind == 'gan' else f'the {model.kind} takes'
+            raise TranslationRequestError(f'motion of {motion.duration:.2f} s is shorter than '
+                                          f'{least} ({model.min_duration_s:.2f} s)')
+        model.check(motion)   # ValueError: more work than a request may take
         translated = model.translate(motion)
         self.check_open()
         if not translated.is_finite():
             raise TranslationRequestError(f'model {model.path.name} produced NaN or inf samples '
                                           f'from {request.input_bag}: nothing written')
-        summary = axis_summaries(motion, translated, rate, model.config.window)
+        summary = axis_summaries(motion, translated, model.rate_hz, model.band)
         custom = {'skill': 'generated',
                   'task': str(source_labels.get('task', '')),
                   'source_bag': str(Path(request.input_bag).resolve()),
                   'source_skill': str(source_labels.get('skill', '')),
                   'model': str(model.path),
+                  'translator': model.kind,
                   'model_sha256': model.sha256}
         self.writing.set()
         try:

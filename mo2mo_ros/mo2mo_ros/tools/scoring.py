@@ -16,7 +16,7 @@ import yaml
 from ..core.motion import Motion
 from ..core.names import AXES, AXIS_LABELS, NON_EXPERT, SKILLS, profile_key
 from ..evaluation import dtw
-from ..core.translation import MotionTranslator
+from ..translators import MotionTranslator
 
 
 #: The candidate row of a translation in Table II, the card and the summaries.
@@ -190,7 +190,7 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
 
 
 class NearestExpertCopy:
-    """A MotionTranslator (core/translation), the no-model reference: 'translates' a motion
+    """A MotionTranslator (translators/), the no-model reference: 'translates' a motion
     into the training expert nearest to it (the pairing distance of training), aligned onto the
     input's time axis as training targets are. On the training character this is what a model
     reproducing its targets reaches; on another character it writes the training character: the

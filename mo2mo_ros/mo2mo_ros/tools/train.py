@@ -1,7 +1,11 @@
-"""Train the non-expert -> expert translation GAN on recorded demonstration bags.
+"""Train the non-expert -> expert translation GAN (or another translator) on recorded bags.
 
     ros2 run mo2mo_ros train --bags data/demos --output-dir output/gan
     train --bags data/demos --epochs 50 --seed 1 --resume
+    train --bags data/demos --translator expert_hand    # seconds: output/gan/expert_hand.json
+
+--translator names a kind of translators.TRANSLATORS (default: gan, the paper's); a kind other
+than the GAN is fitted by its own `fit` on the same split, and the GAN's options do not apply.
 
 Each bag's custom metadata 'skill' ('expert' | 'non-expert') says which side it is on. By
 default the last trial of each skill is held out (paper: one trial of each for evaluation); the
@@ -92,8 +96,14 @@ def train_from_motions(expert: list[Motion], non_expert: list[Motion], output_di
 
 def build_parser() -> argparse.ArgumentParser:
     # prog: the program's name as called (train, or `mo2mo train`: cli/verbs/tools.py)
+    from ..translators import TRANSLATORS
+    kinds = ['gan'] + [name for name, kind in TRANSLATORS.items() if kind.fit is not None]
     parser = argparse.ArgumentParser(
-        description='Train the non-expert -> expert motion translation GAN.')
+        description='Train the non-expert -> expert motion translation GAN (or --translator).')
+    parser.add_argument('--translator', choices=kinds, default='gan',
+                        help='what to train: gan (the paper\'s, default), or expert_hand (each '
+                             'stroke written again with the training experts\' hand, fitted in '
+                             'seconds; issue 28)')
     parser.add_argument('--bags', nargs='+', required=True,
                         help='bag folders, or folders containing them (labelled by custom_data '
                              'skill=expert|non-expert)')
@@ -126,19 +136,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads < 1:
         print('[train] error: --threads must be at least 1', file=sys.stderr)
         return 2
-    import torch   # after the command line is parsed: --help answers at once
-
     from ..bags import find_bags
     from ..core.gan.config import load_config, parse_overrides
-    from ..core.gan.trainer import train
-    torch.set_num_threads(args.threads)
     try:
+        config = load_config(args.config, parse_overrides(args.set))
         demos = load_demonstrations(find_bags(args.bags), args.topic)
         split = {skill: split_holdout(demos[skill], args.holdout) for skill in SKILLS}
         for skill in SKILLS:
             if not split[skill][0]:
                 raise ValueError(f'no {skill} demonstration left to train on')
-        config = load_config(args.config, parse_overrides(args.set))
     except (OSError, ValueError) as error:
         print(f'[train] error: {error}', file=sys.stderr)
         return 2
@@ -152,6 +158,21 @@ def main(argv: list[str] | None = None) -> int:
     for skill in SKILLS:
         print(f'[train] {skill}: {len(split[skill][0])} for training, '
               f'{len(split[skill][1])} held out', file=sys.stderr)
+    if args.translator != 'gan':
+        from ..translators import TRANSLATORS
+        try:
+            path = TRANSLATORS[args.translator].fit(split['expert'][0], split['non-expert'][0],
+                                                    output_dir, config.sample_rate_hz)
+        except (OSError, ValueError) as error:
+            print(f'[train] error: {error}', file=sys.stderr)
+            return 2
+        print(f'[train] {args.translator} fitted on {len(split["expert"][0])} expert and '
+              f'{len(split["non-expert"][0])} non-expert trials; model: {path}')
+        return 0
+    import torch   # only to train the GAN: --help and the other kinds answer without it
+
+    from ..core.gan.trainer import train
+    torch.set_num_threads(args.threads)
     try:
         result = train(split['expert'][0], split['non-expert'][0], config, output_dir,
                        epochs=args.epochs, epochs_decay=args.epochs_decay, seed=args.seed,

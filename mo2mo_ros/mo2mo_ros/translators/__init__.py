@@ -1,6 +1,15 @@
 """Translators: whatever turns a non-expert motion into an expert-like one (issue 32's
-`translators/` room; the MotionTranslator seam is core.translation's, for now).
+`translators/` room), opened by its seam (translators.base):
 
-* ``expert_hand.ExpertHand``: each stroke of the input written again with the training expert's
-  hand (issue 28).
+* ``MotionTranslator``: ``translate(motion) -> Motion``, what every translator implements;
+* ``load_translator(path)``: a translator file loaded by what it is (``TRANSLATORS``, kinds
+  added with ``register_translator``): ``gan`` (a checkpoint of core.gan, the paper's model) and
+  ``expert_hand`` (``expert_hand.ExpertHand``: each stroke of the input written again with the
+  training expert's hand, issue 28), both in translators.builtin.
 """
+from .base import (TRANSLATORS, Loaded, MotionTranslator, TranslatorKind, kind_of,
+                   load_translator, register_translator)
+from . import builtin  # noqa: E402,F401 - the project's own kinds (light: torch when a GAN loads)
+
+__all__ = ['TRANSLATORS', 'Loaded', 'MotionTranslator', 'TranslatorKind', 'kind_of',
+           'load_translator', 'register_translator']

@@ -12,8 +12,10 @@ NO_MODEL = 'no model:'
 def add_arguments(parser) -> None:
     parser.add_argument('bag', metavar='BAG', type=Path, help='rosbag2 folder of the demonstration')
     parser.add_argument('--model', type=Path,
-                        help="safetensors checkpoint from `mo2mo train` (default: the translator's "
-                             'model parameter, empty unless `mo2mo up --model` set it)')
+                        help='translator file: a GAN checkpoint (.safetensors) or an expert hand '
+                             "(.json) from `mo2mo train [--translator expert_hand]` (default: the "
+                             "translator's model parameter, empty unless `mo2mo up --model` set "
+                             'it)')
     parser.add_argument('--output', metavar='NAME',
                         help="bag folder under the translator's output_dir (default: "
                              'translated_<BAG name>)')
@@ -31,7 +33,7 @@ def run(args) -> int:
     if not (args.bag / 'metadata.yaml').is_file():
         raise CliError(f'{args.bag} is no rosbag2 folder (no metadata.yaml)')
     if args.model is not None and not args.model.is_file():
-        raise CliError(f'no checkpoint {args.model} (--model)')
+        raise CliError(f'no translator file {args.model} (--model)')
     request = Translate.Request(input_bag=str(args.bag.resolve()),
                                 output_bag=args.output or f'translated_{args.bag.resolve().name}',
                                 model=str(args.model.resolve()) if args.model else '')
@@ -41,9 +43,10 @@ def run(args) -> int:
     if not answer.success:
         if answer.message.startswith(NO_MODEL) and args.model is None:
             # the node's words name its parameter; here the fix is this command's option
-            raise CliError('translator: no model: give one with --model CHECKPOINT (`mo2mo '
-                           'train` writes it), or start the graph with `mo2mo up --model '
-                           'CHECKPOINT` (or: mo2mo params set /translator model CHECKPOINT)')
+            raise CliError('translator: no model: give one with --model FILE (`mo2mo train` '
+                           'writes it: a GAN checkpoint, or expert_hand.json with --translator '
+                           'expert_hand), or start the graph with `mo2mo up --model FILE` (or: '
+                           'mo2mo params set /translator model FILE)')
         raise CliError(f'translator: {answer.message}')
     print(answer.message)
     if answer.summary:

@@ -36,7 +36,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--live-view', action='store_true',
                         help='also live_view (Foxglove: ws://127.0.0.1:8765)')
     parser.add_argument('--model', type=Path,
-                        help="the translator's checkpoint (default: each translate names one)")
+                        help="the translator's model: a GAN checkpoint or an expert hand's JSON "
+                             '(default: each translate names one)')
     parser.add_argument('--ready-timeout', type=float, default=180.0, metavar='S',
                         help='say so when the graph is not ready after this long (it keeps '
                              'running; default: %(default)s s)')
@@ -91,7 +92,7 @@ def run(args) -> int:
     if not (args.config_dir / 'bilateral_controller.yaml').is_file():
         raise CliError(f'no parameters files in {args.config_dir} (--config-dir)')
     if args.model is not None and not args.model.is_file():
-        raise CliError(f'no checkpoint {args.model} (--model)')
+        raise CliError(f'no translator file {args.model} (--model)')
     nodes = select_nodes(args.nodes, live_view=args.live_view)
     overrides = {'translator': {'model': str(args.model.resolve())}} if args.model else {}
     # Ctrl-C (SIGINT), SIGTERM and SIGHUP (the terminal closed) end the wait below; the nodes

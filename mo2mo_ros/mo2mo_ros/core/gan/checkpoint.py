@@ -10,10 +10,8 @@ The translator needs only G and the metadata.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
-import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +20,7 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
+from ..paths import file_sha256, not_a_regular_file  # noqa: F401 - importers of either
 from .config import GanConfig, config_from_dict
 from .dataset import Normaliser
 
@@ -45,15 +44,6 @@ class Checkpoint:
     @property
     def has_training_state(self) -> bool:
         return bool(self.discriminator_state) and set(self.optimizer_states) == {'opt_G', 'opt_D'}
-
-
-def file_sha256(path) -> str:
-    """Checksum of a checkpoint file (recorded by the translator beside its outputs)."""
-    digest = hashlib.sha256()
-    with open(path, 'rb') as stream:
-        for block in iter(lambda: stream.read(1 << 20), b''):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _flatten_optimizer(name: str, state_dict: dict, tensors: dict) -> dict:
@@ -116,21 +106,6 @@ def save_checkpoint(path, config: GanConfig, normaliser: Normaliser, netG: torch
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
-
-
-def not_a_regular_file(path) -> str | None:
-    """What path is when it exists but is not a regular file ('a folder', 'a character device'
-    ...), else None. Checked before opening: /dev/zero reads forever, a named pipe blocks."""
-    try:
-        mode = os.stat(path).st_mode
-    except OSError:
-        return None
-    for test, kind in ((stat.S_ISREG, None), (stat.S_ISDIR, 'a folder'),
-                       (stat.S_ISCHR, 'a character device'), (stat.S_ISBLK, 'a block device'),
-                       (stat.S_ISFIFO, 'a named pipe'), (stat.S_ISSOCK, 'a socket')):
-        if test(mode):
-            return kind
-    return 'not a regular file'
 
 
 def load_checkpoint(path, device: str | torch.device = 'cpu') -> Checkpoint:

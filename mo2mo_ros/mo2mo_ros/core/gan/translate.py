@@ -136,7 +136,7 @@ def translate_motion(netG: torch.nn.Module, normaliser: Normaliser, config: GanC
 
 class Translator:
     """A loaded generator with its config and normaliser: ``Translator.load(path).translate(m)``
-    (a core.translation.MotionTranslator)."""
+    (a translators.MotionTranslator)."""
 
     def __init__(self, netG: torch.nn.Module, config: GanConfig, normaliser: Normaliser,
                  path: Path | None = None, sha256: str | None = None):
