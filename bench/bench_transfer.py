@@ -41,7 +41,7 @@ from mo2mo_ros.core.gan.trainer import train  # noqa: E402
 from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.operator.planner import plan_counterpart, plan_writing, trial_task  # noqa: E402
 from mo2mo_ros.characters import find_character  # noqa: E402
-from mo2mo_ros.operator.profiles import load_profiles  # noqa: E402
+from mo2mo_ros.operator.profiles import RANDOM_SKILL, ideal_profile, load_profiles  # noqa: E402,F401
 from mo2mo_ros.tools.scoring import EXPERT_HAND, IDEAL_EXPERT  # noqa: E402
 from mo2mo_ros.translators.expert_hand import ExpertHand  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
@@ -61,17 +61,6 @@ RANDOM_SHAPE = ('jitter', 'trial_aspect_cv', 'trial_slant_sd')
 TASK_SHAPE = ('scale_cv', 'trial_offset_m')
 ORACLE_SYSTEMATIC = 'oracle: systematic shape corrected'
 ORACLE_BOTH = 'oracle: ... and as consistent as the expert'
-#: Every random skill term of a profile, {section: {key: its value when the term is off}}: shape
-#: jitter, trial aspect and slant, pace variation and unevenness, pressure noise and trial
-#: level, tremor, and the hover pause's spread (its range shrunk to its middle, in
-#: ideal_expert_profile). The task terms (TASK_SHAPE) are not among them: a counterpart takes
-#: those from the trial it writes.
-RANDOM_SKILL = {'shape': {'jitter': 0.0, 'trial_aspect_cv': 0.0, 'trial_slant_sd': 0.0},
-                'pace': {'trial_pace_cv': 0.0, 'unevenness_cv': 0.0},
-                'pressure': {'noise_n': 0.0, 'trial_level_cv': 0.0},
-                'tremor': {'amplitude_m': 0.0, 'force_amplitude_n': 0.0}}
-
-
 def trials(character: str, profile: str, seeds) -> list:
     motions = []
     for seed in seeds:
@@ -125,16 +114,9 @@ class ShapeOracle:
 
 
 def ideal_expert_profile(expert=None):
-    """The expert's profile (config/operator_profiles.yaml's 'expert', or `expert`) with every
-    random skill term off (RANDOM_SKILL; the hover pause its range's middle): its systematic
-    skill only. Planned as a counterpart (plan_writing's `task`), it writes the same trial
-    whatever its jitter seed."""
-    expert = load_profiles()['expert'] if expert is None else expert
-    sections = {section: {**getattr(expert, section), **values}
-                for section, values in RANDOM_SKILL.items()}
-    low, high = expert.pace['hover_pause_s']
-    sections['pace']['hover_pause_s'] = [(low + high) / 2] * 2
-    return dataclasses.replace(expert, **sections)
+    """operator.profiles.ideal_profile of the expert (config/operator_profiles.yaml's, or
+    `expert`): its systematic skill only, every random term (RANDOM_SKILL) off."""
+    return ideal_profile(load_profiles()['expert'] if expert is None else expert)
 
 
 class IdealExpert:

@@ -4,6 +4,7 @@ trial's counterpart is the expert writing its task (ROS-free, fast)."""
 import copy
 
 import numpy as np
+import yaml
 import pytest
 
 from mo2mo_ros.core.motion import Motion
@@ -37,6 +38,30 @@ def test_configs_load_with_ei_and_a_held_out_character():
     # the eight principles of 永 are all represented
     assert len({t for s in ei.strokes for t in s.techniques}) == 8
     assert set(load_profiles()) >= {'expert', 'non_expert'}
+
+
+def test_the_ideal_expert_is_the_expert_with_every_random_term_off(tmp_path):
+    """operator.profiles: the ceiling's writer, derived from the file's expert (one home: the
+    bench and the operator node both read it from load_profiles)."""
+    from mo2mo_ros.core.paths import config_dir
+    from mo2mo_ros.operator.profiles import IDEAL_PROFILE, RANDOM_SKILL, ideal_profile
+    profiles = load_profiles()
+    ideal, expert = profiles[IDEAL_PROFILE], profiles['expert']
+    assert IDEAL_PROFILE == 'ideal_expert' and ideal == ideal_profile(expert)
+    for section, values in RANDOM_SKILL.items():
+        assert all(getattr(ideal, section)[k] == 0.0 != getattr(expert, section)[k]
+                   for k in values if k in getattr(expert, section)), section
+    assert ideal.impedance == expert.impedance and ideal.endings == expert.endings
+    assert ideal.shape['width_factor'] == expert.shape['width_factor']
+    # the same task (a counterpart's) planned with two jitter seeds: one trial
+    task = trial_task('ju', profiles['non_expert'], 9101)
+    one, other = (plan_writing('ju', ideal, seed, task=task) for seed in (1, 2))
+    np.testing.assert_array_equal(one.position, other.position)
+    # a file that names its own ideal_expert keeps it
+    data = yaml.safe_load((config_dir() / 'operator_profiles.yaml').read_text())
+    data['profiles']['ideal_expert'] = {**data['profiles']['expert'], 'description': 'mine'}
+    (tmp_path / 'profiles.yaml').write_text(yaml.safe_dump(data, allow_unicode=True))
+    assert load_profiles(tmp_path / 'profiles.yaml')['ideal_expert'].description == 'mine'
 
 
 @pytest.mark.parametrize('character', sorted(load_characters()))

@@ -40,7 +40,7 @@ from mo2mo_ros.client.environment import isolated_ros_environment
 from mo2mo_ros.client.graph import log
 from mo2mo_ros.client.watch import GraphWatch
 from mo2mo_ros.bags import bag_cut_short, bag_is_complete
-from mo2mo_ros.core.names import EXPERT, NON_EXPERT, ROLES, STATE, robot_topic
+from mo2mo_ros.core.names import EXPERT, NON_EXPERT, ROLES, STATE, profile_key, robot_topic
 from mo2mo_ros.core.progress import progress_bar
 
 
@@ -67,8 +67,9 @@ class Trial:
 
     @property
     def bag_name(self) -> str:
-        if self.counterpart_of is not None:
-            return f'{COUNTERPART}_{self.counterpart_of.bag_name}_{self.number}'
+        if self.counterpart_of is not None:   # the expert's, or another writer's (named)
+            writer = '' if self.skill == EXPERT else f'{profile_key(self.skill)}_'
+            return f'{COUNTERPART}_{self.counterpart_of.bag_name}_{writer}{self.number}'
         return f'{self.skill}_{self.character}_{self.number}'
 
     def labels(self) -> dict:

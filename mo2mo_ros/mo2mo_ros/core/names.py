@@ -71,6 +71,11 @@ def axis_label(axis: str, unit: str | None = None) -> str:
 #: The bag label `skill` of a demonstration, and the Write action's skill
 EXPERT, NON_EXPERT = 'expert', 'non-expert'
 SKILLS = (EXPERT, NON_EXPERT)
+#: The ceiling reference's writer: the expert with every random skill term off
+#: (operator.profiles.ideal_profile), a profile the operator writes but no demonstration's skill
+IDEAL_EXPERT = 'ideal-expert'
+#: Every profile the operator's Write action takes
+WRITERS = SKILLS + (IDEAL_EXPERT,)
 
 
 def profile_key(skill: str) -> str:

@@ -36,7 +36,8 @@ from test_cli import HANG_S, mo2mo, one_line_error, real_time_factor
 def test_a_skill_is_taken_in_either_spelling_and_anything_else_names_the_allowed():
     assert skill_name('expert') == 'expert'
     assert skill_name('non-expert') == skill_name('non_expert') == 'non-expert'
-    with pytest.raises(Exception, match="unknown skill 'novice': give expert or non-expert"):
+    assert skill_name('ideal_expert') == 'ideal-expert'     # the ceiling's writer, never a skill label
+    with pytest.raises(Exception, match="unknown skill 'novice': give expert, non-expert, ideal-expert"):
         skill_name('novice')
 
 
@@ -54,7 +55,7 @@ def test_the_servers_own_reason_is_found_in_its_log():
 def test_bad_input_is_refused_before_any_graph_is_looked_for(tmp_path):
     non_expert = mo2mo('write', '木', '--skill', 'novice', timeout=120)
     line = one_line_error(non_expert, code=2)
-    assert "unknown skill 'novice': give expert or non-expert" in line, line
+    assert "unknown skill 'novice': give expert, non-expert, ideal-expert" in line, line
     assert 'WriteCharacter_Goal' not in non_expert.stderr
     for verb in ('replay', 'translate'):
         line = one_line_error(mo2mo(verb, tmp_path / 'nothing', '--timeout', 1, timeout=120))

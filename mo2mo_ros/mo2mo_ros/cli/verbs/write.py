@@ -14,17 +14,17 @@ import time
 import argparse
 
 from mo2mo_ros.cli.registry import CliError, Verb
-from mo2mo_ros.core.names import EXPERT, SKILLS, profile_key
+from mo2mo_ros.core.names import EXPERT, WRITERS, profile_key
 
 
 def skill_name(text: str) -> str:
-    """An argparse type: a skill the operator writes (core.names.SKILLS), as its bag label
+    """An argparse type: a profile the operator writes (core.names.WRITERS), as its bag label
     ('non_expert' -> 'non-expert'); anything else refused naming what is allowed."""
-    for skill in SKILLS:
+    for skill in WRITERS:
         if profile_key(text) == profile_key(skill):
             return skill
     raise argparse.ArgumentTypeError(
-        f'unknown skill {text!r}: give {" or ".join(SKILLS)} (non_expert is non-expert too)')
+        f'unknown skill {text!r}: give {", ".join(WRITERS)} (non_expert is non-expert too)')
 
 
 def add_arguments(parser) -> None:
@@ -32,7 +32,9 @@ def add_arguments(parser) -> None:
                         help="a key of characters.yaml ('ei'), a glyph ('永', '心') or a KanjiVG "
                              "key ('u5fc3')")
     parser.add_argument('--skill', default=EXPERT, type=skill_name,
-                        help='expert | non-expert (or non_expert) (default: %(default)s)')
+                        help='expert | non-expert (or non_expert) | ideal-expert (the expert '
+                             'with every random skill term off: the ceiling reference) '
+                             '(default: %(default)s)')
     parser.add_argument('--seed', type=int, help="the trial's seed (same seed, same motion; "
                         'default: the trial number, + 100 for a non-expert)')
     parser.add_argument('--trial', type=int, default=1, help='trial number label (default: %(default)s)')
