@@ -154,3 +154,42 @@ def test_a_share_of_one_is_said_to_be_another_expert_trial_and_the_ideal_expert_
                                size=bench_transfer.DEMO_SIZE, rest=bench_transfer.DEMO_REST,
                                task=reference.counterpart_of)
     assert not np.array_equal(counterpart.position, reference.position)  # jitter: the expert's
+
+
+def test_a_recorded_ideal_expert_is_a_row_of_its_trials_paired_table_and_the_ceiling():
+    """score_trials' `ideals`: the ideal expert of each trial's task (as transfer records it)
+    scored as written against the counterpart, and summarise_paired's share of the ceiling."""
+    from mo2mo_ros.core.gan.config import load_config
+    from mo2mo_ros.operator.planner import plan_counterpart
+    from mo2mo_ros.tools.scoring import FLOOR_AS_WRITTEN, score_trials
+
+    class Identity:
+        def translate(self, motion):
+            return motion
+
+    profiles = load_profiles()
+    per_character = {}
+    for character in ('ju', 'u5c71'):
+        non_experts, counterparts, ideals = [], {}, {}
+        for seed in (9101, 9102):
+            m = plan_writing(character, 'non_expert', seed).as_ideal_motion().resampled(100.0)
+            bag = m.labels['bag'] = f'{character}#{seed}'
+            non_experts.append(m)
+            counterparts[bag] = [plan_counterpart(character, 'non_expert', seed, jitter)
+                                 .as_ideal_motion().resampled(100.0) for jitter in (1, 2)]
+            task = trial_task(character, profiles['non_expert'], seed)
+            ideals[bag] = plan_writing(character, profiles['ideal_expert'], 1,
+                                       task=task).as_ideal_motion().resampled(100.0)
+        scored = score_trials({GENERATED: Identity()}, [], non_experts, 100.0, load_config(),
+                              counterparts=counterparts, ideals=ideals)
+        assert scored['paper'] == [] and len(scored['paired']) == 2
+        for t in scored['paired']:
+            assert set(t['ratios']) >= {GENERATED, FLOOR, FLOOR_AS_WRITTEN, IDEAL_EXPERT}
+            # the task's own ideal writer is far closer to its counterpart than the non-expert
+            assert max(t['ratios'][IDEAL_EXPERT][a] for a in ('x', 'y')) < 0.7, t['ratios']
+        per_character[character] = scored['paired']
+    summary = summarise_paired(per_character, ['ju', 'u5c71'], FLOOR_AS_WRITTEN)
+    assert summary['held_out_gap'][IDEAL_EXPERT]['x'] > 0.5
+    share = summary['held_out_ceiling_share'][GENERATED]   # the input reaches none of it
+    np.testing.assert_allclose([share[a] for a in ('x', 'y', 'z')], 0.0, atol=1e-12)
+    assert '| **share of the ceiling, generated** |' in format_paired_report(summary)

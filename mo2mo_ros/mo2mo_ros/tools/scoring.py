@@ -235,13 +235,14 @@ def score_character(translators: dict, experts: list[Motion], non_experts: list[
 def score_trials(translators: dict[str, MotionTranslator], experts: list[Motion],
                  non_experts: list[Motion],
                  rate_hz: float, config=None, extra: dict | None = None,
-                 counterparts: dict | None = None) -> dict:
+                 counterparts: dict | None = None, ideals: dict | None = None) -> dict:
     """{'paper': score_character's tables, 'paired': tables}: each non-expert trial translated
     once and scored both ways. `counterparts` {non-expert bag label: [counterpart Motions,
     the reference first]}: a paired table per non-expert trial that has one, every candidate
     against the first counterpart (dtw_table: ratio to the non-expert's distance), with FLOOR
     (given a GAN config) and FLOOR_AS_WRITTEN from the second. `experts` may be empty: then
-    only the paired tables."""
+    only the paired tables. `ideals` {non-expert bag label: Motion}: the ideal expert of that
+    trial's task as recorded (IDEAL_EXPERT, the ceiling), a row of its paired table as written."""
     from ..core.gan.dataset import pair_with_experts
     at_rate = [m.resampled(rate_hz) for m in experts]
     non_experts_at_rate = [m.resampled(rate_hz) for m in non_experts]
@@ -273,6 +274,8 @@ def score_trials(translators: dict[str, MotionTranslator], experts: list[Motion]
                 if config is not None:
                     floor[FLOOR] = NearestExpertCopy([own[1]], config).translate(non_expert)
                 floor[FLOOR_AS_WRITTEN] = own[1]
+            if (ideals or {}).get(bag) is not None:
+                floor[IDEAL_EXPERT] = ideals[bag]
             table = dtw_table(own[0], {**candidates, **floor}, rate_hz)
             table['counterpart'] = str(own[0].labels.get('bag', 0))
             table['non_expert'] = bag
