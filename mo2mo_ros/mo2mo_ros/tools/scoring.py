@@ -17,6 +17,7 @@ from ..core.motion import Motion
 from ..core.names import AXES, AXIS_LABELS, NON_EXPERT, SKILLS, profile_key
 from ..evaluation import dtw
 from ..translators import MotionTranslator
+from ..translators.nearest_expert import NearestExpertCopy
 
 
 #: The candidate row of a translation in Table II, the card and the summaries.
@@ -187,31 +188,6 @@ def load_evaluation_config(path: str | Path | None = None) -> dict:
             raise ValueError(f'{path}: tuning character {name} shares {"".join(sorted(shared))} '
                              'with the held-out characters')
     return data
-
-
-class NearestExpertCopy:
-    """A MotionTranslator (translators/), the no-model reference: 'translates' a motion
-    into the training expert nearest to it (the pairing distance of training), aligned onto the
-    input's time axis as training targets are. On the training character this is what a model
-    reproducing its targets reaches; on another character it writes the training character: the
-    task is not taken from the input."""
-
-    path = sha256 = None
-
-    def __init__(self, experts: list[Motion], config):
-        from ..core.gan.dataset import to_model_rate
-        self.config = config
-        self.experts = [to_model_rate(m, config) for m in experts]
-
-    def translate(self, motion: Motion) -> Motion:
-        from ..core.gan.dataset import align_onto, pair_with_experts
-        at_rate = motion.resampled(self.config.sample_rate_hz)
-        pair, = pair_with_experts([at_rate], self.experts, self.config.dtw_window_samples)
-        aligned = align_onto(at_rate, self.experts[pair.expert_index],
-                             self.config.dtw_window_samples, self.config.alignment_axes,
-                             self.config.alignment_smoothing_samples)
-        return Motion.from_channels(aligned.t, aligned.channels(),
-                                    {'skill': 'generated'}).at_times(motion.t)
 
 
 def epochs_for(config, characters: int) -> tuple[int, int]:

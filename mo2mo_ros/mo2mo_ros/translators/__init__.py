@@ -5,7 +5,9 @@
 * ``load_translator(path)``: a translator file loaded by what it is (``TRANSLATORS``, kinds
   added with ``register_translator``): ``gan`` (a checkpoint of core.gan, the paper's model) and
   ``expert_hand`` (``expert_hand.ExpertHand``: each stroke of the input written again with the
-  training expert's hand, issue 28), both in translators.builtin.
+  training expert's hand, issue 28), both in translators.builtin;
+* ``nearest_expert.NearestExpertCopy``: the no-model reference, the nearest training expert
+  copied onto the input's time axis (fitted on motions, not loaded from a file).
 """
 from .base import (TRANSLATORS, Loaded, MotionTranslator, TranslatorKind, kind_of,
                    load_translator, register_translator)

@@ -32,8 +32,8 @@ class MotionTranslator(Protocol):
     Everything that translates implements it, so transfer, evaluate and the benches take any of
     them side by side: the GAN (core.gan.translate.Translator, its generator chosen by name in
     config/gan.yaml), the expert hand (translators.expert_hand), the no-model reference that
-    copies the nearest training expert (tools.scoring.NearestExpertCopy), the upper reference
-    (a GAN trained on the character itself) and bench_transfer's oracles."""
+    copies the nearest training expert (translators.nearest_expert), the upper reference (a GAN
+    trained on the character itself) and bench_transfer's oracles."""
 
     def translate(self, motion: Motion) -> Motion:
         """The expert-like version of `motion`, starting at its first stamp: on the input's
