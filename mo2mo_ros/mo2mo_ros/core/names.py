@@ -73,9 +73,9 @@ EXPERT, NON_EXPERT = 'expert', 'non-expert'
 SKILLS = (EXPERT, NON_EXPERT)
 #: The ceiling reference's writer: the expert with every random skill term off
 #: (operator.profiles.ideal_profile), a profile the operator writes but no demonstration's skill
-IDEAL_EXPERT = 'ideal-expert'
+IDEAL_WRITER = 'ideal-expert'
 #: Every profile the operator's Write action takes
-WRITERS = SKILLS + (IDEAL_EXPERT,)
+WRITERS = SKILLS + (IDEAL_WRITER,)
 
 
 def profile_key(skill: str) -> str:

@@ -7,7 +7,7 @@ import dataclasses
 import os
 from dataclasses import dataclass
 
-from ..core.names import IDEAL_EXPERT, profile_key
+from ..core.names import IDEAL_WRITER, profile_key
 from ..core.paths import read_config_yaml
 
 #: The sections every profile of operator_profiles.yaml has (OperatorProfile's fields).
@@ -42,7 +42,7 @@ RANDOM_SKILL = {'shape': {'jitter': 0.0, 'trial_aspect_cv': 0.0, 'trial_slant_sd
 #: The profile load_profiles adds beside 'expert' (unless the file has one of that name): the
 #: expert with every random skill term off, the ceiling of a translation (issue 28; written as
 #: a counterpart, the ideal expert of a trial's task: `mo2mo write --skill ideal-expert`)
-IDEAL_PROFILE = profile_key(IDEAL_EXPERT)
+IDEAL_PROFILE = profile_key(IDEAL_WRITER)
 
 
 def ideal_profile(expert: OperatorProfile) -> OperatorProfile:
