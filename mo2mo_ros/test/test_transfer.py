@@ -108,8 +108,11 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
         'evaluation_seeds': {'expert': [9001], 'non_expert': [9101]}}, allow_unicode=True),
         encoding='utf-8')
     out = tmp_path / 'transfer'
+    # through the node graph (--record-with graph): the headless default has its own tests
+    # (test_headless.py), this one keeps the graph's recording path tested end to end
     command = [sys.executable, '-m', 'mo2mo_ros.tools.transfer', '--output-dir', str(out),
-               '--evaluation-config', str(evaluation), '--gan-config', str(gan_config)]
+               '--evaluation-config', str(evaluation), '--gan-config', str(gan_config),
+               '--record-with', 'graph']
     run = subprocess.run(command, capture_output=True, text=True, timeout=1200)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert 'graph stopped cleanly' in run.stdout, run.stdout[-2000:]
@@ -203,7 +206,7 @@ def test_transfer_interrupted_stops_its_graph_and_resumes_without_one(tmp_path):
         encoding='utf-8')
     out = tmp_path / 'transfer'
     command = [sys.executable, '-m', 'mo2mo_ros.tools.transfer', '--output-dir', str(out),
-               '--evaluation-config', str(evaluation)]
+               '--evaluation-config', str(evaluation), '--record-with', 'graph']
     # a --model that is not there is refused before anything starts
     missing = subprocess.run(command + ['--model', str(tmp_path / 'none')], capture_output=True,
                              text=True, timeout=600)

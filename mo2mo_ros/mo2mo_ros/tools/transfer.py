@@ -5,9 +5,11 @@
 The paper's claim is that the task comes from the input motion and the skill from the model. This
 checks it on the characters of config/evaluation.yaml, which share no glyph with the training set:
 
-1. record, through the node graph as `demo` does (resumable: finished bags are kept), the
-   training set (training_characters x training_seeds) and the evaluation trials (every
-   training and held-out character x evaluation_seeds, disjoint from the training seeds);
+1. record (resumable: finished bags are kept) the training set (training_characters x
+   training_seeds) and the evaluation trials (every training and held-out character x
+   evaluation_seeds, disjoint from the training seeds): headless by default (control/headless.py:
+   the same compiled loop, robots, operator plans and bag layout without a graph, --jobs trials
+   in parallel), or with --record-with graph through the node graph as `demo` does;
 2. train a model on the training set (the `train` pipeline, config/gan.yaml; with C training
    characters 1/C of its epochs, see epochs_for), or use --model;
 3. score each evaluation non-expert trial against its *counterpart* (the paired reference: the
@@ -165,8 +167,42 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--upper', type=int, default=0, metavar='K',
                         help='also train a model on each of the first K held-out characters '
                              '(the upper reference; records their training seeds too)')
+    parser.add_argument('--record-with', choices=RECORDERS, default=HEADLESS,
+                        help='how missing bags are recorded: headless (the compiled loop without '
+                             'a graph, control/headless.py) or graph (the node graph, as demo); '
+                             'default: %(default)s')
+    parser.add_argument('--jobs', type=int, default=None, metavar='N',
+                        help='headless: trials recorded in parallel (default: min(2, CPUs))')
     parser.add_argument('--domain-id', type=int)
     return parser
+
+
+#: how `transfer` records its missing bags (--record-with)
+HEADLESS, GRAPH = 'headless', 'graph'
+RECORDERS = (HEADLESS, GRAPH)
+
+
+def record_missing(trials, bags: Path, record_with: str, jobs: int | None, domain_id, log) -> str:
+    """Record the trials whose bag is missing or incomplete, headless or through the graph;
+    what recorded them ('headless (N trials)', 'graph (N trials)', or 'none: ...')."""
+    from ..client.console import trials_to_record
+    missing = trials_to_record(trials, bags, redo=False)
+    if not missing:
+        log(f'all {len(trials)} bags recorded already: the graph is not started')
+        return f'none (all {len(trials)} bags recorded already)'
+    if record_with == HEADLESS:
+        from ..control.headless import TrialSpec, record_trials as record_headless
+        record_headless([TrialSpec.of(t) for t in trials], bags, jobs=jobs, say=log)
+        return f'headless ({len(missing)} trials, control/headless.py)'
+    from ..client.console import console, record_trials
+    from ..client.graph import Graph
+    # Ctrl-C / SIGTERM raise KeyboardInterrupt here (not rclpy's handlers, which would
+    # shut rclpy down under the recording and leave the node processes running)
+    with console(domain_id, 'mo2mo_transfer', ros_signal_handlers=False) as client:
+        with Graph(bags.parent, say=log) as graph:
+            client.wait_ready(graph)
+            record_trials(client, trials, bags, redo=False)
+    return f'graph ({len(missing)} trials)'
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,8 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     from ..core.gan.config import load_config, parse_overrides
     from ..core.gan.translate import Translator
     from ..characters import find_character
-    from ..client.console import console, record_trials, trials_to_record
-    from ..client.graph import Graph, log
+    from ..client.graph import log
     from ..client.watch import LoopStalled
     from .characters import key
     from .train import train_from_motions
@@ -204,20 +239,14 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.monotonic()
     trials = train_trials + eval_trials
     try:
-        if not trials_to_record(trials, out / 'bags', redo=False):
-            log(f'all {len(trials)} bags recorded already: the graph is not started')
-        else:
-            # Ctrl-C / SIGTERM raise KeyboardInterrupt here (not rclpy's handlers, which would
-            # shut rclpy down under the recording and leave the node processes running)
-            with console(args.domain_id, 'mo2mo_transfer', ros_signal_handlers=False) as client:
-                with Graph(out, say=log) as graph:
-                    client.wait_ready(graph)
-                    record_trials(client, trials, out / 'bags', redo=False)
+        recorded_with = record_missing(trials, out / 'bags', args.record_with, args.jobs,
+                                       args.domain_id, log)
+        log(f'bags recorded with: {recorded_with}')
     except KeyboardInterrupt:
         log('interrupted: recorded bags are kept (a trial cut short is labelled so and recorded '
             'again); run the same command to resume')
         return 130
-    except (RuntimeError, TimeoutError, LoopStalled) as error:
+    except (RuntimeError, TimeoutError, LoopStalled, OSError, ValueError) as error:
         log(f'failed: {error}')
         return 1
 
@@ -277,6 +306,7 @@ def main(argv: list[str] | None = None) -> int:
                   + paper.replace('\n## ', '\n### '))
     if cards:
         report += '\n## Skill card of the held-out characters\n\n' + cards + '\n'
+    report += f'\nBags recorded with: {recorded_with}.\n'
     (out / 'transfer_report.md').write_text(report, encoding='utf-8')
     print(report)
     log(f'done in {(time.monotonic() - t_start) / 60:.1f} min: {out / "transfer_report.md"}')
