@@ -34,6 +34,8 @@ def ros():
 
 
 # the hang guard on every test, and Ctrl-C / SIGTERM that stop the suite (hang_guards.py); every
-# test's kind, unit, graph or repo, and the guard that a unit test starts no graph (kinds.py):
-# plugins of the tests (pytest is a test_depend, not a dependency of the package)
-pytest_plugins = ['hang_guards', 'kinds']
+# test's kind, unit, graph or repo, and the guard that a unit test starts no graph (kinds.py);
+# $MO2MO_NO_DAEMON=1 for every test (a module opts in with daemon_allowed) and, at the end, every
+# graph daemon of the run stopped (daemon_guard.py): plugins of the tests (pytest is a
+# test_depend, not a dependency of the package)
+pytest_plugins = ['hang_guards', 'kinds', 'daemon_guard']

@@ -1,13 +1,16 @@
 """The graph daemon of `mo2mo` (issue 30; cli/daemon.py, cli/daemon_server.py): a real daemon
 process on the tests' private domain and a real graph started by `mo2mo up`. A verb through the
 daemon answers as --no-daemon does (and the daemon counts the requests: the test sees it was
-asked); a killed daemon leaves a stale socket that no verb waits on; `mo2mo daemon stop` stops
-it; a daemon of another domain is not asked; a request line is data: one not JSON, an unknown
-op or a type that is no installed interface is refused and the daemon goes on.
+asked); a graph verb that finds none starts one, detached, and the next call goes through it;
+two verbs at once leave one daemon; --no-daemon and $MO2MO_NO_DAEMON start none; a started
+daemon exits once its graph is gone; a killed daemon leaves a stale socket that no verb waits
+on; `mo2mo daemon stop` stops it; a daemon of another domain is not asked; a request line is
+data: one not JSON, an unknown op or a type that is no installed interface is refused and the
+daemon goes on.
 
-Every daemon a test starts is stopped by it (the fixture's finally, and the module's), so none
-outlives the test; one left by a crashed run exits by itself a minute after its domain's last
-node left."""
+The suite runs with $MO2MO_NO_DAEMON=1 (test/daemon_guard.py); this module opts out of it
+(daemon_allowed). Every daemon a test starts is stopped by it (the fixture's finally, and the
+module's), so none outlives the test; the guard stops any of the run's left at its end."""
 from __future__ import annotations
 
 import json
@@ -20,8 +23,13 @@ import time
 
 import pytest
 
+from daemon_guard import daemon_processes
 from mo2mo_ros.cli import daemon
-from mo2mo_ros.testing.cli_graph import mo2mo, up_graph
+from mo2mo_ros.cli.daemon_server import ALONE_ENV
+from mo2mo_ros.testing.cli_graph import MO2MO, mo2mo, up_graph
+
+# the verbs of this module may ask and start a daemon (the suite's $MO2MO_NO_DAEMON=1 lifted)
+pytestmark = pytest.mark.usefixtures('daemon_allowed')
 
 #: the graph's nodes, as `mo2mo node list` names them
 NODES = ['/bilateral_controller', '/operator', '/recorder', '/translator', '/leader/sim_robot',
@@ -45,23 +53,49 @@ def gone(pid: int, within: float = 30.0) -> bool:
 
 
 def stop_any(environ=os.environ) -> None:
-    """No daemon of environ's key runs after this (stopped; SIGKILL where it does not stop)."""
-    try:
-        daemon.stop(timeout=20.0, environ=environ)
-    except TimeoutError:
-        pid = daemon.holder_pid(environ)
-        if pid is not None:
-            os.kill(pid, signal.SIGKILL)
-            gone(pid)
+    """No daemon of environ's key runs after this (stopped; SIGKILL where it does not stop),
+    nor one still starting (a verb's spawn that has not taken the lock yet: waited for, then
+    stopped too)."""
+    deadline = time.monotonic() + 60.0
+    while True:
+        try:
+            daemon.stop(timeout=20.0, environ=environ)
+        except TimeoutError:
+            pid = daemon.holder_pid(environ)
+            if pid is not None:
+                os.kill(pid, signal.SIGKILL)
+                gone(pid)
+        left = daemon_processes(environ)
+        if not left:
+            break
+        if time.monotonic() > deadline:
+            for pid in left:
+                os.kill(pid, signal.SIGKILL)
+            break
+        time.sleep(0.2)
     daemon.remove_stale(environ)
     assert daemon.holder_pid(environ) is None
+
+
+def answering(environ=os.environ, within: float = 60.0) -> dict:
+    """The ping of the daemon of environ's key once it answers (AssertionError naming its log
+    when none does within)."""
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        answer = daemon.ping(2.0, environ)
+        if answer is not None:
+            return answer
+        time.sleep(0.1)
+    raise AssertionError(f'no daemon answers at {daemon.socket_path(environ)} after {within} s: '
+                         f'{daemon.log_path(environ)} says why')
 
 
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     stop_any()                      # none of an earlier, crashed run on this domain
-    try:
-        with up_graph(tmp_path_factory.mktemp('daemon_graph')) as (_, status):
+    try:                            # its readiness asked directly: it starts no daemon
+        with up_graph(tmp_path_factory.mktemp('daemon_graph'),
+                      env={**os.environ, daemon.NO_DAEMON_ENV: '1'}) as (_, status):
             yield status
     finally:
         stop_any()
@@ -80,14 +114,122 @@ def running(graph):
         stop_any()
 
 
-def until(args, wanted, tries: int = 4, extra=()):
+def until(args, wanted, tries: int = 4, extra=(), env=None):
     """`mo2mo ARGS` until its stdout lines hold every wanted line (discovery on a busy machine
     may list part of the graph; the last try's result is returned either way)."""
     for _ in range(tries):
-        result = mo2mo(*args, *extra)
+        result = mo2mo(*args, *extra, env=env)
         if result.returncode == 0 and set(wanted) <= set(result.stdout.splitlines()):
             break
     return result
+
+
+def test_a_graph_verb_with_no_daemon_starts_one_and_the_next_call_goes_through_it(graph):
+    stop_any()
+    try:
+        first = until(['node', 'list'], NODES)           # answered by this call itself
+        assert first.returncode == 0 and set(NODES) <= set(first.stdout.splitlines()), \
+            first.stdout + first.stderr
+        assert daemon.NAME_PREFIX not in first.stdout, first.stdout   # the new one: hidden
+        started = answering()
+        pid = started['pid']
+        assert started['key'] == daemon.key()
+        assert os.getsid(pid) == pid and os.getpgid(pid) == pid    # detached: its own session
+        log = daemon.log_path().read_text()
+        assert f'pid {pid}] serving {daemon.key()}' in log, log[-2000:]
+        assert daemon.log_path().parent == daemon.socket_path().parent
+
+        asked = requests()
+        second = until(['node', 'list'], NODES)
+        assert set(NODES) <= set(second.stdout.splitlines()), second.stdout + second.stderr
+        assert requests() >= asked + 3       # (requests' own ping) the verb's ping and nodes
+        assert daemon.ping(5.0)['pid'] == pid and settled_processes() == [pid]   # no second
+    finally:
+        stop_any()
+
+
+def test_two_verbs_at_once_leave_one_daemon(graph):
+    stop_any()
+    try:
+        verbs = [subprocess.Popen([str(MO2MO), 'node', 'list'], stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for _ in range(2)]
+        for verb in verbs:
+            _, err = verb.communicate(timeout=120)
+            assert verb.returncode == 0, err
+        pid = answering()['pid']
+        assert settled_processes() == [pid], daemon.log_path().read_text()[-2000:]
+
+        # the lock under a closer race: three daemons started at once, one serves
+        stop_any()
+        racers = [subprocess.Popen([sys.executable, '-m', 'mo2mo_ros.cli.daemon_server'],
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                   start_new_session=True) for _ in range(3)]
+        pid = answering()['pid']
+        assert pid in [racer.pid for racer in racers]
+        for racer in racers:
+            if racer.pid != pid:
+                out, _ = racer.communicate(timeout=60)
+                assert racer.returncode == 0 and 'runs already' in out, out
+        assert settled_processes() == [pid]
+    finally:
+        stop_any()
+
+
+def settled_processes(environ=os.environ, within: float = 30.0) -> list[int]:
+    """The daemon processes of environ's key once only the lock's holder is left (one that
+    lost the lock exits at once), or as they are after within."""
+    deadline = time.monotonic() + within
+    while True:
+        left = daemon_processes(environ)
+        if left == [daemon.holder_pid(environ)] or time.monotonic() > deadline:
+            return left
+        time.sleep(0.1)
+
+
+def test_no_daemon_and_its_variable_start_none(graph):
+    stop_any()
+    for extra, env in (([], {**os.environ, daemon.NO_DAEMON_ENV: '1'}), (['--no-daemon'], None)):
+        result = until(['node', 'list'], NODES, extra=extra, env=env)
+        assert result.returncode == 0 and set(NODES) <= set(result.stdout.splitlines()), \
+            (extra, result.stdout + result.stderr)
+        assert daemon_processes(os.environ) == [], extra    # none spawned (nor starting)
+        time.sleep(2.0)
+        assert daemon_processes(os.environ) == [] and daemon.holder_pid() is None, extra
+        assert not daemon.socket_path().exists(), extra
+
+
+def test_a_started_daemon_exits_once_its_graph_is_gone():
+    """On a domain of its own: one node, a verb that starts the daemon (its alone time cut to
+    ALONE s by $MO2MO_DAEMON_ALONE_S), the daemon staying while the node is up, and exiting
+    once it has left (no request meanwhile: nothing pings it while it is waited on)."""
+    alone = 3
+    other = {**os.environ, 'ROS_DOMAIN_ID': str((int(os.environ['ROS_DOMAIN_ID']) + 30) % 101 + 1),
+             ALONE_ENV: str(alone)}
+    stop_any(other)
+    probe = subprocess.Popen([sys.executable, '-c', PROBE], stdout=subprocess.PIPE, text=True,
+                             env=other)
+    try:
+        assert probe.stdout.readline().strip() == 'up'
+        first = until(['node', 'list'], ['/daemon_probe'], env=other)
+        assert '/daemon_probe' in first.stdout.splitlines(), first.stdout + first.stderr
+        started = answering(other)
+        second = mo2mo('node', 'list', env=other)
+        assert second.stdout.splitlines() == ['/daemon_probe'], second.stdout + second.stderr
+        assert daemon.ping(5.0, other)['requests'] >= started['requests'] + 3   # through it
+        pid = started['pid']
+        time.sleep(alone + 3.0)                  # past its alone time: the node holds it
+        assert daemon.holder_pid(other) == pid and daemon.alive(pid)
+    finally:
+        probe.send_signal(signal.SIGINT)
+        probe.wait(timeout=30)
+    try:
+        assert gone(pid, within=alone + 60.0), f'the daemon {pid} outlived its graph'
+        log = daemon.log_path(other).read_text()
+        assert f'pid {pid}] exiting: no node on the domain but this one for {alone} s' in log, \
+            log[-2000:]
+        assert not daemon.socket_path(other).exists() and daemon.holder_pid(other) is None
+    finally:
+        stop_any(other)
 
 
 def test_a_verb_through_the_daemon_answers_as_without_it(running):
@@ -233,6 +375,13 @@ def test_a_killed_daemon_leaves_a_stale_socket_the_verbs_go_direct_and_a_start_r
     mode = mo2mo('mode', 'bilateral')                    # a change: made directly
     assert mode.returncode == 0, mode.stderr
     assert time.monotonic() - start < 120, 'a verb waited on the dead daemon'
+    # and the first of them started a daemon in the dead one's place (its socket replaced)
+    second = answering()
+    assert second['pid'] != pid
+
+    # killed again: `mo2mo daemon status` (which starts none) removes the stale socket
+    os.kill(second['pid'], signal.SIGKILL)
+    assert gone(second['pid']) and daemon.socket_path().exists()
     status = mo2mo('daemon', 'status')
     assert status.returncode == 0, status.stderr
     assert 'no daemon running on ROS_DOMAIN_ID=' in status.stdout, status.stdout
@@ -242,12 +391,12 @@ def test_a_killed_daemon_leaves_a_stale_socket_the_verbs_go_direct_and_a_start_r
     # killed again: the next start takes the stale socket's place
     again = mo2mo('daemon', 'start', timeout=120)
     assert again.returncode == 0 and 'started' in again.stdout, again.stderr
-    second = daemon.ping(5.0)
-    os.kill(second['pid'], signal.SIGKILL)
-    assert gone(second['pid']) and daemon.socket_path().exists()
-    third = mo2mo('daemon', 'start', timeout=120)
-    assert third.returncode == 0 and 'started' in third.stdout, third.stderr
-    assert daemon.ping(5.0)['pid'] not in (pid, second['pid'])
+    third = daemon.ping(5.0)
+    os.kill(third['pid'], signal.SIGKILL)
+    assert gone(third['pid']) and daemon.socket_path().exists()
+    fourth = mo2mo('daemon', 'start', timeout=120)
+    assert fourth.returncode == 0 and 'started' in fourth.stdout, fourth.stderr
+    assert daemon.ping(5.0)['pid'] not in (pid, second['pid'], third['pid'])
 
 
 def test_daemon_stop_stops_it_and_status_says_so(running):
@@ -261,9 +410,10 @@ def test_daemon_stop_stops_it_and_status_says_so(running):
     assert daemon.holder_pid() is None and not daemon.socket_path().exists()
     none = mo2mo('daemon', 'stop')
     assert none.returncode == 0 and 'no daemon running' in none.stdout, none.stdout
-    # the verbs go on without it
+    # the verbs go on without it (and the first starts one again: stopped by the fixture)
     mode = mo2mo('mode')
     assert mode.returncode == 0 and mode.stdout == 'bilateral\n', mode.stderr
+    assert answering()['pid'] != running['pid']
 
 
 def test_a_daemon_of_another_domain_is_not_asked(running):

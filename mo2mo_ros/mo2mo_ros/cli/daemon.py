@@ -11,8 +11,10 @@ two starting at once: one stays) and its log.
 
 What: one request per connection, one line of JSON each way ({"op": ..., ...} ->
 {"ok": true, ...} or {"ok": false, "error": ..., "kind": ...}); data only, never code (no pickle).
-The server is cli/daemon_server.py; `mo2mo daemon start|stop|status` the verb, the only thing
-that starts one (a graph verb asks a daemon that runs, and starts none: docs/cli.md).
+The server is cli/daemon_server.py; `mo2mo daemon start|stop|status` the verb. As ros2cli's, a
+graph verb that finds none running for its key starts one (autostart: detached, in a session of
+its own, its output to its log) and answers that call itself; the next calls ask it. Never with
+--no-daemon or $MO2MO_NO_DAEMON=1 (docs/cli.md).
 """
 from __future__ import annotations
 
@@ -40,6 +42,8 @@ ANSWER_MARGIN_S = 10.0
 NAME_PREFIX = '_mo2mo_daemon'
 #: [s] how long `mo2mo daemon start` waits for the daemon to answer
 START_TIMEOUT_S = 30.0
+#: [B] a log over this is started anew by the next spawn (it is appended to otherwise)
+MAX_LOG = 1024 * 1024
 
 
 class DaemonUnavailable(ConnectionError):
@@ -156,18 +160,38 @@ def ping(timeout: float = 1.0, environ=os.environ) -> dict | None:
 
 
 def spawn(environ=os.environ) -> subprocess.Popen | None:
-    """Start the daemon in the background, detached (its own session, output to its log),
-    unless one holds the key's lock already (running, or starting). Returns the process."""
+    """Start the daemon in the background, detached (its own session and process group, so a
+    Ctrl-C or a hang-up of the caller's terminal does not reach it; no fd of the caller's but
+    its log: a caller capturing its output is not held open), unless one holds the key's lock
+    already (running, or starting). Returns the process. Two spawned at once: the lock keeps
+    one (the other says so in the log and exits)."""
     if holder_pid(environ) is not None:
         return None
     directory().mkdir(mode=0o700, exist_ok=True)
-    log = open(log_path(environ), 'ab')
+    log = log_path(environ)
     try:
+        fresh = log.stat().st_size > MAX_LOG
+    except OSError:
+        fresh = False
+    with open(log, 'wb' if fresh else 'ab') as out:
         return subprocess.Popen([sys.executable, '-m', 'mo2mo_ros.cli.daemon_server'],
-                                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True, close_fds=True, env=dict(environ))
-    finally:
-        log.close()
+                                stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True, close_fds=True, env=dict(environ),
+                                cwd=directory())
+
+
+def autostart(args=None, environ=os.environ) -> subprocess.Popen | None:
+    """A graph verb's habit (ros2cli's): where no daemon answered, start one for the next calls
+    unless --no-daemon / $MO2MO_NO_DAEMON says not to or one holds the key's lock (starting, or
+    stuck: it is not doubled). Returns at once (a fork and exec: the caller goes on directly,
+    never waiting on the daemon's start); the process, or None where none was started. A spawn
+    that fails (the claims directory not writable) is no error of the verb: None."""
+    if disabled(args, environ):
+        return None
+    try:
+        return spawn(environ)
+    except OSError:
+        return None
 
 
 def start(timeout: float = START_TIMEOUT_S, environ=os.environ) -> dict:

@@ -14,7 +14,9 @@ queries over the Unix socket of cli/daemon.py, as ros2cli's daemon does over XML
 Requests and answers are JSON (cli/daemon.py), read as data: an op or type it does not know is
 refused, a message type is imported by name only from its package's .srv / .msg module.
 It exits after IDLE_S without a request, or once its domain has shown no node but its own for
-ALONE_S (and no request came meanwhile): a graph stopped leaves no daemon for long.
+ALONE_S (and no request came meanwhile; $MO2MO_DAEMON_ALONE_S, read at its start, sets another):
+a graph stopped leaves no daemon for long. Its socket appears once its node is up (a verb that
+comes while it starts finds none and goes direct at once, not waiting on a half-started one).
 """
 from __future__ import annotations
 
@@ -34,6 +36,9 @@ from mo2mo_ros.cli import daemon
 IDLE_S = 2 * 3600.0
 #: [s] the domain showing no node but the daemon's for this long, and no request meanwhile: exit
 ALONE_S = 60.0
+#: $MO2MO_DAEMON_ALONE_S: ALONE_S for the daemon started with it (seconds > 0; a test's graph
+#: that stops, a shared machine that wants its daemons gone sooner)
+ALONE_ENV = 'MO2MO_DAEMON_ALONE_S'
 #: [s] how often the daemon looks whether the graph changed (a settle counts from it)
 LOOK_S = 0.2
 #: [s] /clock is followed for this long after the last status request (a status answers from
@@ -45,6 +50,20 @@ CLI_NODE = re.compile(r'^(/.*)?/mo2mo_[a-z_]+_[0-9]+$')
 CLI_NAME = re.compile(r'/mo2mo_[a-z_]+_[0-9]+/')
 #: [s] the /clock samples kept
 CLOCK_KEEP_S = 30.0
+
+
+def alone_s(environ=os.environ) -> float:
+    """ALONE_S, or $MO2MO_DAEMON_ALONE_S where it gives seconds > 0 (ValueError otherwise)."""
+    given = environ.get(ALONE_ENV, '').strip()
+    if not given:
+        return ALONE_S
+    try:
+        value = float(given)
+    except ValueError:
+        value = -1.0
+    if not 0 < value < float('inf'):
+        raise ValueError(f'${ALONE_ENV}={given!r}: give seconds > 0 (unset: {ALONE_S:g})')
+    return value
 
 
 class Refused(Exception):
@@ -88,6 +107,7 @@ class GraphDaemon:
         self.last_change = time.monotonic()
         self.signature = None
         self.alone_since: float | None = time.monotonic()
+        self.alone_s = alone_s()
         self.statuses: dict[str, list] = {}     # topic -> [the latest LoopStatus or None]
         self.clients: dict[tuple[str, str], object] = {}
         self.clock = None                       # the /clock subscription while leased
@@ -143,9 +163,9 @@ class GraphDaemon:
         now = time.monotonic()
         if now - self.last_request > IDLE_S:
             return f'no request for {IDLE_S:.0f} s'
-        if (self.alone_since is not None and now - self.alone_since > ALONE_S
-                and now - self.last_request > ALONE_S):
-            return f'no node on the domain but this one for {ALONE_S:.0f} s'
+        if (self.alone_since is not None and now - self.alone_since > self.alone_s
+                and now - self.last_request > self.alone_s):
+            return f'no node on the domain but this one for {self.alone_s:g} s'
         return None
 
     def close(self) -> None:
@@ -393,6 +413,12 @@ def main() -> int:
     if lock is None:
         say(f'a daemon for {daemon.key()} runs already (pid {daemon.holder_pid()})')
         return 0
+    try:
+        alone_s()
+    except ValueError as error:
+        say(f'not started: {error}')
+        os.close(lock)
+        return 2
     path = daemon.socket_path()
     try:
         path.unlink()                       # a stale one: its daemon is gone (we hold the lock)
@@ -402,14 +428,14 @@ def main() -> int:
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
         signal.signal(signum, lambda number, frame: stop.set())
-    old_umask = os.umask(0o177)             # the socket: this user's only
+    graph = server = None
     try:
-        server = Server(str(path), Handler)
-    finally:
-        os.umask(old_umask)
-    graph = None
-    try:
-        graph = GraphDaemon()
+        graph = GraphDaemon()               # first: the socket appears once it can answer
+        old_umask = os.umask(0o177)         # the socket: this user's only
+        try:
+            server = Server(str(path), Handler)
+        finally:
+            os.umask(old_umask)
         server.graph = graph
         serving = threading.Thread(target=server.serve_forever, kwargs={'poll_interval': 0.1},
                                    daemon=True)
@@ -428,11 +454,12 @@ def main() -> int:
         say(f'exiting: {why}')
         server.shutdown()
     finally:
-        server.server_close()
-        try:
-            path.unlink()
-        except FileNotFoundError:
-            pass
+        if server is not None:
+            server.server_close()
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                pass
         if graph is not None:
             graph.close()
         os.close(lock)

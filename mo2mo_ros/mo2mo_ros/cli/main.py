@@ -53,8 +53,8 @@ def build_parser(verbs: list[Verb]) -> argparse.ArgumentParser:
                              f'to be discovered, > 0 and at most {MAX_TIMEOUT_S:g} s '
                              '(default: %(default)s s)')
     common.add_argument('--no-daemon', action='store_true',
-                        help='discover the graph in this process, not through the graph daemon '
-                             '(mo2mo daemon; $MO2MO_NO_DAEMON=1: always)')
+                        help='discover the graph in this process, not through the graph daemon, '
+                             'and start none (mo2mo daemon; $MO2MO_NO_DAEMON=1: always)')
     subparsers = parser.add_subparsers(dest='verb', metavar='VERB', parser_class=OneLineParser,
                                        help='one of the verbs below; mo2mo VERB --help for its options')
     for verb in verbs:

@@ -106,13 +106,16 @@ DAEMON_PING_S = 2.0
 
 def through_daemon(args) -> bool:
     """Whether this verb asks the graph daemon (cli/daemon.py): not --no-daemon, and one for
-    this environment's key answers (started by `mo2mo daemon start`; a verb starts none: no
-    process outlives a call unasked)."""
+    this environment's key answers. Where none answers, one is started for the next calls
+    (daemon.autostart, as ros2cli's verbs do) and this call goes direct."""
     from mo2mo_ros.cli import daemon
     if daemon.disabled(args):
         return False
     answer = daemon.ping(DAEMON_PING_S)
-    return answer is not None and answer.get('key') == daemon.key()
+    if answer is None:
+        daemon.autostart(args)
+        return False
+    return answer.get('key') == daemon.key()
 
 
 def either(args, body, mutates: bool = False):

@@ -1,10 +1,11 @@
 """mo2mo daemon start|stop|status: the graph daemon (cli/daemon_server.py), as `ros2 daemon`:
 one process per ROS_DOMAIN_ID (and discovery range) holding a node that has discovered the graph,
 which the graph verbs ask over a Unix socket (cli/daemon.py) instead of discovering it
-themselves. Only `mo2mo daemon start` starts it (a graph verb starts none: where none answers, it
-discovers the graph itself); --no-daemon (or $MO2MO_NO_DAEMON=1) passes a running one by. It
-exits on `stop`, SIGTERM, after 2 h without a request, or once its domain has shown no node but
-its own for a minute with no request meanwhile (a graph stopped leaves no daemon for long)."""
+themselves. `mo2mo daemon start` starts it, and so does the first graph verb that finds none (as
+ros2cli's: that call discovers the graph itself, the next ones ask the daemon); --no-daemon (or
+$MO2MO_NO_DAEMON=1) neither asks nor starts one. It exits on `stop`, SIGTERM, after 2 h without a
+request, or once its domain has shown no node but its own for a minute with no request
+meanwhile (a graph stopped leaves no daemon for long)."""
 from __future__ import annotations
 
 import time
