@@ -5,8 +5,11 @@ the time `status` takes to say there is no graph.
     source scripts/setup.sh && python bench/bench_cli.py [--calls 3] [--domain 77]
 
 Brings up `mo2mo up` (all nodes, one process each) on a private localhost domain, waits for it
-to be ready, starts the daemon, then calls each verb --calls times each way, alternating (a
-daemon call, a direct call, ...) so that both see the same load. Each time is the wall time of
+to be ready, then, with no daemon running, times a first graph verb (it starts the daemon and
+answers itself: cli/daemon.autostart), how long until the daemon it started answers, and the
+calls after it (through that daemon), for `status` and `node list` each; then calls each verb
+--calls times each way, alternating (a daemon call, a direct call, ...) so that both see the
+same load. Each time is the wall time of
 the whole `mo2mo` process as a user's shell sees it (Python start-up included). Prints p50 and
 max per verb and way and their ratio (direct p50 / daemon p50),
 the load average before and after, then stops the daemon and the graph.
@@ -44,6 +47,41 @@ def timed(args: list[str], env: dict, timeout: float = 120) -> tuple[float, int,
     done = subprocess.run([str(MO2MO), *args], capture_output=True, text=True, env=env,
                           timeout=timeout)
     return time.monotonic() - start, done.returncode, done.stderr.strip()
+
+
+def first_call(verb: list[str], env: dict, calls: int, times: dict, failures: list) -> None:
+    """No daemon running: `mo2mo VERB` once (it starts one and answers itself), the time until
+    that daemon answers a ping (from the call's start), then VERB calls more times (through
+    it); each printed, the times kept as (VERB, 'first call') and (VERB, 'after it')."""
+    from mo2mo_ros.cli import daemon
+    subprocess.run([str(MO2MO), 'daemon', 'stop'], env=env, capture_output=True)
+    name = ' '.join(verb)
+    start = time.monotonic()
+    seconds, code, said = timed(verb, env)
+    if code != 0:
+        failures.append(f'{name} (first call): exit {code}: {said[-200:]}')
+    times[(name, 'first call')] = [seconds]
+    answer = None
+    while answer is None and time.monotonic() - start < 120:
+        answer = daemon.ping(1.0, env)
+        if answer is None:
+            time.sleep(0.05)
+    serving = time.monotonic() - start
+    if answer is None:
+        failures.append(f'{name}: no daemon answered 120 s after the first call started one')
+        return
+    after = []
+    for _ in range(calls):
+        seconds, code, said = timed(verb, env)
+        after.append(seconds)
+        if code != 0:
+            failures.append(f'{name} (after the first): exit {code}: {said[-200:]}')
+    times[(name, 'after it')] = after
+    print(f'{name}: the first call (no daemon: starts one, answers itself) '
+          f'{times[(name, "first call")][0]:.2f} s; its daemon (pid {answer["pid"]}) answered '
+          f'a ping {serving:.2f} s after that call began (asked from its end on); the next '
+          f'{calls}: '
+          + ' '.join(f'{t:.2f}' for t in after) + ' s')
 
 
 def load() -> str:
@@ -91,8 +129,10 @@ def main() -> int:
             raise SystemExit(f'the graph did not become ready: {said}\n'
                              + (out / 'up.log').read_text()[-2000:])
         print(f'graph ready ({seconds:.1f} s after `mo2mo up`); load {load()}')
+        for verb in (['status'], ['node', 'list']):
+            first_call(verb, env, options.calls, times, failures)
         started, code, said = timed(['daemon', 'start'], env)
-        print(f'daemon start: {started:.2f} s (exit {code})')
+        print(f'daemon start (one runs: the last verb started it): {started:.2f} s (exit {code})')
         time.sleep(3.0)                              # its discovery, once
         for verb in VERBS + ESTOP:
             for _ in range(options.calls if verb not in ESTOP else 1):
@@ -132,7 +172,9 @@ def main() -> int:
                   f'{len(through)}+{len(direct)}')
     for (verb, way), values in times.items():
         if way not in ('daemon', 'direct'):
-            print(f'{verb} ({way}): {statistics.median(values):.2f} s')
+            print(f'{verb} ({way}): {statistics.median(values):.2f} s'
+                  + (f' p50, max {max(values):.2f} s, {len(values)} calls'
+                     if len(values) > 1 else ''))
     for failure in failures:
         print(f'FAILED {failure}')
     return 1 if failures else 0
