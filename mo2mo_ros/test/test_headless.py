@@ -251,7 +251,8 @@ def alive(pid: int) -> bool:
         return False
 
 
-def test_a_batch_on_two_processes_stops_on_ctrl_c_and_resumes(tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_batch_on_two_processes_stops_on_ctrl_c_and_resumes(tmp_path, signum):
     bags = tmp_path / 'bags'
     command = [sys.executable, '-c', BATCH, str(bags), CHARACTER]
     run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -264,7 +265,7 @@ def test_a_batch_on_two_processes_stops_on_ctrl_c_and_resumes(tmp_path):
                 break
         assert seen and seen[-1].startswith('[1/6]'), ''.join(seen)
         assert len(workers) >= 2, (workers, ''.join(seen))   # the pool's two workers
-        run.send_signal(signal.SIGINT)
+        run.send_signal(signum)
         seen += run.stdout.readlines()
         code = run.wait(timeout=120)
     finally:

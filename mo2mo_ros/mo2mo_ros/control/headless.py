@@ -56,6 +56,7 @@ from pathlib import Path
 import shutil
 import signal
 import struct
+import threading
 import time
 import zlib
 
@@ -485,6 +486,10 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent stops them (terminate)
 
 
+def _interrupted(signum, frame):
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
 def _record_job(job) -> dict:
     spec, bags, setup, runner, compression = job
     return record_trial(spec, bags, setup, runner, compression)
@@ -506,7 +511,8 @@ def record_trials(specs, bags: Path, setup: LoopSetup | None = None, jobs: int |
     """Record every spec whose bag is missing or incomplete (an incomplete one, or every one
     with redo, removed first), on `jobs` processes (1: in this one); a line per trial, a bar on
     a terminal. Ctrl-C (KeyboardInterrupt) stops the workers, keeps the finished bags and
-    re-raises. Returns what each recorded trial took (record_trial's dicts), in finishing order."""
+    re-raises (SIGTERM too, on the main thread). Returns what each recorded trial took
+    (record_trial's dicts), in finishing order."""
     bags = Path(bags)
     setup = LoopSetup.from_config_dir() if setup is None else setup
     jobs = default_jobs() if jobs is None else int(jobs)
@@ -542,6 +548,9 @@ def record_trials(specs, bags: Path, setup: LoopSetup | None = None, jobs: int |
     bar = progress_bar(total=len(todo), desc='headless', unit='trial', leave=False)
     work = [(spec, bags, setup, runner, compression) for spec in todo]
     pool = None
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _interrupted)   # SIGTERM as Ctrl-C
     try:
         if jobs == 1:
             results = map(_record_job, work)
@@ -568,6 +577,8 @@ def record_trials(specs, bags: Path, setup: LoopSetup | None = None, jobs: int |
         raise
     finally:
         bar.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     shutil.rmtree(stale, ignore_errors=True)
     wall = time.monotonic() - t0
     sim = sum(r['sim_s'] for r in done)
