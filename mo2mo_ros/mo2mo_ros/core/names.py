@@ -76,6 +76,8 @@ SKILLS = (EXPERT, NON_EXPERT)
 IDEAL_WRITER = 'ideal-expert'
 #: Every profile the operator's Write action takes
 WRITERS = SKILLS + (IDEAL_WRITER,)
+#: The bag label `skill` of a translation, and its row in Table II, the card and the summaries
+GENERATED = 'generated'
 
 
 def profile_key(skill: str) -> str:

@@ -10,24 +10,14 @@ translated leader trajectory on the same topic and message type (mo2mo_msgs/Robo
 The output bag's custom metadata names the source bag and the model's SHA-256.
 
 Every bad request is answered with success=false and a message saying what was wrong; the node
-keeps serving (a last-resort catch logs the traceback of anything unforeseen). Output bags are
-confined to output_dir: a path that escapes it, a name with a control character (a newline) and
-a path inside an existing bag's folder are refused, and a failed request leaves no output behind,
-so that it can be retried under the same name. A model that is not a regular file (/dev/zero, a
-pipe) is said to be what it is, and a checkpoint whose normaliser spans nothing is refused.
-torch is imported only when a GAN checkpoint is loaded.
-
-A request is bounded in time and memory by what is read, never by what metadata.yaml claims:
-a bag whose files on disk exceed `max_input_size` [MB] is refused before it is read; while it is
-read, a motion whose stamps span more than `max_duration` [s] or with more than `max_messages`
-messages on the topic is refused at that message (bags.read_motion streams and stops there).
-Each limit has a hard ceiling in its descriptor (MAX_DURATION_CEILING, MAX_MESSAGES_CEILING,
-MAX_INPUT_SIZE_CEILING below): a live set beyond it is refused. The per-axis DTW summary
-(dtw_to_input) is computed as the evaluation tables are, on both motions resampled to the
-translator's rate, within a Sakoe-Chiba band about the diagonals (Loaded.band: one GAN window,
-whose translation keeps the input's time stamps and never warps further; a second of the expert
-hand's, which writes on the expert's timeline): O(N * band) instead of O(N^2), seconds for a
-10-minute recording.
+keeps serving (a last-resort catch logs the traceback of anything unforeseen). What a request
+does, and what it refuses (an output outside output_dir, a bag beyond the limits, a translator
+beyond its bounds), is translators/service.py's, ROS-free; this node declares the parameters,
+loads the models (a model that is not a regular file, /dev/zero or a pipe, is said to be what
+it is) and wires the service to it. The limits (`max_duration` [s], `max_messages`,
+`max_input_size` [MB]) each have a hard ceiling in its descriptor (MAX_DURATION_CEILING,
+MAX_MESSAGES_CEILING, MAX_INPUT_SIZE_CEILING below): a live set beyond it is refused. torch is
+imported only when a GAN checkpoint is loaded.
 
 One translation at a time, in a worker thread: the service callback is a coroutine that awaits
 it, so the node's executor goes on answering meanwhile (parameter services, and a second
@@ -50,7 +40,6 @@ from pathlib import Path
 import threading
 import time
 import traceback
-import unicodedata
 
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
@@ -58,13 +47,11 @@ from rclpy.node import Node
 
 from mo2mo_msgs.msg import AxisSummary
 from mo2mo_msgs.srv import Translate
-from mo2mo_ros.bags import (METADATA_FILE, read_labels, read_metadata, read_motion,
-                            write_motion)
-from mo2mo_ros.evaluation.dtw import axis_distance
-from mo2mo_ros.core.motion import Motion
-from mo2mo_ros.core.names import AXES, LEADER, motion_topic
+from mo2mo_ros.core.names import LEADER, motion_topic
 from mo2mo_ros.core.paths import not_a_regular_file
 from mo2mo_ros.translators import Loaded, load_translator
+from mo2mo_ros.translators.service import Limits, RequestError as TranslationRequestError
+from mo2mo_ros.translators.service import translate_bag
 from mo2mo_ros.nodes.common import run_node, wait_for_condition
 from mo2mo_ros.nodes.params import TOPIC_NAME, Param, bag_topic, declare_parameters
 
@@ -81,66 +68,8 @@ MAX_INPUT_SIZE_CEILING = 4000.0
 WORKER_POLL_S = 0.02
 
 
-class TranslationRequestError(ValueError):
-    """A request the service refuses; the message goes back to the caller."""
-
-
-def confined_output_path(output_dir: Path, requested: str) -> Path:
-    """Resolve `requested` under output_dir; refuse empty names, control characters (a newline),
-    escapes, existing paths and paths inside an existing bag's folder."""
-    if not requested:
-        raise TranslationRequestError('output_bag is empty')
-    control = [c for c in requested if unicodedata.category(c).startswith('C')]
-    if control:
-        raise TranslationRequestError(
-            f'output_bag {requested!r} holds the control character(s) {"".join(control)!r}: '
-            'name a folder with printable characters')
-    root = output_dir.resolve()
-    candidate = Path(requested)
-    path = (candidate if candidate.is_absolute() else root / candidate).resolve()
-    if path == root or root not in path.parents:
-        raise TranslationRequestError(
-            f'output_bag {requested!r} is outside the allowed directory {root}')
-    if path.exists():
-        raise TranslationRequestError(f'output_bag {path} exists already: refusing to overwrite')
-    bag = next((folder for folder in path.parents if (folder / METADATA_FILE).is_file()), None)
-    if bag is not None:
-        raise TranslationRequestError(
-            f'output_bag {requested!r} is inside the bag {bag}: a bag is never written into '
-            "another bag's folder")
-    return path
-
-
-def input_size_mb(bag_path) -> float:
-    """[MB] the MCAP files of a bag folder as they are on disk (not as metadata.yaml lists them;
-    not the originals bag recover keeps beside them, `<name>.orig`)."""
-    folder = Path(bag_path)
-    if not folder.is_dir():
-        return 0.0  # read_metadata says what it is
-    total = 0
-    for entry in os.scandir(folder):
-        try:
-            if entry.name.endswith('.mcap') and entry.is_file():
-                total += entry.stat().st_size
-        except OSError:
-            continue
-    return total / 1e6
-
-
-def axis_summaries(before: Motion, after: Motion, rate_hz: float,
-                   band: int) -> list[AxisSummary]:
-    """Per-axis ranges (as recorded) and DTW distances at `rate_hz` within a `band`-sample
-    Sakoe-Chiba window: bounded work for any length."""
-    full_before, full_after = before.channels(), after.channels()
-    at_rate_before = before.resampled(rate_hz).channels() if len(before) > 1 else full_before
-    at_rate_after = after.resampled(rate_hz).channels() if len(after) > 1 else full_after
-    return [AxisSummary(axis=axis, input_min=float(full_before[:, i].min()),
-                        input_max=float(full_before[:, i].max()),
-                        output_min=float(full_after[:, i].min()),
-                        output_max=float(full_after[:, i].max()),
-                        dtw_to_input=axis_distance(at_rate_after[:, i], at_rate_before[:, i],
-                                                   window=max(1, int(band))))
-            for i, axis in enumerate(AXES)]
+def axis_messages(summary: list[dict]) -> list[AxisSummary]:
+    return [AxisSummary(**entry) for entry in summary]
 
 
 def _device_check(device: str) -> str | None:
@@ -270,8 +199,8 @@ class TranslatorNode(Node):
         try:
             with self.lock:  # the limits as they are now: a live set applies from the next one
                 limits = dict(output_dir=self.output_dir, topic=bag_topic(self, self.topic),
-                              max_duration=self.max_duration, max_messages=self.max_messages,
-                              max_input_size=self.max_input_size)
+                              limits=Limits(self.max_duration, self.max_messages,
+                                            self.max_input_size))
             self.working_on = (request.input_bag, time.monotonic())
             self.worker = threading.Thread(target=work, name='translator-worker', daemon=True)
             self.worker.start()
@@ -318,65 +247,17 @@ class TranslatorNode(Node):
         response.num_samples = 0
         response.summary = []
 
-    def translate(self, request, response, *, output_dir: Path, topic: str, max_duration: float,
-                  max_messages: int, max_input_size: float) -> None:
+    def translate(self, request, response, *, output_dir: Path, topic: str,
+                  limits: Limits) -> None:
         model = self.load_model(request.model) if request.model else self.default_model
         if model is None:
             raise TranslationRequestError('no model: set the model parameter or name one in the request')
-        output = confined_output_path(output_dir, request.output_bag)
-        recorded = read_metadata(request.input_bag).get('duration')  # BagError says what is wrong
-        recorded_ns = recorded.get('nanoseconds') if isinstance(recorded, dict) else None
-        if isinstance(recorded_ns, int) and recorded_ns > max_duration * 1e9:
-            raise TranslationRequestError(  # before reading it all, when metadata.yaml says so
-                f'bag of {recorded_ns * 1e-9:.1f} s is longer than max_duration '
-                f'({max_duration:g} s): cut it, or raise the parameter')
-        size = input_size_mb(request.input_bag)
-        if size > max_input_size:
-            raise TranslationRequestError(
-                f'bag {request.input_bag} is {size:,.1f} MB on disk, more than max_input_size '
-                f'({max_input_size:g} MB): refused before reading it; cut it, or raise the '
-                'parameter')
-        # streamed and refused at the first message beyond a bound, whatever metadata.yaml says
-        motion = read_motion(request.input_bag, topic=topic, max_duration=max_duration,
-                             max_messages=max_messages)
-        self.check_open()
-        source_labels = read_labels(request.input_bag)
-        if not motion.is_finite():
-            raise TranslationRequestError(f'{request.input_bag} holds NaN or inf samples on {topic}')
-        if motion.duration < model.min_duration_s:
-            least = 'one model window' if model.kind == 'gan' else f'the {model.kind} takes'
-            raise TranslationRequestError(f'motion of {motion.duration:.2f} s is shorter than '
-                                          f'{least} ({model.min_duration_s:.2f} s)')
-        model.check(motion)   # ValueError: more work than a request may take
-        translated = model.translate(motion)
-        self.check_open()
-        if not translated.is_finite():
-            raise TranslationRequestError(f'model {model.path.name} produced NaN or inf samples '
-                                          f'from {request.input_bag}: nothing written')
-        summary = axis_summaries(motion, translated, model.rate_hz, model.band)
-        custom = {'skill': 'generated',
-                  'task': str(source_labels.get('task', '')),
-                  'source_bag': str(Path(request.input_bag).resolve()),
-                  'source_skill': str(source_labels.get('skill', '')),
-                  'model': str(model.path),
-                  'translator': model.kind,
-                  'model_sha256': model.sha256}
-        self.writing.set()
-        try:
-            self.check_open()
-            # on the source's timeline, in its frame; a failed write (a full disk) removes what
-            # it made, the folders above the bag included, so that a retry may use the name
-            write_motion(output, translated, topic=topic, custom_data=custom,
-                         start_time_ns=motion.labels['start_time_ns'],
-                         frame_id=motion.labels['frame_id'] or None)
-        finally:
-            self.writing.clear()
-
-        response.summary = summary
-        response.output_bag = str(output)
-        response.num_samples = len(translated)
-        response.message = (f'translated {motion.duration:.2f} s ({len(translated)} samples) '
-                            f'with {model.path.name} into {output}')
+        result = translate_bag(request.input_bag, request.output_bag, model, output_dir, topic,
+                               limits, self.check_open, self.writing)
+        response.summary = axis_messages(result.summary)
+        response.output_bag = str(result.output_bag)
+        response.num_samples = result.samples
+        response.message = result.message
         self.get_logger().info(response.message)
 
 

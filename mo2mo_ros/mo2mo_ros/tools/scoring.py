@@ -14,14 +14,11 @@ import numpy as np
 import yaml
 
 from ..core.motion import Motion
-from ..core.names import AXES, AXIS_LABELS, NON_EXPERT, SKILLS, profile_key
+from ..core.names import AXES, AXIS_LABELS, GENERATED, NON_EXPERT, SKILLS, profile_key
 from ..evaluation import dtw
 from ..translators import MotionTranslator
 from ..translators.nearest_expert import NearestExpertCopy
 
-
-#: The candidate row of a translation in Table II, the card and the summaries.
-GENERATED = 'generated'
 
 #: Paper Table II (Tanaka & Katsura): DTW distance to the expert, calligraphy robot.
 PAPER_TABLE_II = {
