@@ -11,7 +11,7 @@ import yaml
 
 from mo2mo_ros.bags import read_labels, read_motion
 from mo2mo_ros.core.calligraphy import ink_stats
-from mo2mo_ros.tools.scoring import GENERATED
+from mo2mo_ros.tools.scoring import EXPERT_HAND, GENERATED
 
 from test_bag_io import read_with_rosbags, typestore  # noqa: F401 (fixture)
 
@@ -96,6 +96,14 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
     assert (out / 'figures' / 'skill_card_u5fc3.png').stat().st_size > 10_000
     card = report.split('### Skill card of 心')[1]
     assert all(f'| {label} |' in card for label in ('non-expert', GENERATED, 'counterpart'))
+    # beside the GAN, the expert hand fitted on the same split translates the unseen character
+    # (the follower writes the GAN's: --unseen-translator gan, the default)
+    assert (out / 'expert_hand' / 'expert_hand.json').is_file(), first.stdout[-3000:]
+    hand = read_motion(out / 'translations' / 'expert_hand_u5fc3')
+    assert hand.is_finite() and read_labels(out / 'translations' / 'expert_hand_u5fc3')[
+        'translator'] == 'expert_hand'
+    assert '**gap closed, expert hand**' in report and f'| {EXPERT_HAND} |' in card
+    assert np.all(np.isfinite(list(paired['ratios'][EXPERT_HAND].values())))
     assert (out / 'gan' / 'loss_curves.png').is_file()
     # the model is trained on the protocol's bags, named one by one: not on the folder, which
     # also holds the unseen character's (a retrained model would have seen it)

@@ -9,10 +9,15 @@
    for the controller's ~/status to say ready;
 2. record demonstrations in bilateral mode, one labelled bag per trial (the paper's protocol:
    expert 3, non-expert 6 trials of one character; the last of each is held out);
-3. train the translator (the `train` command, progress bar);
+3. train the translator (the `train` command, progress bar): the paper's GAN, and beside it the
+   expert hand (translators.expert_hand, `train --translator expert_hand`: seconds) on the same
+   split;
 4. translate the held-out non-expert bag with a call to the translator's ~/translate service;
 5. replay the translation with the controller's ~/replay action, recording the follower;
-6. evaluate and report: Table II, waveform and x-y figures, the calligraphy, report.md.
+6. the unseen character (--unseen): one trial each and the non-expert's counterparts, its
+   non-expert trial translated by both translators and replayed with --unseen-translator's;
+7. evaluate and report: Table II (the paper's setup: the GAN), waveform and x-y figures, the
+   calligraphy, the unseen character's tables (both translators) and skill card, report.md.
 
 Each step is skipped when its result exists (resumable); --redo STEP forces it again.
 """
@@ -40,7 +45,7 @@ from mo2mo_ros.bags import BagError, bag_cut_short, bag_is_complete, read_labels
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import (AXES, AXIS_LABELS, EXPERT, FOLLOWER_MOTION, FOLLOWER_STATE,
                                    NON_EXPERT, VIRTUAL_LEADER_MOTION, profile_key)
-from mo2mo_ros.tools.scoring import GENERATED
+from mo2mo_ros.tools.scoring import EXPERT_HAND, GENERATED
 
 STEPS = ('record', 'train', 'translate', 'replay', 'unseen', 'report')
 
@@ -89,9 +94,32 @@ def train_model(out: Path, trials: list[Trial], epochs: int | None, epochs_decay
     return checkpoint, True
 
 
+def fit_expert_hand(out: Path, trials: list[Trial], redo: bool) -> Path | None:
+    """The expert hand (`train --translator expert_hand`) fitted on the protocol's `trials` with
+    the GAN's split, saved under out/expert_hand/; None (said) where it cannot be fitted (no
+    training pair with as many strokes): its rows are left out then."""
+    folder = out / 'expert_hand'
+    model = folder / 'expert_hand.json'
+    if model.exists() and not redo:
+        log(f'train: expert hand exists ({model}), kept')
+        return model
+    if folder.exists():
+        shutil.rmtree(folder)
+    command = [sys.executable, '-m', 'mo2mo_ros.tools.train', '--translator', 'expert_hand',
+               '--bags', *(str(out / 'bags' / t.bag_name) for t in trials),
+               '--output-dir', str(folder), '--holdout', '1']
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        why = (done.stderr.strip().splitlines() or ['no message'])[-1]
+        log(f'train: expert hand not fitted ({why}); its rows are left out')
+        return None
+    log(f'train: {done.stdout.strip().splitlines()[-1]}')
+    return model
+
+
 def translate_heldout(client: GraphClient, out: Path, heldout: Trial, model: Path,
-                      redo: bool) -> Path:
-    output = out / 'translations' / f'generated_{heldout.character}'
+                      redo: bool, prefix: str = 'generated') -> Path:
+    output = out / 'translations' / f'{prefix}_{heldout.character}'
     if output.exists() and bag_is_complete(output) and not redo:
         log(f'translate: {output} exists, kept')
         return output
@@ -153,10 +181,16 @@ def replay_translation(client: GraphClient, out: Path, generated: Path, redo: bo
     return path
 
 
-def unseen_character(client: GraphClient, out: Path, name: str, model: Path, redo: bool) -> dict:
+#: the translations of the unseen character, by label: (translation bag prefix, --unseen-translator)
+UNSEEN_TRANSLATORS = {GENERATED: ('generated', 'gan'), EXPERT_HAND: ('expert_hand', 'expert_hand')}
+
+
+def unseen_character(client: GraphClient, out: Path, name: str, models: dict, replayed: str,
+                     redo: bool) -> dict:
     """Task from the input, skill from the model: a character the model never saw (config/
-    evaluation.yaml's seeds), written once by each skill, the non-expert's translated and replayed
-    by the follower, and the non-expert trial's counterparts (the expert writing its task,
+    evaluation.yaml's seeds), written once by each skill, the non-expert's translated by each of
+    `models` ({label: translator file}, UNSEEN_TRANSLATORS' labels) and replayed by the follower
+    with `replayed`'s, and the non-expert trial's counterparts (the expert writing its task,
     counterpart_seeds) for the paired reference. Returns the trials and bags for the report."""
     from mo2mo_ros.characters import find_character
     from mo2mo_ros.tools.characters import key
@@ -170,12 +204,14 @@ def unseen_character(client: GraphClient, out: Path, name: str, model: Path, red
     if record_trials(client, [expert, non_expert], out / 'bags', redo):
         redo = True
     record_trials(client, paired, out / 'bags', redo)   # they change no translation
-    generated = translate_heldout(client, out, non_expert, model, redo)
-    replay = replay_translation(client, out, generated, redo,
+    translations = {label: translate_heldout(client, out, non_expert, model, redo,
+                                             prefix=UNSEEN_TRANSLATORS[label][0])
+                    for label, model in models.items()}
+    replay = replay_translation(client, out, translations[replayed], redo,
                                 result_file=f'replay_result_{character}.json')
     return {'character': character, 'glyph': find_character(name).glyph, 'expert': expert,
-            'non-expert': non_expert, GENERATED: generated, 'replay': replay,
-            'counterparts': paired}
+            'non-expert': non_expert, 'translations': translations, 'replayed': replayed,
+            'replay': replay, 'counterparts': paired}
 
 
 def pressing_force(motion: Motion) -> Motion:
@@ -293,37 +329,39 @@ def _unseen_section(out: Path, unseen: dict, figures: Path, model: Path) -> list
         motion = read_motion(path)
         motion.labels['bag'] = path.name
         return motion
+    translations = {label: leader(Path(path)) for label, path in unseen['translations'].items()}
     motions = {'expert': leader(bags / unseen['expert'].bag_name),
-               'non-expert': leader(bags / unseen['non-expert'].bag_name),
-               GENERATED: leader(Path(unseen[GENERATED])),
+               'non-expert': leader(bags / unseen['non-expert'].bag_name), **translations,
                'counterparts': [leader(bags / t.bag_name) for t in unseen.get('counterparts', [])]}
-    table = dtw_table(motions['expert'], {'non-expert': motions['non-expert'],
-                                          GENERATED: motions[GENERATED]})
+    table = dtw_table(motions['expert'], {'non-expert': motions['non-expert'], **translations})
     (out / f'dtw_table_{character}.json').write_text(json.dumps(table, indent=1))
-    paired_lines = _paired_unseen(out, character, motions, model)
+    paired_lines = _paired_unseen(out, character, motions, list(translations), model)
     paths = {'non-expert': read_motion(bags / unseen['non-expert'].bag_name, FOLLOWER_STATE),
              'expert': read_motion(bags / unseen['expert'].bag_name, FOLLOWER_STATE),
              'robot': read_motion(unseen['replay'], FOLLOWER_STATE)}
     return [f'## A character the model never saw: {unseen["glyph"]} (`{character}`)', '',
             'Task from the input, skill from the model: one non-expert trial of a character '
-            'absent from training, translated and written by the follower (one trial each: '
-            'for the mean over the held-out set, run `transfer`).', '', '```',
+            f'absent from training, translated by {" and by the ".join(translations)} '
+            f'(`{GENERATED}`: the paper\'s GAN; `{EXPERT_HAND}`: each stroke written again with '
+            'the training experts\' hand, translators/expert_hand.py) and written by the '
+            f'follower from the {unseen["replayed"]} translation (--unseen-translator); one trial '
+            'each: for the mean over the held-out set, run `transfer`.', '', '```',
             format_table(table, title=f'Table II on {character}'), '```', '',
             *paired_lines,
             *calligraphy_table(paths, figures, f'unseen_{character}_'), '',
-            *_unseen_card(character, unseen['glyph'], motions, figures)]
+            *_unseen_card(character, unseen['glyph'], motions, list(translations), figures)]
 
 
-def _unseen_card(character: str, glyph: str, motions: dict, figures: Path) -> list[str]:
+def _unseen_card(character: str, glyph: str, motions: dict, labels: list, figures: Path) -> list[str]:
     """The unseen character's skill card (evaluation/, measured from the leader motions
-    alone): its non-expert trial, the translation and the first counterpart as the reference;
-    figures/skill_card_<character>.png, the figure a teacher reads."""
+    alone): its non-expert trial, each translation (`labels`) and the first counterpart as the
+    reference; figures/skill_card_<character>.png, the figure a teacher reads."""
     from mo2mo_ros.evaluation import format_card, skill_card
     from mo2mo_ros.evaluation.plot import plot_card
     if not motions['counterparts']:
         return []
     card = skill_card({'non-expert': [motions['non-expert']],
-                       GENERATED: [motions[GENERATED]],
+                       **{label: [motions[label]] for label in labels},
                        'counterpart': [motions['counterparts'][0]]},
                       character, reference_label='counterpart')
     name = f'skill_card_{character}.png'
@@ -335,18 +373,20 @@ def _unseen_card(character: str, glyph: str, motions: dict, figures: Path) -> li
             format_card(card), '', f'![skill card](figures/{name})', '']
 
 
-def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> list[str]:
-    """The unseen character's translation against the counterpart of its non-expert trial
-    (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
+def _paired_unseen(out: Path, character: str, motions: dict, labels: list,
+                   model: Path) -> list[str]:
+    """The unseen character's translations (`labels`) against the counterpart of its non-expert
+    trial (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
     counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
     from mo2mo_ros.core.gan.translate import Translator
-    from mo2mo_ros.tools.scoring import (FLOOR, FLOOR_AS_WRITTEN, FLOOR_MEANING, gap_closed,
-                                         score_trials)
+    from mo2mo_ros.tools.scoring import (FLOOR, FLOOR_AS_WRITTEN, FLOOR_MEANING, floor_for,
+                                         gap_closed, score_trials)
     if not motions['counterparts']:
         return []
     non_expert, own = motions['non-expert'], motions['counterparts']
-    table, = score_trials({}, [], [non_expert], 100.0, Translator.load(model).config,
-                          extra={GENERATED: motions[GENERATED]},
+    config = Translator.load(model).config
+    table, = score_trials({}, [], [non_expert], 100.0, config,
+                          extra={label: motions[label] for label in labels},
                           counterparts={non_expert.labels['bag']: own})['paired']
     (out / f'dtw_table_paired_{character}.json').write_text(json.dumps(table, indent=1))
     axes = AXES
@@ -362,13 +402,16 @@ def _paired_unseen(out: Path, character: str, motions: dict, model: Path) -> lis
              'counterpart); the floor is a second counterpart (another jitter seed), gap closed '
              f'= (1 - r) / (1 - floor); {FLOOR_MEANING}:', '',
              '| | ' + ' | '.join(AXIS_LABELS[a] for a in axes) + ' |', '|---|' + '---|' * len(axes),
-             row('r, generated', ratios[GENERATED])]
+             *(row(f'r, {label}', ratios[label]) for label in labels)]
     if FLOOR in ratios:
         lines += [row('r, second counterpart (floor, on the input\'s timeline)', ratios[FLOOR]),
-                  row('r, second counterpart as written', ratios[FLOOR_AS_WRITTEN]),
-                  row('**gap closed, generated**', {a: gap_closed(ratios[GENERATED][a],
-                                                                  ratios[FLOOR][a])
-                                                    for a in axes})]
+                  row('r, second counterpart as written', ratios[FLOOR_AS_WRITTEN])]
+        # each against the floor of its own timeline (scoring.floor_for): the GAN keeps the
+        # input's, the expert hand writes on the expert's
+        floors = {GENERATED: floor_for(config), EXPERT_HAND: FLOOR_AS_WRITTEN}
+        lines += [row(f'**gap closed, {label}**', {a: gap_closed(ratios[label][a],
+                                                                 ratios[floors[label]][a])
+                                                   for a in axes}) for label in labels]
     return lines + ['']
 
 
@@ -395,6 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--unseen', default='心',
                         help="after the protocol, translate and replay a character absent from "
                              "training (default: %(default)s; 'none' to skip)")
+    parser.add_argument('--unseen-translator', choices=[v[1] for v in UNSEEN_TRANSLATORS.values()],
+                        default='gan',
+                        help='whose translation of the unseen character the follower writes '
+                             '(both are scored; default: %(default)s)')
     parser.add_argument('--redo', nargs='+', choices=STEPS, default=[],
                         help='redo these steps even if their results exist')
     return parser
@@ -432,6 +479,7 @@ def main(argv: list[str] | None = None) -> int:
                 client.pause_simulation(True)
                 model, trained = train_model(out, trials, args.epochs, args.epochs_decay,
                                              args.gan_config, 'train' in redo)
+                hand = fit_expert_hand(out, trials, trained or 'train' in redo)
                 if trained:
                     redo.update(STEPS[STEPS.index('translate'):])
                 timings['train'] = time.monotonic() - t
@@ -444,8 +492,15 @@ def main(argv: list[str] | None = None) -> int:
                 replay_bag = replay_translation(client, out, generated, 'replay' in redo)
                 timings['replay'] = time.monotonic() - t
                 t = time.monotonic()
+                models = {GENERATED: model, **({EXPERT_HAND: hand} if hand else {})}
+                replayed = next(label for label, (_, name) in UNSEEN_TRANSLATORS.items()
+                                if name == args.unseen_translator)
+                if replayed not in models:
+                    log(f'unseen: no {replayed} model: the follower writes the GAN\'s')
+                    replayed = GENERATED
                 unseen = (None if args.unseen == 'none' else
-                          unseen_character(client, out, args.unseen, model, 'unseen' in redo))
+                          unseen_character(client, out, args.unseen, models, replayed,
+                                           'unseen' in redo))
                 timings['unseen'] = time.monotonic() - t
             t = time.monotonic()
             report = write_report(out, trials, generated, replay_bag, model, argv, unseen)
