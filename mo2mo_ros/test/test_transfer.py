@@ -13,10 +13,10 @@ import yaml
 
 from mo2mo_ros.core.gan.config import load_config
 from mo2mo_ros.operator.planner import plan_counterpart, plan_writing
-from mo2mo_ros.bags import read_motion
+from mo2mo_ros.bags import read_labels, read_motion
 from mo2mo_ros.core.names import AXES, LEADER_MOTION
 from mo2mo_ros.tools.evaluate import BASELINE
-from mo2mo_ros.tools.scoring import gap_interval
+from mo2mo_ros.tools.scoring import IDEAL_EXPERT, gap_interval
 from mo2mo_ros.tools.transfer import (ANOTHER_EXPERT, COPIED, EXPERT_HAND, FLOOR, FLOOR_AS_WRITTEN,
                                       GENERATED, NearestExpertCopy, epochs_for,
                                       format_paired_report, format_report, gap_closed,
@@ -117,8 +117,11 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert 'graph stopped cleanly' in run.stdout, run.stdout[-2000:]
     bags = sorted(p.name for p in (out / 'bags').iterdir())
+    # each evaluation non-expert trial: its two counterparts and its ideal expert (the ceiling)
     assert bags == ['counterpart_non-expert_ju_1001_1', 'counterpart_non-expert_ju_1001_2',
+                    'counterpart_non-expert_ju_1001_ideal_expert_1',
                     'counterpart_non-expert_u4e00_1001_1', 'counterpart_non-expert_u4e00_1001_2',
+                    'counterpart_non-expert_u4e00_1001_ideal_expert_1',
                     'expert_ju_1', 'expert_ju_1001', 'expert_ju_2', 'expert_u4e00_1001',
                     'non-expert_ju_1', 'non-expert_ju_1001', 'non-expert_ju_2',
                     'non-expert_u4e00_1001']
@@ -136,8 +139,12 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     assert paired['held_out'] == ['u4e00'] and len(paired['trials']['u4e00']) == 1
     trial, = paired['trials']['u4e00']
     assert trial['counterpart'] == 'counterpart_non-expert_u4e00_1001_1'
-    for name in (GENERATED, COPIED, EXPERT_HAND, FLOOR, FLOOR_AS_WRITTEN):
+    for name in (GENERATED, COPIED, EXPERT_HAND, FLOOR, FLOOR_AS_WRITTEN, IDEAL_EXPERT):
         assert np.all(np.isfinite(list(trial['ratios'][name].values()))), name
+    # the ceiling: the ideal expert of this task, recorded, labelled as written by its profile
+    ideal = read_labels(out / 'bags' / 'counterpart_non-expert_u4e00_1001_ideal_expert_1')
+    assert ideal['profile'] == 'ideal-expert' and ideal['counterpart_of'] == 'non-expert_u4e00_1001'
+    assert set(paired['held_out_ceiling_share'][GENERATED]) == {'x', 'y', 'z', 'fx', 'fy', 'fz'}
     # the expert hand, fitted on the recorded training bags, is saved as data and loads again
     assert ExpertHand.load(out / 'expert_hand.json').translate(
         read_motion(out / 'bags' / 'non-expert_u4e00_1001', LEADER_MOTION)).labels[
@@ -148,6 +155,7 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     assert set(paired['held_out_gap'][GENERATED]) == {'x', 'y', 'z', 'fx', 'fy', 'fz'}
     report = (out / 'transfer_report.md').read_text(encoding='utf-8')
     assert '## Paired reference' in report and '**gap closed, generated**' in report
+    assert '**share of the ceiling, generated**' in report
     assert '## Paper metric' in report and '### generated' in report
     # the skill card of the held-out character, measured from the motions, and its figure
     assert '## Skill card of the held-out characters' in report and '| generated |' in report

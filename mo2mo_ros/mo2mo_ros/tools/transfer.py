@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.names import LEADER_MOTION, NON_EXPERT, SKILLS, profile_key
+from ..core.names import IDEAL_WRITER, LEADER_MOTION, NON_EXPERT, SKILLS, profile_key
 from .scoring import (ANOTHER_EXPERT, BASELINE, COPIED, EXPERT_HAND, FLOOR,  # noqa: F401
                       FLOOR_AS_WRITTEN, GENERATED, TARGET_EACH, TARGET_GAP_EACH, TARGET_GAP_MEAN,
                       TARGET_MEAN, UPPER, NearestExpertCopy, dtw_table, epochs_for, floor_for,
@@ -52,9 +52,11 @@ from .scoring import (ANOTHER_EXPERT, BASELINE, COPIED, EXPERT_HAND, FLOOR,  # n
 # The command: record through the graph, train, score
 # ----------------------------------------------------------------------------------------------
 
-def transfer_trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=()):
+def transfer_trials(characters, seeds: dict, number_from: int = 1, counterpart_seeds=(),
+                    ideal: bool = False):
     """The trials of `characters` with these seeds; with counterpart_seeds, each non-expert
-    trial followed by its counterparts."""
+    trial followed by its counterparts, and with `ideal` by the ideal expert of its task too
+    (the ceiling: operator.profiles.ideal_profile, with the first counterpart seed)."""
     from .characters import key
     from ..client.console import Trial, counterparts
     from ..characters import find_character
@@ -67,20 +69,25 @@ def transfer_trials(characters, seeds: dict, number_from: int = 1, counterpart_s
                 out.append(trial)
                 if skill == NON_EXPERT:
                     out += counterparts(trial, counterpart_seeds)
+                    if ideal and counterpart_seeds:
+                        out += counterparts(trial, counterpart_seeds[:1], IDEAL_WRITER)
     return out
 
 
 def recorded_motions(bags: Path, trials) -> dict:
     """{character: {'expert': [...], 'non-expert': [...], 'counterparts': {non-expert bag:
-    [its counterparts in order]}}} of the recorded trials (leader motions)."""
+    [its counterparts in order]}, 'ideals': {non-expert bag: its ideal expert}}} of the
+    recorded trials (leader motions)."""
     from ..bags import read_motion
     found = {}
     for trial in trials:
         motion = read_motion(bags / trial.bag_name, LEADER_MOTION)
         motion.labels['bag'] = trial.bag_name
         own = found.setdefault(trial.character,
-                               {'expert': [], 'non-expert': [], 'counterparts': {}})
-        if trial.counterpart_of is not None:
+                               {'expert': [], 'non-expert': [], 'counterparts': {}, 'ideals': {}})
+        if trial.counterpart_of is not None and trial.skill == IDEAL_WRITER:
+            own['ideals'][trial.counterpart_of.bag_name] = motion
+        elif trial.counterpart_of is not None:
             own['counterparts'].setdefault(trial.counterpart_of.bag_name, []).append(motion)
         else:
             own[trial.skill].append(motion)
@@ -235,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     train_trials = transfer_trials(training + upper, evaluation['training_seeds'])
     eval_trials = transfer_trials(training + evaluation['held_out_characters'],
                                   evaluation['evaluation_seeds'], number_from=1001,
-                                  counterpart_seeds=evaluation['counterpart_seeds'])
+                                  counterpart_seeds=evaluation['counterpart_seeds'], ideal=True)
     t_start = time.monotonic()
     trials = train_trials + eval_trials
     try:
@@ -283,7 +290,7 @@ def main(argv: list[str] | None = None) -> int:
             translators[UPPER] = trained([character], f'gan_{character}')[0]
         scored = score_trials(translators, motions['expert'], motions['non-expert'],
                               model.config.sample_rate_hz, model.config,
-                              counterparts=motions['counterparts'])
+                              counterparts=motions['counterparts'], ideals=motions['ideals'])
         per_character[character], paired[character] = scored['paper'], scored['paired']
         for what, tables in (('paired', paired[character]), ('paper', per_character[character])):
             if tables:
