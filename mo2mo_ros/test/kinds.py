@@ -100,6 +100,7 @@ TESTS = {
     'test_gan.py::test_train_into_a_log_writes_a_line_per_epoch_and_no_bar': GRAPH,
     'test_translators.py::test_train_fits_an_expert_hand_from_bags_without_torch': GRAPH,
     'test_headless.py::test_a_batch_on_two_processes_stops_on_ctrl_c_and_resumes': GRAPH,
+    'test_headless.py::test_a_failing_trial_or_a_dead_worker_stops_the_batch_saying_why': GRAPH,
     'test_headless.py::test_a_trial_headless_matches_the_graph_on_the_written_span': GRAPH,
     'test_transfer.py::test_transfer_command_reduced_end_to_end': GRAPH,
     'test_transfer.py::test_transfer_interrupted_stops_its_graph_and_resumes_without_one': GRAPH,

@@ -290,6 +290,38 @@ def test_a_batch_on_two_processes_stops_on_ctrl_c_and_resumes(tmp_path, signum):
     print(rerun.stdout.strip().splitlines()[-1])
 
 
+FAILING = textwrap.dedent('''
+    import sys
+    from pathlib import Path
+    from mo2mo_ros.client.console import Trial
+    from mo2mo_ros.control.headless import TrialSpec, record_trials
+    specs = [TrialSpec.of(Trial('expert', k, sys.argv[2])) for k in range(1, 4)]
+    try:
+        record_trials(specs, Path(sys.argv[1]), jobs=2)
+    except RuntimeError as error:
+        print(f'refused: {error}')
+        sys.exit(1)
+''')
+
+
+def test_a_failing_trial_or_a_dead_worker_stops_the_batch_saying_why(tmp_path):
+    bags = tmp_path / 'bags'
+    # a trial the workers cannot plan (no such character): named, the batch stopped
+    run = subprocess.run([sys.executable, '-c', FAILING, str(bags), 'no-such-character'],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    assert 'refused: headless recording failed: expert_no-such-character_' in run.stdout, \
+        run.stdout[-2000:]
+    assert not staging_dir(bags).exists() and not list(bags.glob('*'))
+    # workers that cannot start (spawned from a script read on stdin, which they cannot run
+    # again): said within seconds, not waited for forever
+    run = subprocess.run([sys.executable, '-', str(bags), CHARACTER], input=FAILING,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    assert 'refused: a headless recording worker ended (exit code 1)' in run.stdout, \
+        run.stdout[-2000:]
+
+
 # --- (d) against the graph: one short trial both ways ------------------------------------------
 GRAPH_RECORDING = textwrap.dedent('''
     import sys

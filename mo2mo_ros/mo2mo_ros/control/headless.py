@@ -53,6 +53,7 @@ import math
 import multiprocessing
 import os
 from pathlib import Path
+import queue
 import shutil
 import signal
 import struct
@@ -482,8 +483,70 @@ def setup_period(setup: LoopSetup | None) -> float:
 
 
 # --- a batch on worker processes ------------------------------------------------------------------
-def _worker_init() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent stops them (terminate)
+def _worker(tasks, results) -> None:
+    """A worker process: record the trials of `tasks` until None, each one's dict (or its
+    error, said) into `results`."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent stops them (Workers.stop)
+    while (job := tasks.get()) is not None:
+        try:
+            results.put(('done', _record_job(job)))
+        except BaseException as error:  # noqa: BLE001 - said in the parent, which stops
+            results.put(('error', f'{job[0].bag_name}: {type(error).__name__}: {error}'))
+
+
+class Workers:
+    """`jobs` spawned processes recording `work` (record_trial's arguments) from one queue:
+    results() yields each trial's dict as it ends, raises a trial's error (RuntimeError naming
+    the trial) and a worker's death (killed, out of memory, a failed start) instead of waiting
+    for it forever (multiprocessing.Pool would); stop() terminates them."""
+
+    #: [s] how often results() looks at the workers while it waits
+    POLL_S = 0.5
+
+    def __init__(self, jobs: int, work: list):
+        context = multiprocessing.get_context('spawn')   # nothing of the parent's threads
+        self.tasks, self.answers = context.Queue(), context.Queue()
+        for job in work:
+            self.tasks.put(job)
+        for _ in range(jobs):
+            self.tasks.put(None)
+        self.pending = len(work)
+        self.processes = [context.Process(target=_worker, args=(self.tasks, self.answers),
+                                          name=f'headless-{k}', daemon=True)
+                          for k in range(jobs)]
+        for process in self.processes:
+            process.start()
+
+    def results(self):
+        while self.pending:
+            try:
+                kind, payload = self.answers.get(timeout=self.POLL_S)
+            except queue.Empty:
+                dead = [p for p in self.processes if p.exitcode not in (None, 0)]
+                if dead or all(p.exitcode == 0 for p in self.processes):
+                    code = dead[0].exitcode if dead else 0
+                    raise RuntimeError(f'a headless recording worker ended (exit code {code}) '
+                                       f'with {self.pending} trials unanswered: its log is above'
+                                       '; run again to record the rest') from None
+                continue
+            self.pending -= 1
+            if kind == 'error':
+                raise RuntimeError(f'headless recording failed: {payload}')
+            yield payload
+
+    def close(self) -> None:
+        for process in self.processes:
+            process.join()
+
+    def stop(self) -> None:
+        for process in self.processes:
+            if process.is_alive():
+                process.terminate()
+        for process in self.processes:
+            process.join(timeout=10)
+        for q in (self.tasks, self.answers):
+            q.cancel_join_thread()
+            q.close()
 
 
 def _interrupted(signum, frame):
@@ -547,7 +610,7 @@ def record_trials(specs, bags: Path, setup: LoopSetup | None = None, jobs: int |
     t0 = time.monotonic()
     bar = progress_bar(total=len(todo), desc='headless', unit='trial', leave=False)
     work = [(spec, bags, setup, runner, compression) for spec in todo]
-    pool = None
+    workers = None
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _interrupted)   # SIGTERM as Ctrl-C
@@ -555,23 +618,21 @@ def record_trials(specs, bags: Path, setup: LoopSetup | None = None, jobs: int |
         if jobs == 1:
             results = map(_record_job, work)
         else:
-            pool = multiprocessing.get_context('spawn').Pool(jobs, initializer=_worker_init)
-            results = pool.imap_unordered(_record_job, work)
+            workers = Workers(jobs, work)
+            results = workers.results()
         for result in results:
             done.append(result)
             bar.update(1)
             progress_line(f'[{len(done)}/{len(todo)}] {result["bag"]}: {result["sim_s"]:.2f} s '
                           f'recorded in {result["wall_s"]:.1f} s wall '
                           f'({result["sim_s"] / max(result["wall_s"], 1e-9):.1f}x real time)')
-        if pool is not None:
-            pool.close()
-            pool.join()
-            pool = None
+        if workers is not None:
+            workers.close()
+            workers = None
     except BaseException:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
-            pool = None
+        if workers is not None:
+            workers.stop()
+            workers = None
         shutil.rmtree(stale, ignore_errors=True)
         say(f'stopped: {len(done)} of {len(todo)} trials recorded, their bags kept')
         raise
