@@ -320,6 +320,16 @@ def test_a_failing_trial_or_a_dead_worker_stops_the_batch_saying_why(tmp_path):
     assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
     assert 'refused: a headless recording worker ended (exit code 1)' in run.stdout, \
         run.stdout[-2000:]
+    # a script file without `if __name__ == '__main__':` (each spawned worker runs it again,
+    # and multiprocessing refuses their own workers): said, not hung on the tasks queued
+    script = tmp_path / 'unguarded.py'
+    script.write_text(FAILING)
+    run = subprocess.run([sys.executable, str(script), str(bags), CHARACTER],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    assert 'refused: a headless recording worker ended (exit code 1)' in run.stdout, \
+        run.stdout[-2000:]
+    assert not list(bags.glob('*'))
 
 
 # --- (d) against the graph: one short trial both ways ------------------------------------------

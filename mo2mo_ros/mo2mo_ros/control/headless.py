@@ -506,16 +506,21 @@ class Workers:
     def __init__(self, jobs: int, work: list):
         context = multiprocessing.get_context('spawn')   # nothing of the parent's threads
         self.tasks, self.answers = context.Queue(), context.Queue()
-        for job in work:
-            self.tasks.put(job)
-        for _ in range(jobs):
-            self.tasks.put(None)
         self.pending = len(work)
-        self.processes = [context.Process(target=_worker, args=(self.tasks, self.answers),
+        self.processes = []
+        try:
+            for k in range(jobs):
+                process = context.Process(target=_worker, args=(self.tasks, self.answers),
                                           name=f'headless-{k}', daemon=True)
-                          for k in range(jobs)]
-        for process in self.processes:
-            process.start()
+                process.start()   # a script without `if __name__ == '__main__':` fails here
+                self.processes.append(process)
+            for job in work:
+                self.tasks.put(job)
+            for _ in range(jobs):
+                self.tasks.put(None)
+        except BaseException:
+            self.stop()           # and its queue's feeder thread is not waited for at exit
+            raise
 
     def results(self):
         while self.pending:
@@ -575,7 +580,8 @@ def record_trials(specs, bags: Path, setup: LoopSetup | None = None, jobs: int |
     with redo, removed first), on `jobs` processes (1: in this one); a line per trial, a bar on
     a terminal. Ctrl-C (KeyboardInterrupt) stops the workers, keeps the finished bags and
     re-raises (SIGTERM too, on the main thread). Returns what each recorded trial took
-    (record_trial's dicts), in finishing order."""
+    (record_trial's dicts), in finishing order. The workers are spawned: a script calling this
+    with jobs > 1 keeps its work under `if __name__ == '__main__':` (multiprocessing's rule)."""
     bags = Path(bags)
     setup = LoopSetup.from_config_dir() if setup is None else setup
     jobs = default_jobs() if jobs is None else int(jobs)
