@@ -11,7 +11,11 @@
 # gan.yaml's epochs (transfer.epochs_for). Trained on 永 alone, the lateral force of unseen
 # characters came out worse than the non-expert's (docs/results/2026-12-15-transfer-variants-stand-in.md).
 training_characters: [ei, 水, 大, 日, 土]
-held_out_characters: [心, 木, 山, 右, 川, 女, 火, 力, 子, 文]
+# Thirty held-out characters (issue 28: >= 30, the interval printed): the first ten since 2026-12-15,
+# twenty grade-1 kanji since 2026-12-18 (docs/results/2026-12-18-issue-18-targets.md); recorded
+# headless (control/headless.py) the whole set takes minutes.
+held_out_characters: [心, 木, 山, 右, 川, 女, 火, 力, 子, 文, 円, 下, 九, 五, 口, 左, 三, 四, 七, 十,
+                      出, 上, 正, 生, 夕, 千, 中, 二, 入, 八]
 training_seeds:
   expert: [1, 2, 3]
   non_expert: [101, 102, 103, 104, 105, 106]

@@ -70,7 +70,7 @@ def test_scores_each_character_against_its_own_experts_beside_the_copied_expert(
 
 def test_evaluation_config_shares_no_seed_between_training_and_evaluation(tmp_path):
     config = load_evaluation_config()
-    assert len(config['held_out_characters']) >= 10
+    assert len(config['held_out_characters']) >= 30   # issue 28: >= 30 by default
     bad = dict(config, evaluation_seeds={'expert': [1], 'non_expert': [9101]})
     path = tmp_path / 'evaluation.yaml'
     path.write_text(yaml.safe_dump(bad, allow_unicode=True), encoding='utf-8')
@@ -398,7 +398,7 @@ def test_gap_closed():
 
 @pytest.mark.parametrize('tuning, complaint', [(['心'], 'is one of the held_out_characters'),
                                                (['ei'], 'is one of the training_characters'),
-                                               (['中'], 'shares 口 with the held-out')])
+                                               (['品'], 'shares 口 with the held-out')])
 def test_tuning_characters_are_kept_apart_from_the_judged_ones(tmp_path, tuning, complaint):
     config = load_evaluation_config()
     assert config['tuning_characters'] and config['counterpart_seeds'] == [1, 2]
