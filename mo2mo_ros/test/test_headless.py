@@ -189,6 +189,19 @@ def test_a_batch_keeps_finished_bags_and_records_an_unclosed_one_again(tmp_path,
     assert record_trials([done, unclosed], bags, setup, jobs=1, say=said.append) == []
 
 
+def test_transfer_records_its_missing_bags_headless_by_default(tmp_path):
+    from mo2mo_ros.tools.transfer import HEADLESS, build_parser, record_missing
+    assert build_parser().parse_args([]).record_with == HEADLESS
+    bags, said = tmp_path / 'bags', []
+    trials = [TRIAL]
+    assert record_missing(trials, bags, HEADLESS, 1, None, said.append) == \
+        'headless (1 trials, control/headless.py)'
+    assert bag_is_complete(bags / TRIAL.bag_name)
+    assert record_missing(trials, bags, HEADLESS, 1, None, said.append) == \
+        'none (all 1 bags recorded already)'
+    assert 'all 1 bags recorded already: the graph is not started' in said
+
+
 def test_a_write_that_fails_leaves_no_bag_and_no_partial_folder(tmp_path, setup, monkeypatch):
     bags = tmp_path / 'bags'
     spec = TrialSpec.of(TRIAL)
