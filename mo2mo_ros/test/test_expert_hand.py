@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from mo2mo_ros.core.motion import Motion
+from mo2mo_ros.core.replay import acceleration
 from mo2mo_ros.translators import MotionTranslator
 from mo2mo_ros.evaluation import dtw
 from mo2mo_ros.operator.planner import plan_counterpart, plan_writing
@@ -54,6 +55,10 @@ def test_an_unseen_character_is_written_as_the_expert_writes_its_task(model):
     assert out.labels['timeline'] == 'expert' and out.labels['task'] == character
     assert np.all(np.isfinite(out.position)) and np.all(np.isfinite(out.force))
     assert np.all(np.diff(out.t) > 0) and out.t[0] == non_expert.t[0]
+    # the controller replays it: its acceleration (the replay's own measure) under the limit
+    assert np.abs(acceleration(out)).max() <= model.max_acceleration + 1e-9
+    unlimited = ExpertHand(**{**vars(model), 'max_acceleration': 0.0}).translate(non_expert)
+    assert np.abs(acceleration(unlimited)).max() > model.max_acceleration   # the check can fail
     # the task is the input's: as many strokes, each where the input drew it
     assert len(strokes(out)) == len(strokes(non_expert)) == len(strokes(counterpart))
     for a, b in zip(strokes(out), strokes(non_expert)):

@@ -234,6 +234,24 @@ def _move_key(xy: np.ndarray) -> np.ndarray:
     return np.array([distance, *(gap / max(distance, 1e-9)), 0.0, 1.0])
 
 
+def _limit_acceleration(t: np.ndarray, position: np.ndarray, limit: float,
+                        rounds: int = 200) -> np.ndarray:
+    """position (n, 3) with its acceleration (core.replay.acceleration) at most `limit` on every
+    axis: each round, the samples where it is over (and two either side) take the value of the
+    path low-passed by one sample; the rest stay as written. Rounds until none is over (or
+    `rounds`: then as far as it got)."""
+    from ..core.replay import acceleration
+    p = position.copy()
+    zeros = np.zeros_like(p)
+    for _ in range(rounds):
+        over = np.abs(acceleration(Motion(t, p, zeros))).max(axis=1) > limit
+        if not over.any():
+            break
+        near = np.convolve(over, np.ones(5), mode='same') > 0
+        p[near] = _smooth(p, 1.0)[near]
+    return p
+
+
 def _smoothstep(u: np.ndarray) -> np.ndarray:
     return 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5
 
@@ -266,6 +284,14 @@ class ExpertHand:
     #: how many of the nearest training segments the duration is the mean of (the templates
     #: are the nearest one's)
     neighbours: int = 5
+    #: [m/s^2] the written path's acceleration (core.replay.acceleration, the replay's own
+    #: measure) is brought under this where the pieces meet at different speeds, by smoothing
+    #: those samples alone: the replay refuses a trajectory past its replay_max_acceleration
+    #: (config/bilateral_controller.yaml: 30 m/s^2); 0: not limited
+    max_acceleration: float = 24.0
+    #: [N] the largest lateral force (|Fx|, |Fy|) of the training experts: the dynamics' force
+    #: is held within it (a fit on few trials can overshoot where the written pieces meet)
+    max_lateral_force: float = float('inf')
     path = sha256 = None                        # a loaded model's file (translator node)
 
     # ------------------------------------------------------------------------------------------
@@ -308,7 +334,9 @@ class ExpertHand:
                    typical_ratio=float(np.median([s.length / s.key[0] for s in library['stroke']
                                                   if s.key[0] > 1e-6] or [1.0])),
                    slopes={kind: _slope(lib) for kind, lib in library.items()},
-                   feature_scale=scale)
+                   feature_scale=scale,
+                   max_lateral_force=float(np.abs(np.concatenate(
+                       [m.force[:, :2] for m in experts])).max()))
 
     # ------------------------------------------------------------------------------------------
     def _nearest(self, kind: str, key: np.ndarray) -> list[SegmentSkill]:
@@ -349,9 +377,13 @@ class ExpertHand:
             pieces[k] = (xy, z + (z_from - z[0]) * (1 - u) + (z_to - z[-1]) * u, fz)
         xy = np.concatenate([p[0] for p in pieces])
         position = np.column_stack([xy, np.concatenate([p[1] for p in pieces])])
-        fz = np.concatenate([p[2] for p in pieces])
-        force = np.column_stack([self._lateral_force(position, fz), fz])
         t = m.t[0] + np.arange(len(position)) / self.rate_hz
+        if self.max_acceleration > 0:
+            position = _limit_acceleration(t, position, self.max_acceleration)
+        fz = np.concatenate([p[2] for p in pieces])
+        lateral = np.clip(self._lateral_force(position, fz), -self.max_lateral_force,
+                          self.max_lateral_force)
+        force = np.column_stack([lateral, fz])
         labels = {**{k: v for k, v in motion.labels.items() if k in ('task', 'trial', 'bag')},
                   'skill': 'generated', 'timeline': 'expert', 'translator': 'expert_hand'}
         return Motion(t, position, force, labels)
@@ -419,6 +451,8 @@ class ExpertHand:
                 'path_smoothing_m': self.path_smoothing_m,
                 'force_smoothing_s': self.force_smoothing_s, 'tail_fraction': self.tail_fraction,
                 'typical_ratio': self.typical_ratio, 'neighbours': self.neighbours,
+                'max_acceleration': self.max_acceleration,
+                'max_lateral_force': self.max_lateral_force,
                 'shape_map': self.shape_map.tolist(),
                 'dynamics': self.dynamics.tolist(), 'slopes': self.slopes,
                 'feature_scale': {k: v.tolist() for k, v in self.feature_scale.items()},
@@ -451,7 +485,9 @@ class ExpertHand:
                        force_smoothing_s=float(data['force_smoothing_s']),
                        tail_fraction=float(data['tail_fraction']),
                        typical_ratio=float(data['typical_ratio']),
-                       neighbours=int(data['neighbours']))
+                       neighbours=int(data['neighbours']),
+                       max_acceleration=float(data.get('max_acceleration', 24.0)),
+                       max_lateral_force=float(data.get('max_lateral_force', float('inf'))))
         except (KeyError, TypeError, ValueError, AttributeError) as error:
             raise ValueError(f'{path}: a broken expert-hand model ({type(error).__name__}: '
                              f'{error})') from None
