@@ -217,7 +217,7 @@ def test_cli_drives_the_graph_that_up_started(tmp_path, typestore):  # noqa: F81
         assert write.returncode == 0, write.stdout + write.stderr
         non_expert = out / 'bags' / 'cli_non-expert_ju'
         small = [f'{k}={v}' for k, v in SMALL_GAN.items() if k not in ('epochs', 'epochs_decay')]
-        train = mo2mo('train', '--bags', out / 'bags', '--holdout', 0, '--output-dir',
+        train = mo2mo('train', '--translator', 'gan', '--bags', out / 'bags', '--holdout', 0, '--output-dir',
                       tmp_path / 'gan', '--epochs', SMALL_GAN['epochs'], '--epochs-decay', 0,
                       '--no-progress', '--set', *small)
         assert train.returncode == 0, train.stdout + train.stderr

@@ -45,7 +45,7 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
                          'replay_generated_ju',
                          # the unseen character (心, from KanjiVG): one trial each, replayed,
                          # and the two counterparts of its non-expert trial
-                         'expert_u5fc3_1', 'non-expert_u5fc3_1', 'replay_generated_u5fc3',
+                         'expert_u5fc3_1', 'non-expert_u5fc3_1', 'replay_expert_hand_u5fc3',
                          'counterpart_non-expert_u5fc3_1_1', 'counterpart_non-expert_u5fc3_1_2'}
     assert read_labels(bags['counterpart_non-expert_u5fc3_1_2'])['counterpart_of'] == \
         'non-expert_u5fc3_1'
@@ -97,7 +97,7 @@ def test_reduced_demo_produces_every_artefact_and_resumes(tmp_path, typestore): 
     card = report.split('### Skill card of 心')[1]
     assert all(f'| {label} |' in card for label in ('non-expert', GENERATED, 'counterpart'))
     # beside the GAN, the expert hand fitted on the same split translates the unseen character
-    # (the follower writes the GAN's: --unseen-translator gan, the default)
+    # (and the follower writes its translation: --unseen-translator expert_hand, the default)
     assert (out / 'expert_hand' / 'expert_hand.json').is_file(), first.stdout[-3000:]
     hand = read_motion(out / 'translations' / 'expert_hand_u5fc3')
     assert hand.is_finite() and read_labels(out / 'translations' / 'expert_hand_u5fc3')[

@@ -908,7 +908,7 @@ def test_train_into_a_log_writes_a_line_per_epoch_and_no_bar(tmp_path, config):
     import sys
     small = bags_and_config(tmp_path, config.replace(epochs=2, epochs_decay=1), 2, seed=2)
     env = {**os.environ, 'AMENT_PREFIX_PATH': os.environ.get('AMENT_PREFIX_PATH') or sys.prefix}
-    run = subprocess.run([sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags',
+    run = subprocess.run([sys.executable, '-m', 'mo2mo_ros.tools.train', '--translator', 'gan', '--bags',
                           str(tmp_path / 'bags'), '--config', str(small), '--holdout', '0',
                           '--output-dir', str(tmp_path / 'out')],
                          capture_output=True, text=True, env=env, timeout=300)

@@ -145,8 +145,8 @@ def test_train_fits_an_expert_hand_from_bags_without_torch(tmp_path):
                 'skill': skill.replace('_', '-'), 'task': 'ju', 'trial': str(m.labels['trial'])})
     code = ('import sys; from mo2mo_ros.tools.train import main; rc = main(sys.argv[1:]); '
             "assert 'torch' not in sys.modules, 'torch imported'; sys.exit(rc)")
-    run = subprocess.run([sys.executable, '-c', code, '--bags', str(bags), '--translator',
-                          'expert_hand', '--output-dir', str(tmp_path / 'out')],
+    run = subprocess.run([sys.executable, '-c', code, '--bags', str(bags),   # the default kind
+                          '--output-dir', str(tmp_path / 'out')],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert 'expert_hand fitted on 2 expert and 2 non-expert trials' in run.stdout, run.stdout
@@ -157,3 +157,7 @@ def test_train_fits_an_expert_hand_from_bags_without_torch(tmp_path):
     run = subprocess.run([sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags', str(bags),
                           '--translator', 'pix2pix'], capture_output=True, text=True, timeout=300)
     assert run.returncode == 2 and "invalid choice: 'pix2pix'" in run.stderr, run.stderr
+    run = subprocess.run([sys.executable, '-m', 'mo2mo_ros.tools.train', '--bags', str(bags),
+                          '--epochs', '3'], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and '--epochs train(s) the GAN' in run.stderr and \
+        '--translator gan' in run.stderr, run.stderr

@@ -15,7 +15,8 @@
 4. translate the held-out non-expert bag with a call to the translator's ~/translate service;
 5. replay the translation with the controller's ~/replay action, recording the follower;
 6. the unseen character (--unseen): one trial each and the non-expert's counterparts, its
-   non-expert trial translated by both translators and replayed with --unseen-translator's;
+   non-expert trial translated by both translators and replayed with --unseen-translator's
+   (the expert hand's by default);
 7. evaluate and report: Table II (the paper's setup: the GAN), waveform and x-y figures, the
    calligraphy, the unseen character's tables (both translators) and skill card, report.md.
 
@@ -61,7 +62,7 @@ def train_model(out: Path, trials: list[Trial], epochs: int | None, epochs_decay
     gan_dir = out / 'gan'
     checkpoint = gan_dir / 'checkpoint_last.safetensors'
     done_marker = gan_dir / 'trained.json'
-    command = [sys.executable, '-m', 'mo2mo_ros.tools.train',
+    command = [sys.executable, '-m', 'mo2mo_ros.tools.train', '--translator', 'gan',
                '--bags', *(str(out / 'bags' / t.bag_name) for t in trials),
                '--output-dir', str(gan_dir), '--holdout', '1']
     if gan_config:
@@ -297,7 +298,8 @@ def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Pa
         'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo record      # re-record every trial',
         'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo train       # retrain (then translate, replay)',
         'bash scripts/demo.sh ' + ' '.join(argv) + ' --redo translate replay report',
-        f'python -m mo2mo_ros.tools.train --bags {bags} --output-dir {out / "gan"} --holdout 1',
+        f'python -m mo2mo_ros.tools.train --translator gan --bags {bags} --output-dir '
+        f'{out / "gan"} --holdout 1',
         'python -m mo2mo_ros.tools.evaluate --help',
         '```', '']
     report = out / 'report.md'
@@ -439,9 +441,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="after the protocol, translate and replay a character absent from "
                              "training (default: %(default)s; 'none' to skip)")
     parser.add_argument('--unseen-translator', choices=[v[1] for v in UNSEEN_TRANSLATORS.values()],
-                        default='gan',
+                        default='expert_hand',
                         help='whose translation of the unseen character the follower writes '
-                             '(both are scored; default: %(default)s)')
+                             '(both are scored; default: %(default)s, which closes more of the '
+                             'gap on thirty held-out characters; the held-out Table II stays '
+                             'the paper\'s GAN)')
     parser.add_argument('--redo', nargs='+', choices=STEPS, default=[],
                         help='redo these steps even if their results exist')
     return parser

@@ -2,10 +2,14 @@
 
     ros2 run mo2mo_ros train --bags data/demos --output-dir output/gan
     train --bags data/demos --epochs 50 --seed 1 --resume
-    train --bags data/demos --translator expert_hand    # seconds: output/gan/expert_hand.json
+    train --bags data/demos                 # the expert hand, in seconds: output/gan/expert_hand.json
+    train --bags data/demos --translator gan --epochs 50 --seed 1 --resume   # the paper's GAN
 
---translator names a kind of translators.TRANSLATORS (default: gan, the paper's); a kind other
-than the GAN is fitted by its own `fit` on the same split, and the GAN's options do not apply.
+--translator names a kind of translators.TRANSLATORS: expert_hand by default (each stroke written
+again with the training experts' hand; on thirty held-out characters it closes more of the gap
+than the GAN on five axes of six: docs/results/2026-12-22-expert-hand-graph-physics.md), gan the
+paper's. A kind other than the GAN is fitted by its own `fit` on the same split; the GAN's
+options (--config, --set, --epochs, ...) are refused with it, naming --translator gan.
 
 Each bag's custom metadata 'skill' ('expert' | 'non-expert') says which side it is on. By
 default the last trial of each skill is held out (paper: one trial of each for evaluation); the
@@ -94,16 +98,20 @@ def train_from_motions(expert: list[Motion], non_expert: list[Motion], output_di
     return train(expert, non_expert, config, output_dir, **options)
 
 
+#: the options only the GAN's training takes (refused with another --translator)
+GAN_ONLY = ('epochs', 'epochs_decay', 'seed', 'resume', 'device')
+
+
 def build_parser() -> argparse.ArgumentParser:
     # prog: the program's name as called (train, or `mo2mo train`: cli/verbs/tools.py)
     from ..translators import TRANSLATORS
     kinds = ['gan'] + [name for name, kind in TRANSLATORS.items() if kind.fit is not None]
     parser = argparse.ArgumentParser(
         description='Train the non-expert -> expert motion translation GAN (or --translator).')
-    parser.add_argument('--translator', choices=kinds, default='gan',
-                        help='what to train: gan (the paper\'s, default), or expert_hand (each '
-                             'stroke written again with the training experts\' hand, fitted in '
-                             'seconds; issue 28)')
+    parser.add_argument('--translator', choices=kinds, default='expert_hand',
+                        help='what to train: expert_hand (default: each stroke written again with '
+                             'the training experts\' hand, fitted in seconds; issue 28) or gan '
+                             '(the paper\'s; the options below marked GAN are its)')
     parser.add_argument('--bags', nargs='+', required=True,
                         help='bag folders, or folders containing them (labelled by custom_data '
                              'skill=expert|non-expert)')
@@ -112,12 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='override GAN config keys, e.g. --set timeline=expert')
     parser.add_argument('--output-dir', default='output/gan',
                         help='checkpoints, loss curves, split.json (default: %(default)s)')
-    parser.add_argument('--epochs', type=int, help='epochs at constant learning rate')
-    parser.add_argument('--epochs-decay', type=int, help='epochs of linear learning-rate decay')
-    parser.add_argument('--seed', type=int, help='random seed (default: from the config)')
+    parser.add_argument('--epochs', type=int, help='GAN: epochs at constant learning rate')
+    parser.add_argument('--epochs-decay', type=int, help='GAN: epochs of linear learning-rate decay')
+    parser.add_argument('--seed', type=int, help='GAN: random seed (default: from the config)')
     parser.add_argument('--resume', nargs='?', const=True, default=None, metavar='CHECKPOINT',
-                        help='continue from CHECKPOINT, or from the output dir\'s last one')
-    parser.add_argument('--device', help='auto | cpu | cuda | cuda:N (default: from the config)')
+                        help='GAN: continue from CHECKPOINT, or from the output dir\'s last one')
+    parser.add_argument('--device', help='GAN: auto | cpu | cuda | cuda:N (default: from the config)')
     parser.add_argument('--topic', default=LEADER_MOTION,
                         help='RobotState topic holding the demonstration (default: %(default)s)')
     parser.add_argument('--holdout', type=int, default=1,
@@ -135,6 +143,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
     if args.threads < 1:
         print('[train] error: --threads must be at least 1', file=sys.stderr)
+        return 2
+    gan_only = [f'--{name.replace("_", "-")}' for name in GAN_ONLY
+                if getattr(args, name) is not None]
+    if args.translator != 'gan' and gan_only:
+        print(f'[train] error: {" ".join(gan_only)} train(s) the GAN, not the {args.translator}: '
+              'add --translator gan (the default is expert_hand)', file=sys.stderr)
         return 2
     from ..bags import find_bags
     from ..core.gan.config import load_config, parse_overrides
