@@ -858,7 +858,7 @@ def test_train_and_evaluate_commands_on_bags(tmp_path, monkeypatch, demos, confi
     from mo2mo_ros.tools import evaluate, train as train_cli
     small = bags_and_config(tmp_path, config.replace(epochs=1, epochs_decay=1), 3, seed=1)
     out = tmp_path / 'out'
-    assert train_cli.main(['--bags', str(tmp_path / 'bags'), '--config', str(small),
+    assert train_cli.main(['--translator', 'gan', '--bags', str(tmp_path / 'bags'), '--config', str(small),
                            '--output-dir', str(out), '--no-progress',
                            '--ros-args', '-r', '__node:=trainer']) == 0
     split = json.loads((out / 'split.json').read_text())

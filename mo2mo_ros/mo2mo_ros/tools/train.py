@@ -1,8 +1,6 @@
 """Train the non-expert -> expert translation GAN (or another translator) on recorded bags.
 
-    ros2 run mo2mo_ros train --bags data/demos --output-dir output/gan
-    train --bags data/demos --epochs 50 --seed 1 --resume
-    train --bags data/demos                 # the expert hand, in seconds: output/gan/expert_hand.json
+    ros2 run mo2mo_ros train --bags data/demos --output-dir output/gan   # the expert hand, seconds
     train --bags data/demos --translator gan --epochs 50 --seed 1 --resume   # the paper's GAN
 
 --translator names a kind of translators.TRANSLATORS: expert_hand by default (each stroke written
