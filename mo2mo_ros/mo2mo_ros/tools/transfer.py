@@ -97,11 +97,11 @@ def recorded_motions(bags: Path, trials) -> dict:
 def fit_expert_hand(recorded: dict, characters, rate_hz: float, out: Path):
     """translators.expert_hand.ExpertHand fitted on the recorded training trials of
     `characters` (recorded_motions' dict), saved as out/expert_hand.json (data, never code)."""
+    from ..translators.builtin import fit_expert_hand as fit
     from ..translators.expert_hand import ExpertHand
-    hand = ExpertHand.fit([m for c in characters for m in recorded[c]['expert']],
-                          [m for c in characters for m in recorded[c]['non-expert']], rate_hz)
-    hand.save(out / 'expert_hand.json')
-    return hand
+    return ExpertHand.load(fit([m for c in characters for m in recorded[c]['expert']],
+                               [m for c in characters for m in recorded[c]['non-expert']], out,
+                               rate_hz))
 
 
 #: The skill card's columns the transfer report averages over the held-out characters
