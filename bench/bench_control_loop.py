@@ -515,8 +515,8 @@ def observer_main() -> None:
 def bench_work_alone(period: float, seconds: float):
     """The loop's own work without ROS: two MujocoRobot and the ControlLoop, read -> update ->
     write, as robot_loop runs it (bilateral, no hand)."""
-    from mo2mo_ros.core.control import BilateralController, ControllerConfig
-    from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop, Outputs
+    from mo2mo_ros.control.law import BilateralController, ControllerConfig
+    from mo2mo_ros.control.loop import BILATERAL, ControlLoop, Outputs
     from mo2mo_ros.robots.robot import MujocoRobot
     from mo2mo_ros.robots.robot_model import HOME
     robots = {r: MujocoRobot(r, period, home=HOME) for r in ('leader', 'follower')}
@@ -551,8 +551,8 @@ def bench_periods(period: float, seconds: float, rounds: int = 3):
     during the run reaches both."""
     import numpy as np
     from mo2mo_ros.control.compiled import CompiledPeriods, HandInput, PythonPeriods
-    from mo2mo_ros.core.control import BilateralController, ControllerConfig
-    from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop
+    from mo2mo_ros.control.law import BilateralController, ControllerConfig
+    from mo2mo_ros.control.loop import BILATERAL, ControlLoop
     from mo2mo_ros.operator.hand import HandImpedance
     from mo2mo_ros.robots import HOME, MujocoRobot
     batch = 1000

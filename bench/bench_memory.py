@@ -121,7 +121,7 @@ def child(phase: str, bag: str, max_duration: float) -> None:
     """One phase in this (fresh) process: print its figures as JSON."""
     import gc
     from mo2mo_ros.bags import read_motion
-    from mo2mo_ros.core.control import CONTROL_PERIOD
+    from mo2mo_ros.core.motion import CONTROL_PERIOD
     from mo2mo_ros.core.names import LEADER_MOTION
     from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan, prepare_trajectory
     translator = untrained_translator(Path(bag).parent) if phase.endswith('translate') else None

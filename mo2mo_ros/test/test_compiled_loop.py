@@ -24,8 +24,8 @@ import pytest
 from mo2mo_ros.control import compiled
 from mo2mo_ros.control.compiled import (COLUMN, MAX_PERIODS, CompiledPeriods, HandInput,
                                         PythonPeriods, hand_samples)
-from mo2mo_ros.core.control import BilateralController, ControllerConfig
-from mo2mo_ros.core.control_loop import BILATERAL, IDLE, MOTION_COPY, ControlLoop, Outputs
+from mo2mo_ros.control.law import BilateralController, ControllerConfig
+from mo2mo_ros.control.loop import BILATERAL, IDLE, MOTION_COPY, ControlLoop, Outputs
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.replay import TrajectoryLimits, build_replay_plan
 from mo2mo_ros.operator.hand import HandImpedance

@@ -3,7 +3,7 @@ command saturation and the replay envelope."""
 import numpy as np
 import pytest
 
-from mo2mo_ros.core.control import BilateralController, ControllerConfig, GRAVITY
+from mo2mo_ros.control.law import BilateralController, ControllerConfig, GRAVITY
 from mo2mo_ros.core.replay import TrajectoryLimits
 from mo2mo_ros.robots.robot_model import BrushRobot, PaperContact
 

@@ -1,12 +1,12 @@
 """The robot seam and the controller's loop logic without ROS: robots/robot.py MujocoRobot (its input
-checks, sensors and clock) and core/control_loop.py ControlLoop (lockstep matching, re-announced
+checks, sensors and clock) and control/loop.py ControlLoop (lockstep matching, re-announced
 and late states, period check, hold, watchdog, e-stop, mode requests), driven by plain calls as
 the composed loop drives them; and the two together closing the bilateral loop."""
 import numpy as np
 import pytest
 
-from mo2mo_ros.core.control import BilateralController, ControllerConfig
-from mo2mo_ros.core.control_loop import BILATERAL, IDLE, ControlLoop, Outputs
+from mo2mo_ros.control.law import BilateralController, ControllerConfig
+from mo2mo_ros.control.loop import BILATERAL, IDLE, ControlLoop, Outputs
 from mo2mo_ros.robots.robot import CLAMPED, NOT_FINITE, MujocoRobot
 from mo2mo_ros.robots.robot_model import HOME
 
@@ -182,7 +182,7 @@ def test_the_period_has_one_home():
     its value is the code's default (sims and controller)."""
     from pathlib import Path
     import yaml
-    from mo2mo_ros.core.control import CONTROL_PERIOD
+    from mo2mo_ros.core.motion import CONTROL_PERIOD
     config = Path(__file__).resolve().parents[1] / 'config'
     (section,) = yaml.safe_load((config / 'control_period.yaml').read_text()).values()
     assert section['ros__parameters'] == {'control_period': CONTROL_PERIOD}

@@ -5,7 +5,7 @@ import inside a function is still an arrow), nothing imported.
 
 A room is a sibling package of mo2mo_ros/mo2mo_ros (bags, characters, ...). core/ is the ground
 room of GROUND's modules; a core module not (yet) in GROUND counts as a room of its own
-('core.control'), so what still waits in core/ for its room cannot hide a circle. A shim left at
+('core.replay'), so what still waits in core/ for its room cannot hide a circle. A shim left at
 an old path (a module whose docstring starts with 'Moved to mo2mo_ros.') is no arrow: it only
 keeps old importers working until they move.
 """
@@ -21,6 +21,15 @@ ADAPTERS = {'nodes', 'cli', 'tools', 'client', 'testing'}
 #: The ground room: base types and helpers every room may use (core/).
 GROUND = {'__init__', 'motion', 'names', 'paths', 'progress', 'runs'}
 SHIM_MARK = 'Moved to mo2mo_ros.'
+#: Where each room's seam is defined (top-level class or constant): one home each, in its room.
+HOMES = {
+    'BilateralController': 'control/law.py', 'ControllerConfig': 'control/law.py',
+    'ControlLoop': 'control/loop.py', 'EStopLatch': 'control/loop.py', 'Outputs': 'control/loop.py',
+    # the loop's period, needed by robots/ and control/ alike (control/ stands on robots/)
+    'CONTROL_PERIOD': 'core/motion.py',
+}
+#: core/ modules that moved to their room (issue 32): no module, no shim left at the old path.
+MOVED_OUT_OF_CORE = {'control.py': 'control/law.py', 'control_loop.py': 'control/loop.py'}
 
 
 def module_name(path: Path) -> str:
@@ -164,10 +173,41 @@ def test_the_checker_sees_a_circle_and_an_arrow_up():
     assert cycles({'a': {'b'}, 'b': {'a'}, 'c': {'a'}}) == [['a', 'b']]
     assert cycles({'a': {'b'}, 'b': {'c'}}) == []
     assert room_of('mo2mo_ros.core.motion') == 'core'
-    assert room_of('mo2mo_ros.core.control') == 'core.control'
+    assert room_of('mo2mo_ros.core.replay') == 'core.replay'
     assert room_of('mo2mo_ros.bags.reader') == 'bags'
     probe = PACKAGE / 'bags' / 'probe.py'    # a path in the package, parsed, never written
     tree = ast.parse('from ..nodes import common\nimport mo2mo_ros.tools.x\n'
                      'def f():\n    from . import reader\n')
     assert imports_of(probe, tree) == {'mo2mo_ros.nodes.common', 'mo2mo_ros.tools.x',
                                        'mo2mo_ros.bags.reader'}
+
+
+def top_level_names(tree: ast.Module) -> set[str]:
+    """The classes, functions and constants a module defines at its top level."""
+    names = set()
+    for node in tree.body:
+        if isinstance(node, (ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            names.update(t.id for t in node.targets if isinstance(t, ast.Name))
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.add(node.target.id)
+    return names
+
+
+def test_each_seam_is_defined_once_in_its_room():
+    """control/ holds the law (law.py) and the loop owner (loop.py); core/ no longer has them."""
+    where = {name: [] for name in HOMES}
+    for path in sorted(PACKAGE.rglob('*.py')):
+        for name in top_level_names(ast.parse(path.read_text(encoding='utf-8'), str(path))) & set(HOMES):
+            where[name].append(path.relative_to(PACKAGE).as_posix())
+    wrong = {name: found for name, found in where.items() if found != [HOMES[name]]}
+    assert not wrong, (f'defined elsewhere than its room, or twice: {wrong}; '
+                       f'its one home is {[HOMES[n] for n in wrong]}')
+    left = {f'core/{old}': new for old, new in MOVED_OUT_OF_CORE.items() if (PACKAGE / 'core' / old).exists()}
+    assert not left, f'core/ still has {left}: it moved to its room; delete it (no shim), import the new path'
+
+
+def test_the_seam_checker_sees_a_definition():
+    tree = ast.parse('X = 1\nY: int = 2\nclass A:\n    B = 3\ndef f():\n    C = 4\n')
+    assert top_level_names(tree) == {'X', 'Y', 'A', 'f'}

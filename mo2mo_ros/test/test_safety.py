@@ -19,7 +19,7 @@ from rclpy.parameter import Parameter
 from mo2mo_msgs.action import Replay
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_ros.bags import write_motion
-from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
+from mo2mo_ros.control.law import GRAVITY, BilateralController, ControllerConfig
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.replay import (TrajectoryLimits, acceleration, build_replay_plan,
                                    check_trajectory)

@@ -228,7 +228,7 @@ def bilateral_recording(plan) -> Motion:
     sensors' noise of config/sim_*.yaml), the bilateral controller at 1 kHz, the hand impedance
     following the plan; position as the leader's encoder reads it, force as the controller
     estimates it (RFOB)."""
-    from mo2mo_ros.core.control import GRAVITY, BilateralController, ControllerConfig
+    from mo2mo_ros.control.law import GRAVITY, BilateralController, ControllerConfig
     from mo2mo_ros.operator.hand import HandImpedance
     from mo2mo_ros.robots.robot_model import BrushRobot, PaperContact, SensorConfig
     config = ControllerConfig()

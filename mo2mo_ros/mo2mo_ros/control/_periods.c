@@ -1,7 +1,7 @@
 /* The composed loop's per-period work, compiled: N control periods of two MuJoCo robots (leader,
  * follower) with their sensor model and the bilateral / motion-copying law, in one call.
  *
- * The reference is Python (core/control.py BilateralController, core/control_loop.py ControlLoop,
+ * The reference is Python (control/law.py BilateralController, control/loop.py ControlLoop,
  * robots/robot.py MujocoRobot, robots/robot_model.py BrushRobot, core/replay.py ReplayPlan,
  * operator/hand.py HandImpedance); every formula below is theirs, written with the
  * same IEEE operations in the same order, so that both give the same numbers (built with
@@ -83,7 +83,7 @@ typedef struct {
   double stiffness[3], damping[3], max_force;
 } Hand;
 
-/* ---- the law (core/control.py) -------------------------------------------------------------- */
+/* ---- the law (control/law.py) --------------------------------------------------------------- */
 static double lowpass(double previous, double value, double pole, double period) {
   double a = pole * period;
   return (previous + a * value) / (1.0 + a);

@@ -12,8 +12,8 @@ Python robots hold (MjModel._address, MjData._address).
     periods = CompiledPeriods(loop, robots)   # loop: ControlLoop, robots: {'leader': MujocoRobot, ...}
     result = periods.run(1000)                # 1000 periods; result.stamps, result.record
 
-The Python code stays the reference: `PythonPeriods` runs the same periods through core/ (the law,
-ControlLoop, MujocoRobot) with the same interface, and test/test_compiled_loop.py holds both equal
+The Python code stays the reference: `PythonPeriods` runs the same periods in Python (law.py,
+loop.py's ControlLoop, MujocoRobot) with the same interface, and test/test_compiled_loop.py holds both equal
 (to 1e-9) over whole trials in every mode. Nothing is substituted: a caller picks one explicitly.
 
 Between calls the state lives in the Python objects (observers, law, sensor samples, stamps,
@@ -53,8 +53,8 @@ import time
 
 import numpy as np
 
-from mo2mo_ros.core.control import BilateralController, Saturation
-from mo2mo_ros.core.control_loop import BILATERAL, MODES, MOTION_COPY, ControlLoop, Outputs
+from mo2mo_ros.control.law import BilateralController, Saturation
+from mo2mo_ros.control.loop import BILATERAL, MODES, MOTION_COPY, ControlLoop, Outputs
 from mo2mo_ros.core.names import ROLES
 from mo2mo_ros.robots import MujocoRobot
 
@@ -348,7 +348,7 @@ class _Runner:
 
     def __init__(self, loop: ControlLoop, robots: dict):
         if not isinstance(loop, ControlLoop) or not isinstance(loop.law, BilateralController):
-            raise TypeError('loop must be a core.control_loop.ControlLoop around a '
+            raise TypeError('loop must be a control.loop.ControlLoop around a '
                             'BilateralController')
         if set(robots) != set(ROLES) or not all(isinstance(robots[r], MujocoRobot) for r in ROLES):
             raise TypeError(f'robots must be {{role: MujocoRobot}} for exactly {ROLES}, not '
@@ -670,7 +670,7 @@ class CompiledPeriods(_Runner):
 
 
 class PythonPeriods(_Runner):
-    """The reference: the same periods through core/ in Python, as RobotLoop.step runs them
+    """The reference: the same periods in Python (law.py, loop.py), as RobotLoop.step runs them
     (MujocoRobot.read, the hand, ControlLoop.receive, MujocoRobot.write), recorded alike."""
 
     class _Capture(Outputs):

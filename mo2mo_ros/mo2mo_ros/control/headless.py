@@ -70,8 +70,8 @@ from mo2mo_ros.control import compiled
 from mo2mo_ros.control.compiled import COLUMN, CompiledPeriods, PythonPeriods, HandInput, \
     hand_samples
 from mo2mo_ros.core import paths
-from mo2mo_ros.core.control import BilateralController, ControllerConfig
-from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop
+from mo2mo_ros.control.law import BilateralController, ControllerConfig
+from mo2mo_ros.control.loop import BILATERAL, ControlLoop
 from mo2mo_ros.core.names import (COMMAND, FOLLOWER, HAND_WRENCH, LEADER, ROLES, STATE,
                                   VIRTUAL_LEADER, motion_topic, profile_key, robot_topic)
 from mo2mo_ros.core.progress import progress_bar, progress_line

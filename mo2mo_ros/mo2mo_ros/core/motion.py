@@ -10,6 +10,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: [s] the control period's default, and so a recorded motion's sample period: one period for the
+#: whole loop (robots, law, loop owner), set by the one parameter `control_period`
+#: (config/control_period.yaml, read by every node of the loop; paper: 100 us). Here, in the
+#: ground room, because robots/ and control/ both need it and control/ stands on robots/.
+CONTROL_PERIOD = 1e-3
+
 
 @dataclass
 class Motion:

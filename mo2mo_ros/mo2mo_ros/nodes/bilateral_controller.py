@@ -15,7 +15,7 @@ is the virtual leader). Services: ~/set_mode (mo2mo_msgs/SetMode), ~/estop (std_
 zero force and idle, latched: ~/set_mode, every replay goal and the operator's ~/write goals are
 refused with the reason until ~/resume (std_srvs/Trigger) ends the latch; then zero force until
 ~/set_mode: `mo2mo mode bilateral` calls both). While latched, ~/status's message begins
-'e-stop latched' (core/control_loop.ESTOP_LATCHED) and says since when.
+'e-stop latched' (control/loop.ESTOP_LATCHED) and says since when.
 
 Parameters (config_parameters() and parameters() below, each described with its unit and range)
 are checked at start: a negative gain, a zero nominal mass, workspace_min not below
@@ -26,7 +26,7 @@ replay's ease_in_duration, ease_out_lift, trajectory_topic and limits apply at o
 range.
 
 The logic (modes, lockstep matching, hold, watchdog, e-stop, replay stepping) is ROS-free in
-core/control_loop.py (ControlLoop); this node carries its inputs and outputs over ROS, and
+control/loop.py (ControlLoop); this node carries its inputs and outputs over ROS, and
 robot_loop drives the same ControlLoop without topics.
 
 Safety (docs/robot_loop.md, "Safety"), every check on the steady clock: in bilateral mode a robot
@@ -52,8 +52,8 @@ from mo2mo_msgs.action import Replay
 from mo2mo_msgs.msg import LoopStatus, RobotCommand, RobotState
 from mo2mo_msgs.srv import SetMode
 from mo2mo_ros.bags import read_motion
-from mo2mo_ros.core.control import BilateralController, ControllerConfig
-from mo2mo_ros.core.control_loop import (  # noqa: F401 - the modes, re-exported
+from mo2mo_ros.control.law import BilateralController, ControllerConfig
+from mo2mo_ros.control.loop import (  # noqa: F401 - the modes, re-exported
     BILATERAL, IDLE, MOTION_COPY, RESUME_HINT, SAFETY_TICK, ControlLoop, Outputs)
 from mo2mo_ros.core.names import (COMMAND, LEADER, POSITION_AXES, ROLES, STATE, VIRTUAL_LEADER, motion_topic,
                                    robot_topic)
@@ -223,7 +223,7 @@ class BilateralControllerNode(Node):
         initial_mode = values['mode']
         self.sync_mode = values['sync_mode']
         self.robots = tuple(values['robots'])
-        # the mode machine, lockstep matching, hold and watchdog: core/control_loop.py; this node
+        # the mode machine, lockstep matching, hold and watchdog: control/loop.py; this node
         # carries its inputs and outputs over ROS
         self.loop = ControlLoop(
             self.law, self.robots, self.sync_mode, watchdog_periods=values['watchdog_periods'],
@@ -296,7 +296,7 @@ class BilateralControllerNode(Node):
             f'Kf {self.config.kf:g}, g_pd {self.config.pseudo_derivative_pole:g} rad/s, '
             f'g_f {self.config.force_filter_pole:g} rad/s, period {self.config.period * 1e3:g} ms')
 
-    # the loop's state and live settings (core/control_loop.py), as this node's
+    # the loop's state and live settings (control/loop.py), as this node's
     mode = _loop_attribute('mode', writable=False)
     replay = _loop_attribute('replay', writable=False)
     pending = _loop_attribute('pending', writable=False)

@@ -32,7 +32,7 @@ from rclpy.node import Node
 
 from mo2mo_msgs.action import WriteCharacter
 from mo2mo_msgs.msg import LoopStatus, RobotState
-from mo2mo_ros.core.control_loop import ESTOP_LATCHED
+from mo2mo_ros.control.loop import ESTOP_LATCHED
 from mo2mo_ros.core.names import HAND_WRENCH, LEADER, POSITION_AXES, STATE, profile_key, robot_topic
 from mo2mo_ros.operator.hand import HandImpedance
 from mo2mo_ros.operator.planner import plan_writing, trial_task

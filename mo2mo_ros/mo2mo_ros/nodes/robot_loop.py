@@ -8,7 +8,7 @@ operator, each with its parameters file, services, actions, parameters and diagn
 in one process, but the control links are not topics: one thread runs, per control period,
 
     read both robots (robots/robot.py MujocoRobot.read)  ->  the operator's hand force (its
-    hand_force(), ROS-free core)  ->  the controller's ControlLoop.receive (core/control_loop.py:
+    hand_force(), ROS-free core)  ->  the controller's ControlLoop.receive (control/loop.py:
     the law, lockstep matching, hold, watchdog)  ->  write both robots (MujocoRobot.write)
 
 with one period (control_period, config/control_period.yaml, which every node reads; a node
@@ -56,7 +56,7 @@ from std_srvs.srv import Trigger
 
 from mo2mo_ros.core import paths
 from mo2mo_ros.core.names import ROLES, VIRTUAL_LEADER
-from mo2mo_ros.core.control_loop import SAFETY_TICK
+from mo2mo_ros.control.loop import SAFETY_TICK
 from mo2mo_ros.nodes import raw_messages
 from mo2mo_ros.nodes.bilateral_controller import _NodeOutputs
 from mo2mo_ros.nodes.common import STEADY_CLOCK, run_node

@@ -91,7 +91,7 @@ from tf2_msgs.msg import TFMessage
 
 from mo2mo_msgs.msg import RobotCommand, RobotState
 from mo2mo_msgs.srv import StepSimulation
-from mo2mo_ros.core.control import CONTROL_PERIOD
+from mo2mo_ros.core.motion import CONTROL_PERIOD
 from mo2mo_ros.robots.frames import robot_frames
 from mo2mo_ros.core.names import (COMMAND, EXTERNAL_WRENCH, HAND_WRENCH, JOINT_STATES, POSITION_AXES,
                                    ROBOT_DESCRIPTION, STATE)

@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mo2mo_ros.core.control import CONTROL_PERIOD
+from mo2mo_ros.core.motion import CONTROL_PERIOD
 from mo2mo_ros.robots.robot_model import BrushRobot, PaperContact, SensorConfig
 
 #: what write() / set_hand() did to an input
@@ -223,7 +223,7 @@ class HardwareRobotTemplate(Robot):
       to the drive; the drive itself must go to zero force when no command arrives for its
       timeout (docs/driver_contract.md: hold and watchdog).
     - close(): zero force, disable, release.
-    The loop owner (core/control_loop.py, nodes/robot_loop.py) needs nothing else; over ROS the
+    The loop owner (control/loop.py, nodes/robot_loop.py) needs nothing else; over ROS the
     same robot is a driver node publishing what docs/driver_contract.md lists.
     """
 

@@ -30,8 +30,8 @@ def _work():
     """One period of the loop's work, as robot_loop runs it: read -> update -> write."""
     global _loop
     if _loop is None:
-        from mo2mo_ros.core.control import BilateralController, ControllerConfig
-        from mo2mo_ros.core.control_loop import BILATERAL, ControlLoop, Outputs
+        from mo2mo_ros.control.law import BilateralController, ControllerConfig
+        from mo2mo_ros.control.loop import BILATERAL, ControlLoop, Outputs
         from mo2mo_ros.robots.robot import MujocoRobot
         from mo2mo_ros.robots.robot_model import HOME
         robots = {role: MujocoRobot(role, home=HOME) for role in ('leader', 'follower')}

@@ -44,7 +44,8 @@ import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 
-from mo2mo_ros.core.control import CONTROL_PERIOD, GRAVITY
+from mo2mo_ros.control.law import GRAVITY
+from mo2mo_ros.core.motion import CONTROL_PERIOD
 
 AXES = ('x', 'y', 'z')
 MAX_SPEED = 2.0          # [m/s] a plausible |velocity| of the brush robot

@@ -19,8 +19,8 @@ import yaml
 
 from mo2mo_msgs.action import Replay, WriteCharacter
 from mo2mo_msgs.srv import SetMode
-from mo2mo_ros.core.control import BilateralController, ControllerConfig
-from mo2mo_ros.core.control_loop import BILATERAL, IDLE, ControlLoop
+from mo2mo_ros.control.law import BilateralController, ControllerConfig
+from mo2mo_ros.control.loop import BILATERAL, IDLE, ControlLoop
 from mo2mo_ros.core.paths import config_dir
 from mo2mo_ros.nodes.motion_copy_system import compose
 from mo2mo_ros.nodes.robot_loop import compose_loop

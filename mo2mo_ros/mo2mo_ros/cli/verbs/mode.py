@@ -16,7 +16,7 @@ def add_arguments(parser) -> None:
 
 
 def say_mode(status: dict) -> int:
-    from mo2mo_ros.core.control_loop import ESTOP_LATCHED
+    from mo2mo_ros.control.loop import ESTOP_LATCHED
     print(status['mode'])
     if status['message'].startswith(ESTOP_LATCHED):   # (stdout: the mode alone)
         print(status['message'], file=sys.stderr)

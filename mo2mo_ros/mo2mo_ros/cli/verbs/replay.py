@@ -76,7 +76,7 @@ def run(args) -> int:
     from mo2mo_ros.cli.reasons import Reasons
     from mo2mo_ros.client.console import (GoalInterrupted, GoalRefused, Progress,
                                           discard_recording, finish_recording, interrupts_held)
-    from mo2mo_ros.core.control_loop import ESTOP_LATCHED
+    from mo2mo_ros.control.loop import ESTOP_LATCHED
     check_bag(args.bag, args.topic)
     goal = Replay.Goal(trajectory_bag=str(args.bag.resolve()), topic=args.topic,
                        ease_in_duration=args.ease_in)

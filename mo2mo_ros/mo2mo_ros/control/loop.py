@@ -1,6 +1,6 @@
 """The controller's loop logic (ROS-free): modes, lockstep period matching, hold, watchdog, replay.
 
-`ControlLoop` wraps the law (control.BilateralController) with what a controller does around it,
+`ControlLoop` wraps the law (law.py BilateralController) with what a controller does around it,
 per period and on the steady clock. It is driven by calls and answers through an `Outputs`:
 
     loop = ControlLoop(BilateralController(config), outputs=outputs)
@@ -30,7 +30,7 @@ from typing import Mapping
 
 import numpy as np
 
-from mo2mo_ros.core.control import BilateralController
+from mo2mo_ros.control.law import BilateralController
 from mo2mo_ros.core.names import ROLES
 from mo2mo_ros.core.replay import TrajectoryLimits
 

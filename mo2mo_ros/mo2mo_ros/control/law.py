@@ -20,12 +20,10 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from mo2mo_ros.core.motion import CONTROL_PERIOD
 from mo2mo_ros.core.names import ROLES
 
 GRAVITY = 9.81
-#: [s] the control period's default: one period for the whole loop, set by the one parameter
-#: `control_period` (config/control_period.yaml, read by every node of the loop; paper: 100 us)
-CONTROL_PERIOD = 1e-3
 
 
 def _vec(values) -> np.ndarray:
