@@ -102,14 +102,15 @@ GAN_ONLY = ('epochs', 'epochs_decay', 'seed', 'resume', 'device')
 
 def build_parser() -> argparse.ArgumentParser:
     # prog: the program's name as called (train, or `mo2mo train`: cli/verbs/tools.py)
-    from ..translators import TRANSLATORS
+    from ..translators import DEFAULT_TRANSLATOR, TRANSLATORS
     kinds = ['gan'] + [name for name, kind in TRANSLATORS.items() if kind.fit is not None]
     parser = argparse.ArgumentParser(
         description='Train the non-expert -> expert motion translation GAN (or --translator).')
-    parser.add_argument('--translator', choices=kinds, default='expert_hand',
-                        help='what to train: expert_hand (default: each stroke written again with '
-                             'the training experts\' hand, fitted in seconds; issue 28) or gan '
-                             '(the paper\'s; the options below marked GAN are its)')
+    parser.add_argument('--translator', choices=kinds, default=DEFAULT_TRANSLATOR,
+                        help='what to train: expert_hand (each stroke written again with the '
+                             'training experts\' hand, fitted in seconds; issue 28) or gan (the '
+                             'paper\'s; the options below marked GAN are its); default: '
+                             '%(default)s')
     parser.add_argument('--bags', nargs='+', required=True,
                         help='bag folders, or folders containing them (labelled by custom_data '
                              'skill=expert|non-expert)')
@@ -145,8 +146,9 @@ def main(argv: list[str] | None = None) -> int:
     gan_only = [f'--{name.replace("_", "-")}' for name in GAN_ONLY
                 if getattr(args, name) is not None]
     if args.translator != 'gan' and gan_only:
+        from ..translators import DEFAULT_TRANSLATOR
         print(f'[train] error: {" ".join(gan_only)} train(s) the GAN, not the {args.translator}: '
-              'add --translator gan (the default is expert_hand)', file=sys.stderr)
+              f'add --translator gan (the default is {DEFAULT_TRANSLATOR})', file=sys.stderr)
         return 2
     from ..bags import find_bags
     from ..core.gan.config import load_config, parse_overrides

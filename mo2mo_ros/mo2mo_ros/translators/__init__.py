@@ -9,9 +9,9 @@
 * ``nearest_expert.NearestExpertCopy``: the no-model reference, the nearest training expert
   copied onto the input's time axis (fitted on motions, not loaded from a file).
 """
-from .base import (TRANSLATORS, Loaded, MotionTranslator, TranslatorKind, kind_of,
-                   load_translator, register_translator)
+from .base import (DEFAULT_TRANSLATOR, TRANSLATORS, Loaded, MotionTranslator, TranslatorKind,
+                   kind_of, load_translator, register_translator)
 from . import builtin  # noqa: E402,F401 - the project's own kinds (light: torch when a GAN loads)
 
-__all__ = ['TRANSLATORS', 'Loaded', 'MotionTranslator', 'TranslatorKind', 'kind_of',
-           'load_translator', 'register_translator']
+__all__ = ['DEFAULT_TRANSLATOR', 'TRANSLATORS', 'Loaded', 'MotionTranslator', 'TranslatorKind',
+           'kind_of', 'load_translator', 'register_translator']

@@ -75,6 +75,12 @@ class TranslatorKind:
 
 TRANSLATORS: dict[str, TranslatorKind] = {}
 
+#: The kind a user gets without naming one: what `mo2mo train` fits and `transfer` judges unless
+#: --translator says otherwise (issue 28 item 3: the expert hand closes more of the gap than the
+#: paper's GAN on thirty held-out characters through the graph; the paper's setup is
+#: --translator gan)
+DEFAULT_TRANSLATOR = 'expert_hand'
+
 
 def register_translator(kind: TranslatorKind) -> TranslatorKind:
     if kind.name in TRANSLATORS:
