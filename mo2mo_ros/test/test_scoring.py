@@ -14,7 +14,8 @@ import pytest
 from mo2mo_ros.core.names import AXES
 from mo2mo_ros.operator.planner import plan_writing, trial_task
 from mo2mo_ros.operator.profiles import load_profiles
-from mo2mo_ros.tools.scoring import (BASELINE, FLOOR, GENERATED, IDEAL_EXPERT,
+from mo2mo_ros.tools.scoring import (BASELINE, COPIED, EXPERT_HAND, FLOOR, FLOOR_AS_WRITTEN,
+                                     GENERATED, IDEAL_EXPERT, UPPER, candidate_floors,
                                      format_paired_report, gap_closed, gap_interval,
                                      summarise_paired)
 
@@ -84,10 +85,132 @@ def test_the_headline_share_is_defined_in_the_report_and_its_interval_is_the_sam
     assert '(1 - mean r) / (1 - mean floor)' in report
     assert 'not the mean of the per-character shares' in report
     assert '| generated: mean of the per-character shares (not the headline) | 1.45 |' in report
-    assert '| **gap closed, generated** | 0.60 |' in report
+    assert '| **gap closed, generated** (against second counterpart) | 0.60 |' in report
     # the interval is computed from the same table by gap_interval (the headline's quotient)
     assert gap_interval({c: summary['characters'][c] for c in per_character}, [GENERATED],
                         FLOOR)[GENERATED]['x'] == (low, high)
+
+
+#: transfer's floors: the GAN on the input's timeline, the expert hand on the expert's
+OWN_FLOORS = {GENERATED: FLOOR, EXPERT_HAND: FLOOR_AS_WRITTEN}
+
+
+def test_the_verdict_bold_rows_and_training_comparison_follow_the_judged_translator():
+    """Issue 28: the targets were the GAN's ('generated') whatever transfer ran; now they are the
+    judged candidate's, and the other translator keeps its rows (and interval) beside it."""
+    # held out: the GAN closes 0.2 of the gap on each character, the expert hand 0.8
+    per_character = characters(3, **{FLOOR: 0.5, FLOOR_AS_WRITTEN: 0.5, GENERATED: 0.9,
+                                      EXPERT_HAND: 0.6})
+    # a training character (fresh seeds): the hand beats the copied expert, the GAN does not
+    per_character['t'] = [table({FLOOR: 0.5, FLOOR_AS_WRITTEN: 0.5, GENERATED: 0.9,
+                                 EXPERT_HAND: 0.4, COPIED: 0.7}, 't#1')]
+    held = ['c0', 'c1', 'c2']
+    hand = summarise_paired(per_character, held, floors=OWN_FLOORS, judged=EXPERT_HAND)
+    gan = summarise_paired(per_character, held, floors=OWN_FLOORS)   # the default: the GAN
+    assert hand['judged'] == EXPERT_HAND and gan['judged'] == GENERATED
+    assert hand['verdict']['name'] == EXPERT_HAND and hand['verdict']['floor'] == FLOOR_AS_WRITTEN
+    assert hand['verdict']['mean_ok'] and hand['verdict']['each_ok']
+    assert not gan['verdict']['mean_ok'] and not gan['verdict']['each_ok']
+    assert gan['verdict']['failing']['x'] == held
+    assert hand['verdict']['worst']['x']['gap_closed'] == pytest.approx(0.8)
+    assert gan['verdict']['worst']['x']['ratio'] == pytest.approx(0.9)
+    assert hand['training_closer_than_copy'] == {'name': EXPERT_HAND, 'closer': 6, 'of': 6,
+                                                 'needed': 6, 'ok': True}
+    assert gan['training_closer_than_copy']['closer'] == 0
+    report = format_paired_report(hand)
+    assert ('| **gap closed, expert hand** (against second counterpart, as written) | 0.80 |'
+            in report)
+    assert '| gap closed, generated (against second counterpart) | 0.20 |' in report
+    assert '**gap closed, generated**' not in report
+    # an interval for every translator's row, not only the judged one's
+    assert '| gap closed, expert hand: 95% interval over the characters (bootstrap) |' in report
+    assert '| gap closed, generated: 95% interval over the characters (bootstrap) |' in report
+    assert '| expert hand: mean of the per-character shares (not the headline) | 0.80 |' in report
+    assert '### Expert hand, per character: r | gap closed (against second counterpart, as ' \
+        'written)' in report
+    assert '| worst held-out character (gap closed, expert hand) |' in report
+    assert 'Targets (expert hand, paired, against second counterpart, as written)' in report
+    assert ('Training characters, fresh seeds: expert hand closer to the counterpart than the '
+            'copied training expert on 6 of 6 character-axes (target: >= 6 of 6: met).') in report
+    assert 'of 6 character-axes (target: >= 6 of 6: not met)' in format_paired_report(gan)
+    # the issue's target: 27 of the 30 character-axes of five training characters
+    five = {**per_character, **{f't{k}': per_character['t'] for k in range(4)}}
+    assert summarise_paired(five, held, floors=OWN_FLOORS, judged=EXPERT_HAND)[
+        'training_closer_than_copy']['needed'] == 27
+
+
+def test_each_candidate_is_judged_against_its_own_timelines_floor():
+    """The expert hand writes on the expert's timeline, so its gap is against the second
+    counterpart as written; the GAN (timeline input) against the second counterpart aligned onto
+    the input. Before, one floor served every row (the hand's x read 0.42 against the wrong
+    floor where 0.38 is right). Values by hand: two characters, the quotient of the means."""
+    per_character = {
+        'c0': [table({FLOOR: 0.5, FLOOR_AS_WRITTEN: 0.8, GENERATED: 0.75, EXPERT_HAND: 0.9,
+                      COPIED: 1.5, IDEAL_EXPERT: 0.2}, 'c0#1')],
+        'c1': [table({FLOOR: 0.3, FLOOR_AS_WRITTEN: 0.6, GENERATED: 0.65, EXPERT_HAND: 0.7,
+                      COPIED: 1.1, IDEAL_EXPERT: 0.4}, 'c1#1')]}
+    floors = {**OWN_FLOORS, COPIED: FLOOR, IDEAL_EXPERT: FLOOR_AS_WRITTEN}
+    summary = summarise_paired(per_character, ['c0', 'c1'], floors=floors, judged=EXPERT_HAND)
+    assert summary['floors'] == floors
+    gap = summary['held_out_gap']
+    assert gap[EXPERT_HAND]['x'] == pytest.approx((1 - 0.8) / (1 - 0.7))      # 0.67, as written
+    assert gap[GENERATED]['x'] == pytest.approx((1 - 0.7) / (1 - 0.4))        # 0.50, input's
+    assert gap[COPIED]['x'] == pytest.approx((1 - 1.3) / (1 - 0.4))           # -0.50
+    assert gap[IDEAL_EXPERT]['x'] == pytest.approx((1 - 0.3) / (1 - 0.7))     # 2.33
+    assert summary['gap_closed']['c0'][EXPERT_HAND]['x'] == pytest.approx(0.5)
+    assert summary['gap_closed']['c1'][EXPERT_HAND]['x'] == pytest.approx(0.75)
+    # against one floor for every row (the old way) the hand's share would be another number
+    one = summarise_paired(per_character, ['c0', 'c1'])
+    assert one['held_out_gap'][EXPERT_HAND]['x'] == pytest.approx((1 - 0.8) / (1 - 0.4))
+    # each interval is of its own floor's quotient: between the two characters' shares
+    low, high = summary['held_out_gap_interval'][EXPERT_HAND]['x']
+    assert 0.5 - 1e-9 <= low < high <= 0.75 + 1e-9
+    assert gap_interval(summary['characters'], [EXPERT_HAND, GENERATED], FLOOR, floors=floors) \
+        == {n: summary['held_out_gap_interval'][n] for n in (EXPERT_HAND, GENERATED)}
+    report = format_paired_report(summary)
+    assert ('Floors here: second counterpart for generated, copied expert; second counterpart, '
+            'as written for expert hand, ideal expert (ceiling).') in report
+    assert ('| r, second counterpart, as written (floor of expert hand, ideal expert (ceiling)) |'
+            in report)
+    assert '| **gap closed, expert hand** (against second counterpart, as written) | 0.67 |' \
+        in report
+    # transfer's floors for its rows: by the timeline each is written on
+    from types import SimpleNamespace
+    assert candidate_floors(SimpleNamespace(timeline='input')) == {
+        GENERATED: FLOOR, UPPER: FLOOR, EXPERT_HAND: FLOOR_AS_WRITTEN,
+        IDEAL_EXPERT: FLOOR_AS_WRITTEN, COPIED: FLOOR}
+    assert candidate_floors(SimpleNamespace(timeline='expert'))[GENERATED] == FLOOR_AS_WRITTEN
+
+
+def test_the_judged_translator_fails_where_its_own_floor_leaves_no_gap():
+    """Defect 1's rule for the judged translator: a held-out character whose floor (the judged
+    one's own) is >= 1 on an axis has a NaN share and fails, never drops out; one the judged
+    translator has no row for fails as 'not translated'. The GAN's floor (below 1 there) decides
+    nothing about the hand's verdict."""
+    per_character = characters(3, **{FLOOR: 0.5, FLOOR_AS_WRITTEN: 0.5, GENERATED: 0.6,
+                                      EXPERT_HAND: 0.6})
+    per_character['bad'] = [table({FLOOR: 0.5,
+                                   FLOOR_AS_WRITTEN: {**dict.fromkeys(AXES, 0.5), 'x': 1.1},
+                                   GENERATED: 0.6, EXPERT_HAND: 0.6}, 'bad#1')]
+    per_character['gan only'] = [table({FLOOR: 0.5, FLOOR_AS_WRITTEN: 0.5, GENERATED: 0.6},
+                                       'gan#1')]
+    held = list(per_character)
+    hand = summarise_paired(per_character, held, floors=OWN_FLOORS, judged=EXPERT_HAND)
+    assert math.isnan(hand['gap_closed']['bad'][EXPERT_HAND]['x'])
+    verdict = hand['verdict']
+    assert not verdict['each_ok']
+    assert verdict['failing']['x'] == ['bad', 'gan only']
+    assert all(verdict['failing'][a] == ['gan only'] for a in AXES if a != 'x')
+    assert verdict['worst']['x']['why'] in ('floor >= 1', 'not translated')
+    assert math.isnan(verdict['worst']['x']['gap_closed'])
+    report = format_paired_report(hand)
+    assert 'x bad (floor >= 1)' in report and 'x gan only (not translated)' in report
+    assert '| bad | 0.60 |' in report and '| no gap | 0.80 |' in report
+    assert '| gan only (no expert hand candidate) | - |' in report
+    # the GAN, judged against its own floor (below 1 on 'bad'), passes on every character
+    gan = summarise_paired(per_character, held, floors=OWN_FLOORS)
+    assert gan['verdict']['each_ok'] and gan['verdict']['mean_ok']
+    assert gan['gap_closed']['bad'][GENERATED]['x'] == pytest.approx(0.8)
 
 
 @pytest.fixture(scope='module')
@@ -134,7 +257,7 @@ def test_a_share_of_one_is_said_to_be_another_expert_trial_and_the_ideal_expert_
     assert summary['held_out_ceiling_share'][GENERATED]['x'] == pytest.approx(1 / 3)
     report = format_paired_report(summary)
     assert 'a share of 1 means "as close as another expert trial"' in report
-    assert f'| gap closed, {IDEAL_EXPERT} | 1.50 |' in report
+    assert f'| gap closed, {IDEAL_EXPERT} (against second counterpart) | 1.50 |' in report
     assert '| **share of the ceiling, generated** | 0.33 |' in report
 
     # the construction: every random skill term off, the systematic skill and the task kept

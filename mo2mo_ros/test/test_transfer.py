@@ -356,7 +356,8 @@ def test_paired_scores_against_the_counterpart_with_the_second_as_floor():
     assert worst['character'] == 'ju' and worst['trial'].startswith('ju/non_expert#')
     assert summary['training_closer_than_copy']['of'] == 6     # 永 as the training character
     report = format_paired_report(summary)
-    assert '**gap closed, generated** | 0.00 |' in report and 'r, second counterpart (floor)' in report
+    assert '**gap closed, generated** (against second counterpart) | 0.00 |' in report
+    assert 'r, second counterpart (floor of generated, the floor copied, copied expert)' in report
     assert 'no held-out character below 0.3: not met' in report
 
 

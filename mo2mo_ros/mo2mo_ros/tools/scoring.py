@@ -113,6 +113,9 @@ TARGET_MEAN, TARGET_EACH = 0.70, 0.85
 #: Targets of the paired reference (issue 18): share of the gap closed, held-out mean / every
 #: held-out character, on every axis.
 TARGET_GAP_MEAN, TARGET_GAP_EACH = 0.6, 0.3
+#: Training characters with fresh seeds: the judged translator closer to the counterpart than the
+#: copied training expert on at least this share of the character-axes (issue 28: 27 of 30)
+TARGET_CLOSER_THAN_COPY = 0.9
 COPIED, UPPER = 'copied expert', 'trained on it'
 #: The floor of the metric: another expert trial of the same character, aligned onto the input.
 ANOTHER_EXPERT = 'another expert trial'
@@ -263,6 +266,18 @@ def floor_for(config) -> str:
     return FLOOR_AS_WRITTEN if getattr(config, 'timeline', 'input') == 'expert' else FLOOR
 
 
+def candidate_floors(config) -> dict:
+    """{candidate: the floor it is judged against} for transfer's rows, each the floor of the
+    timeline it is written on (summarise_paired's `floors`): the GAN and a GAN trained on the
+    character itself (UPPER) by their config (floor_for); the expert hand writes on the expert's
+    timeline (its output's labels['timeline'] 'expert'), as the ideal expert (a recorded trial
+    scored as written) does: FLOOR_AS_WRITTEN; the copied expert is the nearest training expert
+    aligned onto the input's time axis (NearestExpertCopy), as FLOOR is the second counterpart
+    aligned: FLOOR."""
+    return {GENERATED: floor_for(config), UPPER: floor_for(config),
+            EXPERT_HAND: FLOOR_AS_WRITTEN, IDEAL_EXPERT: FLOOR_AS_WRITTEN, COPIED: FLOOR}
+
+
 def gap_closed(ratio: float, floor: float) -> float:
     """Share of the gap between the non-expert (ratio 1) and the floor that a ratio closes,
     (1 - ratio) / (1 - floor): 1 at the floor, 0 at the non-expert, < 0 farther than it; NaN
@@ -280,7 +295,7 @@ INTERVAL_DRAWS, INTERVAL_SEED, INTERVAL_LEVEL = 2000, 0, 0.95
 
 
 def gap_interval(characters: dict, names, floor: str, minus: str | None = None,
-                 level: float = INTERVAL_LEVEL) -> dict:
+                 level: float = INTERVAL_LEVEL, floors: dict | None = None) -> dict:
     """{name: {axis: (low, high)}}: the central `level` interval of each candidate's mean gap
     closed over bootstrap resamples of the characters (summarise's {character: {candidate:
     {'mean': ratios}}}; INTERVAL_DRAWS resamples with replacement, seeded by INTERVAL_SEED, the
@@ -289,17 +304,25 @@ def gap_interval(characters: dict, names, floor: str, minus: str | None = None,
     shares, so the interval is the headline's. `minus`: the interval of each name's gap minus that candidate's, on the
     same resamples (paired: what the characters share cancels), so two translations scored on the
     same trials are told apart. With one trial on each of ten characters a difference smaller than
-    this is not told from the characters drawn. Only the characters holding the floor count, and
-    a candidate missing from any of them gets no interval; one character gives a point."""
-    chars = [c for c in characters if floor in characters[c]]
+    this is not told from the characters drawn. `floors` {name: floor}: a candidate's own floor
+    (summarise_paired's), `floor` for the others. Only the characters holding every floor in use
+    (that any character holds) count, and a candidate missing from any of them, or whose floor
+    none holds, gets no interval; one character gives a point."""
+    def floor_of(name):
+        return (floors or {}).get(name, floor)
+    used = {f for f in {floor_of(n) for n in [*names, *([minus] if minus is not None else [])]}
+            if any(f in result for result in characters.values())}
+    chars = [c for c in characters if used and all(f in characters[c] for f in used)]
     rng = np.random.default_rng(INTERVAL_SEED)
     draws = rng.integers(0, max(len(chars), 1), (INTERVAL_DRAWS, len(chars)))
 
     def resampled(name):
-        if not chars or any(name not in characters[c] for c in chars):
+        if (not chars or floor_of(name) not in used
+                or any(name not in characters[c] for c in chars)):
             return None
         ratio = np.array([[characters[c][name]['mean'][a] for a in AXES] for c in chars])
-        low = np.array([[characters[c][floor]['mean'][a] for a in AXES] for c in chars])
+        low = np.array([[characters[c][floor_of(name)]['mean'][a] for a in AXES]
+                        for c in chars])
         r, f = ratio[draws].mean(axis=1), low[draws].mean(axis=1)
         with np.errstate(divide='ignore', invalid='ignore'):
             return np.where(f < 1, (1 - r) / (1 - f), np.nan)
@@ -317,57 +340,74 @@ def gap_interval(characters: dict, names, floor: str, minus: str | None = None,
     return out
 
 
-def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOOR) -> dict:
+def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOOR,
+                     floors: dict | None = None, judged: str = GENERATED) -> dict:
     """summarise() of the paired tables, with 'gap_closed': {character: {candidate: {axis:
-    share}}} from each character's mean ratios and FLOOR's (NaN where the floor is not below 1),
-    'held_out_gap' the headline share of each candidate (GAP_DEFINITION: (1 - mean r) / (1 -
+    share}}} from each character's mean ratios and its floor's (NaN where the floor is not below
+    1), 'held_out_gap' the headline share of each candidate (GAP_DEFINITION: (1 - mean r) / (1 -
     mean floor) over the held-out characters), 'held_out_gap_of_shares' the mean of the finite
     per-character shares beside it (for comparison, not the headline; 'held_out_no_gap' names
-    the characters left out of it), 'held_out_gap_interval' the headline's bootstrap interval
-    (gap_interval, the same quotient on each resample), 'held_out_ceiling_share' with an
+    the characters left out of it), 'held_out_gap_interval' each candidate's headline bootstrap
+    interval (gap_interval, the same quotient on each resample), 'held_out_ceiling_share' with an
     IDEAL_EXPERT candidate: (1 - mean r) / (1 - mean r of the ideal expert), the share of the
     ceiling reached. A share of 1 is the floor's: one random expert trial of the task, not the
     best (FLOOR_MEANING).
 
-    Verdict against TARGET_GAP_MEAN / TARGET_GAP_EACH with the worst character and trial per
-    axis and 'failing' {axis: [held-out characters]}: below TARGET_GAP_EACH, or with no gap to
-    close (floor >= 1: counted as failing, never dropped), or held out but with no paired trial
-    scored ('held_out_unscored'). `floor`: FLOOR for translations on the input's timeline,
-    FLOOR_AS_WRITTEN for those on the expert's (GanConfig.timeline), whose length is the
-    expert's: DTW distance sums along the path, so a floor of the input's length would flatter
-    them."""
+    Each candidate is judged against the floor of the timeline it is written on: `floors`
+    {candidate: FLOOR or FLOOR_AS_WRITTEN} (transfer's: candidate_floors), `floor` for a candidate
+    not named there: FLOOR for translations on the input's timeline, FLOOR_AS_WRITTEN for those on
+    the expert's (GanConfig.timeline, the expert hand), whose length is the expert's: DTW distance
+    sums along the path, so a floor of the input's length would flatter them. 'floors' says which
+    floor each candidate got.
+
+    `judged`: the candidate the targets are about ('judged'; the GAN's row by default). Verdict
+    against TARGET_GAP_MEAN / TARGET_GAP_EACH with its worst character and trial per axis and
+    'failing' {axis: [held-out characters]}: below TARGET_GAP_EACH, or with no gap to close
+    (floor >= 1: counted as failing, never dropped), or held out but with no paired trial scored
+    ('held_out_unscored'); 'training_closer_than_copy': on the training characters (fresh seeds),
+    on how many character-axes its r is below the copied expert's, against
+    TARGET_CLOSER_THAN_COPY."""
     summary = summarise({c: t for c, t in per_character.items() if t}, held_out)
     summary.pop('verdict')
-    summary['targets'] = {'gap_mean': TARGET_GAP_MEAN, 'gap_each': TARGET_GAP_EACH}
+    summary['targets'] = {'gap_mean': TARGET_GAP_MEAN, 'gap_each': TARGET_GAP_EACH,
+                          'closer_than_copy': TARGET_CLOSER_THAN_COPY}
     summary['floor'] = floor
+    summary['judged'] = judged
     summary['gap_definition'] = GAP_DEFINITION
     summary['floor_meaning'] = FLOOR_MEANING
+    floor_names = {FLOOR, FLOOR_AS_WRITTEN, floor, *(floors or {}).values()}
+
+    def floor_of(name: str) -> str:
+        return (floors or {}).get(name, floor)
+    candidates = [n for n in dict.fromkeys(n for r in summary['characters'].values() for n in r)
+                  if n != 'distances' and n not in floor_names]
+    summary['floors'] = {name: floor_of(name) for name in candidates}
 
     def gaps(ratios: dict) -> dict:
-        if floor not in ratios:
-            return {}
-        return {name: {a: gap_closed(r[a], ratios[floor][a]) for a in AXES}
-                for name, r in ratios.items() if name not in (FLOOR, FLOOR_AS_WRITTEN)}
+        return {name: {a: gap_closed(r[a], ratios[floor_of(name)][a]) for a in AXES}
+                for name, r in ratios.items()
+                if name not in floor_names and floor_of(name) in ratios}
     summary['gap_closed'] = {c: gaps({n: v['mean'] for n, v in r.items() if n != 'distances'})
                              for c, r in summary['characters'].items()}
     held = summary['held_out']
     unscored = summary['held_out_unscored'] = [c for c in dict.fromkeys(held_out)
                                                if c not in held]
-    # each candidate's headline gap (GAP_DEFINITION): its mean ratio and the floor's over the
+    # each candidate's headline gap (GAP_DEFINITION): its mean ratio and its floor's over the
     # characters it has, and beside it the mean of its finite per-character shares
     summary['held_out_gap'], summary['held_out_gap_of_shares'] = {}, {}
     summary['held_out_no_gap'] = {}
     mean_r = {}
     for name in summary['held_out_mean']:
+        own = floor_of(name)
         having = [c for c in held if name in summary['characters'][c]
-                  and floor in summary['characters'][c]]
-        if name in (FLOOR, FLOOR_AS_WRITTEN) or not having:
+                  and own in summary['characters'][c]]
+        if name in floor_names or not having:
             continue
         mean_r[name] = {a: float(np.mean([summary['characters'][c][name]['mean'][a]
                                           for c in having])) for a in AXES}
         summary['held_out_gap'][name] = {a: gap_closed(
             mean_r[name][a],
-            np.mean([summary['characters'][c][floor]['mean'][a] for c in having])) for a in AXES}
+            np.mean([summary['characters'][c][own]['mean'][a] for c in having])) for a in AXES}
         shares = {a: [summary['gap_closed'][c][name][a] for c in having] for a in AXES}
         summary['held_out_gap_of_shares'][name] = {
             a: float(np.mean([v for v in shares[a] if not np.isnan(v)]))
@@ -380,38 +420,42 @@ def summarise_paired(per_character: dict, held_out: list[str], floor: str = FLOO
             name: {a: (1 - r[a]) / (1 - ceiling[a]) if ceiling[a] < 1 else float('nan')
                    for a in AXES} for name, r in mean_r.items() if name != IDEAL_EXPERT}
     summary['held_out_gap_interval'] = gap_interval(
-        {c: summary['characters'][c] for c in held}, summary['held_out_gap'], floor)
+        {c: summary['characters'][c] for c in held}, summary['held_out_gap'], floor,
+        floors=summary['floors'])
     training = [c for c in summary['characters'] if c not in held]
     if training and all(n in summary['characters'][c] for c in training
-                        for n in (GENERATED, COPIED)):
-        closer = sum(summary['characters'][c][GENERATED]['mean'][a]
+                        for n in (judged, COPIED)):
+        closer = sum(summary['characters'][c][judged]['mean'][a]
                      < summary['characters'][c][COPIED]['mean'][a] for c in training for a in AXES)
-        summary['training_closer_than_copy'] = {'closer': int(closer),
-                                                'of': len(training) * len(AXES)}
+        of = len(training) * len(AXES)
+        needed = int(np.ceil(TARGET_CLOSER_THAN_COPY * of - 1e-9))
+        summary['training_closer_than_copy'] = {'name': judged, 'closer': int(closer), 'of': of,
+                                                'needed': needed, 'ok': bool(closer >= needed)}
     verdict = {}
-    if GENERATED in summary['held_out_gap'] and held:
-        judged = held + unscored
+    if judged in summary['held_out_gap'] and held:
+        every = held + unscored
 
         def share(c, a):
             """The character's share, -inf where it has none (floor >= 1, no floor or no
-            generated, not scored): such a character fails the target, it is never dropped."""
-            value = summary['gap_closed'].get(c, {}).get(GENERATED, {}).get(a, float('nan'))
+            judged candidate, not scored): such a character fails the target, never dropped."""
+            value = summary['gap_closed'].get(c, {}).get(judged, {}).get(a, float('nan'))
             return float('-inf') if np.isnan(value) else value
         worst, failing = {}, {}
         for a in AXES:
-            character = min(judged, key=lambda c: share(c, a))
-            scored = [t for c in held for t in per_character[c] if GENERATED in t['ratios']]
-            trial = max(scored, key=lambda t: t['ratios'][GENERATED][a])
+            character = min(every, key=lambda c: share(c, a))
+            scored = [t for c in held for t in per_character[c] if judged in t['ratios']]
+            trial = max(scored, key=lambda t: t['ratios'][judged][a])
             value = share(character, a)
             worst[a] = {'character': character,
                         'gap_closed': value if np.isfinite(value) else float('nan'),
                         'why': _why_failing(summary, character, a),
-                        'trial': trial['non_expert'], 'ratio': trial['ratios'][GENERATED][a]}
-            failing[a] = [c for c in judged if share(c, a) < TARGET_GAP_EACH]
-        mean = summary['held_out_gap'][GENERATED]
-        verdict = {'mean_ok': all(v >= TARGET_GAP_MEAN for v in mean.values()),
+                        'trial': trial['non_expert'], 'ratio': trial['ratios'][judged][a]}
+            failing[a] = [c for c in every if share(c, a) < TARGET_GAP_EACH]
+        mean = summary['held_out_gap'][judged]
+        verdict = {'name': judged, 'floor': floor_of(judged),
+                   'mean_ok': all(v >= TARGET_GAP_MEAN for v in mean.values()),
                    'each_ok': not any(failing.values()),
-                   'worst': worst, 'failing': failing, 'judged': len(judged)}
+                   'worst': worst, 'failing': failing, 'judged': len(every)}
     summary['verdict'] = verdict
     return summary
 
@@ -471,9 +515,11 @@ def format_report(summary: dict, training: list[str], title: str = 'Transfer') -
 
 def format_paired_report(summary: dict) -> str:
     """The paired section of the report (summarise_paired's summary). It says how the headline
-    share is defined (GAP_DEFINITION) and what a share of 1 means (FLOOR_MEANING), and its
-    per-character table keeps every character: one with no gap to close on an axis shows
-    'no gap' there, a held-out one with no paired trial a row of '-'."""
+    share is defined (GAP_DEFINITION) and what a share of 1 means (FLOOR_MEANING); every
+    candidate's gap row names the floor it is judged against (its timeline's, summary['floors'])
+    and has its interval beneath it; the judged candidate (summary['judged']) gets the bold rows,
+    the targets and the per-character table, which keeps every character: one with no gap to
+    close on an axis shows 'no gap' there, a held-out one with no paired trial a row of '-'."""
     def cell(value):
         return '-' if value is None or np.isnan(value) else f'{value:.2f}'
 
@@ -483,18 +529,33 @@ def format_paired_report(summary: dict) -> str:
     held, characters = summary['held_out'], summary['characters']
     unscored = summary.get('held_out_unscored', [])
     floor = summary.get('floor', FLOOR)
+    floors = summary.get('floors', {})
+    judged = summary.get('judged', GENERATED)
+
+    def floor_of(name):
+        return floors.get(name, floor)
+
+    def bold(label, name):
+        return f'**{label}**' if name == judged else label
+    floor_names = {FLOOR, FLOOR_AS_WRITTEN, floor, *floors.values()}
+    judged_by = {}   # floor: the candidates whose gap is judged against it
+    for name in summary['held_out_gap']:
+        judged_by.setdefault(floor_of(name), []).append(name)
     count = len(held)
     ceiling = summary.get('held_out_ceiling_share', {})
+    where = {FLOOR: 'aligned onto the input\'s timeline, for a candidate that keeps it',
+             FLOOR_AS_WRITTEN: 'for one written on the expert\'s timeline'}
     lines = ['## Paired reference: every candidate against the counterpart', '',
              'The counterpart is the expert writing this very trial\'s task (its placement and '
              'size, operator.TrialTask) with its own skill and jitter. r = d(candidate, '
              'counterpart) / d(non-expert, counterpart) per axis (ratio of the mean distances '
              'per character, then the mean over characters); the floor is the second '
-             'counterpart (another jitter seed), ' + (
-                 'as written (the translation runs on the expert\'s timeline)'
-                 if floor == FLOOR_AS_WRITTEN else
-                 'on the input\'s timeline, as translations are') +
-             '; per character, gap closed = (1 - r) / (1 - floor).', '',
+             'counterpart (another jitter seed), each candidate\'s that of the timeline it is '
+             'written on: ' + ' or '.join(f'{f} ({where[f]})' for f in (FLOOR, FLOOR_AS_WRITTEN)
+                                          if f in judged_by or f == floor)
+             + '; per character, gap closed = (1 - r) / (1 - its floor). Floors here: '
+             + '; '.join(f'{f} for {", ".join(names)}' for f, names in judged_by.items())
+             + f'. The targets are judged on {judged}.', '',
              f'How to read it: {GAP_DEFINITION}; its {INTERVAL_LEVEL:.0%} interval resamples '
              'the characters (bootstrap) and takes the same quotient on each resample '
              '(scoring.gap_interval). The mean of the per-character shares is printed beside it '
@@ -511,38 +572,41 @@ def format_paired_report(summary: dict) -> str:
              '|---|' + '---|' * len(AXES)]
     for name, ratios in summary['held_out_mean'].items():
         having = sum(name in characters[c] for c in held)
-        label = (f'r, {name}' + (' (floor)' if name == floor else '')
+        label = (f'r, {name}' + (f' (floor of {", ".join(judged_by[name])})'
+                                 if name in judged_by else '')
                  + (f' ({having} of {count})' if having != count else ''))
         lines.append(row(label, ratios))
+    intervals = summary.get('held_out_gap_interval', {})
     for name, gaps in summary['held_out_gap'].items():
-        lines.append(row(f'**gap closed, {name}**' if name == GENERATED
-                         else f'gap closed, {name}', gaps))
-    interval = summary.get('held_out_gap_interval', {}).get(GENERATED)
-    if interval and count > 1:
-        lines.append(f'| gap closed, generated: {INTERVAL_LEVEL:.0%} interval over the characters '
-                     '(bootstrap) | ' + ' | '.join(f'{cell(interval[a][0])} to {cell(interval[a][1])}'
-                                                  for a in AXES) + ' |')
-    shares = summary.get('held_out_gap_of_shares', {}).get(GENERATED)
+        lines.append(row(bold(f'gap closed, {name}', name) + f' (against {floor_of(name)})',
+                         gaps))
+        interval = intervals.get(name)
+        if interval and count > 1:
+            lines.append(f'| gap closed, {name}: {INTERVAL_LEVEL:.0%} interval over the characters '
+                         '(bootstrap) | ' + ' | '.join(
+                             f'{cell(interval[a][0])} to {cell(interval[a][1])}'
+                             for a in AXES) + ' |')
+    shares = summary.get('held_out_gap_of_shares', {}).get(judged)
     if shares and count > 1:
-        left_out = summary.get('held_out_no_gap', {}).get(GENERATED, {})
+        left_out = summary.get('held_out_no_gap', {}).get(judged, {})
         note = ', '.join(f'{AXIS_LABELS[a]} {len(left_out[a])}' for a in AXES if left_out.get(a))
-        lines.append(row('generated: mean of the per-character shares (not the headline'
+        lines.append(row(f'{judged}: mean of the per-character shares (not the headline'
                          + (f'; without the characters with no gap: {note}' if note else '')
                          + ')', shares))
     for name, values in ceiling.items():
-        lines.append(row(f'**share of the ceiling, {name}**' if name == GENERATED
-                         else f'share of the ceiling, {name}', values))
+        lines.append(row(bold(f'share of the ceiling, {name}', name), values))
     verdict = summary.get('verdict') or {}
     if verdict:
         worst = verdict['worst']
-        lines.append('| worst held-out character (gap closed, generated) | ' + ' | '.join(
+        lines.append(f'| worst held-out character (gap closed, {judged}) | ' + ' | '.join(
             f"{cell(worst[a]['gap_closed']) if worst[a].get('why') is None else worst[a]['why']}"
             f" {worst[a]['character']}" for a in AXES) + ' |')
-        lines.append('| worst held-out trial (r, generated) | ' + ' | '.join(
+        lines.append(f'| worst held-out trial (r, {judged}) | ' + ' | '.join(
             f"{cell(worst[a]['ratio'])} `{worst[a]['trial']}`" for a in AXES) + ' |')
-    translated = any(GENERATED in result for result in characters.values())
+    translated = any(judged in result for result in characters.values())
     if translated:   # (a run with no model, bench_transfer --no-model, has no such table)
-        lines += ['', '### Generated, per character: r | gap closed', '',
+        lines += ['', f'### {judged[:1].upper() + judged[1:]}, per character: r | gap closed '
+                  f'(against {floor_of(judged)})', '',
                   f'| character | {axes} | gap: {axes} |', '|---|' + '---|' * (2 * len(AXES))]
     blank, no_gap = dict.fromkeys(AXES), False
     for character in (list(characters) + unscored if translated else []):
@@ -550,13 +614,13 @@ def format_paired_report(summary: dict) -> str:
         mark = '' if character in held + unscored else ' (training character, fresh seeds)'
         if character in unscored:
             mark += ' (held out, no paired trial scored)'
-        elif GENERATED not in result:
-            mark += ' (no generated candidate)'
-        gap = summary['gap_closed'].get(character, {}).get(GENERATED) or blank
+        elif judged not in result:
+            mark += f' (no {judged} candidate)'
+        gap = summary['gap_closed'].get(character, {}).get(judged) or blank
         gap_cells = ['no gap' if gap[a] is not None and np.isnan(gap[a]) else cell(gap[a])
                      for a in AXES]
         no_gap = no_gap or 'no gap' in gap_cells
-        lines.append(row(f'{character}{mark}', result.get(GENERATED, {}).get('mean') or blank)
+        lines.append(row(f'{character}{mark}', result.get(judged, {}).get('mean') or blank)
                      + ' ' + ' | '.join(gap_cells) + ' |')
     lines.append('')
     if no_gap:
@@ -574,27 +638,32 @@ def format_paired_report(summary: dict) -> str:
             named += [f'{c} (not scored, every axis)' for c in unscored]
             detail += ('; counted as failing without a share: ' + ', '.join(named)
                        if named else '') + ')'
-        lines.append(f"Targets (generated, paired): gap closed >= {TARGET_GAP_MEAN} on every "
-                     f"axis of the held-out mean: {'met' if verdict['mean_ok'] else 'not met'}; "
+        lines.append(f"Targets ({judged}, paired, against {floor_of(judged)}): gap closed >= "
+                     f"{TARGET_GAP_MEAN} on every axis of the held-out mean: "
+                     f"{'met' if verdict['mean_ok'] else 'not met'}; "
                      f"no held-out character below {TARGET_GAP_EACH}: "
                      f"{'met' if verdict['each_ok'] else 'not met'}{detail}.")
     closer = summary.get('training_closer_than_copy')
     if closer:
-        lines.append(f"Training characters, fresh seeds: the model closer to the counterpart "
-                     f"than the copied training expert on {closer['closer']} of {closer['of']} "
-                     f"character-axes (target: all).")
+        needed = closer.get('needed', closer['of'])
+        lines.append(f"Training characters, fresh seeds: {closer.get('name', judged)} closer to "
+                     f"the counterpart than the copied training expert on {closer['closer']} of "
+                     f"{closer['of']} character-axes (target: >= {needed} of {closer['of']}: "
+                     f"{'met' if closer['closer'] >= needed else 'not met'}).")
     return '\n'.join(lines) + '\n'
 
 
 def _why_failing(summary: dict, character: str, axis: str) -> str | None:
-    """Why a held-out character has no share of the gap on `axis`, so counts as failing (None:
-    it has one): not scored, no floor, not translated, or its floor >= 1 (no gap to close)."""
+    """Why a held-out character has no share of the gap on `axis` for the judged candidate, so
+    counts as failing (None: it has one): not scored, no floor (its own), not translated, or its
+    floor >= 1 (no gap to close)."""
     if character in summary.get('held_out_unscored', []):
         return 'not scored'
+    judged = summary.get('judged', GENERATED)
     result = summary['characters'][character]
-    if summary.get('floor', FLOOR) not in result:
+    if summary.get('floors', {}).get(judged, summary.get('floor', FLOOR)) not in result:
         return 'no floor'
-    if GENERATED not in result:
+    if judged not in result:
         return 'not translated'
-    value = summary['gap_closed'][character][GENERATED][axis]
+    value = summary['gap_closed'][character][judged][axis]
     return 'floor >= 1' if np.isnan(value) else None
