@@ -68,6 +68,7 @@ MODULES = {
     'test_recorder_diagnostics.py': GRAPH,
     'test_red_team.py': GRAPH,
     'test_robot_loop.py': GRAPH,
+    'test_robot_registry.py': UNIT,
     'test_rosdep_keys.py': REPO,
     'test_safety.py': UNIT,
     'test_scoring.py': UNIT,

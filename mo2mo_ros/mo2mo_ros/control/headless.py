@@ -79,7 +79,7 @@ from mo2mo_ros.core.replay import TrajectoryLimits
 from mo2mo_ros.operator.hand import HandImpedance
 from mo2mo_ros.operator.planner import plan_writing, trial_task
 from mo2mo_ros.operator.profiles import load_profiles
-from mo2mo_ros.robots import MujocoRobot, PaperContact, SensorConfig
+from mo2mo_ros.robots import MUJOCO, PaperContact, SensorConfig, make_robot
 
 #: [s] at rest before the recording (not recorded), recorded at rest before the plan, and
 #: recorded after it with the hand holding
@@ -158,8 +158,8 @@ class LoopSetup:
                 seed=trial_seed(int(v.get('sensor_seed', defaults.seed)), noise_key))
             kwargs = {} if 'max_hand_force' not in v else {
                 'max_hand_force': float(v['max_hand_force'])}
-            out[role] = MujocoRobot(role, self.period, home=v.get('home'), paper=paper,
-                                    sensors=None if v.get('ideal_sensors') else sensors, **kwargs)
+            out[role] = make_robot(MUJOCO, role, self.period, home=v.get('home'), paper=paper,
+                                   sensors=None if v.get('ideal_sensors') else sensors, **kwargs)
         return out
 
     # the law and the loop, as nodes/bilateral_controller.py builds them

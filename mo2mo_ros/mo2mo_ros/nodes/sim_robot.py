@@ -97,7 +97,7 @@ from mo2mo_ros.core.names import (COMMAND, EXTERNAL_WRENCH, HAND_WRENCH, JOINT_S
                                    ROBOT_DESCRIPTION, STATE)
 from mo2mo_ros.core.paths import urdf_path
 from mo2mo_ros.core.reannounce import Reannouncer
-from mo2mo_ros.robots.robot import MujocoRobot
+from mo2mo_ros.robots.registry import MUJOCO, make_robot
 from mo2mo_ros.robots.robot_model import HOME, PaperContact, SensorConfig, joint_ranges
 from mo2mo_ros.robots.urdf import BASE_LINK, TOOL_FRAME, prefixed
 from mo2mo_ros.nodes.common import (CONTROL_QOS, LATCHED_QOS, SAMPLE_QOS, STEADY_CLOCK, TF_QOS,
@@ -219,12 +219,12 @@ class SimRobotNode(Node):
         ideal_sensors = values['ideal_sensors']
         self.max_step_periods = values['max_step_periods']
 
-        # the robot itself (MuJoCo, input checks, sensors) is core's, behind the seam: this node
-        # only carries it over ROS (topics, lockstep, services, diagnostics)
+        # the robot itself (MuJoCo, input checks, sensors) is robots/' 'mujoco' kind, behind the
+        # seam: this node only carries it over ROS (topics, lockstep, services, diagnostics)
         try:
-            self.robot = MujocoRobot(self.role, self.control_period, home=home, paper=paper,
-                                     sensors=None if ideal_sensors else sensors,
-                                     max_hand_force=values['max_hand_force'])
+            self.robot = make_robot(MUJOCO, self.role, self.control_period, home=home, paper=paper,
+                                    sensors=None if ideal_sensors else sensors,
+                                    max_hand_force=values['max_hand_force'])
         except ValueError as error:
             raise ParameterError(f'{self.get_fully_qualified_name()}: {error}') from None
         self.substeps = self.robot.substeps
