@@ -153,14 +153,26 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
     # pressure; across it (y) both differ by jitter alone (y 1.17 and 1.24 in two runs, < 1 in others)
     assert max(trial['ratios'][FLOOR][a] for a in ('x', 'z', 'fz')) < 1.0, trial['ratios'][FLOOR]
     assert set(paired['held_out_gap'][GENERATED]) == {'x', 'y', 'z', 'fx', 'fy', 'fz'}
+    # judged by default: the project's default translator (the expert hand), each row against
+    # its own timeline's floor, the GAN's row beside it with its interval
+    assert result['translator'] == 'expert_hand' and paired['judged'] == EXPERT_HAND
+    assert paired['verdict']['name'] == EXPERT_HAND
+    assert paired['floors'][EXPERT_HAND] == FLOOR_AS_WRITTEN and paired['floors'][GENERATED] == FLOOR
+    assert paired['floors'][COPIED] == FLOOR and paired['floors'][IDEAL_EXPERT] == FLOOR_AS_WRITTEN
+    assert paired['held_out_gap'][EXPERT_HAND]['x'] == pytest.approx(gap_closed(
+        trial['ratios'][EXPERT_HAND]['x'], trial['ratios'][FLOOR_AS_WRITTEN]['x']))
     report = (out / 'transfer_report.md').read_text(encoding='utf-8')
-    assert '## Paired reference' in report and '**gap closed, generated**' in report
-    assert '**share of the ceiling, generated**' in report
+    assert '## Paired reference' in report
+    assert '**gap closed, expert hand** (against second counterpart, as written)' in report
+    assert '| gap closed, generated (against second counterpart) |' in report
+    assert '**share of the ceiling, expert hand**' in report
     assert '## Paper metric' in report and '### generated' in report
-    # the skill card of the held-out character, measured from the motions, and its figure
-    assert '## Skill card of the held-out characters' in report and '| generated |' in report
+    # the skill card of the held-out character (the judged translator's), measured from the
+    # motions, and its figure
+    assert '## Skill card of the held-out characters' in report and f'| {EXPERT_HAND} |' in report
     card = json.loads((out / 'transfer.json').read_text())['skill_cards']
     assert set(card) == {'u4e00', 'mean'} and 'ending_right' in card['mean']['counterpart']
+    assert EXPERT_HAND in card['mean']
     assert (out / 'skill_card_u4e00.png').stat().st_size > 10_000
     # evaluate, given the held-out bags with their counterparts, scores the same pairs
     from mo2mo_ros.tools import evaluate
@@ -179,6 +191,7 @@ def test_transfer_command_reduced_end_to_end(tmp_path):
                            timeout=1200)
     assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
     assert 'the graph is not started' in rerun.stdout and 'graph up' not in rerun.stdout
+    assert '**gap closed, expert hand**' in rerun.stdout
     # a bad --set is refused before anything is recorded or trained
     typo = subprocess.run(command + ['--set', 'timeline=expret'], capture_output=True, text=True,
                           timeout=600)
@@ -389,6 +402,21 @@ def test_gap_interval_is_a_seeded_bootstrap_over_the_characters_and_pairs_two_ca
                                         ['steady'], FLOOR)   # missing on a character: none
     assert '| gap closed, generated: 95% interval over the characters (bootstrap) |' \
         in format_paired_report(summary)
+
+
+def test_transfer_judges_the_projects_default_translator_unless_told():
+    """--translator: the default is the one `mo2mo train` fits (translators.DEFAULT_TRANSLATOR,
+    one constant for both), gan judges the paper's model; another kind is refused."""
+    from mo2mo_ros.tools import train, transfer
+    from mo2mo_ros.translators import DEFAULT_TRANSLATOR
+    args = transfer.build_parser().parse_args([])
+    assert args.translator == DEFAULT_TRANSLATOR == 'expert_hand'
+    assert train.build_parser().parse_args(['--bags', 'b']).translator == DEFAULT_TRANSLATOR
+    assert transfer.JUDGED_ROWS[args.translator] == EXPERT_HAND
+    assert transfer.JUDGED_ROWS[transfer.build_parser().parse_args(
+        ['--translator', 'gan']).translator] == GENERATED
+    with pytest.raises(SystemExit):
+        transfer.build_parser().parse_args(['--translator', 'pix2pix'])
 
 
 def test_gap_closed():

@@ -1,6 +1,7 @@
 """transfer: does the translation hold on tasks never trained? Table II per unseen character.
 
-    transfer [--output-dir output/transfer] [--model CKPT] [--upper K] [--epochs N --epochs-decay M]
+    transfer [--output-dir output/transfer] [--translator expert_hand|gan] [--model CKPT]
+             [--upper K] [--epochs N --epochs-decay M]
 
 The paper's claim is that the task comes from the input motion and the skill from the model. This
 checks it on the characters of config/evaluation.yaml, which share no glyph with the training set:
@@ -24,11 +25,18 @@ checks it on the characters of config/evaluation.yaml, which share no glyph with
    (no model: what replaying an expert gives), the expert hand (translators.expert_hand, issue
    28: each stroke written again with the training experts' hand, fitted on the same training
    bags in seconds and saved as expert_hand.json), and with --upper K a model trained on that
-   character itself (for the first K held-out characters);
+   character itself (for the first K held-out characters). Each row's gap is against the floor
+   of the timeline it is written on (scoring.candidate_floors): the GAN's by its config (the
+   input's timeline by default), the expert hand's and the ideal expert's as written (the
+   expert's timeline), the copied expert's on the input's (it is aligned onto it);
 4. write transfer_report.md and transfer.json: per character the ratios of the mean distances
-   to the non-expert's, its worst trial, the gap closed, the mean over the held-out set, and the
-   targets of issue 18 (paired: gap closed >= 0.6 on every axis on the held-out mean, no
-   held-out character below 0.3).
+   to the non-expert's, its worst trial, the gap closed, the mean over the held-out set with its
+   interval for every row, and the targets of issues 18 and 28 for the judged translator
+   (--translator: the project's default, translators.DEFAULT_TRANSLATOR, as `mo2mo train`'s;
+   the other one keeps its rows beside it): paired gap closed >= 0.6 on every axis on the
+   held-out mean, no held-out character below 0.3, on the training characters with fresh seeds
+   closer to the counterpart than the copied expert on >= 27 of 30 character-axes; its skill
+   card of the held-out characters.
 """
 from __future__ import annotations
 
@@ -41,12 +49,17 @@ from pathlib import Path
 import numpy as np
 
 from ..core.names import IDEAL_WRITER, LEADER_MOTION, NON_EXPERT, SKILLS, profile_key
+from ..translators.base import DEFAULT_TRANSLATOR
 from .scoring import (ANOTHER_EXPERT, BASELINE, COPIED, EXPERT_HAND, FLOOR,  # noqa: F401
                       FLOOR_AS_WRITTEN, GENERATED, TARGET_EACH, TARGET_GAP_EACH, TARGET_GAP_MEAN,
-                      TARGET_MEAN, UPPER, NearestExpertCopy, dtw_table, epochs_for, floor_for,
-                      format_paired_report, format_report, gap_closed, load_evaluation_config,
-                      mean_over_characters, mean_table, score_character, score_trials, summarise,
-                      summarise_paired)
+                      TARGET_MEAN, UPPER, NearestExpertCopy, candidate_floors, dtw_table,
+                      epochs_for, floor_for, format_paired_report, format_report, gap_closed,
+                      load_evaluation_config, mean_over_characters, mean_table, score_character,
+                      score_trials, summarise, summarise_paired)
+
+#: --translator: the kinds transfer judges (translators.TRANSLATORS' names) and their rows
+JUDGED_ROWS = {'expert_hand': EXPERT_HAND, 'gan': GENERATED}
+assert DEFAULT_TRANSLATOR in JUDGED_ROWS, 'transfer has no row for the default translator'
 
 # ----------------------------------------------------------------------------------------------
 # The command: record through the graph, train, score
@@ -109,12 +122,14 @@ CARD_KEYS = ('ending_right', 'one_contact', 'hesitations', 'blots', 'pressure_r'
              'jerk_rms', 'tremor_mm', 'pace_cv')
 
 
-def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, dict]:
+def skill_cards(recorded: dict, model, characters, figures: Path,
+                label: str = GENERATED) -> tuple[str, dict]:
     """The skill card (mo2mo_ros.evaluation) of each of `characters` that has counterparts: its
-    non-expert trials, their translations by `model` and their first counterparts, scored against
-    the counterpart, with a figure each (figures/skill_card_<character>.png); then the mean over
-    those characters of each label's CARD_KEYS (and of the ratios to the counterpart). Markdown
-    and {character: card data, 'mean': ...}."""
+    non-expert trials, their translations by `model` (labelled `label`: the GAN's 'generated',
+    the expert hand's row name) and their first counterparts, scored against the counterpart,
+    with a figure each (figures/skill_card_<character>.png); then the mean over those characters
+    of each label's CARD_KEYS (and of the ratios to the counterpart). Markdown and {character:
+    card data, 'mean': ...}."""
 
     from ..evaluation import METRICS, format_card, skill_card
     from ..evaluation.plot import plot_card
@@ -125,7 +140,7 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
             continue
         non_experts = [m for m in motions['non-expert'] if motions['counterparts'].get(m.labels['bag'])]
         card = skill_card({'non-expert': non_experts,
-                           GENERATED: [model.translate(m) for m in non_experts],
+                           label: [model.translate(m) for m in non_experts],
                            'counterpart': [motions['counterparts'][m.labels['bag']][0]
                                            for m in non_experts]},
                           character, reference_label='counterpart')
@@ -146,7 +161,7 @@ def skill_cards(recorded: dict, model, characters, figures: Path) -> tuple[str, 
     mean = {label: {k: mean_of(v) for k, v in row.items()} for label, row in rows.items()}
     data['mean'] = mean
     columns = [k for k in mean['counterpart'] if k in CARD_KEYS] + [
-        k for k in mean[GENERATED] if k not in CARD_KEYS]
+        k for k in mean[label] if k not in CARD_KEYS]
     head = [METRICS[k].title if k in METRICS else
             f'{METRICS[k.split(" / ")[0]].title} / counterpart' for k in columns]
     lines = [f'Skill card, mean over {len(data) - 1} held-out characters (mo2mo_ros.evaluation; '
@@ -164,7 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--output-dir', default='output/transfer', help='default: %(default)s')
     parser.add_argument('--evaluation-config', help='default: config/evaluation.yaml')
-    parser.add_argument('--model', type=Path, help='checkpoint to score (default: train one)')
+    parser.add_argument('--translator', choices=tuple(JUDGED_ROWS), default=DEFAULT_TRANSLATOR,
+                        help='the translator the targets, the per-character table and the skill '
+                             'card are about (the other is scored beside it); default: '
+                             '%(default)s, as `mo2mo train`\'s')
+    parser.add_argument('--model', type=Path,
+                        help='GAN checkpoint to score (default: train one)')
     parser.add_argument('--gan-config', help='GAN YAML (default: config/gan.yaml)')
     parser.add_argument('--set', nargs='+', action='extend', default=[], metavar='KEY=VALUE',
                         help='override GAN config keys, e.g. --set timeline=expert xy_source=input '
@@ -273,16 +293,26 @@ def main(argv: list[str] | None = None) -> int:
         return Translator.load(result.checkpoint_path), experts
 
     train_keys = [key(find_character(c)) for c in training]
+    judged = JUDGED_ROWS[args.translator]
+    # the expert hand first: it fits in seconds, and when it is the judged one and cannot be
+    # fitted the run stops here, before the GAN's training
+    try:
+        hand = fit_expert_hand(recorded_train, train_keys,
+                               (config if model is None else model.config).sample_rate_hz, out)
+    except ValueError as error:   # e.g. no training pair with as many strokes: a row less
+        if judged == EXPERT_HAND:
+            log(f'failed: the {EXPERT_HAND} (--translator expert_hand) cannot be fitted on the '
+                f'training bags ({error}); judge the GAN with --translator gan')
+            return 1
+        log(f'{EXPERT_HAND}: not fitted ({error}); its row is left out')
+        hand = None
     if model is not None:   # --model (with --set's translation keys, if any)
         experts = [m for c in train_keys for m in recorded_train[c]['expert']]
     else:
         model, experts = trained(train_keys, 'gan')
     references = {GENERATED: model, COPIED: NearestExpertCopy(experts, model.config)}
-    try:
-        references[EXPERT_HAND] = fit_expert_hand(recorded_train, train_keys,
-                                                  model.config.sample_rate_hz, out)
-    except ValueError as error:   # e.g. no training pair with as many strokes: a row less
-        log(f'{EXPERT_HAND}: not fitted ({error}); its row is left out')
+    if hand is not None:
+        references[EXPERT_HAND] = hand
     per_character, paired = {}, {}
     for character, motions in recorded_eval.items():
         translators = dict(references)
@@ -299,10 +329,12 @@ def main(argv: list[str] | None = None) -> int:
                     for name, ratios in mean_table(tables)['ratios'].items()))
     summary = summarise(per_character, held_out)
     summary['model'] = str(model.path)
-    paired_summary = summarise_paired(paired, held_out, floor_for(model.config))
-    cards, card_data = skill_cards(recorded_eval, model, held_out, out)
+    # each row against its own timeline's floor; the targets are the judged translator's
+    paired_summary = summarise_paired(paired, held_out, floor_for(model.config),
+                                      floors=candidate_floors(model.config), judged=judged)
+    cards, card_data = skill_cards(recorded_eval, references[judged], held_out, out, judged)
     (out / 'transfer.json').write_text(json.dumps(
-        {**summary, 'trials': per_character,
+        {**summary, 'translator': args.translator, 'judged': judged, 'trials': per_character,
          'paired': {**paired_summary, 'trials': paired}, 'skill_cards': card_data},
         indent=1, default=float))
     report = format_report(summary, train_keys)
