@@ -537,7 +537,6 @@ def format_paired_report(summary: dict) -> str:
 
     def bold(label, name):
         return f'**{label}**' if name == judged else label
-    floor_names = {FLOOR, FLOOR_AS_WRITTEN, floor, *floors.values()}
     judged_by = {}   # floor: the candidates whose gap is judged against it
     for name in summary['held_out_gap']:
         judged_by.setdefault(floor_of(name), []).append(name)
