@@ -404,6 +404,27 @@ def test_gap_interval_is_a_seeded_bootstrap_over_the_characters_and_pairs_two_ca
         in format_paired_report(summary)
 
 
+def test_skill_cards_label_every_characters_translation_with_the_judged_row(tmp_path):
+    """skill_cards(label=): each character's card and the mean carry the judged translator's
+    row (once a loop over the card's labels overwrote `label`: from the second character on, the
+    translations were lost under the counterpart's and the mean was the first character's)."""
+    from mo2mo_ros.tools.transfer import skill_cards
+    recorded = {}
+    for character in ('ju', 'ei'):
+        non_experts = motions(character, 'non_expert', [9101])
+        recorded[character] = {'non-expert': non_experts, 'counterparts': {
+            m.labels['bag']: counterpart_motions(character, int(m.labels['trial']), [1],
+                                                 m.labels['bag']) for m in non_experts}}
+    markdown, data = skill_cards(recorded, Identity(), ['ju', 'ei'], tmp_path, EXPERT_HAND)
+    for character in ('ju', 'ei'):
+        assert list(data[character]['labels']) == ['non-expert', EXPERT_HAND, 'counterpart']
+    assert markdown.count(f'| {EXPERT_HAND} | 1 |') == 2     # a row in each character's card
+    mean = data['mean']   # the identity writes the non-expert: its means are the non-expert's
+    assert mean[EXPERT_HAND]['duration_s'] == pytest.approx(mean['non-expert']['duration_s'])
+    assert mean[EXPERT_HAND]['duration_s'] != pytest.approx(
+        data['ju']['labels']['non-expert']['summary']['duration_s'])   # over both, not one
+
+
 def test_transfer_judges_the_projects_default_translator_unless_told():
     """--translator: the default is the one `mo2mo train` fits (translators.DEFAULT_TRANSLATOR,
     one constant for both), gan judges the paper's model; another kind is refused."""

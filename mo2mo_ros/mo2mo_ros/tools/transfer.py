@@ -147,8 +147,8 @@ def skill_cards(recorded: dict, model, characters, figures: Path,
         plot_card(card, figures / f'skill_card_{character}.png', title=character)
         sections.append(f'### {character}\n\n{format_card(card)}')
         data[character] = card.as_dict()
-        for label, entry in card.labels.items():
-            row = rows.setdefault(label, {})
+        for written_by, entry in card.labels.items():   # (not `label`: the translation's)
+            row = rows.setdefault(written_by, {})
             for key in CARD_KEYS:
                 row.setdefault(key, []).append(entry.summary.get(key, np.nan))
                 if key in entry.versus:
@@ -158,7 +158,7 @@ def skill_cards(recorded: dict, model, characters, figures: Path,
     def mean_of(values):
         finite = [v for v in values if np.isfinite(v)]
         return float(np.mean(finite)) if finite else float('nan')
-    mean = {label: {k: mean_of(v) for k, v in row.items()} for label, row in rows.items()}
+    mean = {name: {k: mean_of(v) for k, v in row.items()} for name, row in rows.items()}
     data['mean'] = mean
     columns = [k for k in mean['counterpart'] if k in CARD_KEYS] + [
         k for k in mean[label] if k not in CARD_KEYS]
@@ -167,8 +167,8 @@ def skill_cards(recorded: dict, model, characters, figures: Path,
     lines = [f'Skill card, mean over {len(data) - 1} held-out characters (mo2mo_ros.evaluation; '
              'measured from the motions alone, the counterpart as reference):', '',
              '| label | ' + ' | '.join(head) + ' |', '|---' * (len(columns) + 1) + '|']
-    for label, values in mean.items():
-        lines.append(f'| {label} | ' + ' | '.join(
+    for name, values in mean.items():
+        lines.append(f'| {name} | ' + ' | '.join(
             '' if k not in values or not np.isfinite(values[k]) else f'{values[k]:.3g}'
             for k in columns) + ' |')
     return '\n'.join(lines) + '\n\n' + '\n'.join(sections), data
