@@ -86,6 +86,40 @@ def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     return np.apply_along_axis(lambda c: np.convolve(c, k, mode='valid'), 0, padded)
 
 
+
+def _corners(even: np.ndarray, reach: int, degrees: float) -> list[int]:
+    """Indices of an evenly spaced path's corners: where its heading over `reach` samples
+    before and after a sample turns by more than `degrees` (the sharpest sample of each run of
+    such samples)."""
+    n = len(even)
+    if reach < 1 or n < 2 * reach + 3:
+        return []
+    k = np.arange(reach, n - reach)
+    a, b = even[k] - even[k - reach], even[k + reach] - even[k]
+    turn = np.degrees(np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(1))))
+    edges = np.diff(np.concatenate([[0], (turn > degrees).astype(np.int8), [0]]))
+    return [int(k[start + np.argmax(turn[start:end])])
+            for start, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))]
+
+
+def _smooth_between(even: np.ndarray, sigma: float, corners: list[int]) -> np.ndarray:
+    """An evenly spaced path low-passed (Gaussian, sigma samples) piece by piece between its
+    corners: each piece's deviation from its chord, reflected oddly about the piece's ends, is
+    smoothed, so every piece keeps its ends (the corners, the path's ends) exactly and no
+    smoothing reaches across a corner."""
+    out = even.copy()
+    cuts = [0, *corners, len(even) - 1]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        if b - a < 3:
+            continue
+        piece = even[a:b + 1]
+        line = piece[0] + np.linspace(0, 1, len(piece))[:, None] * (piece[-1] - piece[0])
+        dev = piece - line
+        pad = min(len(dev) - 1, int(np.ceil(3 * sigma)))
+        padded = np.concatenate([-dev[1:pad + 1][::-1], dev, -dev[-pad - 1:-1][::-1]])
+        out[a:b + 1] = line + _smooth(padded, sigma)[pad:pad + len(dev)]
+    return out
+
 def _arc(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
 
@@ -284,6 +318,12 @@ class ExpertHand:
     #: how many of the nearest training segments the duration is the mean of (the templates
     #: are the nearest one's)
     neighbours: int = 5
+    #: how many of them the progress, depth and down-force templates are the mean of
+    template_neighbours: int = 3
+    #: a corner of the input's path, which _steady keeps sharp: its heading over
+    #: corner_reach_m before and after turns by more than corner_deg
+    corner_reach_m: float = 0.003
+    corner_deg: float = 40.0
     #: [m/s^2] the written path's acceleration (core.replay.acceleration, the replay's own
     #: measure) is brought under this where the pieces meet at different speeds, by smoothing
     #: those samples alone: the replay refuses a trajectory past its replay_max_acceleration
@@ -405,13 +445,17 @@ class ExpertHand:
         n = max(int(round(duration * self.rate_hz)), 2)
         u = np.linspace(0, 1, n)
         grid = np.linspace(0, 1, TEMPLATE_POINTS)
-        progress = np.interp(u, grid, skill.progress)
+        # the templates: the mean of the nearest template_neighbours (one trial's pressure noise
+        # and pace surges average out; the nearest alone decides the stroke's tail)
+        chosen = nearest[:max(1, self.template_neighbours)]
+        progress = np.interp(u, grid, np.mean([s.progress for s in chosen], axis=0))
         if length > 1e-9:
             xy = np.column_stack([np.interp(progress * length, s_path, path[:, k])
                                   for k in range(2)])
         else:
             xy = np.repeat(path[:1], n, axis=0)
-        return xy, np.interp(u, grid, skill.z), np.interp(u, grid, skill.fz)
+        return (xy, np.interp(u, grid, np.mean([s.z for s in chosen], axis=0)),
+                np.interp(u, grid, np.mean([s.fz for s in chosen], axis=0)))
 
     def _retail(self, path: np.ndarray, ratio: float) -> np.ndarray:
         """The stroke's last tail_fraction of arc length stretched by ratio about where it begins
@@ -426,18 +470,19 @@ class ExpertHand:
         return out
 
     def _steady(self, xy: np.ndarray) -> np.ndarray:
-        """The path smoothed along its arc length (sigma path_smoothing_m), its ends kept: the
-        tremor and a hesitation's wobble go, the strokes' corners and shape stay."""
+        """The path smoothed along its arc length (sigma path_smoothing_m) piece by piece
+        between its corners, each piece's ends held where they are (_smooth_between): the
+        tremor and a hesitation's wobble go; the corners, the strokes' placement and length
+        stay."""
         s = _arc(xy)
         if s[-1] < 1e-6 or len(xy) < 4 or self.path_smoothing_m <= 0:
             return xy.copy()
         step = 0.0002
         grid = np.arange(0, s[-1] + step / 2, step)
         even = np.column_stack([np.interp(grid, s, xy[:, k]) for k in range(2)])
-        smooth = _smooth(even, self.path_smoothing_m / step)
-        # keep the ends where they were (the stroke's placement and length are task)
-        w = np.clip(np.minimum(grid, grid[-1] - grid) / (2 * self.path_smoothing_m), 0, 1)[:, None]
-        return w * smooth + (1 - w) * even
+        return _smooth_between(even, self.path_smoothing_m / step,
+                               _corners(even, int(round(self.corner_reach_m / step)),
+                                        self.corner_deg))
 
     def _lateral_force(self, position: np.ndarray, fz: np.ndarray) -> np.ndarray:
         terms = _regressors(position[:, :2], fz, 1.0 / self.rate_hz,
@@ -451,6 +496,8 @@ class ExpertHand:
                 'path_smoothing_m': self.path_smoothing_m,
                 'force_smoothing_s': self.force_smoothing_s, 'tail_fraction': self.tail_fraction,
                 'typical_ratio': self.typical_ratio, 'neighbours': self.neighbours,
+                'template_neighbours': self.template_neighbours,
+                'corner_reach_m': self.corner_reach_m, 'corner_deg': self.corner_deg,
                 'max_acceleration': self.max_acceleration,
                 'max_lateral_force': self.max_lateral_force,
                 'shape_map': self.shape_map.tolist(),
@@ -486,6 +533,10 @@ class ExpertHand:
                        tail_fraction=float(data['tail_fraction']),
                        typical_ratio=float(data['typical_ratio']),
                        neighbours=int(data['neighbours']),
+                       # a model saved before these were: as it was written then
+                       template_neighbours=int(data.get('template_neighbours', 1)),
+                       corner_reach_m=float(data.get('corner_reach_m', 0.003)),
+                       corner_deg=float(data.get('corner_deg', 180.0)),
                        max_acceleration=float(data.get('max_acceleration', 24.0)),
                        max_lateral_force=float(data.get('max_lateral_force', float('inf'))))
         except (KeyError, TypeError, ValueError, AttributeError) as error:
