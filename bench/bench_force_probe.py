@@ -25,8 +25,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'mo2mo_ros'))   # the package folder: mo2mo_ros from this source tree
 
-from mo2mo_ros.core.gan.config import parse_overrides  # noqa: E402
-from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
+from mo2mo_ros.translators.gan.config import parse_overrides  # noqa: E402
+from mo2mo_ros.translators.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.core.motion import Motion  # noqa: E402
 from mo2mo_ros.core.names import AXES, AXIS_LABELS, NON_EXPERT  # noqa: E402
 from mo2mo_ros.characters import find_character  # noqa: E402

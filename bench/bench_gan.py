@@ -35,12 +35,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'mo2mo_ros'))   # the package folder: mo2mo_ros from this source tree
 
 from mo2mo_ros.evaluation import dtw  # noqa: E402
-from mo2mo_ros.core.gan.checkpoint import save_checkpoint  # noqa: E402
-from mo2mo_ros.core.gan.config import load_config  # noqa: E402
-from mo2mo_ros.core.gan.dataset import Normaliser  # noqa: E402
-from mo2mo_ros.core.gan.model import Pix2Pix1d  # noqa: E402
-from mo2mo_ros.core.gan.trainer import resolve_device  # noqa: E402
-from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
+from mo2mo_ros.translators.gan.checkpoint import save_checkpoint  # noqa: E402
+from mo2mo_ros.translators.gan.config import load_config  # noqa: E402
+from mo2mo_ros.translators.gan.dataset import Normaliser  # noqa: E402
+from mo2mo_ros.translators.gan.model import Pix2Pix1d  # noqa: E402
+from mo2mo_ros.translators.gan.trainer import resolve_device  # noqa: E402
+from mo2mo_ros.translators.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.robots.robot_model import HOME  # noqa: E402
 from mo2mo_ros.core.motion import Motion  # noqa: E402
 from mo2mo_ros.core.names import AXES, AXIS_LABELS  # noqa: E402
@@ -242,7 +242,7 @@ def bench_ablation(config, device: str, data: str = 'recorded-like', repeats: in
                    epochs: int | None = None, epochs_decay: int | None = None, variants=None):
     """Train and score each variant (default ABLATION_VARIANTS) on the paper protocol's data;
     Table II on the held-out trials, and the mean ratio over `repeats` draws of the protocol."""
-    from mo2mo_ros.core.gan.trainer import train
+    from mo2mo_ros.translators.gan.trainer import train
     from mo2mo_ros.tools.evaluate import evaluate_motions, format_table, mean_table
     draws = protocol_draws(data, repeats)
     (e_train, n_train), (e_held, n_held) = draws[0]

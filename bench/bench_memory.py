@@ -99,11 +99,11 @@ def legacy_read(bag, topic: str, max_duration: float):
 
 def untrained_translator(folder: Path):
     """A Translator of the shipped GAN config, untrained (as bench_gan.py makes one)."""
-    from mo2mo_ros.core.gan.checkpoint import save_checkpoint
-    from mo2mo_ros.core.gan.config import load_config
-    from mo2mo_ros.core.gan.dataset import Normaliser
-    from mo2mo_ros.core.gan.model import Pix2Pix1d
-    from mo2mo_ros.core.gan.translate import Translator
+    from mo2mo_ros.translators.gan.checkpoint import save_checkpoint
+    from mo2mo_ros.translators.gan.config import load_config
+    from mo2mo_ros.translators.gan.dataset import Normaliser
+    from mo2mo_ros.translators.gan.model import Pix2Pix1d
+    from mo2mo_ros.translators.gan.translate import Translator
     from mo2mo_ros.core.windowing import MinMax
     import torch
     torch.set_num_threads(1)

@@ -36,9 +36,9 @@ sys.path.insert(0, str(ROOT / 'mo2mo_ros'))   # the package folder: mo2mo_ros fr
 sys.path.insert(0, str(ROOT / 'bench'))
 
 from bench_gan import DEMO_ORIGIN, DEMO_REST, DEMO_SIZE, recorded_like  # noqa: E402
-from mo2mo_ros.core.gan.config import load_config, parse_overrides  # noqa: E402
-from mo2mo_ros.core.gan.trainer import train  # noqa: E402
-from mo2mo_ros.core.gan.translate import Translator  # noqa: E402
+from mo2mo_ros.translators.gan.config import load_config, parse_overrides  # noqa: E402
+from mo2mo_ros.translators.gan.trainer import train  # noqa: E402
+from mo2mo_ros.translators.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.operator.planner import plan_counterpart, plan_writing, trial_task  # noqa: E402
 from mo2mo_ros.characters import find_character  # noqa: E402
 from mo2mo_ros.operator.profiles import RANDOM_SKILL, ideal_profile, load_profiles  # noqa: E402,F401

@@ -1,5 +1,5 @@
 # Hyper-parameters of the non-expert -> expert motion translation GAN (1-D Pix2Pix).
-# Loaded by mo2mo_ros.core.gan.config.load_config; every key is required and unknown keys are an
+# Loaded by mo2mo_ros.translators.gan.config.load_config; every key is required and unknown keys are an
 # error, so this file is the single place these values live. A checkpoint stores a copy of the
 # values it was trained with, and translation uses the checkpoint's copy, not this file.
 
@@ -34,7 +34,7 @@ timeline: input              # input: the translation keeps the input's clock (p
                              # the expert's clock along the DTW pairing path) and the output is replayed on
                              # that clock, so it drops the hesitations and lasts as long as an expert's
 lateral_force: generated     # generated: Fx, Fy as G generates them; dynamics: from the output's own motion,
-                             # F = m a + b v + mu |Fz| v/|v| fitted on the training experts (core/gan/dynamics)
+                             # F = m a + b v + mu |Fz| v/|v| fitted on the training experts (translators/gan/dynamics)
 xy_source: generated         # generated: x, y as G generates them (paper); input: the input's x, y (after
                              # shape_correction) replace them, so the shape's skill is the learned shape map's:
                              # on characters G has not seen its own x-y correction is worse than none
@@ -47,7 +47,7 @@ path_speed_smoothing_s: 0.0  # timeline expert: > 0 replays the x-y along the in
 xy_smoothing_s: 0.02         # > 0: the output's x-y averaged over a Gaussian of this std [s] on its own clock, last
                              # (an expert's hand passes a corner it runs through round, not in a kink); 0 = the paper
 stroke_features: none        # none: the generator sees the motion only (paper); phase: also, as input channels
-                             # computed from the input alone (core/gan/stroke_features), the contact and the
+                             # computed from the input alone (translators/gan/stroke_features), the contact and the
                              # phase within the stroke (0 at touchdown, 1 at the lift); phase_ending: and the
                              # ending the stroke is meant to have (tome / hane / harai, from its geometry)
 alignment_axes: [x, y, z]    # position axes whose joint DTW path aligns the paired expert onto the

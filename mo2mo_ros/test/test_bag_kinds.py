@@ -17,8 +17,8 @@ import yaml
 
 from mo2mo_msgs.msg import RobotState
 from mo2mo_msgs.srv import Translate
-from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.trainer import train
+from mo2mo_ros.translators.gan.config import load_config
+from mo2mo_ros.translators.gan.trainer import train
 from mo2mo_ros.nodes.translator import TranslatorNode
 from mo2mo_ros.testing import NodeHarness, wait_until
 from mo2mo_ros.tools import bag_recover

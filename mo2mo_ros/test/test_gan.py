@@ -13,15 +13,15 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from mo2mo_ros.core.gan import networks
-from mo2mo_ros.core.gan.checkpoint import load_checkpoint, load_generator, save_checkpoint
-from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.dataset import (PACE_SCALE, ShapeMap, align_onto, alignment_map,
+from mo2mo_ros.translators.gan import networks
+from mo2mo_ros.translators.gan.checkpoint import load_checkpoint, load_generator, save_checkpoint
+from mo2mo_ros.translators.gan.config import load_config
+from mo2mo_ros.translators.gan.dataset import (PACE_SCALE, ShapeMap, align_onto, alignment_map,
                                         build_paired_dataset, pace_of, pair_with_experts,
                                         random_time_warp, stroke_heading, turn_lateral_force)
-from mo2mo_ros.core.gan.model import Pix2Pix1d
-from mo2mo_ros.core.gan.trainer import LAST_CHECKPOINT, train
-from mo2mo_ros.core.gan.translate import Translator, retime
+from mo2mo_ros.translators.gan.model import Pix2Pix1d
+from mo2mo_ros.translators.gan.trainer import LAST_CHECKPOINT, train
+from mo2mo_ros.translators.gan.translate import Translator, retime
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.tools.scoring import GENERATED
 
@@ -82,7 +82,7 @@ def test_residual_generator_starts_as_the_identity(config):
 
 
 def test_generators_by_name_behind_one_translator_interface(tmp_path, config, demos):
-    from mo2mo_ros.core.gan.config import GENERATOR_NAMES
+    from mo2mo_ros.translators.gan.config import GENERATOR_NAMES
     from mo2mo_ros.translators import MotionTranslator
     from mo2mo_ros.tools.transfer import NearestExpertCopy
     assert set(networks.GENERATORS) == set(GENERATOR_NAMES)
@@ -148,7 +148,7 @@ def test_config_rejects_unknown_and_bad_values(tmp_path):
     with pytest.raises(ValueError, match='missing'):
         load_config(bad)
     # a command line's --set: values read as YAML, and checked as the file's are
-    from mo2mo_ros.core.gan.config import parse_overrides
+    from mo2mo_ros.translators.gan.config import parse_overrides
     overrides = parse_overrides(['timeline=expert', 'pace_smoothing_s=0.2', 'lambda_jerk=0'])
     assert overrides == {'timeline': 'expert', 'pace_smoothing_s': 0.2, 'lambda_jerk': 0}
     config = load_config(overrides=overrides)
@@ -284,7 +284,7 @@ def test_along_path_keeps_the_path_and_smooths_the_speed_along_it():
     """A square corner walked at a flickering speed: along_path's points lie on the path (the
     corner is not cut) and their speed flickers far less; smoothing 0 is the arc length as
     reached."""
-    from mo2mo_ros.core.gan.translate import along_path, arc_length
+    from mo2mo_ros.translators.gan.translate import along_path, arc_length
     side = np.linspace(0.0, 0.02, 201)
     path = np.vstack([np.c_[side, 0 * side], np.c_[0 * side[1:] + 0.02, side[1:]]])
     rng = np.random.default_rng(0)
@@ -310,7 +310,7 @@ def test_along_path_keeps_the_path_and_smooths_the_speed_along_it():
 
 
 def plain_at(path, arc):
-    from mo2mo_ros.core.gan.translate import along_path
+    from mo2mo_ros.translators.gan.translate import along_path
     return along_path(path, np.array([arc]), 0.0)[0]
 
 
@@ -373,7 +373,7 @@ def test_expert_timeline_trains_the_pace_and_translates_onto_the_experts_clock(t
 
 
 def test_lateral_force_from_dynamics_recovers_mass_damping_and_friction(tmp_path, config, demos):
-    from mo2mo_ros.core.gan.dynamics import LateralForce, features
+    from mo2mo_ros.translators.gan.dynamics import LateralForce, features
     rate = 100.0
     t = np.arange(0, 6, 1 / rate)
     xy = 0.04 * np.stack([np.sin(1.3 * t), np.sin(0.9 * t + 1)], 1)
@@ -505,7 +505,7 @@ def test_a_smoothed_correction_moves_a_path_without_wiggling_it(config):
     """correction_smoothing_s > 0: whatever the U-Net adds to x, y, z is low-passed first, so
     an alternating (2-sample) correction is all but removed and a constant one passes
     unchanged; force channels and the checkpoint's tensors are as without it."""
-    from mo2mo_ros.core.gan.networks import CorrectionFilter1d, define_G
+    from mo2mo_ros.translators.gan.networks import CorrectionFilter1d, define_G
     smooth = CorrectionFilter1d(6, (0, 1, 2), sigma=5.0)
     wiggle = torch.zeros(1, 6, 200)
     wiggle[:, :, ::2] = 1.0
@@ -601,7 +601,7 @@ def test_shift_augmentation_moves_each_pair_as_one_within_the_dataset_bounds(con
 # --- training -------------------------------------------------------------------------------
 
 def test_jerk_loss_holds_the_generated_paths_third_difference_to_the_targets(config, demos):
-    from mo2mo_ros.core.gan.model import third_difference
+    from mo2mo_ros.translators.gan.model import third_difference
     ramp = torch.arange(10.0).view(1, 1, 10)
     assert torch.allclose(third_difference(ramp ** 2), torch.zeros(1, 1, 7))   # a parabola: 0
     assert torch.allclose(third_difference(ramp ** 3), torch.full((1, 1, 7), 6.0))

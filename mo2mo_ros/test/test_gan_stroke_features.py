@@ -1,16 +1,16 @@
-"""core/gan/stroke_features: the generator's stroke-aware conditioning channels (config
+"""translators/gan/stroke_features: the generator's stroke-aware conditioning channels (config
 .stroke_features), from the input motion alone; real torch, small windows, a few epochs."""
 import numpy as np
 import pytest
 import torch
 
-from mo2mo_ros.core.gan import networks
-from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.dataset import build_paired_dataset
-from mo2mo_ros.core.gan.stroke_features import (ENDINGS, FEATURE_CHANNELS, feature_count,
+from mo2mo_ros.translators.gan import networks
+from mo2mo_ros.translators.gan.config import load_config
+from mo2mo_ros.translators.gan.dataset import build_paired_dataset
+from mo2mo_ros.translators.gan.stroke_features import (ENDINGS, FEATURE_CHANNELS, feature_count,
                                                 intended_ending, stroke_features)
-from mo2mo_ros.core.gan.trainer import train
-from mo2mo_ros.core.gan.translate import Translator
+from mo2mo_ros.translators.gan.trainer import train
+from mo2mo_ros.translators.gan.translate import Translator
 from mo2mo_ros.operator.planner import plan_writing
 from mo2mo_ros.evaluation import segment_strokes
 

@@ -27,9 +27,16 @@ HOMES = {
     'ControlLoop': 'control/loop.py', 'EStopLatch': 'control/loop.py', 'Outputs': 'control/loop.py',
     # the loop's period, needed by robots/ and control/ alike (control/ stands on robots/)
     'CONTROL_PERIOD': 'core/motion.py',
+    # translators/: the seam, and the GAN (pix2pix's define_G in networks.py, the model apart)
+    'MotionTranslator': 'translators/base.py', 'TranslatorKind': 'translators/base.py',
+    'define_G': 'translators/gan/networks.py', 'Pix2Pix1d': 'translators/gan/model.py',
 }
-#: core/ modules that moved to their room (issue 32): no module, no shim left at the old path.
-MOVED_OUT_OF_CORE = {'control.py': 'control/law.py', 'control_loop.py': 'control/loop.py'}
+#: core/ modules and packages that moved to their room (issue 32): nothing, no shim, left at the old path.
+MOVED_OUT_OF_CORE = {'control.py': 'control/law.py', 'control_loop.py': 'control/loop.py',
+                     'gan': 'translators/gan'}
+#: Rooms opened without torch (`mo2mo --help`, the node and `train` of an expert hand stay light):
+#: their eager imports, followed through the package, never reach torch; a GAN loads it late.
+LIGHT_ROOMS = ('mo2mo_ros.translators',)
 
 
 def module_name(path: Path) -> str:
@@ -196,7 +203,8 @@ def top_level_names(tree: ast.Module) -> set[str]:
 
 
 def test_each_seam_is_defined_once_in_its_room():
-    """control/ holds the law (law.py) and the loop owner (loop.py); core/ no longer has them."""
+    """control/ holds the law (law.py) and the loop owner (loop.py), translators/ the seam and the
+    GAN (gan/); core/ no longer has them."""
     where = {name: [] for name in HOMES}
     for path in sorted(PACKAGE.rglob('*.py')):
         for name in top_level_names(ast.parse(path.read_text(encoding='utf-8'), str(path))) & set(HOMES):
@@ -211,3 +219,85 @@ def test_each_seam_is_defined_once_in_its_room():
 def test_the_seam_checker_sees_a_definition():
     tree = ast.parse('X = 1\nY: int = 2\nclass A:\n    B = 3\ndef f():\n    C = 4\n')
     assert top_level_names(tree) == {'X', 'Y', 'A', 'f'}
+
+
+def eager_imports(path: Path, tree: ast.Module) -> set[str]:
+    """What importing the module runs: its imports outside function bodies (and outside `if
+    TYPE_CHECKING:`), absolute; a third-party one by its top-level name ('torch')."""
+    here = module_name(path).split('.')
+    package = here if path.name == '__init__.py' else here[:-1]
+    found, todo = set(), list(tree.body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            continue
+        if isinstance(node, ast.If) and 'TYPE_CHECKING' in ast.unparse(node.test):
+            todo.extend(node.orelse)
+            continue
+        if isinstance(node, ast.Import):
+            found.update(a.name if a.name.startswith('mo2mo_ros') else a.name.split('.')[0]
+                         for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                target = '.'.join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ''
+            if target.split('.')[0] != 'mo2mo_ros':
+                found.add(target.split('.')[0])
+                continue
+            found.add(target)
+            found.update(f'{target}.{a.name}' for a in node.names)
+        todo.extend(ast.iter_child_nodes(node))
+    return found
+
+
+def module_file(module: str) -> Path | None:
+    """The file of a mo2mo_ros module ('mo2mo_ros.a.b'), None for a name that is no module."""
+    stem = PACKAGE.parent.joinpath(*module.split('.'))
+    for candidate in (stem / '__init__.py', stem.with_suffix('.py')):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def eager_closure(module: str) -> tuple[set[str], dict]:
+    """({third-party top-level names imported}, {name: the mo2mo_ros module that imports it}) of
+    importing `module`: its parents' __init__ first, then its eager imports, followed."""
+    outside, by, seen = set(), {}, set()
+    todo = [module]
+    while todo:
+        name = todo.pop()
+        parts = name.split('.')
+        for k in range(1, len(parts) + 1):
+            current = '.'.join(parts[:k])
+            path = module_file(current)
+            if current in seen or path is None:
+                continue
+            seen.add(current)
+            for target in eager_imports(path, ast.parse(path.read_text(encoding='utf-8'), str(path))):
+                if target.split('.')[0] == 'mo2mo_ros':
+                    todo.append(target)
+                else:
+                    outside.add(target)
+                    by.setdefault(target, current)
+    return outside, by
+
+
+@pytest.mark.parametrize('room', LIGHT_ROOMS)
+def test_a_light_room_opens_without_torch(room):
+    outside, by = eager_closure(room)
+    assert 'torch' not in outside, (f'importing {room} imports torch (eagerly, in {by["torch"]}); '
+                                    f'import it inside the function that needs it (as translators.builtin '
+                                    f'does for a GAN)')
+
+
+def test_the_light_checker_sees_an_eager_import():
+    probe = PACKAGE / 'translators' / 'probe.py'    # a path in the package, parsed, never written
+    tree = ast.parse('import torch.nn\nfrom .gan import networks\nfrom typing import TYPE_CHECKING\n'
+                     'if TYPE_CHECKING:\n    import numpy\n'
+                     'def f():\n    import safetensors\n')
+    assert eager_imports(probe, tree) == {'torch', 'mo2mo_ros.translators.gan',
+                                          'mo2mo_ros.translators.gan.networks', 'typing'}
+    # the GAN's own networks module is torch through and through: the closure finds it
+    assert 'torch' in eager_closure('mo2mo_ros.translators.gan.networks')[0]

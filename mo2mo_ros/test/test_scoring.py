@@ -282,7 +282,7 @@ def test_a_share_of_one_is_said_to_be_another_expert_trial_and_the_ideal_expert_
 def test_a_recorded_ideal_expert_is_a_row_of_its_trials_paired_table_and_the_ceiling():
     """score_trials' `ideals`: the ideal expert of each trial's task (as transfer records it)
     scored as written against the counterpart, and summarise_paired's share of the ceiling."""
-    from mo2mo_ros.core.gan.config import load_config
+    from mo2mo_ros.translators.gan.config import load_config
     from mo2mo_ros.operator.planner import plan_counterpart
     from mo2mo_ros.tools.scoring import FLOOR_AS_WRITTEN, score_trials
 

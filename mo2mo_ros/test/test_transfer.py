@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mo2mo_ros.core.gan.config import load_config
+from mo2mo_ros.translators.gan.config import load_config
 from mo2mo_ros.operator.planner import plan_counterpart, plan_writing
 from mo2mo_ros.bags import read_labels, read_motion
 from mo2mo_ros.core.names import AXES, LEADER_MOTION

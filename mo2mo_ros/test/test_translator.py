@@ -26,9 +26,9 @@ from rcl_interfaces.srv import SetParameters
 from mo2mo_msgs.srv import Translate
 from mo2mo_ros.bags import (ROBOT_STATE_TYPE, BagWriter, encode_robot_state, qos_profile,
                             read_labels, read_motion, write_motion)
-from mo2mo_ros.core.gan.checkpoint import file_sha256
-from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.trainer import train
+from mo2mo_ros.translators.gan.checkpoint import file_sha256
+from mo2mo_ros.translators.gan.config import load_config
+from mo2mo_ros.translators.gan.trainer import train
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.nodes.translator import (MAX_DURATION_CEILING, MAX_INPUT_SIZE_CEILING,
                                         MAX_MESSAGES_CEILING, TranslatorNode)

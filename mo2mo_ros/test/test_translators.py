@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from mo2mo_ros.core.gan.config import load_config
-from mo2mo_ros.core.gan.trainer import train
+from mo2mo_ros.translators.gan.config import load_config
+from mo2mo_ros.translators.gan.trainer import train
 from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.paths import file_sha256
 from mo2mo_ros.translators import (TRANSLATORS, Loaded, MotionTranslator, TranslatorKind, kind_of,

@@ -226,7 +226,7 @@ def pressing_force(motion: Motion) -> Motion:
 
 def write_report(out: Path, trials: list[Trial], generated: Path, replay_bag: Path,
                  model: Path, argv: list[str], unseen: dict | None = None) -> Path:
-    from mo2mo_ros.core.gan.checkpoint import file_sha256
+    from mo2mo_ros.translators.gan.checkpoint import file_sha256
     from mo2mo_ros.core.plots import plot_waveforms, plot_xy_trajectories
     from mo2mo_ros.tools.scoring import dtw_table, format_table
 
@@ -380,7 +380,7 @@ def _paired_unseen(out: Path, character: str, motions: dict, labels: list,
     """The unseen character's translations (`labels`) against the counterpart of its non-expert
     trial (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
     counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
-    from mo2mo_ros.core.gan.translate import Translator
+    from mo2mo_ros.translators.gan.translate import Translator
     from mo2mo_ros.tools.scoring import (FLOOR, FLOOR_AS_WRITTEN, FLOOR_MEANING, floor_for,
                                          gap_closed, score_trials)
     if not motions['counterparts']:

@@ -118,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(sys.argv[1:] if argv is None else argv))
     from ..bags import cut_short_reason, find_bags, read_motion
-    from ..core.gan.translate import Translator
+    from ..translators.gan.translate import Translator
     try:
         bags = []
         if args.split:

@@ -219,7 +219,7 @@ def score_trials(translators: dict[str, MotionTranslator], experts: list[Motion]
     (given a GAN config) and FLOOR_AS_WRITTEN from the second. `experts` may be empty: then
     only the paired tables. `ideals` {non-expert bag label: Motion}: the ideal expert of that
     trial's task as recorded (IDEAL_EXPERT, the ceiling), a row of its paired table as written."""
-    from ..core.gan.dataset import pair_with_experts
+    from ..translators.gan.dataset import pair_with_experts
     at_rate = [m.resampled(rate_hz) for m in experts]
     non_experts_at_rate = [m.resampled(rate_hz) for m in non_experts]
     pairs = ([(pair.non_expert_index, pair.expert_index)

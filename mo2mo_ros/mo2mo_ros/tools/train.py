@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING
 from ..core.names import LEADER_MOTION, SKILLS, skill_of_label
 
 if TYPE_CHECKING:   # torch (seconds to import) only once a command line asks to train
-    from ..core.gan.config import GanConfig
-    from ..core.gan.trainer import TrainResult
+    from ..translators.gan.config import GanConfig
+    from ..translators.gan.trainer import TrainResult
     from ..core.motion import Motion
 
 
@@ -89,8 +89,8 @@ def train_from_motions(expert: list[Motion], non_expert: list[Motion], output_di
                        config: GanConfig | str | Path | None = None, **options) -> TrainResult:
     """Python entry: train on Motion lists. config: a GanConfig, a YAML path or None (default
     config/gan.yaml). options: epochs, epochs_decay, seed, resume, device, progress, info."""
-    from ..core.gan.config import GanConfig, load_config
-    from ..core.gan.trainer import train
+    from ..translators.gan.config import GanConfig, load_config
+    from ..translators.gan.trainer import train
     if not isinstance(config, GanConfig):
         config = load_config(config)
     return train(expert, non_expert, config, output_dir, **options)
@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
               f'add --translator gan (the default is {DEFAULT_TRANSLATOR})', file=sys.stderr)
         return 2
     from ..bags import find_bags
-    from ..core.gan.config import load_config, parse_overrides
+    from ..translators.gan.config import load_config, parse_overrides
     try:
         config = load_config(args.config, parse_overrides(args.set))
         demos = load_demonstrations(find_bags(args.bags), args.topic)
@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     import torch   # only to train the GAN: --help and the other kinds answer without it
 
-    from ..core.gan.trainer import train
+    from ..translators.gan.trainer import train
     torch.set_num_threads(args.threads)
     try:
         result = train(split['expert'][0], split['non-expert'][0], config, output_dir,

@@ -237,8 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(strip_ros_args(list(sys.argv[1:] if argv is None else argv)))
     import torch
 
-    from ..core.gan.config import load_config, parse_overrides
-    from ..core.gan.translate import Translator
+    from ..translators.gan.config import load_config, parse_overrides
+    from ..translators.gan.translate import Translator
     from ..characters import find_character
     from ..client.graph import log
     from ..client.watch import LoopStalled

@@ -3,7 +3,7 @@
 
 * ``MotionTranslator``: ``translate(motion) -> Motion``, what every translator implements;
 * ``load_translator(path)``: a translator file loaded by what it is (``TRANSLATORS``, kinds
-  added with ``register_translator``): ``gan`` (a checkpoint of core.gan, the paper's model) and
+  added with ``register_translator``): ``gan`` (a checkpoint of translators/gan, the paper's model) and
   ``expert_hand`` (``expert_hand.ExpertHand``: each stroke of the input written again with the
   training expert's hand, issue 28), both in translators.builtin;
 * ``nearest_expert.NearestExpertCopy``: the no-model reference, the nearest training expert

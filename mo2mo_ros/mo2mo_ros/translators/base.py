@@ -30,7 +30,7 @@ class MotionTranslator(Protocol):
     """``translate(motion) -> Motion``, a non-expert motion in, an expert-like one out.
 
     Everything that translates implements it, so transfer, evaluate and the benches take any of
-    them side by side: the GAN (core.gan.translate.Translator, its generator chosen by name in
+    them side by side: the GAN (gan.translate.Translator, its generator chosen by name in
     config/gan.yaml), the expert hand (translators.expert_hand), the no-model reference that
     copies the nearest training expert (translators.nearest_expert), the upper reference (a GAN
     trained on the character itself) and bench_transfer's oracles."""
@@ -69,7 +69,7 @@ class TranslatorKind:
     #: (path, options) -> Loaded; options: device, threads (what a kind does not use it ignores)
     load: Callable[..., Loaded]
     #: (experts, non_experts, output_dir, rate_hz) -> the file written, for `mo2mo train
-    #: --translator NAME`; None: trained otherwise (the GAN: its own options, core.gan.trainer)
+    #: --translator NAME`; None: trained otherwise (the GAN: its own options, gan.trainer)
     fit: Callable[..., Path] | None = None
 
 

@@ -1,6 +1,6 @@
 """The project's own translator kinds, registered with translators.base.register_translator:
 
-* ``gan``: the paper's GAN (core.gan: ``define_G`` by name in config/gan.yaml), a safetensors
+* ``gan``: the paper's GAN (gan/: ``define_G`` by name in config/gan.yaml), a safetensors
   checkpoint from ``mo2mo train`` (torch is imported only when one is loaded);
 * ``expert_hand``: translators.expert_hand.ExpertHand, a JSON file from ``mo2mo train
   --translator expert_hand`` or ``transfer`` (expert_hand.json).
@@ -40,8 +40,8 @@ def check_generator_fits(path) -> None:
     meta device, which allocates nothing, and its shapes compared with the file's."""
     import torch
 
-    from ..core.gan import networks
-    from ..core.gan.checkpoint import load_checkpoint
+    from .gan import networks
+    from .gan.checkpoint import load_checkpoint
     checkpoint = load_checkpoint(path)  # FileNotFoundError / ValueError say what is wrong
     with torch.device('meta'):
         wanted = {k: tuple(v.shape) for k, v in networks.define_G(checkpoint.config)
@@ -60,7 +60,7 @@ def load_gan(path: Path, device: str = 'cpu', threads: int | None = None,
              overrides: dict | None = None) -> Loaded:
     import torch
 
-    from ..core.gan.translate import Translator
+    from .gan.translate import Translator
     if threads:
         torch.set_num_threads(threads)  # more only pays on an idle machine (train --threads)
     check_generator_fits(path)

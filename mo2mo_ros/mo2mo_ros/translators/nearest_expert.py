@@ -15,12 +15,12 @@ class NearestExpertCopy:
     path = sha256 = None
 
     def __init__(self, experts: list[Motion], config):
-        from ..core.gan.dataset import to_model_rate
+        from .gan.dataset import to_model_rate
         self.config = config
         self.experts = [to_model_rate(m, config) for m in experts]
 
     def translate(self, motion: Motion) -> Motion:
-        from ..core.gan.dataset import align_onto, pair_with_experts
+        from .gan.dataset import align_onto, pair_with_experts
         at_rate = motion.resampled(self.config.sample_rate_hz)
         pair, = pair_with_experts([at_rate], self.experts, self.config.dtw_window_samples)
         aligned = align_onto(at_rate, self.experts[pair.expert_index],

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..windowing import gaussian_smoothed
+from ...core.windowing import gaussian_smoothed
 
 #: The positions are smoothed by a Gaussian of this standard deviation [s] before they are
 #: differentiated twice: sensor noise would otherwise be the acceleration.

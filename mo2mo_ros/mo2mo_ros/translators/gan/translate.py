@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..motion import Motion
-from ..windowing import cut_windows, gaussian_smoothed, merge_windows, window_anchors
+from ...core.motion import Motion
+from ...core.windowing import cut_windows, gaussian_smoothed, merge_windows, window_anchors
 from .config import GanConfig, translation_overrides
 from .dataset import PACE_SCALE, Normaliser, ShapeMap, resample_at, with_pace
 from .networks import PACE_CHANNEL

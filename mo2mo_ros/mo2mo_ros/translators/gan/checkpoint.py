@@ -20,7 +20,7 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
-from ..paths import file_sha256, not_a_regular_file  # noqa: F401 - importers of either
+from ...core.paths import file_sha256, not_a_regular_file  # noqa: F401 - importers of either
 from .config import GanConfig, config_from_dict
 from .dataset import Normaliser
 

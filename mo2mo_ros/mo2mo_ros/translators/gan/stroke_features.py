@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..motion import Motion
+from ...core.motion import Motion
 from ...evaluation.strokes import segment_strokes
 
 #: config.stroke_features' values and the channels each adds

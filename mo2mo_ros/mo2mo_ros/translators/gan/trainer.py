@@ -21,8 +21,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from ..motion import Motion
-from ..progress import progress_bar, progress_line
+from ...core.motion import Motion
+from ...core.progress import progress_bar, progress_line
 from .checkpoint import load_checkpoint, load_state_strict, save_checkpoint
 from .config import GanConfig
 from .dataset import PairedWindowDataset, build_paired_dataset

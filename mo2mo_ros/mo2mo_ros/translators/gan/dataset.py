@@ -23,10 +23,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from ...core.motion import Motion
+from ...core.names import AXES
+from ...core.windowing import MIN_SPAN, MinMax, cut_windows, gaussian_smoothed, window_anchors
 from ...evaluation import dtw
-from ..motion import Motion
-from ..names import AXES
-from ..windowing import MIN_SPAN, MinMax, cut_windows, gaussian_smoothed, window_anchors
 from .config import GanConfig
 from .dynamics import LateralForce
 from .stroke_features import stroke_features

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import yaml
 
-from ..names import POSITION_AXES
+from ...core.names import POSITION_AXES
 
 SCALINGS = ('input', 'dataset')
 NORMS = ('batch', 'instance', 'none')
@@ -222,7 +222,7 @@ def config_from_dict(data: dict) -> GanConfig:
 
 def default_config_path() -> Path:
     """config/gan.yaml of the package's config folder (core.paths.config_dir)."""
-    from ..paths import config_dir
+    from ...core.paths import config_dir
     return config_dir() / 'gan.yaml'
 
 
