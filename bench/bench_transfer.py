@@ -42,7 +42,7 @@ from mo2mo_ros.translators.gan.translate import Translator  # noqa: E402
 from mo2mo_ros.operator.planner import plan_counterpart, plan_writing, trial_task  # noqa: E402
 from mo2mo_ros.characters import find_character  # noqa: E402
 from mo2mo_ros.operator.profiles import RANDOM_SKILL, ideal_profile, load_profiles  # noqa: E402,F401
-from mo2mo_ros.tools.scoring import EXPERT_HAND, IDEAL_EXPERT  # noqa: E402
+from mo2mo_ros.tools.scoring import EXPERT_HAND, IDEAL_EXPERT, candidate_floors  # noqa: E402
 from mo2mo_ros.translators.expert_hand import ExpertHand  # noqa: E402
 from mo2mo_ros.tools.transfer import (COPIED, GENERATED, NearestExpertCopy,  # noqa: E402
                                       epochs_for, floor_for, format_paired_report, format_report,
@@ -188,7 +188,10 @@ def main(argv=None) -> int:
         recorded[character] = {'non-expert': non_experts, 'counterparts': own}
     print(format_report(summarise(per_character, held), training,
                         title=f'Transfer on recorded-like data ({args.seeds} seeds)'))
-    print(format_paired_report(summarise_paired(paired, held, floor_for(config))))
+    # each row against its own timeline's floor, as transfer's (the expert hand and the ideal
+    # expert as written); the oracles, on the input's timeline, against floor_for(config)
+    print(format_paired_report(summarise_paired(paired, held, floor_for(config),
+                                                floors=candidate_floors(config))))
     if GENERATED in translators:
         cards, _ = skill_cards(recorded, translators[GENERATED], held,
                                Path(tempfile.mkdtemp()))

@@ -47,6 +47,7 @@ from mo2mo_ros.core.motion import Motion
 from mo2mo_ros.core.names import (AXES, AXIS_LABELS, EXPERT, FOLLOWER_MOTION, FOLLOWER_STATE,
                                    NON_EXPERT, VIRTUAL_LEADER_MOTION, profile_key)
 from mo2mo_ros.tools.scoring import EXPERT_HAND, GENERATED
+from mo2mo_ros.translators import DEFAULT_TRANSLATOR
 
 STEPS = ('record', 'train', 'translate', 'replay', 'unseen', 'report')
 
@@ -184,6 +185,8 @@ def replay_translation(client: GraphClient, out: Path, generated: Path, redo: bo
 
 #: the translations of the unseen character, by label: (translation bag prefix, --unseen-translator)
 UNSEEN_TRANSLATORS = {GENERATED: ('generated', 'gan'), EXPERT_HAND: ('expert_hand', 'expert_hand')}
+assert DEFAULT_TRANSLATOR in [name for _, name in UNSEEN_TRANSLATORS.values()], \
+    'the demo has no unseen translation for the default translator (translators.DEFAULT_TRANSLATOR)'
 
 
 def unseen_character(client: GraphClient, out: Path, name: str, models: dict, replayed: str,
@@ -381,7 +384,7 @@ def _paired_unseen(out: Path, character: str, motions: dict, labels: list,
     trial (transfer.score_trials): ratio r to the non-expert's distance, the floor (the second
     counterpart) and the share of the gap closed; writes dtw_table_paired_<character>.json."""
     from mo2mo_ros.translators.gan.translate import Translator
-    from mo2mo_ros.tools.scoring import (FLOOR, FLOOR_AS_WRITTEN, FLOOR_MEANING, floor_for,
+    from mo2mo_ros.tools.scoring import (FLOOR, FLOOR_AS_WRITTEN, FLOOR_MEANING, candidate_floors,
                                          gap_closed, score_trials)
     if not motions['counterparts']:
         return []
@@ -408,9 +411,9 @@ def _paired_unseen(out: Path, character: str, motions: dict, labels: list,
     if FLOOR in ratios:
         lines += [row('r, second counterpart (floor, on the input\'s timeline)', ratios[FLOOR]),
                   row('r, second counterpart as written', ratios[FLOOR_AS_WRITTEN])]
-        # each against the floor of its own timeline (scoring.floor_for): the GAN keeps the
-        # input's, the expert hand writes on the expert's
-        floors = {GENERATED: floor_for(config), EXPERT_HAND: FLOOR_AS_WRITTEN}
+        # each against the floor of its own timeline (scoring.candidate_floors, transfer's): the
+        # GAN keeps the input's, the expert hand writes on the expert's
+        floors = candidate_floors(config)
         lines += [row(f'**gap closed, {label}**', {a: gap_closed(ratios[label][a],
                                                                  ratios[floors[label]][a])
                                                    for a in axes}) for label in labels]
@@ -441,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="after the protocol, translate and replay a character absent from "
                              "training (default: %(default)s; 'none' to skip)")
     parser.add_argument('--unseen-translator', choices=[v[1] for v in UNSEEN_TRANSLATORS.values()],
-                        default='expert_hand',
+                        default=DEFAULT_TRANSLATOR,
                         help='whose translation of the unseen character the follower writes '
                              '(both are scored; default: %(default)s, which closes more of the '
                              'gap on thirty held-out characters; the held-out Table II stays '
