@@ -425,6 +425,40 @@ def test_skill_cards_label_every_characters_translation_with_the_judged_row(tmp_
         data['ju']['labels']['non-expert']['summary']['duration_s'])   # over both, not one
 
 
+class HandsForce:
+    """The motion in the leader's convention (the hand's Fz, < 0 pressing) and pressing 2 N
+    where the brush is in the air too, as a hand carrying it does."""
+    def translate(self, motion):
+        from mo2mo_ros.core.motion import Motion
+        force = motion.force.copy()
+        force[:, 2] = np.where(motion.position[:, 2] <= 0, -force[:, 2], -2.0)
+        return Motion(motion.t, motion.position, force, motion.labels)
+
+
+def test_calligraphy_inks_where_the_tip_is_on_the_paper_in_either_convention(tmp_path):
+    """calligraphy(): the first `count` characters' non-expert, translation and counterpart
+    rendered; a hand's force (leader convention, 2 N while carrying the brush in the air) inks
+    exactly what the same motion in the follower's convention does."""
+    from mo2mo_ros.core.calligraphy import ink_coverage
+    from mo2mo_ros.tools.transfer import calligraphy
+    recorded = {}
+    for character in ('ju', 'ei', 'dai'):
+        non_experts = motions(character, 'non_expert', [9101])
+        recorded[character] = {'non-expert': non_experts, 'counterparts': {
+            m.labels['bag']: counterpart_motions(character, int(m.labels['trial']), [1],
+                                                 m.labels['bag']) for m in non_experts}}
+    markdown = calligraphy(recorded, HandsForce(), ['ju', 'ei', 'dai'], tmp_path, EXPERT_HAND,
+                           count=2)
+    assert markdown.count('\n| ') == 2 and 'dai' not in markdown     # two rows, then stops
+    for character in ('ju', 'ei'):
+        paths = {name: tmp_path / f'calligraphy_{character}_{name}.png'
+                 for name in ('non_expert', 'translation', 'counterpart')}
+        coverage = {name: ink_coverage(path) for name, path in paths.items()}
+        assert coverage['non_expert'] > 0.005 and coverage['counterpart'] > 0.005
+        assert coverage['translation'] == pytest.approx(coverage['non_expert'], rel=0.02)
+    assert not (tmp_path / 'calligraphy_dai_non_expert.png').exists()
+
+
 def test_transfer_judges_the_projects_default_translator_unless_told():
     """--translator: the default is the one `mo2mo train` fits (translators.DEFAULT_TRANSLATOR,
     one constant for both), gan judges the paper's model; another kind is refused."""

@@ -36,7 +36,8 @@ checks it on the characters of config/evaluation.yaml, which share no glyph with
    the other one keeps its rows beside it): paired gap closed >= 0.6 on every axis on the
    held-out mean, no held-out character below 0.3, on the training characters with fresh seeds
    closer to the counterpart than the copied expert on >= 27 of 30 character-axes; its skill
-   card of the held-out characters.
+   card of the held-out characters; the ink of the first --calligraphy held-out characters
+   (non-expert, translation, counterpart: calligraphy_<character>_*.png).
 """
 from __future__ import annotations
 
@@ -174,6 +175,51 @@ def skill_cards(recorded: dict, model, characters, figures: Path,
     return '\n'.join(lines) + '\n\n' + '\n'.join(sections), data
 
 
+def calligraphy(recorded: dict, model, characters, figures: Path, label: str = GENERATED,
+                count: int = 3) -> str:
+    """The ink (core.calligraphy) of the first non-expert trial of each of the first `count` of
+    `characters` that have counterparts, of its translation by `model` (the `label` row) as it
+    commands the brush, and of its first counterpart, on the counterpart's extent:
+    figures/calligraphy_<character>_{non_expert,translation,counterpart}.png. Markdown: a table,
+    a row per character."""
+    from ..core.calligraphy import default_extent, render_calligraphy
+    from ..core.motion import Motion
+    from ..evaluation.strokes import pressing_force
+
+    def pressing(motion):
+        """The down-force where the tip is on the paper (z <= 0), 0 elsewhere: the leader's and a
+        translation's Fz is the hand's (< 0 pressing, and not 0 while it carries the brush)."""
+        down = np.where(motion.position[:, 2] <= 0.0, pressing_force(motion), 0.0)
+        return Motion(motion.t, motion.position, np.column_stack([motion.force[:, :2], down]),
+                      motion.labels)
+    rows = []
+    for character in characters:
+        motions = recorded.get(character)
+        if len(rows) >= count:
+            break
+        if not motions:
+            continue
+        trial = next((m for m in motions['non-expert'] if motions['counterparts'].get(
+            m.labels['bag'])), None)
+        if trial is None:
+            continue
+        counterpart = pressing(motions['counterparts'][trial.labels['bag']][0])
+        extent = default_extent(counterpart)
+        files = []
+        for name, motion in (('non_expert', pressing(trial)),
+                             ('translation', pressing(model.translate(trial))),
+                             ('counterpart', counterpart)):
+            path = figures / f'calligraphy_{character}_{name}.png'
+            render_calligraphy(motion, path, extent=extent)
+            files.append(path.name)
+        rows.append(f'| {character} `{trial.labels["bag"]}` | '
+                    + ' | '.join(f'![{f}]({f})' for f in files) + ' |')
+    if not rows:
+        return ''
+    return ('| character, trial | non-expert | ' + label + ' (as it commands the brush) | '
+            'counterpart |\n|---|---|---|---|\n' + '\n'.join(rows) + '\n')
+
+
 def build_parser() -> argparse.ArgumentParser:
     # prog: the program's name as called (transfer, or `mo2mo transfer`: cli/verbs/tools.py)
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -200,6 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
                              'default: %(default)s')
     parser.add_argument('--jobs', type=int, default=None, metavar='N',
                         help='headless: trials recorded in parallel (default: min(2, CPUs))')
+    parser.add_argument('--calligraphy', type=int, default=3, metavar='N',
+                        help='the ink of the first N held-out characters: non-expert, '
+                             'translation, counterpart (default: %(default)s)')
     parser.add_argument('--domain-id', type=int)
     return parser
 
@@ -343,6 +392,10 @@ def main(argv: list[str] | None = None) -> int:
         report = (f'{title}\n\n' + format_paired_report(paired_summary)
                   + '\n## Paper metric: against the nearest expert trial of the character\n'
                   + paper.replace('\n## ', '\n### '))
+    ink = calligraphy(recorded_eval, references[judged], held_out, out, judged,
+                      max(args.calligraphy, 0))
+    if ink:
+        report += '\n## Calligraphy of held-out characters\n\n' + ink
     if cards:
         report += '\n## Skill card of the held-out characters\n\n' + cards + '\n'
     report += f'\nBags recorded with: {recorded_with}.\n'
