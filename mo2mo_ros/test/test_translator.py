@@ -54,7 +54,7 @@ def workspace(tmp_path_factory):
     result = train(experts, non_experts, load_config(overrides=SMALL), root / 'gan', progress=False)
     non_expert = non_experts[-1]
     bags = root / 'bags'
-    write_motion(bags / 'novice', non_expert, custom_data={'skill': 'non-expert', 'task': 'synthetic'})
+    write_motion(bags / 'non_expert', non_expert, custom_data={'skill': 'non-expert', 'task': 'synthetic'})
     write_motion(bags / 'other_topic', non_expert, topic='/something/else')
     short = Motion(non_expert.t[:20], non_expert.position[:20], non_expert.force[:20])
     write_motion(bags / 'short', short)
@@ -145,7 +145,7 @@ def translator(ros, workspace):
 
 
 def test_translates_a_bag_into_a_replayable_bag(translator, workspace, typestore):  # noqa: F811
-    answer = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag='generated')
+    answer = translator(input_bag=str(workspace['bags'] / 'non_expert'), output_bag='generated')
     assert answer.success, answer.message
     out = workspace['out'] / 'generated'
     assert answer.output_bag == str(out)
@@ -164,7 +164,7 @@ def test_translates_a_bag_into_a_replayable_bag(translator, workspace, typestore
     labels = read_labels(out)
     assert labels['skill'] == 'generated'
     assert labels['model_sha256'] == file_sha256(workspace['model'])
-    assert labels['source_bag'].endswith('novice')
+    assert labels['source_bag'].endswith('non_expert')
 
 
 def test_a_translator_in_a_namespace_translates_its_pairs_topic(ros, workspace, typestore):  # noqa: F811
@@ -172,7 +172,7 @@ def test_a_translator_in_a_namespace_translates_its_pairs_topic(ros, workspace, 
     /pair2/motion/leader, what /pair2's recorder records and /pair2's controller replays; a bag
     of the root pair's /motion/leader is refused naming the topic it looked for."""
     non_expert = workspace['non_expert']
-    pair2_bag = write_motion(workspace['root'] / 'pair2_bags' / 'novice', non_expert,
+    pair2_bag = write_motion(workspace['root'] / 'pair2_bags' / 'non_expert', non_expert,
                              topic='/pair2/motion/leader')
     ros.add(TranslatorNode, cli_args=['--ros-args', '-r', '__ns:=/pair2'], parameter_overrides=[
         Parameter('model', value=str(workspace['model'])),
@@ -184,7 +184,7 @@ def test_a_translator_in_a_namespace_translates_its_pairs_topic(ros, workspace, 
     assert answer.success, answer.message
     counts, _ = read_with_rosbags(typestore, workspace['out'] / 'pair2')
     assert counts == {'/pair2/motion/leader': len(non_expert)}
-    root_pair = Translate.Request(input_bag=str(workspace['bags'] / 'novice'), output_bag='root')
+    root_pair = Translate.Request(input_bag=str(workspace['bags'] / 'non_expert'), output_bag='root')
     answer = ros.call(client, root_pair, timeout=60)
     assert not answer.success and "no topic '/pair2/motion/leader'" in answer.message, answer.message
 
@@ -217,7 +217,7 @@ def test_every_kind_of_translator_file_is_served_the_same_way(translator, worksp
     try:
         mirror = root / 'served.mirror'
         mirror.write_bytes(MAGIC + b'1.0')
-        answer = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag='mirrored',
+        answer = translator(input_bag=str(workspace['bags'] / 'non_expert'), output_bag='mirrored',
                             model=str(mirror))
         assert answer.success, answer.message
         assert read_labels(answer.output_bag)['translator'] == 'mirror'
@@ -228,7 +228,7 @@ def test_every_kind_of_translator_file_is_served_the_same_way(translator, worksp
         TRANSLATORS.pop('mirror', None)
     unknown = root / 'notes.txt'
     unknown.write_text('hello')
-    answer = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag='unknown',
+    answer = translator(input_bag=str(workspace['bags'] / 'non_expert'), output_bag='unknown',
                         model=str(unknown))
     assert not answer.success and 'no translator file' in answer.message and \
         'expert_hand' in answer.message, answer.message
@@ -240,23 +240,23 @@ def test_every_kind_of_translator_file_is_served_the_same_way(translator, worksp
     (dict(input_bag='other_topic', output_bag='c'), 'no topic'),
     (dict(input_bag='short', output_bag='d'), 'shorter than one model window'),
     (dict(input_bag='nan', output_bag='e'), 'nan'),
-    (dict(input_bag='novice', output_bag='../escaped'), 'outside the allowed directory'),
-    (dict(input_bag='novice', output_bag='/tmp/anywhere'), 'outside the allowed directory'),
-    (dict(input_bag='novice', output_bag=''), 'output_bag is empty'),
-    (dict(input_bag='novice', output_bag='f', model='/no/such/model.safetensors'), 'does not exist'),
-    (dict(input_bag='novice', output_bag='g', model='EVIL'), 'not usable'),
+    (dict(input_bag='non_expert', output_bag='../escaped'), 'outside the allowed directory'),
+    (dict(input_bag='non_expert', output_bag='/tmp/anywhere'), 'outside the allowed directory'),
+    (dict(input_bag='non_expert', output_bag=''), 'output_bag is empty'),
+    (dict(input_bag='non_expert', output_bag='f', model='/no/such/model.safetensors'), 'does not exist'),
+    (dict(input_bag='non_expert', output_bag='g', model='EVIL'), 'not usable'),
     (dict(input_bag='short_cdr', output_bag='h'), 'too short'),
     (dict(input_bag='wrong_types', output_bag='i'), 'not rosbag2 metadata'),
     (dict(input_bag='corrupt_lz4', output_bag='j'), 'not a readable mcap'),
     (dict(input_bag='huge_lz4_chunk', output_bag='k'), 'not a readable mcap'),
-    (dict(input_bag='novice', output_bag='l', model='FOLDER'), 'is a folder'),
-    (dict(input_bag='novice', output_bag='m', model='HUGE'), 'before allocating'),
-    (dict(input_bag='novice', output_bag='n', model='FAST'), 'samples'),
+    (dict(input_bag='non_expert', output_bag='l', model='FOLDER'), 'is a folder'),
+    (dict(input_bag='non_expert', output_bag='m', model='HUGE'), 'before allocating'),
+    (dict(input_bag='non_expert', output_bag='n', model='FAST'), 'samples'),
     # issue 19 item 7
-    (dict(input_bag='novice', output_bag='baseline/sub'), 'inside the bag'),
-    (dict(input_bag='novice', output_bag='line\nbreak'), 'control character'),
-    (dict(input_bag='novice', output_bag='o', model='ZERO'), 'is a character device'),
-    (dict(input_bag='novice', output_bag='p', model='FLAT'), 'span nothing'),
+    (dict(input_bag='non_expert', output_bag='baseline/sub'), 'inside the bag'),
+    (dict(input_bag='non_expert', output_bag='line\nbreak'), 'control character'),
+    (dict(input_bag='non_expert', output_bag='o', model='ZERO'), 'is a character device'),
+    (dict(input_bag='non_expert', output_bag='p', model='FLAT'), 'span nothing'),
 ])
 def test_bad_requests_are_refused_and_the_node_keeps_serving(translator, workspace, fields,
                                                               complaint):
@@ -271,9 +271,9 @@ def test_bad_requests_are_refused_and_the_node_keeps_serving(translator, workspa
         fields['output_bag'] == ''
     # still serving, and refuses to overwrite what a good request wrote
     name = f'ok_{re.sub(r"[^A-Za-z0-9]", "_", fields["output_bag"].strip("./")) or "empty"}'
-    good = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag=name)
+    good = translator(input_bag=str(workspace['bags'] / 'non_expert'), output_bag=name)
     assert good.success, good.message
-    again = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag=name)
+    again = translator(input_bag=str(workspace['bags'] / 'non_expert'), output_bag=name)
     assert not again.success and 'refusing to overwrite' in again.message
 
 
@@ -303,7 +303,7 @@ def test_a_ten_minute_recording_answers_in_a_few_times_its_reading_time(translat
     assert answer.num_samples == 600_000
     assert all(np.isfinite(s.dtw_to_input) and s.dtw_to_input >= 0 for s in answer.summary)
     assert len(read_motion(workspace['out'] / 'ten_minutes')) == 600_000
-    again = translator(input_bag=str(workspace['bags'] / 'novice'), output_bag='after_long')
+    again = translator(input_bag=str(workspace['bags'] / 'non_expert'), output_bag='after_long')
     assert again.success, again.message  # still serving
 
 
@@ -320,7 +320,7 @@ def test_motions_longer_than_max_duration_are_refused_before_reading(ros, worksp
     assert not answer.success and 'longer than max_duration (300 s)' in answer.message
     assert time.monotonic() - started < 5  # from metadata.yaml, not by reading 600 000 samples
     assert not (workspace['out'] / 'capped').exists()
-    good = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+    good = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'non_expert'),
                                               output_bag='capped_ok'), timeout=60)
     assert good.success, good.message
 
@@ -404,7 +404,7 @@ def test_a_second_request_is_refused_busy_at_once_and_the_node_answers_meanwhile
     started = time.monotonic()
     # one client: the two requests arrive in order, the first is taken first
     first = client.call_async(Translate.Request(input_bag=str(one_minute), output_bag='busy_1'))
-    second = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+    second = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'non_expert'),
                                                 output_bag='busy_2'), 60)
     answered_second = time.monotonic()
     assert not first.done(), 'the second request was answered only after the first finished'
@@ -423,7 +423,7 @@ def test_a_second_request_is_refused_busy_at_once_and_the_node_answers_meanwhile
     # the refusal took a small part of what the translation took (it used to wait for all of it)
     assert answered_second - started < 0.5 * (finished - started)
     assert node.max_duration == 300.0  # applied, from the next request
-    again = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+    again = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'non_expert'),
                                                output_bag='busy_2'), 60)
     assert again.success, again.message
 
@@ -451,7 +451,7 @@ def test_a_failed_write_leaves_no_output_and_the_name_can_be_retried(ros, worksp
                           timeout=60)
         assert not answer.success and 'File too large' in answer.message, answer.message
         assert not (out / 'retry').exists()
-        again = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'novice'),
+        again = ros.call(client, Translate.Request(input_bag=str(workspace['bags'] / 'non_expert'),
                                                    output_bag='retry'), timeout=60)
         assert again.success, again.message
         assert len(read_motion(out / 'retry')) == len(workspace['non_expert'])
