@@ -103,6 +103,8 @@ TESTS = {
     'test_headless.py::test_a_batch_on_two_processes_stops_on_ctrl_c_and_resumes': GRAPH,
     'test_headless.py::test_a_failing_trial_or_a_dead_worker_stops_the_batch_saying_why': GRAPH,
     'test_headless.py::test_a_trial_headless_matches_the_graph_on_the_written_span': GRAPH,
+    'test_headless.py::test_a_trial_headless_equals_the_graph_message_by_message_without_sensor_noise':
+        GRAPH,
     'test_transfer.py::test_transfer_command_reduced_end_to_end': GRAPH,
     'test_transfer.py::test_transfer_interrupted_stops_its_graph_and_resumes_without_one': GRAPH,
     'test_live_view.py::test_the_executable_serves_a_client_stops_on_sigint_and_refuses_bad_parameters':

@@ -11,6 +11,7 @@ headless, and holds them together on the written span.
 from __future__ import annotations
 
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -29,6 +30,7 @@ from mo2mo_ros.control import headless
 from mo2mo_ros.control.compiled import COLUMN
 from mo2mo_ros.control.headless import (TOPICS, LoopSetup, TrialSpec, record_trial,
                                         record_trials, run_trial, staging_dir)
+from mo2mo_ros.core import paths
 from mo2mo_ros.core.names import LEADER_MOTION
 
 from test_bag_io import typestore  # noqa: F401 (fixture)
@@ -352,18 +354,35 @@ GRAPH_RECORDING = textwrap.dedent('''
     from mo2mo_ros.client.console import Trial, console, record_trials
     from mo2mo_ros.client.graph import Graph
     out = Path(sys.argv[1])
+    config, separate = Path(sys.argv[3]), sys.argv[4] == 'separate'
     with console(None, 'test_headless', ros_signal_handlers=False) as client:
-        with Graph(out) as graph:
+        with Graph(out, config_dir=config, separate=separate) as graph:
             client.wait_ready(graph)
             record_trials(client, [Trial('expert', 1, sys.argv[2])], out / 'bags', redo=False)
 ''')
 
-#: measured against the graph (docs/robot_loop.md, "Headless recording"): the written span's
-#: length within 5 ms, positions within 20 um and forces within 0.5 N after aligning at the
-#: first touchdown (measured on an idle host: 0 ms; 7 um; 0.18 N at the touchdown's impact)
+#: measured against the graph with the shipped sensor noise (docs/robot_loop.md, "Headless
+#: recording"): the written span's length within 5 ms, positions within 20 um and forces within
+#: 0.5 N after aligning at the first touchdown (measured on an idle host: 0 ms; 4-7 um; 0.16-0.18
+#: N at the touchdown's impact). Not equal, and it cannot be by seeding alone: the graph's noise
+#: is one stream per sim (sensor_seed 1, 2) drawn every period since the graph started, a
+#: wall-time-dependent count (5.6-6.5 s before this trial's plan), and the robots' state at the
+#: plan's start carries that noise's history (the law answers it): two headless runs with the
+#: same noise from the plan's first period on and 0.5 s / 5 s of noisy rest before it differ by
+#: 5 um and 0.09 N. Without the noise the bags are equal message by message
+#: (test_a_trial_headless_equals_the_graph_message_by_message_without_sensor_noise).
 SPAN_TOLERANCE_S = 0.005
 POSITION_TOLERANCE_M = 20e-6
 FORCE_TOLERANCE_N = 0.5
+
+
+def record_through_the_graph(out: Path, config_dir: Path, graph: str) -> Path:
+    """TRIAL recorded through a fresh node graph (`graph`: composed or separate) built from
+    config_dir's parameters files; its bag."""
+    run = subprocess.run([sys.executable, '-c', GRAPH_RECORDING, str(out), CHARACTER,
+                          str(config_dir), graph], capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    return out / 'bags' / TRIAL.bag_name
 
 
 def written_span(bag):
@@ -384,10 +403,7 @@ def written_span(bag):
 
 def test_a_trial_headless_matches_the_graph_on_the_written_span(tmp_path, setup):
     out = tmp_path / 'graph'
-    run = subprocess.run([sys.executable, '-c', GRAPH_RECORDING, str(out), CHARACTER],
-                         capture_output=True, text=True, timeout=900)
-    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-    graph_bag = out / 'bags' / TRIAL.bag_name
+    graph_bag = record_through_the_graph(out, Path(setup.config_dir), 'composed')
     record_trial(TrialSpec.of(TRIAL), tmp_path / 'headless', setup)
     headless_bag = tmp_path / 'headless' / TRIAL.bag_name
     # the same topics and types, the same labels
@@ -433,3 +449,116 @@ def test_a_trial_headless_matches_the_graph_on_the_written_span(tmp_path, setup)
     assert follower_apart.max() <= POSITION_TOLERANCE_M
     assert leader_apart.max() <= POSITION_TOLERANCE_M
     assert force_apart.max() <= FORCE_TOLERANCE_N
+
+
+# --- (e) without sensor noise: the graph's bag and the headless one, message by message -------
+def ideal_sensors_config(folder: Path) -> Path:
+    """The package's parameters files with both sims' ideal_sensors true (ground truth, no
+    noise), in `folder`."""
+    shutil.copytree(paths.config_dir(), folder)
+    for name in ('sim_leader.yaml', 'sim_follower.yaml'):
+        path = folder / name
+        text = path.read_text()
+        assert 'ideal_sensors: false' in text, f'{path}: no ideal_sensors: false to turn on'
+        path.write_text(text.replace('ideal_sensors: false', 'ideal_sensors: true'))
+    return folder
+
+
+def message_values(message) -> tuple:
+    """A recorded message's payload: its frame_id and every float field, flattened."""
+    if hasattr(message, 'clock'):          # rosgraph_msgs/Clock: its stamp only
+        return '', np.zeros(0)
+    if hasattr(message, 'wrench'):
+        w = message.wrench
+        values = [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
+    elif hasattr(message, 'position'):
+        values = np.r_[message.position, message.velocity, message.external_force]
+    else:
+        values = message.force
+    return message.header.frame_id, np.asarray(values, float)
+
+
+def message_stamp(message) -> int:
+    return stamp_ns(message.header) if hasattr(message, 'header') else \
+        message.clock.sec * 1_000_000_000 + message.clock.nanosec
+
+
+def periods_by_stamp(store, bag) -> tuple[dict, int]:
+    """{topic: {header stamp [ns]: (frame_id, values)}} of the headless layout's topics (rosbags'
+    reader), and how many messages repeated a stamp of their topic with the same payload (the
+    separate graph's lockstep re-announces a state unanswered for republish_period, and its
+    answer comes again: wall-time events); a repeated stamp with another payload is refused."""
+    got, _ = rosbags_messages(store, bag)
+    out, repeated = {}, 0
+    for topic, _, _, _ in TOPICS:
+        by_stamp = {}
+        for _, message in got.get(topic, []):
+            stamp, (frame, values) = message_stamp(message), message_values(message)
+            if stamp in by_stamp:
+                assert by_stamp[stamp][0] == frame and np.array_equal(by_stamp[stamp][1], values), (
+                    f'{bag}: {topic} has stamp {stamp} twice, with other values')
+                repeated += 1
+            by_stamp[stamp] = frame, values
+        out[topic] = by_stamp
+    return out, repeated
+
+
+def plan_start_stamp(periods: dict) -> int:
+    """The first period whose hand force is not zero: where the plan's force begins."""
+    hand = periods['/leader/hand_wrench']
+    return min(s for s, (_, values) in hand.items() if np.any(values != 0.0))
+
+
+@pytest.mark.parametrize('graph', ['composed', 'separate'])
+def test_a_trial_headless_equals_the_graph_message_by_message_without_sensor_noise(
+        tmp_path, typestore, graph):  # noqa: F811
+    """The same trial, both sims' sensors ideal: every message the graph recorded in the
+    headless bag's span has its headless counterpart with the same stamp (after one shift: the
+    graph's trial starts after its loop ran for a wall-time-dependent while) and the same
+    payload to 1e-9 (measured: 0.0), every period of the plan in both. What may differ is only
+    what the graph leaves to wall time: how long it ran before, when each topic's recording
+    begins and how long the tail lasts (message counts; see SPAN_TOLERANCE_S's comment for the
+    noise, the one difference in payload)."""
+    config = ideal_sensors_config(tmp_path / 'config')
+    setup = LoopSetup.from_config_dir(config)
+    assert all(setup.sims[role].get('ideal_sensors') for role in setup.sims)
+    graph_bag = record_through_the_graph(tmp_path / 'graph', config, graph)
+    trial = run_trial(TrialSpec.of(TRIAL), setup)
+    record_trial(TrialSpec.of(TRIAL), tmp_path / 'headless', setup)
+    ours, none = periods_by_stamp(typestore, tmp_path / 'headless' / TRIAL.bag_name)
+    theirs, repeated = periods_by_stamp(typestore, graph_bag)
+    assert none == 0
+    period_ns = round(setup.period * 1e9)
+    shift = plan_start_stamp(theirs) - plan_start_stamp(ours)
+    assert shift % period_ns == 0, f'the graph\'s plan starts {shift} ns off the period grid'
+    plan = set(trial.stamps[trial.plan_start:trial.plan_end + 1].tolist())
+    compared = 0
+    for topic, _, _, _ in TOPICS:
+        graph_messages = {stamp - shift: value for stamp, value in theirs[topic].items()}
+        if topic.endswith('virtual_leader'):       # bilateral: none either way
+            assert not graph_messages and not ours[topic], topic
+            continue
+        common = sorted(set(graph_messages) & set(ours[topic]))
+        assert plan <= set(common), (
+            f'{topic}: {len(plan - set(common))} periods of the plan missing from the graph\'s '
+            'bag or the headless one')
+        stamps = np.array([s for s in sorted(graph_messages) if common[0] <= s <= common[-1]])
+        assert np.all(np.diff(stamps) == period_ns), f'{topic}: the graph skipped a period'
+        for stamp in common:
+            (frame, value), (their_frame, their_value) = ours[topic][stamp], \
+                graph_messages[stamp]
+            assert frame == their_frame, (topic, stamp)
+            assert value.shape == their_value.shape and \
+                np.all(np.abs(value - their_value) <= TOLERANCE), (
+                    f'{topic} at {stamp * 1e-9:.3f} s (headless clock): headless {value}, '
+                    f'graph {their_value}')
+        compared += len(common)
+    assert compared >= 8 * len(plan), compared   # 8 topics, each over the whole plan at least
+    print(f'{graph} graph against headless without sensor noise: {compared} messages equal to '
+          f'{TOLERANCE:g} (the graph\'s stamps {shift * 1e-9:.3f} s later; {repeated} of its '
+          'messages a re-announcement, the same again)')
+    # and the comparison can fail: the shipped noise, on the same span, is beyond it
+    noisy = run_trial(TrialSpec.of(TRIAL))
+    apart = np.abs(noisy.column('follower_external_force')[trial.plan_start:trial.plan_end]
+                   - trial.column('follower_external_force')[trial.plan_start:trial.plan_end])
+    assert apart.max() > 100 * TOLERANCE
