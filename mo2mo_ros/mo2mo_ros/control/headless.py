@@ -20,17 +20,20 @@ in bilateral mode as `record_trials` of the console sets it:
    plan's t = 0 and its last the first period at or past its duration, as OperatorNode.hand_force
    and track_writing run it;
 4. TAIL_S recorded with the hand holding the leader where the plan's last period read it (the
-   operator's hold_between_trials; the graph's tail, the result's and the stop's round trips,
-   about 0.2 s on an idle host).
+   operator's hold_between_trials; the graph's tail is the result's and the stop's round trips,
+   0.02-0.03 s in lockstep on an idle host).
 
 The periods run in batches through CompiledPeriods (PythonPeriods, the reference, with
 runner='python': the same samples to 1e-9). The sensor noise: the sims' sensor_seed (leader 1,
 follower 2) mixed with the trial's bag name (trial_seed), so that a trial's bag is the same
 whichever trials ran before it, in any order or process (the graph draws one stream across its
-trials in their order). The bag: what the recorder records from the loop, with its topic names,
-types, QoS and labels (custom_data: skill, task, trial, then Trial.labels()), every period's
-messages stamped with the period's stamp (as the loop stamps them), log and publish time that
-stamp too (no wall clock: the same trial gives the same bag, message by message):
+trials in their order). Without sensor noise (ideal_sensors) a trial's bag equals the graph's
+message by message, the graph's stamps shifted by how long its loop ran before (test_headless);
+with it, they differ by the noise's size (docs/robot_loop.md, "Headless recording", says why).
+The bag: what the recorder records from the loop, with its topic names, types, QoS and labels
+(custom_data: skill, task, trial, then Trial.labels()), every period's messages stamped with
+the period's stamp (as the loop stamps them), log and publish time that stamp too (no wall
+clock: the same trial gives the same bag, message by message):
 /leader/state, /follower/state, /clock, /leader/hand_wrench, /leader/command, /motion/leader,
 /follower/command, /motion/follower, /motion/virtual_leader (none in bilateral, as the graph's).
 Not written: /tf, /tf_static, the robot descriptions and joint_states (for viewers, read by no
