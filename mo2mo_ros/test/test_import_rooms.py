@@ -62,20 +62,25 @@ def is_shim(tree: ast.Module) -> bool:
     return doc.startswith(SHIM_MARK)
 
 
-def imports_of(path: Path, tree: ast.Module) -> set[str]:
-    """Every mo2mo_ros module (or name in one) the file imports, absolute."""
+def import_target(path: Path, node: ast.ImportFrom) -> str:
+    """The absolute module a `from ... import` in the file at path names (relative ones
+    resolved against the file's package)."""
+    if not node.level:
+        return node.module or ''
     here = module_name(path).split('.')
     package = here if path.name == '__init__.py' else here[:-1]
+    base = package[:len(package) - node.level + 1]
+    return '.'.join(base + ([node.module] if node.module else []))
+
+
+def imports_of(path: Path, tree: ast.Module) -> set[str]:
+    """Every mo2mo_ros module (or name in one) the file imports, absolute."""
     found = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names if a.name.split('.')[0] == 'mo2mo_ros')
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package[:len(package) - node.level + 1]
-                target = '.'.join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ''
+            target = import_target(path, node)
             if target.split('.')[0] != 'mo2mo_ros':
                 continue
             # `from mo2mo_ros import bags` / `from ..core import motion`: the names may be modules
@@ -224,8 +229,6 @@ def test_the_seam_checker_sees_a_definition():
 def eager_imports(path: Path, tree: ast.Module) -> set[str]:
     """What importing the module runs: its imports outside function bodies (and outside `if
     TYPE_CHECKING:`), absolute; a third-party one by its top-level name ('torch')."""
-    here = module_name(path).split('.')
-    package = here if path.name == '__init__.py' else here[:-1]
     found, todo = set(), list(tree.body)
     while todo:
         node = todo.pop()
@@ -238,11 +241,7 @@ def eager_imports(path: Path, tree: ast.Module) -> set[str]:
             found.update(a.name if a.name.startswith('mo2mo_ros') else a.name.split('.')[0]
                          for a in node.names)
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package[:len(package) - node.level + 1]
-                target = '.'.join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ''
+            target = import_target(path, node)
             if target.split('.')[0] != 'mo2mo_ros':
                 found.add(target.split('.')[0])
                 continue
