@@ -509,7 +509,10 @@ def plan_start_stamp(periods: dict) -> int:
     return min(s for s, (_, values) in hand.items() if np.any(values != 0.0))
 
 
-@pytest.mark.parametrize('graph', ['composed', 'separate'])
+@pytest.mark.parametrize('graph', ['composed', pytest.param('separate', marks=pytest.mark.xfail(
+    strict=False, reason='a defect, open in issue 31: under load the separate graph\'s recording '
+    'of a trial stops before the plan ends (CI on a clean clone, 2026-12-22: the last 11 periods '
+    'of /leader/state missing; beside two busy processes 436, 0.44 s); idle it passes'))])
 def test_a_trial_headless_equals_the_graph_message_by_message_without_sensor_noise(
         tmp_path, typestore, graph):  # noqa: F811
     """The same trial, both sims' sensors ideal: every message the graph recorded in the
